@@ -1,0 +1,79 @@
+"""Env throughput: raw highway-env vs the TorchRL env with 1 and 2 workers, measured alternately in one run.
+
+    python benchmarks/env_throughput.py [--task left] [--steps 300] [--rounds 3]
+
+Every variant runs the same config and the same scenes (episode k of stream `seed` is the scene
+`episode_seed(seed, k)`) under the same fixed pseudo-random action sequence; rounds alternate the variants so that
+drift in machine load hits them alike. Last line: ratio_single=<torchrl 1 worker / raw> ratio_parallel=<2 / raw>.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from trl_torchrl.envs import episode_seed, make_env
+from trl_torchrl.envs.highway import TaskIntersectionEnv
+from trl_torchrl.envs.intersection import highway_config
+
+
+def action_sequence(steps: int, seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 3, size=steps)
+
+
+def raw_steps_per_s(task: str, steps: int, seed: int) -> float:
+    env = TaskIntersectionEnv(config=highway_config(task))
+    actions = action_sequence(steps, seed)
+    episode = 0
+    env.reset(seed=episode_seed(seed, episode))
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(int(a))
+        if terminated or truncated:
+            episode += 1
+            env.reset(seed=episode_seed(seed, episode))
+    return steps / (time.perf_counter() - t0)
+
+
+def torchrl_steps_per_s(env, steps: int, seed: int) -> float:
+    """Decisions per second through `rollout` (auto-reset), as a collector drives the env."""
+    n = max(1, env.batch_size.numel())
+    actions = iter(torch.as_tensor(action_sequence(steps + 2 * n, seed)).view(-1, *env.batch_size))
+
+    def policy(td):
+        return td.set("action", next(actions))
+
+    env.set_seed(seed)
+    t0 = time.perf_counter()
+    env.rollout(steps // n, policy, break_when_any_done=False)
+    return (steps // n) * n / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="left")
+    parser.add_argument("--steps", type=int, default=300, help="decisions per variant and round")
+    parser.add_argument("--rounds", type=int, default=3)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+
+    single = make_env(args.task, seed=0)
+    parallel = make_env(args.task, seed=0, num_workers=2)
+    results: dict[str, list[float]] = {"raw": [], "torchrl_1": [], "torchrl_2": []}
+    for r in range(args.rounds):
+        results["raw"].append(raw_steps_per_s(args.task, args.steps, seed=r))
+        results["torchrl_1"].append(torchrl_steps_per_s(single, args.steps, seed=r))
+        results["torchrl_2"].append(torchrl_steps_per_s(parallel, args.steps, seed=r))
+        print(f"round {r}: " + "  ".join(f"{k}={v[-1]:.1f}/s" for k, v in results.items()), flush=True)
+    parallel.close()
+    med = {k: statistics.median(v) for k, v in results.items()}
+    print("median steps/s: " + "  ".join(f"{k}={v:.1f}" for k, v in med.items()))
+    print(f"ratio_single={med['torchrl_1'] / med['raw']:.3f} ratio_parallel={med['torchrl_2'] / med['raw']:.3f}")
+
+
+if __name__ == "__main__":
+    main()

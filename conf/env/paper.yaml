@@ -1,0 +1,10 @@
+# The intersection of Section III: 20 Hz simulation, one decision per second, 15 s episodes, 10 initial
+# surrounding vehicles and a new one with probability 0.6 each second (highway-env's values; the paper gives
+# N = 15 observed vehicles). Any other highway-env key goes under extra, e.g. env.extra={vehicles_count: 10}.
+action: accel
+num_workers: 1
+duration: 15
+simulation_frequency: 20
+spawn_probability: 0.6
+initial_vehicle_count: 10
+extra: {}

@@ -1,0 +1,2 @@
+# CSV scalars under <run>/logs/ (episodes.csv is always written).
+backend: csv

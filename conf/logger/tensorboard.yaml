@@ -1,0 +1,2 @@
+# TensorBoard event files under <run>/logs/: tensorboard --logdir runs
+backend: tensorboard

@@ -1,0 +1,149 @@
+"""The trainer's config schema (Hydra structured config): unknown keys and wrong types fail before anything runs.
+
+Groups in `conf/` fill these nodes: `task/`, `algo/`, `transfer/`, `env/`, `logger/`. Value checks Hydra cannot
+express (a task name, a positive budget) are in `validate`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+
+from trl_torchrl.envs import ACTIONS, TASKS
+from trl_torchrl.modules import ALGOS, SCHEDULES
+
+
+class ConfigError(ValueError):
+    """A bad setting, reported in one line that names the fix."""
+
+
+@dataclass
+class TaskConfig:
+    name: str = "left"  # driving task: left, straight or right (ego from the south arm to exit o1, o2, o3)
+
+
+@dataclass
+class EnvConfig:
+    action: str = "accel"  # action space: accel (paper eq. 21, {-5, 0, +5} m/s^2) or meta (SLOWER/IDLE/FASTER)
+    num_workers: int = 1  # env processes stepped in parallel by the collector (1: exact stop-and-resume)
+    duration: int = 15  # [s] episode time limit (paper: 15)
+    simulation_frequency: int = 20  # [Hz] simulation steps per second (paper: 20); one decision per second
+    spawn_probability: float = 0.6  # chance per second that a new surrounding vehicle enters
+    initial_vehicle_count: int = 10  # surrounding vehicles placed at reset
+    extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {vehicles_count: 10}
+
+
+@dataclass
+class ExplorationConfig:
+    eps_init: float = 1.0  # epsilon at step 0
+    eps_end: float = 0.05  # epsilon after the exploration period
+    steps: int = 6000  # T_exp: env steps over which epsilon decays
+    schedule: str = "linear"  # linear or exponential
+
+
+@dataclass
+class AlgoConfig:
+    name: str = "dueling"  # dqn (MLP Q-net) or dueling (value + mean-subtracted advantage heads)
+    num_cells: list[int] = field(default_factory=lambda: [128, 128])  # hidden layer widths
+    gamma: float = 0.95  # discount factor
+    lr: float = 5e-4  # Adam learning rate
+    batch_size: int = 64  # transitions per gradient step
+    buffer_size: int = 15000  # replay buffer capacity (transitions)
+    warmup_steps: int = 256  # env steps collected before the first update
+    updates_per_step: int = 1  # gradient steps per env step (after warm-up)
+    target_update: str = "hard"  # hard (copy every target_period updates) or soft (Polyak with tau)
+    target_period: int = 512  # updates between hard target copies
+    tau: float = 0.005  # soft-update rate
+    double_dqn: bool = False  # Double DQN targets
+    loss: str = "l2"  # TD loss: l2 (paper eq. 8) or smooth_l1
+    grad_clip: float = 10.0  # max gradient norm
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+
+
+@dataclass
+class TransferConfig:
+    source: Optional[str] = None  # source task whose expert guides learning (null: no transfer)
+    checkpoint: Optional[str] = None  # explicit expert checkpoint (overrides the lookup by source)
+    init: str = "scratch"  # scratch: fresh student weights; expert: start from the expert's weights
+    beta0: float = 0.8  # initial transfer belief (p1 at t = 0, eq. 13)
+    steps: int = 4000  # T_tran: env steps over which p1 decays to 0
+
+
+@dataclass
+class LoggerConfig:
+    backend: str = "csv"  # csv, tensorboard or wandb (episodes.csv is always written)
+    project: str = "trl-torchrl"  # W&B project
+    group: Optional[str] = None  # W&B group (default: the experiment name)
+    mode: str = "auto"  # W&B: online, offline or auto (online when WANDB_API_KEY is set)
+    tags: list[str] = field(default_factory=list)  # extra W&B tags (task, algo, seed, source are added)
+
+
+@dataclass
+class TrainConfig:
+    episodes: int = 4000  # training budget in episodes (paper: 4000); ignored when frames > 0
+    frames: int = 0  # training budget in env steps (0: use episodes)
+    eval_every: int = 250  # greedy evaluation every this many training episodes (0: only at the end)
+    eval_episodes: int = 50  # evaluation episodes during training
+    final_eval_episodes: int = 100  # evaluation episodes at the end (eval.json)
+    checkpoint_every: int = 100  # write checkpoints/last.pt every this many episodes
+    resume: bool = False  # continue the run in run_dir from checkpoints/last.pt
+    progress: bool = True  # show a progress bar
+
+
+@dataclass
+class Config:
+    task: TaskConfig = field(default_factory=TaskConfig)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    transfer: TransferConfig = field(default_factory=TransferConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    seed: int = 0  # seeds torch, the env's episode stream and the replay sampler
+    device: str = "auto"  # learner device: auto (cuda when present), cpu or cuda; the env stays on CPU
+    runs_dir: str = "runs"  # where runs live (and where transfer looks for experts)
+    run_name: str = ""  # run directory name (default: <task>_<algo>_<source or scratch>_seed<seed>)
+
+
+def register() -> None:
+    cs = ConfigStore.instance()
+    cs.store(name="schema", node=Config)
+
+
+def _one_of(value: Any, valid: tuple | list, what: str, key: str) -> None:
+    if value not in valid:
+        raise ConfigError(f"unknown {what} {value!r} for {key}: valid values are {', '.join(map(str, valid))}")
+
+
+def validate(cfg: Any) -> None:
+    """Checks that the schema's types cannot express; raises ConfigError with the fix."""
+    _one_of(cfg.task.name, tuple(TASKS), "task", "task")
+    _one_of(cfg.algo.name, ALGOS, "algo", "algo")
+    _one_of(cfg.env.action, ACTIONS, "action space", "env.action")
+    _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
+    _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")
+    _one_of(cfg.algo.exploration.schedule, SCHEDULES, "schedule", "algo.exploration.schedule")
+    _one_of(cfg.logger.backend, ("csv", "tensorboard", "wandb"), "logger", "logger")
+    _one_of(cfg.logger.mode, ("auto", "online", "offline"), "W&B mode", "logger.mode")
+    _one_of(cfg.transfer.init, ("scratch", "expert"), "transfer init", "transfer.init")
+    _one_of(cfg.device, ("auto", "cpu", "cuda"), "device", "device")
+    if cfg.transfer.source is not None:
+        _one_of(cfg.transfer.source, tuple(TASKS), "source task", "transfer.source")
+    if cfg.train.frames < 0 or (cfg.train.frames == 0 and cfg.train.episodes <= 0):
+        raise ConfigError(
+            f"the training budget must be positive: set train.episodes=N (got {cfg.train.episodes}) "
+            f"or train.frames=N (got {cfg.train.frames})"
+        )
+    positive = {
+        "env.num_workers": cfg.env.num_workers, "algo.batch_size": cfg.algo.batch_size,
+        "algo.buffer_size": cfg.algo.buffer_size, "algo.target_period": cfg.algo.target_period,
+        "algo.exploration.steps": cfg.algo.exploration.steps, "transfer.steps": cfg.transfer.steps,
+        "train.eval_episodes": cfg.train.eval_episodes, "train.final_eval_episodes": cfg.train.final_eval_episodes,
+        "train.checkpoint_every": cfg.train.checkpoint_every, "algo.updates_per_step": cfg.algo.updates_per_step,
+    }
+    for key, value in positive.items():
+        if value <= 0:
+            raise ConfigError(f"{key} must be positive, got {value}: set {key}=<a positive number>")
+    if not 0.0 <= cfg.transfer.beta0 <= 1.0:
+        raise ConfigError(f"transfer.beta0 must be in [0, 1], got {cfg.transfer.beta0}")

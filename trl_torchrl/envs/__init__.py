@@ -1,0 +1,67 @@
+"""Environments: `make_env` builds the intersection for a driving task as a TorchRL env."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+import torch
+from torchrl.envs import Compose, EnvBase, ParallelEnv, RewardSum, StepCounter, TransformedEnv
+
+from trl_torchrl.envs.highway import ACTIONS, TASKS
+from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_seed, highway_config
+
+__all__ = ["ACTIONS", "INFO_KEYS", "TASKS", "IntersectionEnv", "episode_seed", "highway_config", "make_env"]
+
+
+def _worker_env(task: str, action: str, seed: int | None, overrides: dict) -> IntersectionEnv:
+    # One BLAS/OpenMP thread per worker: on a small machine the workers otherwise fight over the cores.
+    torch.set_num_threads(1)
+    return IntersectionEnv(task, action=action, seed=seed, **overrides)
+
+
+def worker_seeds(seed: int | None, num_workers: int) -> list[int | None]:
+    """Distinct, reproducible stream seeds for the workers of a parallel env."""
+    if seed is None:
+        return [None] * num_workers
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(num_workers)]
+
+
+def make_env(
+    task: str,
+    *,
+    seed: int | None = None,
+    num_workers: int = 1,
+    device: str | torch.device = "cpu",
+    action: str = "accel",
+    render_mode: str | None = None,
+    **overrides: Any,
+) -> EnvBase:
+    """The intersection for `task` ("left", "straight", "right") as a TorchRL env.
+
+    `action` picks the action space ("accel": the paper's {-5, 0, +5} m/s^2, "meta": highway-env's
+    SLOWER/IDLE/FASTER); `overrides` go to the highway-env config (e.g. `spawn_probability=0.3`, `duration=20`).
+    `num_workers > 1` steps that many scenes in as many processes (batch size `[num_workers]`). The env carries
+    `episode_reward` (RewardSum) and `step_count` (StepCounter).
+    """
+    highway_config(task, action, **overrides)  # fail fast, before any worker starts
+    if num_workers < 1:
+        raise ValueError(f"num_workers must be >= 1, got {num_workers}")
+    if num_workers == 1:
+        base: EnvBase = IntersectionEnv(task, action=action, seed=seed, render_mode=render_mode, device=device,
+                                        **overrides)
+    else:
+        if render_mode is not None:
+            raise ValueError("render_mode needs num_workers=1 (frames come from one scene)")
+        base = ParallelEnv(
+            num_workers,
+            [functools.partial(_worker_env, task, action, s, overrides) for s in worker_seeds(seed, num_workers)],
+            device=device,
+            num_threads=1,
+            mp_start_method="fork",
+            # Without buffers the parent blocks on the pipes; with them it spin-polls shared memory, which takes a
+            # whole core away from the workers on a small machine (measured: 0.96x raw with buffers).
+            use_buffers=False,
+        )
+    return TransformedEnv(base, Compose(StepCounter(), RewardSum()))

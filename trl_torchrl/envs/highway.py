@@ -1,0 +1,154 @@
+"""highway-env's intersection, configured as in the paper (Section III), with the paper's action space.
+
+Everything that knows highway-env lives here: the task table, the paper's config, the acceleration action
+type (eqs. 21-27) and the gymnasium env subclass that adds a per-task arrival test and an odometer.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from highway_env.envs.common.action import ActionType, DiscreteMetaAction
+from highway_env.envs.common.observation import observation_factory
+from highway_env.envs.intersection_env import IntersectionEnv
+from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
+from highway_env.vehicle.kinematics import Vehicle
+
+# The ego always enters from the south arm (o0); exits: o1 west (left), o2 north (straight), o3 east (right).
+TASKS: dict[str, str] = {"left": "o1", "straight": "o2", "right": "o3"}
+ACTIONS: tuple[str, ...] = ("accel", "meta")
+
+# Section III.A / III.C of the paper; values highway-env already has at the paper's setting are left implicit.
+PAPER_CONFIG: dict[str, Any] = {
+    "simulation_frequency": 20,  # [Hz] paper: 20 Hz (highway-env default 15)
+    "policy_frequency": 1,  # one decision per second
+    "duration": 15,  # [s] paper: 15 s (highway-env default 13)
+    "observation": {
+        "type": "Kinematics",
+        "vehicles_count": 15,  # ego + 14 nearest, paper's N = 15
+        "features": ["presence", "x", "y", "vx", "vy"],  # paper's {s_x, s_y, v_x, v_y} (+ presence mask)
+        "features_range": {"x": [-100, 100], "y": [-100, 100], "vx": [-20, 20], "vy": [-20, 20]},
+        "absolute": True,
+        "normalize": True,
+        "flatten": False,
+        "observe_intentions": False,
+    },
+    "collision_reward": -5,  # eq. 28
+    "high_speed_reward": 1,
+    "arrived_reward": 1,
+    "reward_speed_range": [7.0, 9.0],  # "highest speed" as highway-env grades it: 0 below 7 m/s, 1 above 9
+    "accelerations": [-5.0, 0.0, 5.0],  # [m/s^2] eq. 21, used by action="accel"
+    "speed_range": [0.0, 10.0],  # [m/s] ego speed limits under action="accel" (the lanes' limit is 10 m/s)
+}
+
+
+class OdometerMixin:
+    """Accumulates the distance driven (m) along the actual path, one simulation frame at a time."""
+
+    odometer: float = 0.0
+
+    def step(self, dt: float) -> None:
+        self.odometer += abs(self.speed) * dt  # position advances with the pre-update speed
+        super().step(dt)
+
+
+class AccelVehicle(OdometerMixin, ControlledVehicle):
+    """The ego of eqs. 21-27: a held longitudinal acceleration, with highway-env's lateral controller (eqs. 14-18)
+    steering along the planned route on every simulation frame."""
+
+    def __init__(self, *args, speed_range: tuple[float, float] = (0.0, 10.0), **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.speed_range = tuple(float(s) for s in speed_range)
+        self.commanded_acceleration = 0.0
+
+    def act(self, action: float | None = None) -> None:
+        # road.act() calls this every frame with no action: keep the last command.
+        if action is not None:
+            self.commanded_acceleration = float(action)
+        self.follow_road()
+        Vehicle.act(self, {"steering": self.steering_control(self.target_lane_index),
+                           "acceleration": self.commanded_acceleration})
+
+    def step(self, dt: float) -> None:
+        if not self.crashed:  # a crashed vehicle brakes to a stop (Vehicle.clip_actions)
+            lo, hi = self.speed_range
+            acc = self.action["acceleration"]
+            self.action["acceleration"] = min(max(acc, (lo - self.speed) / dt), (hi - self.speed) / dt)
+        super().step(dt)
+
+
+class OdometerMDPVehicle(OdometerMixin, MDPVehicle):
+    """highway-env's target-speed ego (action="meta"), with the odometer."""
+
+
+class AccelAction(ActionType):
+    """Discrete longitudinal accelerations, held for the whole decision period."""
+
+    def __init__(self, env, accelerations=(-5.0, 0.0, 5.0), speed_range=(0.0, 10.0), **kwargs) -> None:
+        super().__init__(env)
+        self.accelerations = np.asarray(accelerations, dtype=float)
+        self.speed_range = tuple(speed_range)
+
+    def space(self) -> spaces.Space:
+        return spaces.Discrete(len(self.accelerations))
+
+    @property
+    def vehicle_class(self):
+        return functools.partial(AccelVehicle, speed_range=self.speed_range)
+
+    def act(self, action: int | np.ndarray) -> None:
+        self.controlled_vehicle.act(self.accelerations[int(action)])
+
+    def get_available_actions(self) -> list[int]:
+        return list(range(len(self.accelerations)))
+
+
+class MetaAction(DiscreteMetaAction):
+    """highway-env's SLOWER / IDLE / FASTER target-speed actions, on an ego with the odometer."""
+
+    @property
+    def vehicle_class(self):
+        return functools.partial(OdometerMDPVehicle, target_speeds=self.target_speeds)
+
+
+class TaskIntersectionEnv(IntersectionEnv):
+    """highway-env's intersection with the paper's config, a task (destination) and the chosen action space.
+
+    Differences from the parent: `has_arrived` also checks that the exit is the task's own, `info` carries the
+    odometer and the arrival flag, and `action={"type": "Accel"}` selects :class:`AccelAction`.
+    """
+
+    @classmethod
+    def default_config(cls) -> dict:
+        config = super().default_config()
+        config.update(PAPER_CONFIG)
+        config["action"] = {"type": "Accel"}
+        return config
+
+    def define_spaces(self) -> None:
+        # The parent's action_factory knows only highway-env's own types.
+        self.observation_type = observation_factory(self, self.config["observation"])
+        action_config = dict(self.config["action"])
+        kind = action_config.pop("type")
+        if kind == "Accel":
+            self.action_type = AccelAction(
+                self, accelerations=self.config["accelerations"], speed_range=self.config["speed_range"]
+            )
+        elif kind == "DiscreteMetaAction":
+            self.action_type = MetaAction(self, **action_config)
+        else:
+            raise ValueError(f"unknown action type {kind!r}: use 'Accel' or 'DiscreteMetaAction'")
+        self.observation_space = self.observation_type.space()
+        self.action_space = self.action_type.space()
+
+    def has_arrived(self, vehicle: Vehicle, exit_distance: float = 25) -> bool:
+        return super().has_arrived(vehicle, exit_distance) and vehicle.lane_index[1] == self.config["destination"]
+
+    def _info(self, obs, action=None) -> dict:
+        info = super()._info(obs, action)
+        info["distance"] = float(getattr(self.vehicle, "odometer", 0.0))
+        info["arrived"] = bool(self.has_arrived(self.vehicle))
+        return info

@@ -1,0 +1,148 @@
+"""The intersection as a TorchRL env: specs, the paper's extra keys and per-episode seeding."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from trl_torchrl.envs.highway import ACTIONS, TASKS, TaskIntersectionEnv
+
+# Keys written under "next" besides observation / reward / done flags (the paper's Figs. 5-7 and 10).
+INFO_KEYS = ("crashed", "arrived", "success", "speed", "distance")
+
+_ACTION_CONFIGS = {
+    "accel": {"type": "Accel"},
+    "meta": {"type": "DiscreteMetaAction", "longitudinal": True, "lateral": False, "target_speeds": [0, 4.5, 9]},
+}
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The scene seed of episode `episode` of a stream seeded `seed`: each episode is reproducible on its own, so a
+    run can resume at an episode boundary and evaluation can replay a fixed set of scenes."""
+    return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
+
+
+def highway_config(task: str, action: str = "accel", **overrides: Any) -> dict:
+    """The full highway-env config for `task` and `action`, with `overrides` applied; bad names fail here."""
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}: valid tasks are {', '.join(TASKS)}")
+    if action not in ACTIONS:
+        raise ValueError(f"unknown action space {action!r}: valid action spaces are {', '.join(ACTIONS)}")
+    config = copy.deepcopy(TaskIntersectionEnv.default_config())
+    unknown = sorted(set(overrides) - set(config))
+    if unknown:
+        raise ValueError(
+            f"unknown highway-env config key(s) {', '.join(unknown)}: valid keys are {', '.join(sorted(config))}"
+        )
+    for key in ("destination", "action"):
+        if key in overrides:
+            raise ValueError(f"config key {key!r} is set by make_env: pass task=... / action=... instead")
+    config.update(copy.deepcopy(overrides))
+    config["destination"] = TASKS[task]
+    config["action"] = dict(_ACTION_CONFIGS[action])
+    return config
+
+
+class IntersectionEnv(EnvBase):
+    """One highway-env intersection scene per env, stepped once per decision (1 s).
+
+    Seeding: `set_seed(s)` starts the episode stream `s`; the k-th reset after it replays the scene
+    `episode_seed(s, k)`. `episodes_started` is the position in that stream (part of a trainer checkpoint).
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        task: str,
+        action: str = "accel",
+        seed: int | None = None,
+        render_mode: str | None = None,
+        device: str | torch.device = "cpu",
+        **overrides: Any,
+    ) -> None:
+        config = highway_config(task, action, **overrides)
+        super().__init__(device=device, batch_size=torch.Size([]))
+        self.task, self.action_space_name = task, action
+        self.gym_env = TaskIntersectionEnv(config=config, render_mode=render_mode)
+        self.gym_env.reset(seed=0)  # builds the spaces
+        n_obs = self.gym_env.observation_space.shape
+        scalar = (1,)
+        self.observation_spec = Composite(
+            observation=Unbounded(n_obs, dtype=torch.float32, device=self.device),
+            crashed=Categorical(2, scalar, dtype=torch.bool, device=self.device),
+            arrived=Categorical(2, scalar, dtype=torch.bool, device=self.device),
+            success=Categorical(2, scalar, dtype=torch.bool, device=self.device),
+            speed=Unbounded(scalar, dtype=torch.float32, device=self.device),
+            distance=Unbounded(scalar, dtype=torch.float32, device=self.device),
+        )
+        self.action_spec = Categorical(self.gym_env.action_space.n, dtype=torch.int64, device=self.device)
+        self.reward_spec = Unbounded(scalar, dtype=torch.float32, device=self.device)
+        self.done_spec = Composite(
+            {k: Categorical(2, scalar, dtype=torch.bool, device=self.device)
+             for k in ("done", "terminated", "truncated")}
+        )
+        self._seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
+        self.episodes_started = 0
+        self._scene_seed: int | None = None
+        self._t = 0
+
+    # -- EnvBase API ---------------------------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        self._seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
+        self.episodes_started = 0
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        self._scene_seed = episode_seed(self._seed, self.episodes_started)
+        self.episodes_started += 1
+        self._t = 0
+        obs, info = self.gym_env.reset(seed=self._scene_seed)
+        return self._to_td(obs, info, done=False, terminated=False, truncated=False)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = int(tensordict.get("action"))
+        try:
+            obs, reward, terminated, truncated, info = self.gym_env.step(action)
+        except Exception as err:
+            raise RuntimeError(
+                f"highway-env failed at step {self._t} of task {self.task!r}, scene seed {self._scene_seed} "
+                f"(stream seed {self._seed}, episode {self.episodes_started - 1}): {type(err).__name__}: {err}"
+            ) from err
+        self._t += 1
+        td = self._to_td(obs, info, done=terminated or truncated, terminated=terminated, truncated=truncated)
+        td.set("reward", torch.tensor([reward], dtype=torch.float32, device=self.device))
+        return td
+
+    def _to_td(self, obs, info: dict, *, done: bool, terminated: bool, truncated: bool) -> TensorDict:
+        crashed = bool(info["crashed"])
+        arrived = bool(info["arrived"])
+        dev = self.device
+        return TensorDict(
+            {
+                "observation": torch.as_tensor(obs, dtype=torch.float32, device=dev),
+                "crashed": torch.tensor([crashed], device=dev),
+                "arrived": torch.tensor([arrived], device=dev),
+                "success": torch.tensor([arrived and not crashed], device=dev),
+                "speed": torch.tensor([info["speed"]], dtype=torch.float32, device=dev),
+                "distance": torch.tensor([info["distance"]], dtype=torch.float32, device=dev),
+                "done": torch.tensor([done], device=dev),
+                "terminated": torch.tensor([terminated], device=dev),
+                "truncated": torch.tensor([truncated], device=dev),
+            },
+            batch_size=(),
+            device=dev,
+        )
+
+    def render(self) -> np.ndarray | None:
+        """The current frame (an RGB array with `render_mode="rgb_array"`)."""
+        return self.gym_env.render()
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.gym_env.close()
+        super().close(raise_if_closed=raise_if_closed)

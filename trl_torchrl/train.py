@@ -1,0 +1,384 @@
+"""Train DQN / dueling DQN on a driving task, optionally guided by an expert from another task.
+
+    python -m trl_torchrl.train task=left algo=dueling
+    python -m trl_torchrl.train task=left transfer.source=straight
+
+Builders turn the config into components; `train` is the one explicit loop where they meet:
+collector -> replay buffer -> DQN loss -> Adam -> target update -> exploration schedule -> metrics / checkpoints.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import random
+import sys
+import time
+from collections import deque
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
+from torchrl.record.loggers import Logger, get_logger
+from tqdm import tqdm
+
+from trl_torchrl import checkpoint
+from trl_torchrl.config import Config, ConfigError, register, validate
+from trl_torchrl.envs import make_env
+from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
+from trl_torchrl.modules import RULES, TransferExploration, make_greedy_policy, make_qnet
+from trl_torchrl.transfer import ExpertError, env_specs, find_expert, load_expert
+
+EPISODE_FIELDS = ["episode", "frames", "return", "length", "distance", "speed", "crashed", "arrived", "success",
+                  "epsilon", "p_expert", "frac_expert", "frac_random", "frac_student", "td_loss", "max_q",
+                  "wall_time"]
+REPLAY_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
+               ("next", "terminated")]
+
+
+def default_run_name(name: str, task: str, algo: str, source: str | None, init: str, seed: int) -> str:
+    if name:
+        return name
+    tag = "scratch" if source is None else f"tl-{source}" + ("-init" if init == "expert" else "")
+    return f"{task}_{algo}_{tag}_seed{seed}"
+
+
+OmegaConf.register_new_resolver("trl_run_name", default_run_name, replace=True)
+register()
+# Installed packages carry the configs inside (pyproject maps conf/ to trl_torchrl/conf); a checkout has conf/.
+_PACKAGED_CONF = Path(__file__).parent / "conf"
+CONFIG_PATH = str(_PACKAGED_CONF if _PACKAGED_CONF.is_dir() else Path(__file__).parent.parent / "conf")
+
+
+# -- builders ----------------------------------------------------------------------------------------------------
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device=cuda but no CUDA device is visible: use device=auto or device=cpu")
+    return torch.device(name)
+
+
+def env_overrides(cfg: DictConfig) -> dict[str, Any]:
+    e = cfg.env
+    return {"duration": e.duration, "simulation_frequency": e.simulation_frequency,
+            "spawn_probability": e.spawn_probability, "initial_vehicle_count": e.initial_vehicle_count,
+            **OmegaConf.to_container(e.extra, resolve=True)}
+
+
+def build_env(cfg: DictConfig, seed: int, num_workers: int):
+    return make_env(cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **env_overrides(cfg))
+
+
+def build_expert(cfg: DictConfig, env, device: torch.device):
+    t = cfg.transfer
+    if t.source is None and t.checkpoint is None:
+        return None, None
+    path = Path(t.checkpoint) if t.checkpoint else find_expert(cfg.runs_dir, t.source, cfg.algo.name)
+    return load_expert(path, env, cfg.env.action, device)
+
+
+def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.device):
+    obs_shape = env.observation_spec["observation"].shape[len(env.batch_size):]
+    qnet = make_qnet(cfg.algo.name, obs_shape, int(env.action_spec.space.n), cfg.algo.num_cells).to(device)
+    if cfg.transfer.init == "expert":
+        if expert is None:
+            raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
+        if (expert_record["algo"], expert_record["num_cells"]) != (cfg.algo.name, list(cfg.algo.num_cells)):
+            raise ExpertError(f"transfer.init=expert needs the same network: expert is {expert_record['algo']} "
+                              f"{expert_record['num_cells']}, student is {cfg.algo.name} {list(cfg.algo.num_cells)}; "
+                              "use transfer.init=scratch or a matching algo")
+        qnet.load_state_dict(expert[0].state_dict())
+    action_spec = env.action_spec.to(device)
+    greedy = make_greedy_policy(qnet, action_spec)
+    x = cfg.algo.exploration
+    exploration = TransferExploration(
+        action_spec, expert, beta0=cfg.transfer.beta0 if expert is not None else 0.0,
+        transfer_steps=cfg.transfer.steps, eps_init=x.eps_init, eps_end=x.eps_end, exploration_steps=x.steps,
+        schedule=x.schedule,
+    ).to(device)
+    return qnet, greedy, exploration, TensorDictSequential(greedy, exploration)
+
+
+def build_loss(cfg: DictConfig, greedy, env):
+    loss = DQNLoss(greedy, loss_function=cfg.algo.loss, delay_value=True, double_dqn=cfg.algo.double_dqn,
+                   action_space=env.action_spec)
+    loss.make_value_estimator(gamma=cfg.algo.gamma)
+    if cfg.algo.target_update == "hard":
+        updater = HardUpdate(loss, value_network_update_interval=cfg.algo.target_period)
+    else:
+        updater = SoftUpdate(loss, tau=cfg.algo.tau)
+    return loss, updater
+
+
+def build_buffer(cfg: DictConfig, device: torch.device) -> ReplayBuffer:
+    return ReplayBuffer(storage=LazyTensorStorage(cfg.algo.buffer_size, device=device), batch_size=cfg.algo.batch_size)
+
+
+def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, state: dict | None) -> Logger:
+    backend = cfg.logger.backend
+    kwargs: dict[str, Any] = {}
+    if backend == "wandb":
+        import os
+
+        mode = cfg.logger.mode
+        if mode == "auto":
+            mode = "online" if os.environ.get("WANDB_API_KEY") else "offline"
+        tags = [f"task:{cfg.task.name}", f"algo:{cfg.algo.name}", f"seed:{cfg.seed}",
+                f"source:{cfg.transfer.source or 'none'}", *cfg.logger.tags]
+        kwargs["wandb_kwargs"] = {"project": cfg.logger.project, "group": cfg.logger.group or run_name.rsplit("_seed", 1)[0],
+                                  "tags": tags, "config": OmegaConf.to_container(cfg, resolve=True), "mode": mode,
+                                  "dir": str(run_dir)}
+        if state is not None:
+            kwargs["wandb_kwargs"].update(id=state.get("local", {}).get("id"), resume="allow")
+            state = None
+    return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=run_name, state_dict=state,
+                      **kwargs)
+
+
+# -- run directory ------------------------------------------------------------------------------------------------
+class EpisodeLog:
+    """episodes.csv: one row per finished training episode (kept in step with the checkpoint on resume)."""
+
+    def __init__(self, path: Path, keep_until: int | None) -> None:
+        self.path = path
+        rows = []
+        if keep_until is not None and path.exists():
+            with path.open() as f:
+                rows = [r for r in csv.DictReader(f) if int(r["episode"]) <= keep_until]
+        self._f = path.open("w", newline="")
+        self._w = csv.DictWriter(self._f, fieldnames=EPISODE_FIELDS)
+        self._w.writeheader()
+        self._w.writerows(rows)
+        self._f.flush()
+
+    def write(self, row: dict[str, Any]) -> None:
+        self._w.writerow(row)
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def write_json(path: Path, payload: dict) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True))
+    tmp.replace(path)
+
+
+def rng_state() -> dict[str, Any]:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+# -- the loop -----------------------------------------------------------------------------------------------------
+def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    validate(cfg)
+    device = resolve_device(cfg.device)
+    run_name = run_dir.name
+    last_path, best_path = run_dir / "checkpoints" / "last.pt", run_dir / "checkpoints" / "best.pt"
+    if cfg.train.resume and not last_path.is_file():
+        raise ConfigError(f"train.resume=true but {last_path} does not exist: drop train.resume to start this run")
+    if not cfg.train.resume and (last_path.exists() or (run_dir / "episodes.csv").exists()):
+        raise ConfigError(f"run directory {run_dir} already holds a run: pass train.resume=true to continue it, or "
+                          "run_name=<new name> to start another")
+    ckpt = checkpoint.load(last_path, map_location=device) if cfg.train.resume else None
+    if ckpt is not None:
+        saved = OmegaConf.create(ckpt["config"])
+        for key in ("task", "algo", "env", "seed", "transfer"):
+            if OmegaConf.to_container(saved[key]) != OmegaConf.to_container(cfg[key], resolve=True):
+                raise ConfigError(f"cannot resume {run_dir}: its {key} settings differ from the ones given now; "
+                                  "resume with the original settings or start a new run_name")
+
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    random.seed(cfg.seed)
+    workers = cfg.env.num_workers
+    env = build_env(cfg, cfg.seed, workers)
+    eval_env = build_env(cfg, EVAL_SEED, 1)
+    expert, expert_record = build_expert(cfg, eval_env, device)
+    qnet, greedy, exploration, policy = build_policy(cfg, env, expert, expert_record, device)
+    loss, updater = build_loss(cfg, greedy, env)
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg.algo.lr)
+    buffer = build_buffer(cfg, device)
+    specs = env_specs(eval_env, cfg.env.action)
+    c = {"frames": 0, "episodes": 0, "updates": 0, "best_success": -1.0, "best_return": -float("inf")}
+    if ckpt is not None:
+        loss.load_state_dict(ckpt["loss"])
+        optim.load_state_dict(ckpt["optimizer"])
+        buffer.load_state_dict(ckpt["buffer"])
+        exploration.load_state_dict(ckpt["exploration"])
+        if isinstance(updater, HardUpdate):
+            updater.counter = ckpt["updater_counter"]
+        c.update(ckpt["counters"])
+        if workers == 1:  # exact: the next training episode replays the scene it would have had
+            env.base_env.episodes_started = c["episodes"]
+        else:  # approximate: fresh scene streams, episodes in flight at the checkpoint are dropped
+            env.set_seed(int(np.random.SeedSequence([cfg.seed, c["episodes"]]).generate_state(1)[0]))
+
+    config_dict = OmegaConf.to_container(cfg, resolve=True)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    meta = {"status": "running", "task": cfg.task.name, "algo": cfg.algo.name, "seed": cfg.seed,
+            "transfer": {"source": cfg.transfer.source, "init": cfg.transfer.init, "expert": expert_record},
+            "started_at": (ckpt or {}).get("started_at", datetime.now(timezone.utc).isoformat()), "config": config_dict}
+    write_json(run_dir / "run.json", meta)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    logger = build_logger(cfg, run_dir, run_name, (ckpt or {}).get("logger"))
+    episode_log = EpisodeLog(run_dir / "episodes.csv", c["episodes"] if ckpt is not None else None)
+
+    collector = Collector(env, policy, frames_per_batch=workers, total_frames=-1, policy_device=device,
+                          env_device="cpu", storing_device=device)
+    if ckpt is not None:
+        set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
+
+    def save_last() -> None:
+        checkpoint.save(last_path, {
+            "config": config_dict, "specs": specs, "qnet": qnet.state_dict(), "loss": loss.state_dict(),
+            "optimizer": optim.state_dict(), "buffer": buffer.state_dict(), "exploration": exploration.state_dict(),
+            "updater_counter": getattr(updater, "counter", 0), "counters": dict(c), "rng": rng_state(),
+            "logger": logger.state_dict() if cfg.logger.backend != "wandb" else {"local": {"id": _wandb_id(logger)}},
+            "expert": expert_record, "started_at": meta["started_at"]})
+
+    def evaluate(n: int) -> dict[str, Any]:
+        metrics = summarize(run_episodes(eval_env, greedy, n))
+        for k, v in metrics.items():
+            logger.log_scalar(f"eval/{k}", v, step=c["frames"])
+        better = (metrics["success_rate"], metrics["return"]) >= (c["best_success"], c["best_return"])
+        if better:
+            c["best_success"], c["best_return"] = metrics["success_rate"], metrics["return"]
+            checkpoint.save(best_path, {"config": config_dict, "specs": specs, "qnet": qnet.state_dict(),
+                                        "eval": metrics, "counters": dict(c), "expert": expert_record})
+        return metrics
+
+    by_frames = cfg.train.frames > 0
+    budget = cfg.train.frames if by_frames else cfg.train.episodes
+    done_so_far = c["frames"] if by_frames else c["episodes"]
+    bar = tqdm(total=budget, initial=done_so_far, unit="step" if by_frames else "ep", disable=not cfg.train.progress,
+               dynamic_ncols=True, file=sys.stderr)
+    acc = [{"speed": 0.0, "rules": np.zeros(3)} for _ in range(workers)]
+    update_stats = {"loss": [], "max_q": []}
+    recent = deque(maxlen=50)
+    t_start, frames_start, updates_start = time.perf_counter(), c["frames"], c["updates"]
+    t_updates = 0.0
+    last_metrics: dict[str, Any] | None = None
+
+    for data in collector:
+        data = data.reshape(-1)
+        c["frames"] += data.numel()
+        exploration.step(data.numel())
+        buffer.extend(data.select(*REPLAY_KEYS))
+
+        if c["frames"] >= cfg.algo.warmup_steps:
+            t0 = time.perf_counter()
+            for _ in range(cfg.algo.updates_per_step * data.numel()):
+                sample = buffer.sample()
+                loss_td = loss(sample)
+                optim.zero_grad()
+                loss_td["loss"].backward()
+                torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.algo.grad_clip)
+                optim.step()
+                updater.step()
+                c["updates"] += 1
+                with torch.no_grad():
+                    update_stats["loss"].append(loss_td["loss"].item())
+                    update_stats["max_q"].append(qnet(sample.select("observation"))["action_value"].max(-1)[0]
+                                                 .mean().item())
+            t_updates += time.perf_counter() - t0
+
+        nxt = data["next"]
+        done = nxt["done"].view(-1)
+        for w in range(data.numel()):
+            acc[w]["speed"] += float(nxt["speed"][w])
+            acc[w]["rules"][int(data["transfer_rule"][w])] += 1
+            if not done[w]:
+                continue
+            c["episodes"] += 1
+            length = int(nxt["step_count"][w])
+            rules = acc[w]["rules"] / max(acc[w]["rules"].sum(), 1)
+            row = {"episode": c["episodes"], "frames": c["frames"], "return": float(nxt["episode_reward"][w]),
+                   "length": length, "distance": float(nxt["distance"][w]), "speed": acc[w]["speed"] / length,
+                   "crashed": int(nxt["crashed"][w]), "arrived": int(nxt["arrived"][w]),
+                   "success": int(nxt["success"][w]), "epsilon": exploration.eps, "p_expert": exploration.p_expert,
+                   **{f"frac_{RULES[k]}": float(rules[k]) for k in RULES},
+                   "td_loss": float(np.mean(update_stats["loss"])) if update_stats["loss"] else float("nan"),
+                   "max_q": float(np.mean(update_stats["max_q"])) if update_stats["max_q"] else float("nan"),
+                   "wall_time": time.perf_counter() - t_start}
+            acc[w] = {"speed": 0.0, "rules": np.zeros(3)}
+            update_stats = {"loss": [], "max_q": []}
+            episode_log.write(row)
+            for k, v in row.items():
+                if k not in ("frames",):
+                    logger.log_scalar(f"train/{k}", v, step=c["frames"])
+            elapsed = time.perf_counter() - t_start
+            sps = (c["frames"] - frames_start) / max(elapsed, 1e-9)
+            logger.log_scalar("time/env_steps_per_s", sps, step=c["frames"])
+            if t_updates > 0:
+                logger.log_scalar("time/updates_per_s", (c["updates"] - updates_start) / t_updates, step=c["frames"])
+            recent.append((row["return"], row["success"]))
+            if not by_frames:
+                bar.update(1)
+            bar.set_postfix(sps=f"{sps:.1f}", ret=f"{np.mean([r for r, _ in recent]):.2f}",
+                            succ=f"{np.mean([s for _, s in recent]):.2f}", eps=f"{exploration.eps:.2f}")
+            if cfg.train.eval_every and c["episodes"] % cfg.train.eval_every == 0:
+                last_metrics = evaluate(cfg.train.eval_episodes)
+                bar.write(f"episode {c['episodes']}: eval success {last_metrics['success_rate']:.2f} "
+                          f"collision {last_metrics['collision_rate']:.2f} return {last_metrics['return']:.2f}")
+            if c["episodes"] % cfg.train.checkpoint_every == 0:
+                save_last()
+        if by_frames:
+            bar.update(data.numel())
+        finished = c["frames"] >= cfg.train.frames if by_frames else c["episodes"] >= cfg.train.episodes
+        if finished:
+            break
+        collector.update_policy_weights_()
+
+    bar.close()
+    collector.shutdown()
+    final = evaluate(cfg.train.final_eval_episodes)
+    final.update(task=cfg.task.name, algo=cfg.algo.name, seed=cfg.seed, source=cfg.transfer.source,
+                 train_episodes=c["episodes"], train_frames=c["frames"], eval_seed=EVAL_SEED)
+    write_json(run_dir / "eval.json", final)
+    save_last()
+    episode_log.close()
+    meta.update(status="finished", finished_at=datetime.now(timezone.utc).isoformat(), episodes=c["episodes"],
+                frames=c["frames"])
+    write_json(run_dir / "run.json", meta)
+    env.close()
+    eval_env.close()
+    print(f"finished {run_name}: {c['episodes']} episodes, {c['frames']} steps; eval success "
+          f"{final['success_rate']:.2f} (no collision {final['no_collision_rate']:.2f}) over "
+          f"{final['episodes']} episodes -> {run_dir}")
+    return final
+
+
+def _wandb_id(logger: Logger) -> str | None:
+    experiment = getattr(logger, "experiment", None)
+    return getattr(experiment, "id", None)
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
+def main(cfg: DictConfig) -> None:
+    try:
+        train(cfg, Path(HydraConfig.get().runtime.output_dir))
+    except (ConfigError, ExpertError, checkpoint.CheckpointError) as err:
+        # One line, no traceback: these name their own fix.
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""Finding, loading and checking an expert (a network trained on a source task).
+
+The lookup rule for `transfer.source=<task>`: among the runs under `runs_dir` whose `run.json` says
+`status: finished`, `task: <task>` and the same algo, take the one that finished last, and use its
+`checkpoints/best.pt` (best greedy evaluation success). `transfer.checkpoint=<path>` skips the lookup.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict.nn import TensorDictSequential
+from torchrl.envs import EnvBase
+
+from trl_torchrl import checkpoint
+from trl_torchrl.modules import make_greedy_policy, make_qnet
+
+
+class ExpertError(RuntimeError):
+    """No usable expert, reported in one line that names the fix."""
+
+
+def env_specs(env: EnvBase, action: str) -> dict[str, Any]:
+    """What an expert must share with a target env: observation shape, number of actions, action space."""
+    obs_shape = env.observation_spec["observation"].shape[len(env.batch_size):]
+    return {"observation_shape": list(obs_shape), "n_actions": int(env.action_spec.space.n), "action": action}
+
+
+def read_run(run_dir: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads((run_dir / "run.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def find_expert(runs_dir: str | Path, source: str, algo: str) -> Path:
+    """The best checkpoint of the newest finished run of `source` with `algo` under `runs_dir`."""
+    runs_dir = Path(runs_dir)
+    candidates = []
+    for meta_path in runs_dir.glob("**/run.json"):
+        meta = read_run(meta_path.parent)
+        if meta and meta.get("status") == "finished" and meta.get("task") == source and meta.get("algo") == algo:
+            best = meta_path.parent / "checkpoints" / "best.pt"
+            if best.is_file():
+                candidates.append((meta.get("finished_at", ""), str(best)))
+    if not candidates:
+        raise ExpertError(
+            f"no finished {algo} run of task {source!r} under {runs_dir}/: train the expert first with "
+            f"`python -m trl_torchrl.train task={source} algo={algo} runs_dir={runs_dir}`, "
+            "or name one with transfer.checkpoint=<path>"
+        )
+    return Path(max(candidates)[1])
+
+
+def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.device
+                ) -> tuple[TensorDictSequential, dict[str, Any]]:
+    """The expert's frozen greedy policy and its record (path, hash, algo, task, net config)."""
+    path = Path(path)
+    ckpt = checkpoint.load(path, map_location=device)
+    if "qnet" not in ckpt or "specs" not in ckpt:
+        raise ExpertError(f"{path} holds no network: point transfer.checkpoint at a checkpoints/best.pt or last.pt")
+    want, have = env_specs(env, action), ckpt["specs"]
+    if want != have:
+        diff = ", ".join(f"{k}: expert {have.get(k)} vs target {want[k]}" for k in want if have.get(k) != want[k])
+        raise ExpertError(f"expert {path} does not fit the target env ({diff}): train the expert with the same "
+                          "env settings (env.action, observation config) or pick a matching checkpoint")
+    algo_cfg = ckpt["config"]["algo"]
+    qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"])
+    qnet.load_state_dict(ckpt["qnet"])
+    qnet.to(device)
+    policy = make_greedy_policy(qnet, env.action_spec.to(device))
+    policy.requires_grad_(False)
+    policy.eval()
+    record = {"path": str(path.resolve()), "sha256": checkpoint.sha256(path), "algo": algo_cfg["name"],
+              "num_cells": list(algo_cfg["num_cells"]), "task": ckpt["config"]["task"]["name"]}
+    return policy, record

@@ -21,6 +21,34 @@ def _worker_env(task: str, action: str, seed: int | None, overrides: dict) -> In
     return IntersectionEnv(task, action=action, seed=seed, **overrides)
 
 
+class IntersectionParallelEnv(ParallelEnv):
+    """ParallelEnv whose worker failures surface as one clear error (the worker's own traceback, printed above it,
+    names the scene seed); the surviving workers are shut down, so nothing hangs or lingers."""
+
+    def _guard(self, fn, *args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except (EOFError, BrokenPipeError, ConnectionError, RuntimeError) as err:
+            try:
+                self._shutdown_workers()
+            except RuntimeError:  # it reports the dead worker again
+                pass
+            raise RuntimeError(
+                f"a worker of the parallel {self._task!r} env failed (worker stream seeds {self._worker_seeds}); "
+                f"its traceback above names the scene seed to replay with make_env({self._task!r}, seed=...): "
+                f"{type(err).__name__}: {err}"
+            ) from err
+
+    def _step(self, tensordict):
+        return self._guard(super()._step, tensordict)
+
+    def _reset(self, tensordict, **kwargs):
+        return self._guard(super()._reset, tensordict, **kwargs)
+
+    def step_and_maybe_reset(self, tensordict):
+        return self._guard(super().step_and_maybe_reset, tensordict)
+
+
 def worker_seeds(seed: int | None, num_workers: int) -> list[int | None]:
     """Distinct, reproducible stream seeds for the workers of a parallel env."""
     if seed is None:
@@ -54,9 +82,10 @@ def make_env(
     else:
         if render_mode is not None:
             raise ValueError("render_mode needs num_workers=1 (frames come from one scene)")
-        base = ParallelEnv(
+        seeds = worker_seeds(seed, num_workers)
+        base = IntersectionParallelEnv(
             num_workers,
-            [functools.partial(_worker_env, task, action, s, overrides) for s in worker_seeds(seed, num_workers)],
+            [functools.partial(_worker_env, task, action, s, overrides) for s in seeds],
             device=device,
             num_threads=1,
             mp_start_method="fork",
@@ -64,4 +93,5 @@ def make_env(
             # whole core away from the workers on a small machine (measured: 0.96x raw with buffers).
             use_buffers=False,
         )
+        base._task, base._worker_seeds = task, seeds
     return TransformedEnv(base, Compose(StepCounter(), RewardSum()))

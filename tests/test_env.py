@@ -1,0 +1,188 @@
+"""The intersection env: routes, the acceleration action, specs, seeding, extra keys, parallel env, bad input."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+
+import gymnasium as gym
+import highway_env  # noqa: F401  (registers intersection-v0)
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.envs.intersection import highway_config
+
+
+def always(action: int):
+    def policy(td):
+        return td.set("action", torch.full(td.batch_size, action, dtype=torch.int64))
+    return policy
+
+
+def empty_road(env):
+    """Reset, then remove every other vehicle (the always-present challenger included) and stop spawning."""
+    td = env.reset()
+    gym_env = env.base_env.gym_env
+    gym_env.config["spawn_probability"] = 0.0
+    gym_env.road.vehicles = [gym_env.vehicle]
+    return td, gym_env
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_route_reaches_the_task_exit_on_an_empty_road(task):
+    env = make_env(task, seed=3)
+    td, gym_env = empty_road(env)
+    for _ in range(15):
+        td = env.step(always(2)(td))
+        assert not td["next", "crashed"].item()
+        assert gym_env.vehicle.on_road
+        if td["next", "done"].item():
+            break
+        td = td["next"]
+    assert td["next", "arrived"].item() and td["next", "success"].item() and td["next", "terminated"].item()
+    assert gym_env.vehicle.lane_index[1] == TASKS[task]
+    assert td["next", "reward"].item() == 1.0  # eq. 28: arrival replaces the speed term
+
+
+@pytest.mark.parametrize("action,expected", [(0, -5.0), (1, 0.0), (2, 5.0)])
+def test_accel_applies_the_commanded_acceleration_along_the_curve(action, expected):
+    env = make_env("left", seed=1)
+    td, gym_env = empty_road(env)
+    gym_env.vehicle.speed = 5.0  # mid-range, so one second of +-5 m/s^2 stays inside [0, 10]
+    gym_env.vehicle.commanded_acceleration = 0.0
+    td = env.step(always(action)(td))
+    assert td["next", "speed"].item() == pytest.approx(5.0 + expected, abs=1e-6)
+
+
+def test_accel_speed_is_clipped_and_the_ego_turns():
+    env = make_env("left", seed=1)
+    td, gym_env = empty_road(env)
+    speeds, headings = [], []
+    for _ in range(6):
+        td = env.step(always(2)(td))["next"]
+        speeds.append(td["speed"].item())
+        headings.append(gym_env.vehicle.heading)
+        if td["done"].item():
+            break
+    assert max(speeds) == pytest.approx(10.0)  # the speed range's top, not 10 + 5k
+    assert abs(np.unwrap(headings)[-1] - np.unwrap(headings)[0]) > np.pi / 3  # it turned through the left curve
+    td = env.reset()
+    gym_env.vehicle.speed = 2.0
+    td = env.step(always(0)(td))
+    assert td["next", "speed"].item() == pytest.approx(0.0)  # braking stops at 0, never reverses
+
+
+@pytest.mark.parametrize("num_workers", [1, 2])
+def test_specs_and_extra_keys(num_workers):
+    env = make_env("straight", seed=0, num_workers=num_workers)
+    try:
+        check_env_specs(env, seed=0)
+        td = env.rollout(12, break_when_any_done=False)
+        nxt = td["next"]
+        for key in ("crashed", "arrived", "success", "speed", "distance", "episode_reward", "step_count"):
+            assert key in nxt.keys()
+        assert nxt["observation"].shape[-2:] == (15, 5)
+        assert td["action"].dtype == torch.int64
+        assert bool((nxt["success"] == (nxt["arrived"] & ~nxt["crashed"])).all())
+        assert bool((nxt["speed"] >= 0).all()) and bool((nxt["speed"] <= 10 + 1e-5).all())
+        if num_workers == 2:
+            assert td.batch_size[0] == 2
+            assert not torch.equal(td[0]["observation"], td[1]["observation"])  # workers seeded differently
+    finally:
+        env.close()
+
+
+def test_distance_is_the_integrated_path_length():
+    env = make_env("right", seed=5)
+    td, gym_env = empty_road(env)
+    td = env.step(always(1)(td))  # hold 10 m/s for one second
+    assert td["next", "distance"].item() == pytest.approx(10.0, rel=1e-6)
+
+
+def rollout_actions(env, n=20):
+    gen = torch.Generator().manual_seed(0)
+    actions = torch.randint(0, 3, (n,), generator=gen)
+    it = iter(actions)
+    return env.rollout(n, lambda td: td.set("action", next(it)), break_when_any_done=False)
+
+
+def test_same_seed_same_rollout_different_seed_differs():
+    a = rollout_actions(make_env("left", seed=7))
+    b = rollout_actions(make_env("left", seed=7))
+    c = rollout_actions(make_env("left", seed=8))
+    assert (a == b).all()
+    assert not torch.equal(a["next", "observation"], c["next", "observation"])
+    env = make_env("left", seed=0)
+    env.set_seed(7)
+    assert (rollout_actions(env) == a).all()  # set_seed restarts the episode stream
+
+
+def test_matches_highway_env_itself_under_always_faster():
+    """With highway-env's own actions, the wrapper reproduces highway-env's intersection scene for scene."""
+    config = highway_config("left", action="meta")
+    raw = gym.make("intersection-v0", config=config).unwrapped
+    ours = make_env("left", seed=11, action="meta")
+    for _ in range(3):
+        td = ours.reset()
+        raw.reset(seed=ours.base_env._scene_seed)
+        while True:
+            td = ours.step(always(2)(td))
+            obs, reward, terminated, truncated, info = raw.step(2)
+            np.testing.assert_array_equal(td["next", "observation"].numpy(), obs)
+            assert td["next", "reward"].item() == pytest.approx(reward)
+            assert td["next", "crashed"].item() == info["crashed"]
+            if terminated or truncated:
+                assert td["next", "done"].item()
+                break
+            td = td["next"]
+
+
+@pytest.mark.parametrize("task,low,high", [("left", 0.2, 0.8), ("straight", 0.2, 0.8), ("right", 0.0, 0.35)])
+def test_always_accelerate_crash_rate_is_highway_envs(task, low, high):
+    """About half the left/straight episodes and few right turns crash when the ego never yields (ECOSYSTEM.md);
+    20 fixed scenes per task, bounds wide enough for binomial noise (sd ~0.11)."""
+    env = make_env(task, seed=100)
+    crashes = 0
+    for _ in range(20):
+        td = env.rollout(20, always(2))
+        crashes += int(td["next", "crashed"][-1].item())
+    assert low <= crashes / 20 <= high
+
+
+def test_bad_inputs_fail_at_once_with_the_valid_values():
+    with pytest.raises(ValueError, match="valid tasks are left, straight, right"):
+        make_env("uturn")
+    with pytest.raises(ValueError, match="valid action spaces are accel, meta"):
+        make_env("left", action="steer")
+    with pytest.raises(ValueError, match="unknown highway-env config key.*spawn_probabilty.*valid keys"):
+        make_env("left", spawn_probabilty=0.2)
+    with pytest.raises(ValueError, match="num_workers"):
+        make_env("left", num_workers=0)
+
+
+def test_highway_failure_names_task_and_seed():
+    env = make_env("right", seed=4, policy_frequency=0)  # 1 / policy_frequency fails inside highway-env's step
+    td = env.reset()
+    with pytest.raises(RuntimeError, match=r"task 'right', scene seed \d+ \(stream seed 4, episode 0\)"):
+        env.step(always(1)(td))
+
+
+def test_parallel_worker_failure_is_clear_and_leaves_no_worker():
+    env = make_env("left", seed=4, num_workers=2, policy_frequency=0)
+    with pytest.raises(RuntimeError, match="a worker of the parallel 'left' env failed"):
+        env.rollout(3)
+    assert mp.active_children() == []
+
+
+def test_render_and_gif(tmp_path):
+    from trl_torchrl.envs.video import record_episode
+
+    import imageio.v2 as imageio
+
+    out = record_episode("right", tmp_path / "right.gif", seed=0, duration=3)
+    frames = imageio.mimread(tmp_path / "right.gif")
+    assert out["frames"] == 61  # 3 decisions x 20 frames + the first
+    assert len(frames) > 20 and frames[0].shape == (600, 600, 3)  # GIF merges only identical frames
+    assert len(np.unique(frames[0].reshape(-1, 3), axis=0)) > 3  # road, lines, vehicles: not a blank canvas

@@ -68,7 +68,7 @@ class TransferConfig:
     checkpoint: Optional[str] = None  # explicit expert checkpoint (overrides the lookup by source)
     init: str = "scratch"  # scratch: fresh student weights; expert: start from the expert's weights
     beta0: float = 0.8  # initial transfer belief (p1 at t = 0, eq. 13)
-    steps: int = 4000  # T_tran: env steps over which p1 decays to 0
+    steps: int = 3000  # T_tran: env steps over which p1 decays to 0
 
 
 @dataclass

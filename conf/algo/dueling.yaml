@@ -1,8 +1,8 @@
 # Dueling DQN (paper eqs. 10-12): shared trunk, value head V(s) and advantage head A(s, a), Q = V + A - mean A.
 # Hyperparameters (the paper gives none) follow rl-agents' intersection DQN, adapted to ~8-decision episodes:
 # MLP [128, 128], gamma 0.95 (a 15 s horizon: 0.95^15 = 0.46 still credits arrival), batch 64, buffer 15000,
-# hard target copy every 512 updates; epsilon 1 -> 0.05 over 10000 steps (~1250 episodes, half of the 20k-step
-# learning benchmark, so the greedy policy has the other half to settle); lr 5e-4 with gradient-norm clip 10.
+# hard target copy every 512 updates; epsilon 1 -> 0.05 over 6000 steps (~750 episodes, under a third of the 20k-step
+# learning benchmark, so the greedy policy has most of it to settle); lr 5e-4 with gradient-norm clip 10.
 name: dueling
 num_cells: [128, 128]
 gamma: 0.95
@@ -20,5 +20,5 @@ grad_clip: 10.0
 exploration:
   eps_init: 1.0
   eps_end: 0.05
-  steps: 10000
+  steps: 6000
   schedule: linear

@@ -2,11 +2,11 @@
 #   transfer.source=<task>       the best checkpoint of the newest finished run of <task> with the same algo
 #   transfer.checkpoint=<path>   an explicit expert checkpoint
 # Defaults: beta0 = 0.8 trusts the expert for most early actions but keeps 20% for the student's own
-# epsilon-greedy rules from the first step, so the replay buffer also sees the student's mistakes; T_tran = 4000
-# steps (~500 episodes) hands over well before epsilon ends (T_exp = algo.exploration.steps = 10000), so the
+# epsilon-greedy rules from the first step, so the replay buffer also sees the student's mistakes; T_tran = 3000
+# steps (~400 episodes) hands over before epsilon ends (T_exp = algo.exploration.steps = 6000), so the
 # student then explores around the expert's behaviour rather than the random one.
 source: null
 checkpoint: null
 init: scratch
 beta0: 0.8
-steps: 4000
+steps: 3000

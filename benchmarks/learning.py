@@ -1,0 +1,120 @@
+"""Learning benchmark: DQN and dueling DQN at a fixed budget of env steps, against always-accelerate.
+
+    python benchmarks/learning.py --frames 20000 --jobs 2 --runs-dir runs/learning \
+        --grid left:dueling:0,1,2 straight:dueling:0 right:dueling:0 left:dqn:0
+
+Each grid cell is `task:algo:seeds`. Runs go `--jobs` at a time through the real CLI (`python -m
+trl_torchrl.train`); a finished run is skipped and an interrupted one resumed, so the script can be rerun until
+done. Every trained agent's greedy success comes from its eval.json (100 fixed evaluation scenes); the baseline
+is always-accelerate on the same scenes. Writes <out>/summary.json and summary.csv and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from trl_torchrl.envs import make_env
+from trl_torchrl.evaluate import run_episodes, summarize
+from trl_torchrl.transfer import read_run
+
+
+def always_accelerate(task: str, episodes: int) -> dict:
+    env = make_env(task)
+    top = int(env.action_spec.space.n) - 1
+
+    def policy(td):
+        return td.set("action", torch.tensor(top))
+
+    return summarize(run_episodes(env, policy, episodes))
+
+
+def episodes_to_success(episodes_csv: Path, threshold: float = 0.8, window: int = 100) -> int | None:
+    """First training episode at which the success rate over the last `window` episodes reaches `threshold`."""
+    df = pd.read_csv(episodes_csv)
+    rolling = df["success"].rolling(window).mean()
+    hit = np.flatnonzero(rolling.to_numpy() >= threshold)
+    return int(df["episode"].iloc[hit[0]]) if hit.size else None
+
+
+def run_grid(jobs: list[list[str]], parallel: int) -> None:
+    pending, running = list(jobs), []
+    while pending or running:
+        while pending and len(running) < parallel:
+            cmd = pending.pop(0)
+            print("$", " ".join(cmd), flush=True)
+            running.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL))
+        time.sleep(2)
+        for p in [p for p in running if p.poll() is not None]:
+            running.remove(p)
+            if p.returncode != 0:
+                print(f"job failed ({p.returncode}): {' '.join(p.args)}", file=sys.stderr)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=20000)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--runs-dir", default="runs/learning")
+    parser.add_argument("--out", default="results/learning")
+    parser.add_argument("--grid", nargs="+",
+                        default=["left:dueling:0,1,2", "straight:dueling:0", "right:dueling:0", "left:dqn:0",
+                                 "straight:dqn:0", "right:dqn:0"])
+    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run")
+    args = parser.parse_args()
+
+    runs_dir = Path(args.runs_dir)
+    cells, jobs = [], []
+    for cell in args.grid:
+        task, algo, seeds = cell.split(":")
+        for seed in map(int, seeds.split(",")):
+            name = f"{task}_{algo}_scratch_seed{seed}"
+            cells.append((task, algo, seed, runs_dir / name))
+            meta = read_run(runs_dir / name)
+            if meta and meta.get("status") == "finished":
+                continue
+            resume = (runs_dir / name / "checkpoints" / "last.pt").is_file()
+            jobs.append([sys.executable, "-m", "trl_torchrl.train", f"task={task}", f"algo={algo}", f"seed={seed}",
+                         f"runs_dir={runs_dir}", f"train.frames={args.frames}",
+                         f"train.final_eval_episodes={args.eval_episodes}", "train.progress=false",
+                         f"train.resume={str(resume).lower()}", *args.overrides])
+    run_grid(jobs, args.jobs)
+
+    rows = []
+    for task, algo, seed, run_dir in cells:
+        ev = json.loads((run_dir / "eval.json").read_text())
+        meta = read_run(run_dir)
+        rows.append({"task": task, "algo": algo, "seed": seed, "frames": ev["train_frames"],
+                     "episodes": ev["train_episodes"], "success_rate": ev["success_rate"],
+                     "no_collision_rate": ev["no_collision_rate"], "return": ev["return"], "speed": ev["speed"],
+                     "eval_episodes": ev["episodes"],
+                     "episodes_to_80pct": episodes_to_success(run_dir / "episodes.csv"),
+                     "wall_s": (pd.Timestamp(meta["finished_at"]) - pd.Timestamp(meta["started_at"])).total_seconds()})
+    for task in sorted({r["task"] for r in rows}):
+        base = always_accelerate(task, args.eval_episodes)
+        rows.append({"task": task, "algo": "always_accelerate", "seed": None, "frames": 0, "episodes": 0,
+                     "success_rate": base["success_rate"], "no_collision_rate": base["no_collision_rate"],
+                     "return": base["return"], "speed": base["speed"], "eval_episodes": base["episodes"],
+                     "episodes_to_80pct": None, "wall_s": None})
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(rows, indent=2))
+    with (out / "summary.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(pd.DataFrame(rows).to_string(index=False))
+
+
+if __name__ == "__main__":
+    main()

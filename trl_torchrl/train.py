@@ -198,9 +198,9 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                           "run_name=<new name> to start another")
     ckpt = checkpoint.load(last_path, map_location=device) if cfg.train.resume else None
     if ckpt is not None:
-        saved = OmegaConf.create(ckpt["config"])
+        now = OmegaConf.to_container(cfg, resolve=True)
         for key in ("task", "algo", "env", "seed", "transfer"):
-            if OmegaConf.to_container(saved[key]) != OmegaConf.to_container(cfg[key], resolve=True):
+            if ckpt["config"][key] != now[key]:
                 raise ConfigError(f"cannot resume {run_dir}: its {key} settings differ from the ones given now; "
                                   "resume with the original settings or start a new run_name")
 

@@ -1,0 +1,104 @@
+"""The trainer through its CLI: outputs, determinism, stop-and-resume, logging backends and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from conftest import cli, rows, train
+
+FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",
+         ".hydra/config.yaml", "logs"]
+
+
+def test_tiny_run_writes_every_documented_file(tmp_path):
+    out = train(tmp_path, "task=left", "algo=dueling")
+    assert out.returncode == 0, out.stderr
+    run = tmp_path / "left_dueling_scratch_seed0"
+    for name in FILES:
+        assert (run / name).exists(), name
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["status"] == "finished" and meta["task"] == "left" and meta["algo"] == "dueling"
+    ev = json.loads((run / "eval.json").read_text())
+    assert ev["episodes"] == 2 and 0.0 <= ev["success_rate"] <= 1.0 and ev["train_episodes"] == 4
+    episodes = rows(run / "episodes.csv")
+    assert [int(r["episode"]) for r in episodes] == [1, 2, 3, 4]
+    assert {"return", "length", "distance", "speed", "crashed", "arrived", "success", "epsilon", "td_loss",
+            "frac_expert", "frac_random", "frac_student"} <= set(episodes[0])
+    assert any(float(r["td_loss"]) > 0 for r in episodes[1:])  # updates ran and were logged
+    last = torch.load(run / "checkpoints/last.pt", weights_only=False)
+    assert {"qnet", "loss", "optimizer", "buffer", "exploration", "counters", "rng", "config"} <= set(last)
+    assert (run / "logs" / run.name / "scalars" / "train").is_dir()  # TorchRL CSVLogger scalars
+
+
+def test_two_seeded_runs_are_identical_and_seeds_differ(tmp_path):
+    for name in ("a", "b"):
+        assert train(tmp_path, f"run_name={name}").returncode == 0
+    assert train(tmp_path, "run_name=c", "seed=1").returncode == 0
+    a, b, c = (rows(tmp_path / n / "episodes.csv") for n in "abc")
+    assert a == b
+    assert a != c
+
+
+def test_stop_and_resume_equals_an_uninterrupted_run(tmp_path):
+    six = ["train.episodes=6", "train.checkpoint_every=3", "train.eval_every=0"]
+    assert train(tmp_path, "run_name=full", *six).returncode == 0
+    assert train(tmp_path, "run_name=split", *six[1:], "train.episodes=3").returncode == 0
+    out = train(tmp_path, "run_name=split", *six, "train.resume=true")
+    assert out.returncode == 0, out.stderr
+    assert rows(tmp_path / "split" / "episodes.csv") == rows(tmp_path / "full" / "episodes.csv")
+
+
+def test_wandb_offline_and_tensorboard(tmp_path):
+    out = train(tmp_path, "logger=wandb", "run_name=wb")
+    assert out.returncode == 0, out.stderr
+    assert list((tmp_path / "wb" / "wandb").glob("offline-run-*")), "no offline W&B run"
+    out = train(tmp_path, "logger=tensorboard", "run_name=tb")
+    assert out.returncode == 0, out.stderr
+    assert list((tmp_path / "tb" / "logs").rglob("events.out.tfevents.*"))
+
+
+@pytest.mark.parametrize("overrides,message", [
+    (["task=uturn"], "Could not find 'task/uturn'"),
+    (["algo=ppo"], "Could not find 'algo/ppo'"),
+    (["logger=mlflow"], "Could not find 'logger/mlflow'"),
+    (["train.episodez=3"], "Key 'episodez' not in 'TrainConfig'"),
+    (["train.episodes=many"], "Value 'many' of type 'str' could not be converted to Integer"),
+    (["train.episodes=0"], "the training budget must be positive: set train.episodes=N"),
+    (["transfer.source=north"], "valid values are left, straight, right"),
+    (["train.resume=true"], "train.resume=true but"),
+])
+def test_bad_input_is_one_clear_line(tmp_path, overrides, message):
+    out = train(tmp_path, *overrides)
+    assert out.returncode != 0
+    assert message in out.stderr, out.stderr[-2000:]
+    assert "Traceback" not in out.stderr
+
+
+def test_existing_run_is_never_overwritten(tmp_path):
+    assert train(tmp_path).returncode == 0
+    run = tmp_path / "left_dueling_scratch_seed0"
+    before = (run / "episodes.csv").read_bytes()
+    out = train(tmp_path)
+    assert out.returncode == 2 and "already holds a run: pass train.resume=true" in out.stderr
+    assert (run / "episodes.csv").read_bytes() == before
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
+    assert train(tmp_path, "train.episodes=2").returncode == 0
+    last = tmp_path / "left_dueling_scratch_seed0" / "checkpoints" / "last.pt"
+    last.write_bytes(b"not a checkpoint")
+    out = train(tmp_path, "train.resume=true")
+    assert out.returncode == 2 and "is corrupt or not a torch file" in out.stderr
+    assert last.read_bytes() == b"not a checkpoint"
+
+
+def test_help_lists_the_groups():
+    out = cli("trl_torchrl.train", "--help")
+    assert out.returncode == 0
+    for group in ("task: left, right, straight", "algo: dqn, dueling", "logger: csv, tensorboard, wandb"):
+        assert group in out.stdout, out.stdout
+
+

@@ -6,6 +6,7 @@ for every run and disjoint from training streams, so numbers from different runs
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -13,6 +14,8 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from trl_torchrl.envs import TASKS, make_env
 
 EVAL_SEED = 1_000_003  # evaluation stream; training streams use the run's seed (small integers)
 
@@ -52,3 +55,147 @@ def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:
         "distance": float(arr["distance"].mean()),
         "speed": float(arr["speed"].mean()),
     }
+
+
+# -- CLI: checkpoints on tasks, and the source x target matrix -------------------------------------------------
+def evaluate_checkpoint(path: str | Path, task: str, episodes: int) -> dict[str, Any]:
+    """Greedy metrics of the network in checkpoint `path` on `task` (same env settings it was trained with)."""
+    from trl_torchrl import checkpoint
+    from trl_torchrl.train import env_overrides_from
+    from trl_torchrl.transfer import load_expert
+
+    ckpt = checkpoint.load(path)
+    env_cfg = ckpt["config"]["env"]
+    env = make_env(task, seed=EVAL_SEED, action=env_cfg["action"], **env_overrides_from(env_cfg))
+    policy, record = load_expert(path, env, env_cfg["action"], torch.device("cpu"))
+    metrics = summarize(run_episodes(env, policy, episodes))
+    env.close()
+    return {"checkpoint": str(path), "trained_on": record["task"], "algo": record["algo"], "task": task, **metrics}
+
+
+def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:
+    """Zero-shot (each source's expert on every target) and transfer-trained (each transfer run on its target)
+    cells, for every algo that has runs under `runs_dir`."""
+    from trl_torchrl.transfer import ExpertError, find_expert, read_run
+
+    runs_dir = Path(runs_dir)
+    cells = []
+    metas = [(p.parent, read_run(p.parent)) for p in sorted(runs_dir.glob("**/run.json"))]
+    metas = [(d, m) for d, m in metas if m and m.get("status") == "finished"]
+    for algo in sorted({m["algo"] for _, m in metas}):
+        for source in TASKS:
+            try:
+                expert = find_expert(runs_dir, source, algo)
+            except ExpertError:
+                continue
+            for target in TASKS:
+                cells.append({"mode": "zero_shot", "source": source,
+                              **evaluate_checkpoint(expert, target, episodes)})
+        for run_dir, meta in metas:
+            source = (meta.get("transfer") or {}).get("source")
+            if meta["algo"] == algo and source:
+                cells.append({"mode": "transfer", "source": source,
+                              **evaluate_checkpoint(run_dir / "checkpoints" / "best.pt", meta["task"], episodes)})
+    return cells
+
+
+def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
+    """Fig. 10 style heat maps (source on x, target on y) and Figs. 8-9 style return bars, one PNG per mode."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    df = pd.DataFrame(cells)
+    tasks = list(TASKS)
+    written = []
+    for mode, sub in df.groupby("mode"):
+        algos = sorted(sub["algo"].unique())
+        for metric in ("no_collision_rate", "success_rate"):
+            fig, axes = plt.subplots(1, len(algos), figsize=(4.2 * len(algos), 3.8), squeeze=False)
+            for ax, algo in zip(axes[0], algos):
+                grid = (sub[sub["algo"] == algo].groupby(["task", "source"])[metric].mean().unstack("source")
+                        .reindex(index=tasks, columns=tasks))
+                ax.imshow(grid.to_numpy(dtype=float), vmin=0, vmax=1, cmap="viridis", origin="lower")
+                for (i, j), v in np.ndenumerate(grid.to_numpy(dtype=float)):
+                    ax.text(j, i, "-" if np.isnan(v) else f"{100 * v:.0f}%", ha="center", va="center",
+                            color="white" if not np.isnan(v) and v < 0.6 else "black")
+                ax.set_xticks(range(3), tasks)
+                ax.set_yticks(range(3), tasks)
+                ax.set_xlabel("source task")
+                ax.set_ylabel("target task")
+                ax.set_title(f"{algo} + TL ({mode.replace('_', '-')})")
+            fig.suptitle(f"{metric.replace('_', ' ')} over {int(sub['episodes'].iloc[0])} evaluation episodes")
+            fig.tight_layout()
+            path = out / f"heatmap_{metric}_{mode}.png"
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            written.append(path)
+        sources = [s for s in tasks if s in set(sub["source"])]
+        fig, axes = plt.subplots(1, len(sources), figsize=(4.2 * len(sources), 3.4), squeeze=False)
+        for ax, source in zip(axes[0], sources):
+            part = sub[sub["source"] == source].groupby(["task", "algo"])["return"].mean().unstack("algo")
+            part.reindex(tasks).plot.bar(ax=ax, rot=0)
+            ax.set_title(f"source: {source} ({mode.replace('_', '-')})")
+            ax.set_xlabel("target task")
+            ax.set_ylabel("mean return")
+        fig.tight_layout()
+        path = out / f"returns_{mode}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+    import csv
+    import json
+    import sys
+
+    parser = argparse.ArgumentParser(
+        prog="python -m trl_torchrl.evaluate",
+        description="Greedy evaluation of checkpoints on driving tasks, or the source x target transfer matrix.")
+    parser.add_argument("--checkpoint", nargs="*", default=[], help="checkpoints (.pt) to evaluate")
+    parser.add_argument("--tasks", nargs="*", default=list(TASKS), help="target tasks (default: all three)")
+    parser.add_argument("--matrix", metavar="RUNS_DIR", help="build the transfer matrix from the runs in RUNS_DIR")
+    parser.add_argument("--episodes", type=int, default=50,
+                        help="evaluation episodes per cell, fixed scenes (paper: 10; default 50)")
+    parser.add_argument("--out", default="results/evaluation", help="output directory")
+    args = parser.parse_args(argv)
+    from trl_torchrl.checkpoint import CheckpointError
+    from trl_torchrl.transfer import ExpertError
+
+    bad = [t for t in args.tasks if t not in TASKS]
+    if bad or args.episodes <= 0 or not (args.checkpoint or args.matrix):
+        parser.error(f"unknown task(s) {bad}: valid tasks are {', '.join(TASKS)}" if bad else
+                     "--episodes must be positive" if args.episodes <= 0 else "give --checkpoint PATH... or --matrix RUNS_DIR")
+    try:
+        if args.matrix:
+            cells = build_matrix(args.matrix, args.episodes)
+            if not cells:
+                parser.error(f"no finished runs under {args.matrix}: train some with python -m trl_torchrl.train")
+        else:
+            cells = [evaluate_checkpoint(p, t, args.episodes) for p in args.checkpoint for t in args.tasks]
+    except (CheckpointError, ExpertError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    name = "matrix" if args.matrix else "evaluation"
+    (out / f"{name}.json").write_text(json.dumps(cells, indent=2))
+    with (out / f"{name}.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(cells[0]))
+        w.writeheader()
+        w.writerows(cells)
+    figures = plot_matrix(cells, out) if args.matrix else []
+    for c in cells:
+        print(f"{c.get('mode', 'eval'):>9} {c['algo']:>7} {c.get('source', c['trained_on']):>8} -> {c['task']:<8} "
+              f"success {c['success_rate']:.2f}  no-collision {c['no_collision_rate']:.2f}  return {c['return']:.2f}"
+              f"  ({c['episodes']} episodes)")
+    print(f"wrote {out / (name + '.csv')}, {out / (name + '.json')}" + "".join(f", {p}" for p in figures))
+
+
+if __name__ == "__main__":
+    main()

@@ -68,15 +68,15 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def env_overrides(cfg: DictConfig) -> dict[str, Any]:
-    e = cfg.env
-    return {"duration": e.duration, "simulation_frequency": e.simulation_frequency,
-            "spawn_probability": e.spawn_probability, "initial_vehicle_count": e.initial_vehicle_count,
-            **OmegaConf.to_container(e.extra, resolve=True)}
+def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
+    """The highway-env overrides of an `env` config node (a plain dict, as saved in checkpoints)."""
+    keys = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count")
+    return {**{k: env_cfg[k] for k in keys}, **env_cfg["extra"]}
 
 
 def build_env(cfg: DictConfig, seed: int, num_workers: int):
-    return make_env(cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **env_overrides(cfg))
+    overrides = env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True))
+    return make_env(cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **overrides)
 
 
 def build_expert(cfg: DictConfig, env, device: torch.device):
@@ -204,6 +204,10 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                 raise ConfigError(f"cannot resume {run_dir}: its {key} settings differ from the ones given now; "
                                   "resume with the original settings or start a new run_name")
 
+    if device.type == "cpu":
+        # The Q-net is tiny: extra intra-op threads only spin and take the core from the simulator (and from a
+        # second run beside this one).
+        torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
@@ -216,7 +220,8 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.algo.lr)
     buffer = build_buffer(cfg, device)
     specs = env_specs(eval_env, cfg.env.action)
-    c = {"frames": 0, "episodes": 0, "updates": 0, "best_success": -1.0, "best_return": -float("inf")}
+    c = {"frames": 0, "episodes": 0, "updates": 0, "best_success": -1.0, "best_return": -float("inf"),
+         "wall_time": 0.0}
     if ckpt is not None:
         loss.load_state_dict(ckpt["loss"])
         optim.load_state_dict(ckpt["optimizer"])
@@ -272,7 +277,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     acc = [{"speed": 0.0, "rules": np.zeros(3)} for _ in range(workers)]
     update_stats = {"loss": [], "max_q": []}
     recent = deque(maxlen=50)
-    t_start, frames_start, updates_start = time.perf_counter(), c["frames"], c["updates"]
+    t_start, frames_start, updates_start, wall_start = time.perf_counter(), c["frames"], c["updates"], c["wall_time"]
     t_updates = 0.0
     last_metrics: dict[str, Any] | None = None
 
@@ -316,7 +321,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                    **{f"frac_{RULES[k]}": float(rules[k]) for k in RULES},
                    "td_loss": float(np.mean(update_stats["loss"])) if update_stats["loss"] else float("nan"),
                    "max_q": float(np.mean(update_stats["max_q"])) if update_stats["max_q"] else float("nan"),
-                   "wall_time": time.perf_counter() - t_start}
+                   "wall_time": wall_start + time.perf_counter() - t_start}
             acc[w] = {"speed": 0.0, "rules": np.zeros(3)}
             update_stats = {"loss": [], "max_q": []}
             episode_log.write(row)
@@ -338,6 +343,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                 bar.write(f"episode {c['episodes']}: eval success {last_metrics['success_rate']:.2f} "
                           f"collision {last_metrics['collision_rate']:.2f} return {last_metrics['return']:.2f}")
             if c["episodes"] % cfg.train.checkpoint_every == 0:
+                c["wall_time"] = row["wall_time"]
                 save_last()
         if by_frames:
             bar.update(data.numel())

@@ -1,0 +1,93 @@
+"""Transfer through the CLI: expert lookup, the three rules in a real run, weight reuse, errors, the matrix."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import torch
+from hydra import compose, initialize_config_dir
+
+from conftest import REPO, cli, rows, train
+from trl_torchrl.checkpoint import sha256
+
+
+def test_transfer_run_uses_the_expert_and_records_it(expert_runs, tmp_path):
+    runs = tmp_path / "runs"
+    shutil.copytree(expert_runs, runs)
+    out = train(runs, "task=left", "transfer.source=straight", "transfer.steps=8", "transfer.beta0=1.0")
+    assert out.returncode == 0, out.stderr
+    run = runs / "left_dueling_tl-straight_seed0"
+    episodes = rows(run / "episodes.csv")
+    assert float(episodes[0]["frac_expert"]) > 0.5 and float(episodes[0]["p_expert"]) > 0
+    assert float(episodes[-1]["p_expert"]) == 0.0  # past T_tran the expert is silent
+    meta = json.loads((run / "run.json").read_text())
+    best = runs / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt"
+    assert meta["transfer"]["expert"]["path"] == str(best.resolve())
+    assert meta["transfer"]["expert"]["sha256"] == sha256(best)
+    last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
+    assert set(last["exploration"]) == {"t"}  # the expert's weights are referenced, not saved again
+    assert last["expert"]["sha256"] == sha256(best)
+
+
+def test_transfer_resume_keeps_the_schedule(expert_runs, tmp_path):
+    runs = tmp_path / "runs"
+    shutil.copytree(expert_runs, runs)
+    common = ["task=left", "transfer.source=straight", "transfer.steps=40", "train.eval_every=0",
+              "train.checkpoint_every=2"]
+    assert train(runs, "run_name=full", *common).returncode == 0
+    assert train(runs, "run_name=split", *common, "train.episodes=2").returncode == 0
+    out = train(runs, "run_name=split", *common, "train.resume=true")
+    assert out.returncode == 0, out.stderr
+    assert rows(runs / "split" / "episodes.csv") == rows(runs / "full" / "episodes.csv")
+
+
+def test_missing_source_prints_the_command_that_trains_it(expert_runs):
+    out = train(expert_runs, "task=left", "transfer.source=right", "run_name=nope")
+    assert out.returncode == 2
+    assert "train the expert first with `python -m trl_torchrl.train task=right algo=dueling" in out.stderr
+    assert not (expert_runs / "nope").exists() or not (expert_runs / "nope" / "episodes.csv").exists()
+
+
+def test_incompatible_expert_fails_before_training(expert_runs, tmp_path):
+    assert train(tmp_path, "task=straight", "env.action=meta", "train.episodes=1").returncode == 0
+    meta_expert = tmp_path / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt"
+    out = train(tmp_path, "task=left", f"transfer.checkpoint={meta_expert}", "run_name=mismatch")
+    assert out.returncode == 2 and "does not fit the target env (action: expert meta vs target accel)" in out.stderr
+    assert not (tmp_path / "mismatch" / "episodes.csv").exists()
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"\x00" * 10)
+    out = train(tmp_path, "task=left", f"transfer.checkpoint={corrupt}", "run_name=corrupt")
+    assert out.returncode == 2 and "is corrupt or not a torch file" in out.stderr
+
+
+def test_init_expert_copies_the_expert_weights(expert_runs):
+    from trl_torchrl.train import build_env, build_expert, build_policy
+
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=[f"runs_dir={expert_runs}", "task=left", "transfer.source=straight",
+                                           "transfer.init=expert", "transfer.beta0=0"])
+    env = build_env(cfg, 0, 1)
+    expert, record = build_expert(cfg, env, torch.device("cpu"))
+    qnet, _, exploration, _ = build_policy(cfg, env, expert, record, torch.device("cpu"))
+    for (k, a), (_, b) in zip(qnet.state_dict().items(), expert[0].state_dict().items()):
+        assert torch.equal(a, b), k
+    assert exploration.p_expert == 0.0  # beta0 = 0 with init=expert: plain fine-tuning
+
+
+def test_evaluate_builds_the_matrix(expert_runs, tmp_path):
+    runs = tmp_path / "runs"
+    shutil.copytree(expert_runs, runs)
+    assert train(runs, "task=right", "transfer.source=straight", "train.episodes=2").returncode == 0
+    out = cli("trl_torchrl.evaluate", "--matrix", str(runs), "--episodes", "2", "--out", str(tmp_path / "m"))
+    assert out.returncode == 0, out.stderr
+    cells = json.loads((tmp_path / "m" / "matrix.json").read_text())
+    zero = [c for c in cells if c["mode"] == "zero_shot"]
+    assert {(c["algo"], c["task"]) for c in zero} == {(a, t) for a in ("dqn", "dueling")
+                                                     for t in ("left", "straight", "right")}
+    assert [(c["source"], c["task"]) for c in cells if c["mode"] == "transfer"] == [("straight", "right")]
+    for name in ("matrix.csv", "heatmap_no_collision_rate_zero_shot.png", "heatmap_success_rate_transfer.png",
+                 "returns_zero_shot.png", "returns_transfer.png"):
+        assert (tmp_path / "m" / name).stat().st_size > 0, name
+    bad = cli("trl_torchrl.evaluate", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x"))
+    assert bad.returncode == 2 and "no checkpoint at" in bad.stderr

@@ -14,14 +14,11 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import subprocess
-import sys
-import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import torch
+from _common import episodes_to_success, run_grid, train_command
 
 from trl_torchrl.envs import make_env
 from trl_torchrl.evaluate import run_episodes, summarize
@@ -36,28 +33,6 @@ def always_accelerate(task: str, episodes: int) -> dict:
         return td.set("action", torch.tensor(top))
 
     return summarize(run_episodes(env, policy, episodes))
-
-
-def episodes_to_success(episodes_csv: Path, threshold: float = 0.8, window: int = 100) -> int | None:
-    """First training episode at which the success rate over the last `window` episodes reaches `threshold`."""
-    df = pd.read_csv(episodes_csv)
-    rolling = df["success"].rolling(window).mean()
-    hit = np.flatnonzero(rolling.to_numpy() >= threshold)
-    return int(df["episode"].iloc[hit[0]]) if hit.size else None
-
-
-def run_grid(jobs: list[list[str]], parallel: int) -> None:
-    pending, running = list(jobs), []
-    while pending or running:
-        while pending and len(running) < parallel:
-            cmd = pending.pop(0)
-            print("$", " ".join(cmd), flush=True)
-            running.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL))
-        time.sleep(2)
-        for p in [p for p in running if p.poll() is not None]:
-            running.remove(p)
-            if p.returncode != 0:
-                print(f"job failed ({p.returncode}): {' '.join(p.args)}", file=sys.stderr)
 
 
 def main() -> None:
@@ -80,14 +55,11 @@ def main() -> None:
         for seed in map(int, seeds.split(",")):
             name = f"{task}_{algo}_scratch_seed{seed}"
             cells.append((task, algo, seed, runs_dir / name))
-            meta = read_run(runs_dir / name)
-            if meta and meta.get("status") == "finished":
-                continue
-            resume = (runs_dir / name / "checkpoints" / "last.pt").is_file()
-            jobs.append([sys.executable, "-m", "trl_torchrl.train", f"task={task}", f"algo={algo}", f"seed={seed}",
-                         f"runs_dir={runs_dir}", f"train.frames={args.frames}",
-                         f"train.final_eval_episodes={args.eval_episodes}", "train.progress=false",
-                         f"train.resume={str(resume).lower()}", *args.overrides])
+            cmd = train_command(runs_dir, name, [f"task={task}", f"algo={algo}", f"seed={seed}",
+                                                 f"train.frames={args.frames}",
+                                                 f"train.final_eval_episodes={args.eval_episodes}", *args.overrides])
+            if cmd:
+                jobs.append(cmd)
     run_grid(jobs, args.jobs)
 
     rows = []

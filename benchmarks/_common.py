@@ -1,0 +1,45 @@
+"""Helpers shared by the benchmark scripts: running CLI jobs a few at a time, and learning-curve statistics."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from trl_torchrl.transfer import read_run
+
+
+def episodes_to_success(episodes_csv: Path, threshold: float = 0.8, window: int = 100) -> int | None:
+    """First training episode at which the success rate over the last `window` episodes reaches `threshold`."""
+    df = pd.read_csv(episodes_csv)
+    rolling = df["success"].rolling(window).mean()
+    hit = np.flatnonzero(rolling.to_numpy() >= threshold)
+    return int(df["episode"].iloc[hit[0]]) if hit.size else None
+
+
+def run_grid(jobs: list[list[str]], parallel: int) -> None:
+    pending, running = list(jobs), []
+    while pending or running:
+        while pending and len(running) < parallel:
+            cmd = pending.pop(0)
+            print("$", " ".join(cmd), flush=True)
+            running.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL))
+        time.sleep(2)
+        for p in [p for p in running if p.poll() is not None]:
+            running.remove(p)
+            if p.returncode != 0:
+                print(f"job failed ({p.returncode}): {' '.join(p.args)}", file=sys.stderr)
+
+
+def train_command(runs_dir: Path, run_name: str, overrides: list[str]) -> list[str] | None:
+    """The CLI call that brings run `run_name` to completion: None when finished, a resume when interrupted."""
+    meta = read_run(runs_dir / run_name)
+    if meta and meta.get("status") == "finished":
+        return None
+    resume = (runs_dir / run_name / "checkpoints" / "last.pt").is_file()
+    return [sys.executable, "-m", "trl_torchrl.train", f"runs_dir={runs_dir}", f"run_name={run_name}",
+            "train.progress=false", f"train.resume={str(resume).lower()}", *overrides]

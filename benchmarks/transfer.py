@@ -1,0 +1,111 @@
+"""Transfer experiment (paper IV.C, Figs. 11-12): dueling DQN on a target task with and without an expert.
+
+    python benchmarks/transfer.py --expert runs/learning/straight_dueling_scratch_seed0/checkpoints/best.pt \
+        --target left --seeds 0 1 2 --frames 6000 --runs-dir runs/transfer --out results/transfer
+
+Both arms get the same budget of env steps and the same seeds; the transfer arm uses the three-rule exploration
+(default beta0 and T_tran, conf/transfer/default.yaml). Reports per arm, over seeds: jumpstart (mean return of the
+first 50 episodes), episodes to 80% training success (rolling 100), final greedy success on 100 fixed scenes, and
+draws cumulative reward (Fig. 11) and TD loss (Fig. 12) per episode, mean across seeds with a 95% bootstrap band.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from _common import episodes_to_success, run_grid, train_command  # noqa: E402
+from scipy import stats  # noqa: E402
+
+
+def band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over seeds (rows) and a 95% bootstrap interval of it, per column."""
+    mean = curves.mean(0)
+    if curves.shape[0] < 2:
+        return mean, mean, mean
+    res = stats.bootstrap((curves,), np.mean, axis=0, n_resamples=1000, confidence_level=0.95,
+                          random_state=0, method="percentile")
+    return mean, res.confidence_interval.low, res.confidence_interval.high
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--expert", required=True, help="expert checkpoint (a source run's checkpoints/best.pt)")
+    parser.add_argument("--target", default="left")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--frames", type=int, default=6000)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--runs-dir", default="runs/transfer")
+    parser.add_argument("--out", default="results/transfer")
+    parser.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run")
+    args = parser.parse_args()
+
+    runs_dir = Path(args.runs_dir)
+    arms = {"scratch": [], "transfer": [f"transfer.checkpoint={Path(args.expert).resolve()}"]}
+    jobs = []
+    for arm, extra in arms.items():
+        for seed in args.seeds:
+            cmd = train_command(runs_dir, f"{args.target}_{arm}_seed{seed}",
+                                [f"task={args.target}", "algo=dueling", f"seed={seed}", f"train.frames={args.frames}",
+                                 "train.final_eval_episodes=100", *extra, *args.overrides])
+            if cmd:
+                jobs.append(cmd)
+    run_grid(jobs, args.jobs)
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary, curves = {}, {}
+    for arm in arms:
+        dfs = [pd.read_csv(runs_dir / f"{args.target}_{arm}_seed{s}" / "episodes.csv") for s in args.seeds]
+        evals = [json.loads((runs_dir / f"{args.target}_{arm}_seed{s}" / "eval.json").read_text())
+                 for s in args.seeds]
+        n = min(len(d) for d in dfs)
+        curves[arm] = {"cum_return": np.stack([d["return"].cumsum().to_numpy()[:n] for d in dfs]),
+                       "td_loss": np.stack([d["td_loss"].fillna(0).rolling(20, min_periods=1).mean().to_numpy()[:n]
+                                            for d in dfs])}
+        reach = [episodes_to_success(runs_dir / f"{args.target}_{arm}_seed{s}" / "episodes.csv") for s in args.seeds]
+        summary[arm] = {
+            "seeds": args.seeds, "frames": args.frames,
+            "jumpstart_return_first50": [float(d["return"].head(50).mean()) for d in dfs],
+            "success_first200": [float(d["success"].head(200).mean()) for d in dfs],
+            "episodes_to_80pct_success": reach,
+            "final_success_rate": [e["success_rate"] for e in evals],
+            "final_no_collision_rate": [e["no_collision_rate"] for e in evals],
+            "final_return": [e["return"] for e in evals],
+            "eval_episodes": evals[0]["episodes"],
+            "train_episodes": [e["train_episodes"] for e in evals],
+        }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for arm, color in (("scratch", "tab:blue"), ("transfer", "tab:orange")):
+        for ax, key in zip(axes, ("cum_return", "td_loss")):
+            mean, lo, hi = band(curves[arm][key])
+            x = np.arange(1, len(mean) + 1)
+            ax.plot(x, mean, color=color, label=f"dueling DQN{' + TL' if arm == 'transfer' else ''}")
+            ax.fill_between(x, lo, hi, color=color, alpha=0.25)
+    axes[0].set(title=f"Fig. 11: cumulative reward ({args.target})", xlabel="episode", ylabel="cumulative reward")
+    axes[1].set(title="Fig. 12: TD loss (rolling 20 episodes)", xlabel="episode", ylabel="mean TD loss")
+    for ax in axes:
+        ax.legend()
+    fig.suptitle(f"mean of {len(args.seeds)} seeds, 95% bootstrap band; {args.frames} env steps per run")
+    fig.tight_layout()
+    fig.savefig(out / "tl_vs_scratch.png", dpi=110)
+
+    for arm, s in summary.items():
+        print(f"{arm:>8}: jumpstart {np.mean(s['jumpstart_return_first50']):.2f} "
+              f"{[round(v, 2) for v in s['jumpstart_return_first50']]}  success(first 200) "
+              f"{np.mean(s['success_first200']):.2f}  final success {np.mean(s['final_success_rate']):.2f} "
+              f"{s['final_success_rate']} ({s['eval_episodes']} scenes)  episodes to 80%: "
+              f"{s['episodes_to_80pct_success']}")
+
+
+if __name__ == "__main__":
+    main()

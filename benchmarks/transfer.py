@@ -1,9 +1,11 @@
 """Transfer experiment (paper IV.C, Figs. 11-12): dueling DQN on a target task with and without an expert.
 
     python benchmarks/transfer.py --expert runs/learning/straight_dueling_scratch_seed0/checkpoints/best.pt \
-        --target left --seeds 0 1 2 --frames 6000 --runs-dir runs/transfer --out results/transfer
+        --target left --seeds 0 1 2 --frames 12000 --runs-dir runs/learning --out results/transfer
 
-Both arms get the same budget of env steps and the same seeds; the transfer arm uses the three-rule exploration
+Both arms get the same budget of env steps and the same seeds; runs carry the trainer's default names
+(`<target>_dueling_scratch_seed<s>`, `<target>_dueling_tl-<source>_seed<s>`), so scratch runs of the learning
+benchmark in the same runs directory are reused, not retrained; the transfer arm uses the three-rule exploration
 (default beta0 and T_tran, conf/transfer/default.yaml). Reports per arm, over seeds: jumpstart (mean return of the
 first 50 episodes), episodes to 80% training success (rolling 100), final greedy success on 100 fixed scenes, and
 draws cumulative reward (Fig. 11) and TD loss (Fig. 12) per episode, mean across seeds with a 95% bootstrap band.
@@ -24,6 +26,8 @@ import pandas as pd  # noqa: E402
 from _common import episodes_to_success, run_grid, train_command  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from trl_torchrl import checkpoint  # noqa: E402
+
 
 def band(curves: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean over seeds (rows) and a 95% bootstrap interval of it, per column."""
@@ -40,19 +44,22 @@ def main() -> None:
     parser.add_argument("--expert", required=True, help="expert checkpoint (a source run's checkpoints/best.pt)")
     parser.add_argument("--target", default="left")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--frames", type=int, default=6000)
+    parser.add_argument("--frames", type=int, default=12000)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--runs-dir", default="runs/transfer")
+    parser.add_argument("--runs-dir", default="runs/learning")
     parser.add_argument("--out", default="results/transfer")
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run")
     args = parser.parse_args()
 
     runs_dir = Path(args.runs_dir)
-    arms = {"scratch": [], "transfer": [f"transfer.checkpoint={Path(args.expert).resolve()}"]}
+    source = checkpoint.load(args.expert)["config"]["task"]["name"]
+    arms = {"scratch": [], "transfer": [f"transfer.checkpoint={Path(args.expert).resolve()}",
+                                        f"transfer.source={source}"]}
+    names = {"scratch": "scratch", "transfer": f"tl-{source}"}
     jobs = []
     for arm, extra in arms.items():
         for seed in args.seeds:
-            cmd = train_command(runs_dir, f"{args.target}_{arm}_seed{seed}",
+            cmd = train_command(runs_dir, f"{args.target}_dueling_{names[arm]}_seed{seed}",
                                 [f"task={args.target}", "algo=dueling", f"seed={seed}", f"train.frames={args.frames}",
                                  "train.final_eval_episodes=100", *extra, *args.overrides])
             if cmd:
@@ -63,16 +70,16 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     summary, curves = {}, {}
     for arm in arms:
-        dfs = [pd.read_csv(runs_dir / f"{args.target}_{arm}_seed{s}" / "episodes.csv") for s in args.seeds]
-        evals = [json.loads((runs_dir / f"{args.target}_{arm}_seed{s}" / "eval.json").read_text())
-                 for s in args.seeds]
+        run_dirs = [runs_dir / f"{args.target}_dueling_{names[arm]}_seed{s}" for s in args.seeds]
+        dfs = [pd.read_csv(d / "episodes.csv") for d in run_dirs]
+        evals = [json.loads((d / "eval.json").read_text()) for d in run_dirs]
         n = min(len(d) for d in dfs)
         curves[arm] = {"cum_return": np.stack([d["return"].cumsum().to_numpy()[:n] for d in dfs]),
                        "td_loss": np.stack([d["td_loss"].fillna(0).rolling(20, min_periods=1).mean().to_numpy()[:n]
                                             for d in dfs])}
-        reach = [episodes_to_success(runs_dir / f"{args.target}_{arm}_seed{s}" / "episodes.csv") for s in args.seeds]
+        reach = [episodes_to_success(d / "episodes.csv") for d in run_dirs]
         summary[arm] = {
-            "seeds": args.seeds, "frames": args.frames,
+            "seeds": args.seeds, "frames": args.frames, "source": source if arm == "transfer" else None,
             "jumpstart_return_first50": [float(d["return"].head(50).mean()) for d in dfs],
             "success_first200": [float(d["success"].head(200).mean()) for d in dfs],
             "episodes_to_80pct_success": reach,

@@ -32,6 +32,7 @@ class EnvConfig:
     simulation_frequency: int = 20  # [Hz] simulation steps per second (paper: 20); one decision per second
     spawn_probability: float = 0.6  # chance per second that a new surrounding vehicle enters
     initial_vehicle_count: int = 10  # surrounding vehicles placed at reset
+    relative: bool = False  # observe other vehicles' x, y, vx, vy relative to the ego (ego row stays absolute)
     extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {vehicles_count: 10}
 
 

@@ -34,6 +34,7 @@ from tqdm import tqdm
 from trl_torchrl import checkpoint
 from trl_torchrl.config import Config, ConfigError, register, validate
 from trl_torchrl.envs import make_env
+from trl_torchrl.envs.highway import PAPER_CONFIG
 from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import RULES, TransferExploration, make_greedy_policy, make_qnet
 from trl_torchrl.transfer import ExpertError, env_specs, find_expert, load_expert
@@ -45,10 +46,14 @@ REPLAY_KEYS = ["observation", "action", ("next", "observation"), ("next", "rewar
                ("next", "terminated")]
 
 
-def default_run_name(name: str, task: str, algo: str, source: str | None, init: str, seed: int) -> str:
+def default_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
+                     seed: int) -> str:
     if name:
         return name
-    tag = "scratch" if source is None else f"tl-{source}" + ("-init" if init == "expert" else "")
+    if source is None and checkpoint_path is None:
+        tag = "scratch"
+    else:
+        tag = f"tl-{source or 'checkpoint'}" + ("-init" if init == "expert" else "")
     return f"{task}_{algo}_{tag}_seed{seed}"
 
 
@@ -71,7 +76,10 @@ def resolve_device(name: str) -> torch.device:
 def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
     """The highway-env overrides of an `env` config node (a plain dict, as saved in checkpoints)."""
     keys = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count")
-    return {**{k: env_cfg[k] for k in keys}, **env_cfg["extra"]}
+    overrides = {k: env_cfg[k] for k in keys}
+    if env_cfg.get("relative"):
+        overrides["observation"] = {**PAPER_CONFIG["observation"], "absolute": False}
+    return {**overrides, **env_cfg["extra"]}
 
 
 def build_env(cfg: DictConfig, seed: int, num_workers: int):
@@ -124,7 +132,7 @@ def build_buffer(cfg: DictConfig, device: torch.device) -> ReplayBuffer:
     return ReplayBuffer(storage=LazyTensorStorage(cfg.algo.buffer_size, device=device), batch_size=cfg.algo.batch_size)
 
 
-def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, state: dict | None) -> Logger:
+def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | None, state: dict | None) -> Logger:
     backend = cfg.logger.backend
     kwargs: dict[str, Any] = {}
     if backend == "wandb":
@@ -134,7 +142,7 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, state: dict | No
         if mode == "auto":
             mode = "online" if os.environ.get("WANDB_API_KEY") else "offline"
         tags = [f"task:{cfg.task.name}", f"algo:{cfg.algo.name}", f"seed:{cfg.seed}",
-                f"source:{cfg.transfer.source or 'none'}", *cfg.logger.tags]
+                f"source:{source or 'none'}", *cfg.logger.tags]
         kwargs["wandb_kwargs"] = {"project": cfg.logger.project, "group": cfg.logger.group or run_name.rsplit("_seed", 1)[0],
                                   "tags": tags, "config": OmegaConf.to_container(cfg, resolve=True), "mode": mode,
                                   "dir": str(run_dir)}
@@ -236,13 +244,14 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             env.set_seed(int(np.random.SeedSequence([cfg.seed, c["episodes"]]).generate_state(1)[0]))
 
     config_dict = OmegaConf.to_container(cfg, resolve=True)
+    source = cfg.transfer.source or (expert_record or {}).get("task")  # an explicit checkpoint names its own task
     run_dir.mkdir(parents=True, exist_ok=True)
     meta = {"status": "running", "task": cfg.task.name, "algo": cfg.algo.name, "seed": cfg.seed,
-            "transfer": {"source": cfg.transfer.source, "init": cfg.transfer.init, "expert": expert_record},
+            "transfer": {"source": source, "init": cfg.transfer.init, "expert": expert_record},
             "started_at": (ckpt or {}).get("started_at", datetime.now(timezone.utc).isoformat()), "config": config_dict}
     write_json(run_dir / "run.json", meta)
     (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
-    logger = build_logger(cfg, run_dir, run_name, (ckpt or {}).get("logger"))
+    logger = build_logger(cfg, run_dir, run_name, source, (ckpt or {}).get("logger"))
     episode_log = EpisodeLog(run_dir / "episodes.csv", c["episodes"] if ckpt is not None else None)
 
     collector = Collector(env, policy, frames_per_batch=workers, total_frames=-1, policy_device=device,
@@ -355,7 +364,7 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     bar.close()
     collector.shutdown()
     final = evaluate(cfg.train.final_eval_episodes)
-    final.update(task=cfg.task.name, algo=cfg.algo.name, seed=cfg.seed, source=cfg.transfer.source,
+    final.update(task=cfg.task.name, algo=cfg.algo.name, seed=cfg.seed, source=source,
                  train_episodes=c["episodes"], train_frames=c["frames"], eval_seed=EVAL_SEED)
     write_json(run_dir / "eval.json", final)
     save_last()

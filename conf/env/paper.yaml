@@ -7,4 +7,5 @@ duration: 15
 simulation_frequency: 20
 spawn_probability: 0.6
 initial_vehicle_count: 10
+relative: false
 extra: {}

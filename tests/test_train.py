@@ -81,6 +81,11 @@ def test_existing_run_is_never_overwritten(tmp_path):
     assert train(tmp_path).returncode == 0
     run = tmp_path / "left_dueling_scratch_seed0"
     before = (run / "episodes.csv").read_bytes()
+    out = train(tmp_path)  # finished: nothing to do (a rerun sweep skips it)
+    assert out.returncode == 0 and "already finished" in out.stdout
+    meta = json.loads((run / "run.json").read_text())
+    meta["status"] = "running"  # as if killed part-way
+    (run / "run.json").write_text(json.dumps(meta))
     out = train(tmp_path)
     assert out.returncode == 2 and "already holds a run: pass train.resume=true" in out.stderr
     assert (run / "episodes.csv").read_bytes() == before

@@ -37,7 +37,7 @@ from trl_torchrl.envs import make_env
 from trl_torchrl.envs.highway import PAPER_CONFIG
 from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import RULES, TransferExploration, make_greedy_policy, make_qnet
-from trl_torchrl.transfer import ExpertError, env_specs, find_expert, load_expert
+from trl_torchrl.transfer import ExpertError, env_specs, find_expert, load_expert, read_run
 
 EPISODE_FIELDS = ["episode", "frames", "return", "length", "distance", "speed", "crashed", "arrived", "success",
                   "epsilon", "p_expert", "frac_expert", "frac_random", "frac_student", "td_loss", "max_q",
@@ -201,6 +201,11 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     last_path, best_path = run_dir / "checkpoints" / "last.pt", run_dir / "checkpoints" / "best.pt"
     if cfg.train.resume and not last_path.is_file():
         raise ConfigError(f"train.resume=true but {last_path} does not exist: drop train.resume to start this run")
+    meta_before = read_run(run_dir)
+    if meta_before and meta_before.get("status") == "finished" and not cfg.train.resume:
+        # A rerun of a finished run (e.g. of a sweep that stopped part-way) has nothing to do.
+        print(f"{run_dir} already finished (see its eval.json): skipping; use run_name=<new name> for another run")
+        return json.loads((run_dir / "eval.json").read_text())
     if not cfg.train.resume and (last_path.exists() or (run_dir / "episodes.csv").exists()):
         raise ConfigError(f"run directory {run_dir} already holds a run: pass train.resume=true to continue it, or "
                           "run_name=<new name> to start another")

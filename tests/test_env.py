@@ -94,6 +94,22 @@ def test_specs_and_extra_keys(num_workers):
         env.close()
 
 
+def test_parallel_env_steps_each_worker_like_its_own_env():
+    """Worker k of a parallel env replays exactly what a single env with worker k's stream seed would."""
+    from trl_torchrl.envs import worker_seeds
+
+    par = make_env("left", seed=3, num_workers=2)
+    try:
+        both = par.rollout(25, always(2), break_when_any_done=False)
+    finally:
+        par.close()
+    for k, s in enumerate(worker_seeds(3, 2)):
+        alone = make_env("left", seed=s).rollout(25, always(2), break_when_any_done=False)
+        assert torch.equal(alone["next", "observation"], both[k]["next", "observation"])
+        assert torch.equal(alone["next", "done"], both[k]["next", "done"])
+        assert alone["next", "done"].any()  # the comparison crosses an episode boundary (a reset in the worker)
+
+
 def test_distance_is_the_integrated_path_length():
     env = make_env("right", seed=5)
     td, gym_env = empty_road(env)

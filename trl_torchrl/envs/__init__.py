@@ -46,7 +46,10 @@ class IntersectionParallelEnv(ParallelEnv):
         return self._guard(super()._reset, tensordict, **kwargs)
 
     def step_and_maybe_reset(self, tensordict):
-        return self._guard(super().step_and_maybe_reset, tensordict)
+        # One message per worker that steps and, if done, resets in the worker: a reset then overlaps the other
+        # workers' steps instead of running alone after them (ParallelEnv's pipe mode otherwise resets separately;
+        # same transitions, checked in tests/test_env.py).
+        return self._guard(self._step_and_maybe_reset_no_buffers, tensordict)
 
 
 def worker_seeds(seed: int | None, num_workers: int) -> list[int | None]:

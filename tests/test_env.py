@@ -202,3 +202,14 @@ def test_render_and_gif(tmp_path):
     assert out["frames"] == 61  # 3 decisions x 20 frames + the first
     assert len(frames) > 20 and frames[0].shape == (600, 600, 3)  # GIF merges only identical frames
     assert len(np.unique(frames[0].reshape(-1, 3), axis=0)) > 3  # road, lines, vehicles: not a blank canvas
+
+
+def test_relative_observation_is_the_absolute_one_minus_the_ego():
+    from trl_torchrl.envs.highway import PAPER_CONFIG
+
+    absolute = make_env("left", seed=2).reset()["observation"]
+    relative = make_env("left", seed=2, observation={**PAPER_CONFIG["observation"], "absolute": False}).reset()
+    rel, ego = relative["observation"], absolute[0]
+    present = absolute[1:, 0] > 0
+    torch.testing.assert_close(rel[0], ego)  # the ego row stays absolute
+    torch.testing.assert_close(rel[1:][present, 1:], (absolute[1:][present, 1:] - ego[1:]).clamp(-1, 1))

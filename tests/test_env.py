@@ -112,7 +112,7 @@ def test_parallel_env_steps_each_worker_like_its_own_env():
 
 def test_distance_is_the_integrated_path_length():
     env = make_env("right", seed=5)
-    td, gym_env = empty_road(env)
+    td, _ = empty_road(env)
     td = env.step(always(1)(td))  # hold 10 m/s for one second
     assert td["next", "distance"].item() == pytest.approx(10.0, rel=1e-6)
 
@@ -193,9 +193,9 @@ def test_parallel_worker_failure_is_clear_and_leaves_no_worker():
 
 
 def test_render_and_gif(tmp_path):
-    from trl_torchrl.envs.video import record_episode
-
     import imageio.v2 as imageio
+
+    from trl_torchrl.envs.video import record_episode
 
     out = record_episode("right", tmp_path / "right.gif", seed=0, duration=3)
     frames = imageio.mimread(tmp_path / "right.gif")

@@ -6,7 +6,6 @@ import json
 
 import pytest
 import torch
-
 from conftest import cli, rows, train
 
 FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",

@@ -6,9 +6,9 @@ import json
 import shutil
 
 import torch
+from conftest import REPO, cli, rows, train
 from hydra import compose, initialize_config_dir
 
-from conftest import REPO, cli, rows, train
 from trl_torchrl.checkpoint import sha256
 
 

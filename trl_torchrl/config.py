@@ -7,7 +7,7 @@ express (a task name, a positive budget) are in `validate`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
@@ -65,8 +65,8 @@ class AlgoConfig:
 
 @dataclass
 class TransferConfig:
-    source: Optional[str] = None  # source task whose expert guides learning (null: no transfer)
-    checkpoint: Optional[str] = None  # explicit expert checkpoint (overrides the lookup by source)
+    source: str | None = None  # source task whose expert guides learning (null: no transfer)
+    checkpoint: str | None = None  # explicit expert checkpoint (overrides the lookup by source)
     init: str = "scratch"  # scratch: fresh student weights; expert: start from the expert's weights
     beta0: float = 0.8  # initial transfer belief (p1 at t = 0, eq. 13)
     steps: int = 3000  # T_tran: env steps over which p1 decays to 0
@@ -76,7 +76,7 @@ class TransferConfig:
 class LoggerConfig:
     backend: str = "csv"  # csv, tensorboard or wandb (episodes.csv is always written)
     project: str = "trl-torchrl"  # W&B project
-    group: Optional[str] = None  # W&B group (default: the experiment name)
+    group: str | None = None  # W&B group (default: the experiment name)
     mode: str = "auto"  # W&B: online, offline or auto (online when WANDB_API_KEY is set)
     tags: list[str] = field(default_factory=list)  # extra W&B tags (task, algo, seed, source are added)
 

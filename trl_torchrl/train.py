@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import random
 import sys
 import time
@@ -32,7 +33,7 @@ from torchrl.record.loggers import Logger, get_logger
 from tqdm import tqdm
 
 from trl_torchrl import checkpoint
-from trl_torchrl.config import Config, ConfigError, register, validate
+from trl_torchrl.config import ConfigError, register, validate
 from trl_torchrl.envs import make_env
 from trl_torchrl.envs.highway import PAPER_CONFIG
 from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
@@ -136,8 +137,6 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
     backend = cfg.logger.backend
     kwargs: dict[str, Any] = {}
     if backend == "wandb":
-        import os
-
         mode = cfg.logger.mode
         if mode == "auto":
             mode = "online" if os.environ.get("WANDB_API_KEY") else "offline"
@@ -293,7 +292,6 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     recent = deque(maxlen=50)
     t_start, frames_start, updates_start, wall_start = time.perf_counter(), c["frames"], c["updates"], c["wall_time"]
     t_updates = 0.0
-    last_metrics: dict[str, Any] | None = None
 
     for data in collector:
         data = data.reshape(-1)
@@ -353,9 +351,9 @@ def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             bar.set_postfix(sps=f"{sps:.1f}", ret=f"{np.mean([r for r, _ in recent]):.2f}",
                             succ=f"{np.mean([s for _, s in recent]):.2f}", eps=f"{exploration.eps:.2f}")
             if cfg.train.eval_every and c["episodes"] % cfg.train.eval_every == 0:
-                last_metrics = evaluate(cfg.train.eval_episodes)
-                bar.write(f"episode {c['episodes']}: eval success {last_metrics['success_rate']:.2f} "
-                          f"collision {last_metrics['collision_rate']:.2f} return {last_metrics['return']:.2f}")
+                m = evaluate(cfg.train.eval_episodes)
+                bar.write(f"episode {c['episodes']}: eval success {m['success_rate']:.2f} "
+                          f"collision {m['collision_rate']:.2f} return {m['return']:.2f}")
             if c["episodes"] % cfg.train.checkpoint_every == 0:
                 c["wall_time"] = row["wall_time"]
                 save_last()

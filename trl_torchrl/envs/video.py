@@ -19,7 +19,6 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from trl_torchrl.envs import make_env
 
 
-
 class _FrameSink:
     """Stands in for gymnasium's RecordVideo in highway-env's hook for intermediate frames."""
 
@@ -69,9 +68,8 @@ def main() -> None:
     args = parser.parse_args()
     policy, action = None, "accel"
     if args.checkpoint:
-        from trl_torchrl.transfer import load_expert
-
         from trl_torchrl import checkpoint
+        from trl_torchrl.transfer import load_expert
         action = checkpoint.load(args.checkpoint)["specs"]["action"]
         probe = make_env(args.task, action=action)
         policy, _ = load_expert(args.checkpoint, probe, action, torch.device("cpu"))

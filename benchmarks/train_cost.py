@@ -1,0 +1,66 @@
+"""Training cost: env steps/s of the full training loop against the env alone, in one process, and peak memory.
+
+    python benchmarks/train_cost.py [--frames 1500] [--rounds 2]
+
+Rounds alternate: the TorchRL env alone under random actions, then `train` (collector, replay, one DQN update per
+step, target updates, logging) for the same number of steps on the same task. Last line:
+`ratio_train=<training steps/s / env-alone steps/s> peak_rss_mb=<max resident memory of this process>`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+import torch
+from hydra import compose, initialize_config_dir
+
+from trl_torchrl.envs import make_env
+from trl_torchrl.train import train
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def env_alone(task: str, frames: int, seed: int) -> float:
+    env = make_env(task, seed=seed)
+    t0 = time.perf_counter()
+    env.rollout(frames, break_when_any_done=False)
+    return frames / (time.perf_counter() - t0)
+
+
+def training(task: str, frames: int, seed: int, runs_dir: Path) -> float:
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[f"task={task}", f"seed={seed}", f"train.frames={frames}",
+                                           "train.eval_every=0", "train.final_eval_episodes=1",
+                                           "train.progress=false", "algo.warmup_steps=64"])
+    run_dir = runs_dir / f"cost_seed{seed}"
+    train(cfg, run_dir)
+    df = pd.read_csv(run_dir / "episodes.csv")
+    return float(df["frames"].iloc[-1] / df["wall_time"].iloc[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="left")
+    parser.add_argument("--frames", type=int, default=1500)
+    parser.add_argument("--rounds", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    alone, trained = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.rounds):
+            alone.append(env_alone(args.task, args.frames, seed=r))
+            trained.append(training(args.task, args.frames, seed=r, runs_dir=Path(tmp)))
+            print(f"round {r}: env alone {alone[-1]:.1f} steps/s, training {trained[-1]:.1f} steps/s", flush=True)
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    ratio = statistics.median(trained) / statistics.median(alone)
+    print(f"ratio_train={ratio:.3f} peak_rss_mb={peak_mb:.0f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,24 @@
+"""A non-editable install finds its Hydra configs (they ship inside the package)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import venv
+
+from conftest import REPO
+
+
+def test_installed_wheel_lists_the_config_groups(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-q",
+                    "-w", str(tmp_path / "dist")], check=True, capture_output=True)
+    wheel = next((tmp_path / "dist").glob("trl_torchrl-*.whl"))
+    venv.create(tmp_path / "venv", system_site_packages=True, with_pip=True)
+    python = tmp_path / "venv" / "bin" / "python"
+    subprocess.run([python, "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True, capture_output=True)
+    out = subprocess.run([python, "-m", "trl_torchrl.train", "--help"], capture_output=True, text=True,
+                         cwd=tmp_path, check=True)
+    assert "task: left, right, straight" in out.stdout and "transfer: default" in out.stdout
+    where = subprocess.run([python, "-c", "import trl_torchrl.train as t; print(t.CONFIG_PATH)"],
+                           capture_output=True, text=True, cwd=tmp_path, check=True).stdout
+    assert str(tmp_path / "venv") in where  # the packaged copy, not the checkout's conf/

@@ -75,8 +75,11 @@ def main() -> None:
         evals = [json.loads((d / "eval.json").read_text()) for d in run_dirs]
         n = min(len(d) for d in dfs)
         curves[arm] = {"cum_return": np.stack([d["return"].cumsum().to_numpy()[:n] for d in dfs]),
-                       "td_loss": np.stack([d["td_loss"].fillna(0).rolling(20, min_periods=1).mean().to_numpy()[:n]
+                       # episodes before the first update (warm-up) have no TD loss: the curve starts after them
+                       "td_loss": np.stack([d["td_loss"].rolling(20, min_periods=1).mean().to_numpy()[:n]
                                             for d in dfs])}
+        first = int(np.max(np.argmax(~np.isnan(curves[arm]["td_loss"]), axis=1)))
+        curves[arm]["td_loss_start"] = first
         reach = [episodes_to_success(d / "episodes.csv") for d in run_dirs]
         summary[arm] = {
             "seeds": args.seeds, "frames": args.frames, "source": source if arm == "transfer" else None,
@@ -94,8 +97,9 @@ def main() -> None:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for arm, color in (("scratch", "tab:blue"), ("transfer", "tab:orange")):
         for ax, key in zip(axes, ("cum_return", "td_loss")):
-            mean, lo, hi = band(curves[arm][key])
-            x = np.arange(1, len(mean) + 1)
+            start = curves[arm].get(f"{key}_start", 0)
+            mean, lo, hi = band(curves[arm][key][:, start:])
+            x = np.arange(start + 1, start + len(mean) + 1)
             ax.plot(x, mean, color=color, label=f"dueling DQN{' + TL' if arm == 'transfer' else ''}")
             ax.fill_between(x, lo, hi, color=color, alpha=0.25)
     axes[0].set(title=f"Fig. 11: cumulative reward ({args.target})", xlabel="episode", ylabel="cumulative reward")

@@ -91,3 +91,13 @@ def test_evaluate_builds_the_matrix(expert_runs, tmp_path):
         assert (tmp_path / "m" / name).stat().st_size > 0, name
     bad = cli("trl_torchrl.evaluate", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x"))
     assert bad.returncode == 2 and "no checkpoint at" in bad.stderr
+
+
+def test_lookup_skips_transfer_trained_runs(expert_runs, tmp_path):
+    from trl_torchrl.transfer import find_expert
+
+    runs = tmp_path / "runs"
+    shutil.copytree(expert_runs, runs)
+    assert train(runs, "task=straight", "transfer.checkpoint=" + str(find_expert(runs, "straight", "dqn")),
+                 "algo=dueling", "train.episodes=1").returncode == 0  # a newer straight run, but transfer-trained
+    assert find_expert(runs, "straight", "dueling") == runs / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt"

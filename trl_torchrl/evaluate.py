@@ -136,7 +136,8 @@ def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
         fig, axes = plt.subplots(1, len(sources), figsize=(4.2 * len(sources), 3.4), squeeze=False)
         for ax, source in zip(axes[0], sources):
             part = sub[sub["source"] == source].groupby(["task", "algo"])["return"].mean().unstack("algo")
-            part.reindex(tasks).plot.bar(ax=ax, rot=0)
+            part.reindex(tasks).plot.bar(ax=ax, rot=0, color=[{"dqn": "tab:blue"}.get(a, "tab:orange")
+                                                              for a in part.columns])
             ax.set_title(f"source: {source} ({mode.replace('_', '-')})")
             ax.set_xlabel("target task")
             ax.set_ylabel("mean return")

@@ -1,8 +1,8 @@
 """Finding, loading and checking an expert (a network trained on a source task).
 
 The lookup rule for `transfer.source=<task>`: among the runs under `runs_dir` whose `run.json` says
-`status: finished`, `task: <task>` and the same algo, take the one that finished last, and use its
-`checkpoints/best.pt` (best greedy evaluation success). `transfer.checkpoint=<path>` skips the lookup.
+`status: finished`, `task: <task>`, the same algo and no transfer of their own (trained from scratch), take the one
+that finished last, and use its `checkpoints/best.pt` (best greedy evaluation success). `transfer.checkpoint=<path>` skips the lookup.
 """
 
 from __future__ import annotations
@@ -37,12 +37,14 @@ def read_run(run_dir: Path) -> dict[str, Any] | None:
 
 
 def find_expert(runs_dir: str | Path, source: str, algo: str) -> Path:
-    """The best checkpoint of the newest finished run of `source` with `algo` under `runs_dir`."""
+    """The best checkpoint of the newest finished from-scratch run of `source` with `algo` under `runs_dir`."""
     runs_dir = Path(runs_dir)
     candidates = []
     for meta_path in runs_dir.glob("**/run.json"):
         meta = read_run(meta_path.parent)
-        if meta and meta.get("status") == "finished" and meta.get("task") == source and meta.get("algo") == algo:
+        scratch = not (meta or {}).get("transfer", {}).get("source")
+        if meta and meta.get("status") == "finished" and meta.get("task") == source and meta.get("algo") == algo \
+                and scratch:
             best = meta_path.parent / "checkpoints" / "best.pt"
             if best.is_file():
                 candidates.append((meta.get("finished_at", ""), str(best)))

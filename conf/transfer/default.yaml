@@ -1,5 +1,5 @@
 # Transfer (paper Section II.C, eq. 13). Inactive until an expert is named:
-#   transfer.source=<task>       the best checkpoint of the newest finished run of <task> with the same algo
+#   transfer.source=<task>       best checkpoint of the newest finished from-scratch run of <task>, same algo
 #   transfer.checkpoint=<path>   an explicit expert checkpoint
 # Defaults: beta0 = 0.8 trusts the expert for most early actions but keeps 20% for the student's own
 # epsilon-greedy rules from the first step, so the replay buffer also sees the student's mistakes; T_tran = 3000

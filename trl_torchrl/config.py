@@ -12,6 +12,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 
 from trl_torchrl.envs import ACTIONS, TASKS
+from trl_torchrl.envs.highway import PAPER_CONFIG
 from trl_torchrl.modules import ALGOS, SCHEDULES
 
 
@@ -105,6 +106,15 @@ class Config:
     device: str = "auto"  # learner device: auto (cuda when present), cpu or cuda; the env stays on CPU
     runs_dir: str = "runs"  # where runs live (and where transfer looks for experts)
     run_name: str = ""  # run directory name (default: <task>_<algo>_<source or scratch>_seed<seed>)
+
+
+def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
+    """The highway-env overrides of an `env` config node (a plain dict, as saved in checkpoints)."""
+    keys = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count")
+    overrides = {k: env_cfg[k] for k in keys}
+    if env_cfg.get("relative"):
+        overrides["observation"] = {**PAPER_CONFIG["observation"], "absolute": False}
+    return {**overrides, **env_cfg["extra"]}
 
 
 def register() -> None:

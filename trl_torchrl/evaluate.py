@@ -15,7 +15,11 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from trl_torchrl import checkpoint
+from trl_torchrl.checkpoint import CheckpointError
+from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.transfer import ExpertError, find_expert, load_expert, read_run
 
 EVAL_SEED = 1_000_003  # evaluation stream; training streams use the run's seed (small integers)
 
@@ -60,9 +64,6 @@ def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:
 # -- CLI: checkpoints on tasks, and the source x target matrix -------------------------------------------------
 def evaluate_checkpoint(path: str | Path, task: str, episodes: int) -> dict[str, Any]:
     """Greedy metrics of the network in checkpoint `path` on `task` (same env settings it was trained with)."""
-    from trl_torchrl import checkpoint
-    from trl_torchrl.train import env_overrides_from
-    from trl_torchrl.transfer import load_expert
 
     ckpt = checkpoint.load(path)
     env_cfg = ckpt["config"]["env"]
@@ -76,7 +77,6 @@ def evaluate_checkpoint(path: str | Path, task: str, episodes: int) -> dict[str,
 def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:
     """Zero-shot (each source's expert on every target) and transfer-trained (each transfer run on its target)
     cells, for every algo that has runs under `runs_dir`."""
-    from trl_torchrl.transfer import ExpertError, find_expert, read_run
 
     runs_dir = Path(runs_dir)
     cells = []
@@ -165,8 +165,6 @@ def main(argv: list[str] | None = None) -> None:
                         help="evaluation episodes per cell, fixed scenes (paper: 10; default 50)")
     parser.add_argument("--out", default="results/evaluation", help="output directory")
     args = parser.parse_args(argv)
-    from trl_torchrl.checkpoint import CheckpointError
-    from trl_torchrl.transfer import ExpertError
 
     bad = [t for t in args.tasks if t not in TASKS]
     if bad or args.episodes <= 0 or not (args.checkpoint or args.matrix):

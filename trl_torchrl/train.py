@@ -33,9 +33,8 @@ from torchrl.record.loggers import Logger, get_logger
 from tqdm import tqdm
 
 from trl_torchrl import checkpoint
-from trl_torchrl.config import ConfigError, register, validate
+from trl_torchrl.config import ConfigError, env_overrides_from, register, validate
 from trl_torchrl.envs import make_env
-from trl_torchrl.envs.highway import PAPER_CONFIG
 from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import RULES, TransferExploration, make_greedy_policy, make_qnet
 from trl_torchrl.transfer import ExpertError, env_specs, find_expert, load_expert, read_run
@@ -72,15 +71,6 @@ def resolve_device(name: str) -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise ConfigError("device=cuda but no CUDA device is visible: use device=auto or device=cpu")
     return torch.device(name)
-
-
-def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
-    """The highway-env overrides of an `env` config node (a plain dict, as saved in checkpoints)."""
-    keys = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count")
-    overrides = {k: env_cfg[k] for k in keys}
-    if env_cfg.get("relative"):
-        overrides["observation"] = {**PAPER_CONFIG["observation"], "absolute": False}
-    return {**overrides, **env_cfg["extra"]}
 
 
 def build_env(cfg: DictConfig, seed: int, num_workers: int):

@@ -70,8 +70,7 @@ class IntersectionEnv(EnvBase):
         config = highway_config(task, action, **overrides)
         super().__init__(device=device, batch_size=torch.Size([]))
         self.task, self.action_space_name = task, action
-        self.gym_env = TaskIntersectionEnv(config=config, render_mode=render_mode)
-        self.gym_env.reset(seed=0)  # builds the spaces
+        self.gym_env = TaskIntersectionEnv(config=config, render_mode=render_mode)  # its __init__ builds the spaces
         n_obs = self.gym_env.observation_space.shape
         scalar = (1,)
         self.observation_spec = Composite(

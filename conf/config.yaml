@@ -1,6 +1,7 @@
 # trl-torchrl trainer config. The schema (trl_torchrl/config.py) documents every field and rejects unknown keys.
 #   python -m trl_torchrl.train task=left algo=dueling
 #   python -m trl_torchrl.train task=left transfer.source=straight
+#   python -m trl_torchrl.train -m +experiment=paper_training experiment.scale=0.1   (conf/experiment/)
 defaults:
   - schema
   - task: left
@@ -8,6 +9,8 @@ defaults:
   - transfer: default
   - env: paper
   - logger: csv
+  # -m sweeps run their jobs in parallel on the local cores (n_jobs=-1); each job uses one thread.
+  - override hydra/launcher: joblib
   - _self_
 
 seed: 0

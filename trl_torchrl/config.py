@@ -68,6 +68,7 @@ class AlgoConfig:
 class TransferConfig:
     source: str | None = None  # source task whose expert guides learning (null: no transfer)
     checkpoint: str | None = None  # explicit expert checkpoint (overrides the lookup by source)
+    experts_dir: str | None = None  # where the lookup by source searches (null: runs_dir); a shared path on clusters
     init: str = "scratch"  # scratch: fresh student weights; expert: start from the expert's weights
     beta0: float = 0.8  # initial transfer belief (p1 at t = 0, eq. 13)
     steps: int = 3000  # T_tran: env steps over which p1 decays to 0
@@ -95,6 +96,12 @@ class TrainConfig:
 
 
 @dataclass
+class ExperimentConfig:
+    name: str = ""  # set by +experiment=<name>: the W&B group, and the sweep directory runs_dir/<name>
+    scale: float = 1.0  # multiplies the experiment's training budget (0.1 for a quick look; own sweep directory)
+
+
+@dataclass
 class Config:
     task: TaskConfig = field(default_factory=TaskConfig)
     algo: AlgoConfig = field(default_factory=AlgoConfig)
@@ -102,6 +109,7 @@ class Config:
     env: EnvConfig = field(default_factory=EnvConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
     seed: int = 0  # seeds torch, the env's episode stream and the replay sampler
     device: str = "auto"  # learner device: auto (cuda when present), cpu or cuda; the env stays on CPU
     runs_dir: str = "runs"  # where runs live (and where transfer looks for experts)
@@ -156,5 +164,7 @@ def validate(cfg: Any) -> None:
     for key, value in positive.items():
         if value <= 0:
             raise ConfigError(f"{key} must be positive, got {value}: set {key}=<a positive number>")
+    if cfg.experiment.scale <= 0:
+        raise ConfigError(f"experiment.scale must be positive, got {cfg.experiment.scale}: e.g. experiment.scale=0.1")
     if not 0.0 <= cfg.transfer.beta0 <= 1.0:
         raise ConfigError(f"transfer.beta0 must be in [0, 1], got {cfg.transfer.beta0}")

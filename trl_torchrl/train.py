@@ -24,6 +24,7 @@ import hydra
 import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
@@ -57,7 +58,20 @@ def default_run_name(name: str, task: str, algo: str, source: str | None, checkp
     return f"{task}_{algo}_{tag}_seed{seed}"
 
 
+def scaled(n: int, scale: float) -> int:
+    """An experiment's budget `n` times `experiment.scale`, at least 1."""
+    return max(1, round(n * scale))
+
+
+def experiment_dir(name: str, scale: float) -> str:
+    """Where an experiment's sweep writes its runs: scaled-down sweeps get their own directory, so a quick look is
+    never mistaken for (or skipped as) the full-budget run."""
+    return name if scale == 1 else f"{name}_scale{scale:g}"
+
+
 OmegaConf.register_new_resolver("trl_run_name", default_run_name, replace=True)
+OmegaConf.register_new_resolver("trl_scaled", scaled, replace=True)
+OmegaConf.register_new_resolver("trl_experiment_dir", experiment_dir, replace=True)
 register()
 # Installed packages carry the configs inside (pyproject maps conf/ to trl_torchrl/conf); a checkout has conf/.
 _PACKAGED_CONF = Path(__file__).parent / "conf"
@@ -82,7 +96,8 @@ def build_expert(cfg: DictConfig, env, device: torch.device):
     t = cfg.transfer
     if t.source is None and t.checkpoint is None:
         return None, None
-    path = Path(t.checkpoint) if t.checkpoint else find_expert(cfg.runs_dir, t.source, cfg.algo.name)
+    path = Path(t.checkpoint) if t.checkpoint else find_expert(t.experts_dir or cfg.runs_dir, t.source,
+                                                               cfg.algo.name, cfg.seed)
     return load_expert(path, env, cfg.env.action, device)
 
 
@@ -132,9 +147,12 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
             mode = "online" if os.environ.get("WANDB_API_KEY") else "offline"
         tags = [f"task:{cfg.task.name}", f"algo:{cfg.algo.name}", f"seed:{cfg.seed}",
                 f"source:{source or 'none'}", *cfg.logger.tags]
-        kwargs["wandb_kwargs"] = {"project": cfg.logger.project, "group": cfg.logger.group or run_name.rsplit("_seed", 1)[0],
-                                  "tags": tags, "config": OmegaConf.to_container(cfg, resolve=True), "mode": mode,
-                                  "dir": str(run_dir)}
+        setting = run_name.rsplit("_seed", 1)[0]  # the run without its seed: seeds of one setting group together
+        if cfg.experiment.name:
+            tags.append(f"experiment:{cfg.experiment.name}")
+        kwargs["wandb_kwargs"] = {"project": cfg.logger.project, "group": cfg.logger.group or cfg.experiment.name
+                                  or setting, "job_type": setting, "tags": tags, "mode": mode, "dir": str(run_dir),
+                                  "config": OmegaConf.to_container(cfg, resolve=True)}
         if state is not None:
             kwargs["wandb_kwargs"].update(id=state.get("local", {}).get("id"), resume="allow")
             state = None
@@ -182,27 +200,46 @@ def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
 
 
+def run_settings(config: dict[str, Any], budget: bool = True) -> dict[str, Any]:
+    """The settings that make a run what it is: two configs that agree on them describe the same run (where the
+    expert was looked up, how often to log or evaluate, and a resumed run's budget may differ)."""
+    settings = {k: config.get(k) for k in ("task", "algo", "env", "seed")}
+    settings["transfer"] = {k: v for k, v in config.get("transfer", {}).items() if k != "experts_dir"}
+    if budget:
+        settings["train"] = {k: config.get("train", {}).get(k) for k in ("episodes", "frames")}
+    return settings
+
+
 # -- the loop -----------------------------------------------------------------------------------------------------
-def train(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, Any]:
+    """Train one run into `run_dir`. In a sweep (`in_sweep`), a run stopped part-way resumes by itself, so that
+    running a stopped sweep again continues it."""
     validate(cfg)
     device = resolve_device(cfg.device)
     run_name = run_dir.name
     last_path, best_path = run_dir / "checkpoints" / "last.pt", run_dir / "checkpoints" / "best.pt"
     if cfg.train.resume and not last_path.is_file():
         raise ConfigError(f"train.resume=true but {last_path} does not exist: drop train.resume to start this run")
+    now = OmegaConf.to_container(cfg, resolve=True)
     meta_before = read_run(run_dir)
     if meta_before and meta_before.get("status") == "finished" and not cfg.train.resume:
-        # A rerun of a finished run (e.g. of a sweep that stopped part-way) has nothing to do.
+        # A rerun of a finished run (e.g. of a sweep that stopped part-way) has nothing to do, if it is the same run.
+        differ = [k for k, v in run_settings(now).items() if run_settings(meta_before["config"]).get(k) != v]
+        if differ:
+            raise ConfigError(f"{run_dir} holds a finished run with other {', '.join(differ)} settings: use "
+                              "run_name=<new name> or another runs_dir for this one")
         print(f"{run_dir} already finished (see its eval.json): skipping; use run_name=<new name> for another run")
         return json.loads((run_dir / "eval.json").read_text())
-    if not cfg.train.resume and (last_path.exists() or (run_dir / "episodes.csv").exists()):
-        raise ConfigError(f"run directory {run_dir} already holds a run: pass train.resume=true to continue it, or "
-                          "run_name=<new name> to start another")
-    ckpt = checkpoint.load(last_path, map_location=device) if cfg.train.resume else None
+    resume = cfg.train.resume or (in_sweep and last_path.is_file())
+    if not resume and (last_path.exists() or (run_dir / "episodes.csv").exists()):
+        if not in_sweep:
+            raise ConfigError(f"run directory {run_dir} already holds a run: pass train.resume=true to continue it, "
+                              "or run_name=<new name> to start another")
+        print(f"{run_dir} stopped before its first checkpoint: starting it again")
+    ckpt = checkpoint.load(last_path, map_location=device) if resume else None
     if ckpt is not None:
-        now = OmegaConf.to_container(cfg, resolve=True)
-        for key in ("task", "algo", "env", "seed", "transfer"):
-            if ckpt["config"][key] != now[key]:
+        for key, value in run_settings(now, budget=False).items():
+            if run_settings(ckpt["config"], budget=False).get(key) != value:
                 raise ConfigError(f"cannot resume {run_dir}: its {key} settings differ from the ones given now; "
                                   "resume with the original settings or start a new run_name")
 
@@ -380,9 +417,15 @@ def _wandb_id(logger: Logger) -> str | None:
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def main(cfg: DictConfig) -> None:
+    hydra_cfg = HydraConfig.get()
+    in_sweep = hydra_cfg.mode == RunMode.MULTIRUN
     try:
-        train(cfg, Path(HydraConfig.get().runtime.output_dir))
+        train(cfg, Path(hydra_cfg.runtime.output_dir), in_sweep=in_sweep)
     except (ConfigError, ExpertError, checkpoint.CheckpointError) as err:
+        if in_sweep:
+            # Hydra records the failure against this job and reports it once the other jobs are done (an exit
+            # here would take the launcher's worker, and its siblings' runs, down with it).
+            raise
         # One line, no traceback: these name their own fix.
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)

@@ -2,7 +2,10 @@
 
 The lookup rule for `transfer.source=<task>`: among the runs under `runs_dir` whose `run.json` says
 `status: finished`, `task: <task>`, the same algo and no transfer of their own (trained from scratch), take the one
-that finished last, and use its `checkpoints/best.pt` (best greedy evaluation success). `transfer.checkpoint=<path>` skips the lookup.
+with the student's seed if there is one (so a sweep over seeds pairs expert and student seeds, whatever order the
+jobs finished in), else the one that finished last, and use its `checkpoints/best.pt` (best greedy evaluation
+success). `transfer.experts_dir` says where to search (default: `runs_dir`); `transfer.checkpoint=<path>` skips the
+lookup.
 """
 
 from __future__ import annotations
@@ -36,8 +39,9 @@ def read_run(run_dir: Path) -> dict[str, Any] | None:
         return None
 
 
-def find_expert(runs_dir: str | Path, source: str, algo: str) -> Path:
-    """The best checkpoint of the newest finished from-scratch run of `source` with `algo` under `runs_dir`."""
+def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None = None) -> Path:
+    """The best checkpoint of the finished from-scratch run of `source` with `algo` under `runs_dir`: the one with
+    `seed` if any, else the newest."""
     runs_dir = Path(runs_dir)
     candidates = []
     for meta_path in runs_dir.glob("**/run.json"):
@@ -47,14 +51,15 @@ def find_expert(runs_dir: str | Path, source: str, algo: str) -> Path:
                 and scratch:
             best = meta_path.parent / "checkpoints" / "best.pt"
             if best.is_file():
-                candidates.append((meta.get("finished_at", ""), str(best)))
+                candidates.append((meta.get("seed") == seed, meta.get("finished_at", ""), str(best)))
     if not candidates:
         raise ExpertError(
-            f"no finished {algo} run of task {source!r} under {runs_dir}/: train the expert first with "
-            f"`python -m trl_torchrl.train task={source} algo={algo} runs_dir={runs_dir}`, "
+            f"no finished {algo} run of task {source!r} under {runs_dir}/: train the expert there first "
+            f"(`python -m trl_torchrl.train task={source} algo={algo} runs_dir={runs_dir}`; for an experiment's "
+            "transfer runs, `-m +experiment=paper_training` at the same experiment.scale), "
             "or name one with transfer.checkpoint=<path>"
         )
-    return Path(max(candidates)[1])
+    return Path(max(candidates)[-1])
 
 
 def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.device

@@ -10,3 +10,4 @@ checkpoint: null
 init: scratch
 beta0: 0.8
 steps: 3000
+experts_dir: null  # where transfer.source is looked up (null: runs_dir)

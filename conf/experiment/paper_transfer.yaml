@@ -1,0 +1,23 @@
+# @package _global_
+# Section IV.B (Figs. 8-10): experts from each source task guide learning on each target task (three-rule
+# exploration, eq. 13), for DQN and dueling DQN. The paper uses sources left and straight; right is added here,
+# and source = target is kept as the matrix diagonal. Needs the experts of paper_training at the same scale:
+#   python -m trl_torchrl.train -m +experiment=paper_training
+#   python -m trl_torchrl.train -m +experiment=paper_transfer
+# Each job takes the expert with its own seed (else the newest) from the paper_training directory.
+experiment:
+  name: paper_transfer
+train:
+  episodes: ${trl_scaled:4000,${experiment.scale}}
+  eval_every: ${trl_scaled:250,${experiment.scale}}
+transfer:
+  experts_dir: ${runs_dir}/${trl_experiment_dir:paper_training,${experiment.scale}}
+hydra:
+  sweep:
+    dir: ${runs_dir}/${trl_experiment_dir:${experiment.name},${experiment.scale}}
+  sweeper:
+    params:
+      transfer.source: left,straight,right
+      task: left,straight,right
+      algo: dqn,dueling
+      seed: 0,1,2

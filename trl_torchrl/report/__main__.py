@@ -1,0 +1,66 @@
+"""python -m trl_torchrl.report <sweep or runs directory> [--out DIR] [--wandb]"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from trl_torchrl.report import write_report
+
+
+def log_to_wandb(report: dict, project: str, group: str | None, mode: str) -> str:
+    """Log the report's figures (as images) and tables to one W&B run of job type `report`, in the sweep's group,
+    so the dashboard that shows the training runs also shows the paper's figures. Returns the run's directory."""
+    import wandb
+
+    if mode == "auto":
+        mode = "online" if os.environ.get("WANDB_API_KEY") else "offline"
+    experiments = {r.experiment for r in report["runs"] if r.experiment}
+    group = group or (experiments.pop() if len(experiments) == 1 else None)
+    run = wandb.init(project=project, group=group, job_type="report", mode=mode, dir=str(report["out"]),
+                     name=f"report-{group or report['out'].parent.name}", reinit="finish_previous")
+    run.log({f"report/{stem}": wandb.Image(str(path)) for stem, path in report["figures"].items()})
+    for name in ("final", "transfer_metrics"):
+        if not report[name].empty:
+            run.log({f"report/{name}": wandb.Table(dataframe=report[name])})
+    run.log({"report/claims": wandb.Table(columns=["claim", "figure", "verdict", "evidence"],
+                                          data=[[c.claim, c.figure, c.verdict, c.evidence] for c in report["claims"]])})
+    run_dir = run.dir
+    run.finish()
+    return run_dir
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m trl_torchrl.report", description=__doc__)
+    parser.add_argument("root", type=Path, help="a sweep directory (runs/<experiment>) or any directory of runs")
+    parser.add_argument("--out", type=Path, default=None, help="where to write (default: <root>/report)")
+    parser.add_argument("--window", type=int, default=100, help="moving-average window of training curves")
+    parser.add_argument("--threshold", type=float, default=0.5,
+                        help="training success rate (100-episode average) for the time-to-threshold metric")
+    parser.add_argument("--task", default="left", help="target task of Figs. 11-12 (with vs without transfer)")
+    parser.add_argument("--algo", default="dueling", help="algo of Figs. 11-12")
+    parser.add_argument("--wandb", action="store_true", help="also log figures and tables to W&B")
+    parser.add_argument("--project", default="trl-torchrl", help="W&B project")
+    parser.add_argument("--group", default=None, help="W&B group (default: the runs' experiment)")
+    parser.add_argument("--mode", default="auto", choices=("auto", "online", "offline"),
+                        help="W&B mode (auto: online when WANDB_API_KEY is set)")
+    args = parser.parse_args(argv)
+    try:
+        report = write_report(args.root, args.out, args.window, args.threshold, args.task, args.algo)
+    except FileNotFoundError as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    for note in report["notes"]:
+        print(f"note: {note}")
+    print(f"{len(report['runs'])} runs -> {report['out']}: {len(report['figures'])} figures, "
+          f"final_performance.csv, transfer_metrics.csv, claims.csv, summary.md")
+    for c in report["claims"]:
+        print(f"  [{c.verdict}] {c.claim}")
+    if args.wandb:
+        print(f"W&B: {log_to_wandb(report, args.project, args.group, args.mode)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""The paper's figures from runs: each function returns a matplotlib Figure (None when the runs hold no data for
+it). Curves are means across seeds with a 95% bootstrap band; per-run curves are smoothed first."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from trl_torchrl.report import stats  # noqa: E402
+from trl_torchrl.report.runs import Run, select  # noqa: E402
+from trl_torchrl.report.tables import transfer_matrix  # noqa: E402
+
+TASKS = ("left", "straight", "right")
+ALGO_LABEL = {"dqn": "DQN", "dueling": "dueling DQN"}
+ALGO_COLOR = {"dqn": "tab:blue", "dueling": "tab:orange"}
+ARM_COLORS = ["tab:green", "tab:purple", "tab:red", "tab:brown", "tab:pink"]
+
+
+def _band(ax, curves: list, label: str, color: str, x0: int = 1) -> None:
+    mean, lo, hi = stats.curve_band(curves)
+    x = np.arange(x0, x0 + mean.size)
+    ax.plot(x, mean, color=color, label=f"{label} (n={len(curves)})", lw=1.4)
+    if not np.isnan(lo).all():
+        ax.fill_between(x, lo, hi, color=color, alpha=0.2, lw=0)
+
+
+def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100) -> Figure | None:
+    """Figs. 5-7: `column` of episodes.csv (return, distance, speed) vs training episode, per task, DQN vs dueling,
+    from-scratch runs."""
+    scratch = [r for r in runs if r.source is None]
+    tasks = [t for t in TASKS if select(scratch, task=t)]
+    if not tasks:
+        return None
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.4), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for algo in ALGO_LABEL:
+            group = select(scratch, task=task, algo=algo)
+            if group:
+                _band(ax, [stats.smooth(r.episodes[column], window) for r in group], ALGO_LABEL[algo],
+                      ALGO_COLOR[algo])
+        ax.set(title=f"{task}", xlabel="training episode", ylabel=ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{ylabel} during training ({window}-episode moving average; mean over seeds, 95% band)",
+                 fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def transfer_bars(runs: list[Run]) -> Figure | None:
+    """Figs. 8-9: final greedy return of transfer runs, one panel per source task, bars per target task and algo
+    (95% CI over seeds as error bars); the from-scratch mean of each target is the black tick."""
+    tl = [r for r in runs if r.source is not None and r.init == "scratch"]
+    sources = [s for s in TASKS if select(tl, source=s)]
+    if not sources:
+        return None
+    fig, axes = plt.subplots(1, len(sources), figsize=(4.2 * len(sources), 3.4), squeeze=False, sharey=True)
+    width = 0.38
+    for ax, source in zip(axes[0], sources):
+        for k, algo in enumerate(ALGO_LABEL):
+            for i, target in enumerate(TASKS):
+                group = select(tl, source=source, algo=algo, task=target)
+                if not group:
+                    continue
+                mean, lo, hi = stats.bootstrap_ci([r.eval["return"] for r in group])
+                err = None if np.isnan(lo) else [[mean - lo], [hi - mean]]
+                x = i + (k - 0.5) * width
+                ax.bar(x, mean, width, color=ALGO_COLOR[algo], yerr=err, capsize=3, label=f"{ALGO_LABEL[algo]} + TL")
+                base = select(runs, source=None, algo=algo, task=target)
+                if base:
+                    ax.hlines(np.mean([r.eval["return"] for r in base]), x - width / 2, x + width / 2, color="k")
+        ax.set_xticks(range(len(TASKS)), [f"target: {t}" for t in TASKS])
+        ax.set(title=f"source: {source}", ylabel="final greedy return")
+        ax.grid(alpha=0.3, axis="y")
+        handles, labels = ax.get_legend_handles_labels()
+        uniq = dict(zip(labels, handles))  # one entry per algo, not per bar
+        ax.legend(uniq.values(), uniq.keys(), fontsize=8)
+    fig.suptitle("Return after transfer (bars: mean over seeds, 95% CI; black tick: from scratch)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def transfer_heatmaps(runs: list[Run], metric: str = "success_rate") -> Figure | None:
+    """Fig. 10: final greedy `metric` of transfer runs, target task (rows) x source task (columns), DQN + TL and
+    dueling + TL side by side."""
+    frames = {a: transfer_matrix(runs, a, metric) for a in ALGO_LABEL}
+    frames = {a: f for a, f in frames.items() if not f.empty}
+    if not frames:
+        return None
+    fig, axes = plt.subplots(1, len(frames), figsize=(4.4 * len(frames), 3.8), squeeze=False)
+    for ax, (algo, frame) in zip(axes[0], frames.items()):
+        im = ax.imshow(frame.to_numpy(), vmin=0, vmax=1, cmap="viridis")
+        ax.set_xticks(range(frame.shape[1]), frame.columns)
+        ax.set_yticks(range(frame.shape[0]), frame.index)
+        ax.set(xlabel="source task", ylabel="target task", title=f"{ALGO_LABEL[algo]} + TL")
+        for i in range(frame.shape[0]):
+            for j in range(frame.shape[1]):
+                v = frame.iat[i, j]
+                if not np.isnan(v):
+                    ax.text(j, i, f"{v:.2f}", ha="center", va="center", color="w" if v < 0.6 else "k")
+        fig.colorbar(im, ax=ax, fraction=0.046)
+    fig.suptitle(f"{metric.replace('_', ' ')} after transfer (mean over seeds)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _arms(runs: list[Run], task: str, algo: str) -> dict[str, list[Run]]:
+    group = select(runs, task=task, algo=algo)
+    arms: dict[str, list[Run]] = {}
+    for r in sorted(group, key=lambda r: (r.source is not None, r.arm)):
+        arms.setdefault(r.arm, []).append(r)
+    return arms if "scratch" in arms and len(arms) > 1 else {}
+
+
+def cumulative_reward(runs: list[Run], task: str = "left", algo: str = "dueling") -> Figure | None:
+    """Fig. 11: cumulative training reward with and without transfer."""
+    arms = _arms(runs, task, algo)
+    if not arms:
+        return None
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    for k, (arm, group) in enumerate(arms.items()):
+        color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
+        _band(ax, [np.cumsum(r.episodes["return"]) for r in group], f"{ALGO_LABEL[algo]} {arm}", color)
+    ax.set(xlabel="training episode", ylabel="cumulative reward", title=f"{task}: with and without transfer")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def td_error(runs: list[Run], task: str = "left", algo: str = "dueling", window: int = 50) -> Figure | None:
+    """Fig. 12: TD loss (the paper's "error of Q-table") per training episode with and without transfer."""
+    arms = _arms(runs, task, algo)
+    if not arms:
+        return None
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    for k, (arm, group) in enumerate(arms.items()):
+        color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
+        # The loss is NaN before the first update (warm-up): curves start where it is defined.
+        curves = [r.episodes["td_loss"].dropna().to_numpy() for r in group]
+        if min(len(c) for c in curves) == 0:
+            continue
+        x0 = int(min(r.episodes["td_loss"].first_valid_index() or 0 for r in group)) + 1
+        _band(ax, [stats.smooth(c, window) for c in curves], f"{ALGO_LABEL[algo]} {arm}", color, x0=x0)
+    ax.set(xlabel="training episode", ylabel="TD loss", yscale="log", title=f"{task}: TD error ({window}-ep avg)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,90 @@
+"""Gathering finished runs from a sweep or runs directory: each run's record, training episodes and final eval."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter, defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from trl_torchrl.transfer import read_run
+
+
+@dataclass
+class Run:
+    path: Path
+    task: str
+    algo: str
+    source: str | None  # expert's task; None: trained from scratch
+    init: str  # scratch or expert (weight reuse)
+    seed: int
+    budget: str  # "4000 episodes" or "12000 steps": runs of one setting are only pooled at the same budget
+    experiment: str
+    episodes: pd.DataFrame  # episodes.csv
+    eval: dict[str, Any]  # eval.json: final greedy evaluation
+
+    @property
+    def setting(self) -> tuple[str, str, str | None, str]:
+        return self.task, self.algo, self.source, self.init
+
+    @property
+    def arm(self) -> str:
+        """A short label: scratch, tl-<source> or tl-<source>-init."""
+        if self.source is None:
+            return "scratch"
+        return f"tl-{self.source}" + ("-init" if self.init == "expert" else "")
+
+
+def _budget(config: dict[str, Any]) -> str:
+    train = config.get("train", {})
+    return f"{train['frames']} steps" if train.get("frames") else f"{train.get('episodes')} episodes"
+
+
+def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
+    """Finished runs under `root` (any depth), and notes on what was left out and why.
+
+    Where one setting (task, algo, transfer source, init) has runs at several budgets, only the largest budget's runs
+    are kept, so a scaled-down sweep never pools with a full one."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root} is not a directory: point the report at a sweep or runs directory")
+    runs, notes = [], []
+    for meta_path in sorted(root.glob("**/run.json")):
+        run_dir = meta_path.parent
+        meta = read_run(run_dir)
+        if meta is None:
+            notes.append(f"{run_dir}: unreadable run.json, skipped")
+            continue
+        if meta.get("status") != "finished":
+            notes.append(f"{run_dir}: not finished ({meta.get('status')}), skipped")
+            continue
+        try:
+            episodes = pd.read_csv(run_dir / "episodes.csv")
+            final = json.loads((run_dir / "eval.json").read_text())
+        except (OSError, ValueError) as err:
+            notes.append(f"{run_dir}: {type(err).__name__} reading episodes.csv/eval.json, skipped")
+            continue
+        config = meta.get("config", {})
+        runs.append(Run(path=run_dir, task=meta["task"], algo=meta["algo"], source=meta["transfer"].get("source"),
+                        init=meta["transfer"].get("init", "scratch"), seed=int(meta["seed"]), budget=_budget(config),
+                        experiment=config.get("experiment", {}).get("name", ""), episodes=episodes, eval=final))
+    by_setting: dict[tuple, list[Run]] = defaultdict(list)
+    for run in runs:
+        by_setting[run.setting].append(run)
+    kept = []
+    for setting, group in by_setting.items():
+        budgets = Counter(r.budget for r in group)
+        best = max(budgets, key=lambda b: (int(b.split()[0]), budgets[b]))
+        for r in group:
+            if r.budget != best:
+                notes.append(f"{r.path}: budget {r.budget}, but the setting also has runs at {best}: left out")
+        kept += [r for r in group if r.budget == best]
+    return sorted(kept, key=lambda r: (r.task, r.algo, r.arm, r.seed)), notes
+
+
+def select(runs: list[Run], **where: Any) -> list[Run]:
+    """The runs whose attributes equal all of `where` (e.g. task="left", source=None)."""
+    return [r for r in runs if all(getattr(r, k) == v for k, v in where.items())]

@@ -1,0 +1,124 @@
+"""Statistics for claims over seeds: bootstrap intervals, the interquartile mean, bands around learning curves and
+the transfer metrics of Taylor & Stone (2009): jumpstart, asymptotic performance, area ratio, time to threshold.
+
+Every interval is a percentile bootstrap over seeds (runs), the unit that is actually independent; with one seed
+there is no interval (NaN), and claims built on it are reported as inconclusive.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from scipy import stats as scipy_stats
+
+N_BOOT = 5000
+LEVEL = 0.95
+
+
+def iqm(x: Sequence[float]) -> float:
+    """Interquartile mean: the mean of the middle 50% (robust to one bad seed, less noisy than the median)."""
+    x = np.asarray(x, dtype=float)
+    return float(scipy_stats.trim_mean(x, 0.25)) if x.size else float("nan")
+
+
+def bootstrap_ci(x: Sequence[float], stat: Callable[[np.ndarray], float] = np.mean, n_boot: int = N_BOOT,
+                 level: float = LEVEL, seed: int = 0) -> tuple[float, float, float]:
+    """(estimate, low, high): `stat` of `x` and its percentile-bootstrap interval (NaN bounds below 2 values)."""
+    x = np.asarray(x, dtype=float)
+    if x.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    estimate = float(stat(x))
+    if x.size < 2:
+        return estimate, float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    samples = x[rng.integers(0, x.size, (n_boot, x.size))]
+    boot = np.array([stat(s) for s in samples]) if stat is not np.mean else samples.mean(1)
+    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+    return estimate, float(lo), float(hi)
+
+
+def diff_ci(a: Sequence[float], b: Sequence[float], n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0
+            ) -> tuple[float, float, float]:
+    """(mean(a) - mean(b), low, high), resampling the two groups independently (NaN bounds if either has < 2)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.size == 0 or b.size == 0:
+        return float("nan"), float("nan"), float("nan")
+    estimate = float(a.mean() - b.mean())
+    if a.size < 2 or b.size < 2:
+        return estimate, float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    boot = a[rng.integers(0, a.size, (n_boot, a.size))].mean(1) - b[rng.integers(0, b.size, (n_boot, b.size))].mean(1)
+    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+    return estimate, float(lo), float(hi)
+
+
+def pooled_diff_ci(pairs: Sequence[tuple[Sequence[float], Sequence[float]]], n_boot: int = N_BOOT,
+                   level: float = LEVEL, seed: int = 0) -> tuple[float, float, float]:
+    """The mean over cells of mean(a) - mean(b), for (a, b) per cell, with seeds resampled within each cell (NaN
+    bounds if any cell has an arm with < 2 values)."""
+    pairs = [(np.asarray(a, dtype=float), np.asarray(b, dtype=float)) for a, b in pairs]
+    if not pairs or any(a.size == 0 or b.size == 0 for a, b in pairs):
+        return float("nan"), float("nan"), float("nan")
+    estimate = float(np.mean([a.mean() - b.mean() for a, b in pairs]))
+    if any(a.size < 2 or b.size < 2 for a, b in pairs):
+        return estimate, float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    boot = np.mean([a[rng.integers(0, a.size, (n_boot, a.size))].mean(1)
+                    - b[rng.integers(0, b.size, (n_boot, b.size))].mean(1) for a, b in pairs], axis=0)
+    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+    return estimate, float(lo), float(hi)
+
+
+def smooth(x: Sequence[float], window: int) -> np.ndarray:
+    """Trailing moving average (shorter at the start), the usual way to draw noisy per-episode curves."""
+    x = np.asarray(x, dtype=float)
+    if x.size == 0:
+        return x
+    c = np.cumsum(np.insert(x, 0, 0.0))
+    n = np.minimum(np.arange(1, x.size + 1), window)
+    return (c[1:] - c[np.arange(1, x.size + 1) - n]) / n
+
+
+def curve_band(curves: Sequence[Sequence[float]], n_boot: int = 1000, level: float = LEVEL, seed: int = 0
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean across seeds of curves cut to the shortest, with a pointwise bootstrap band (NaN for one seed)."""
+    n = min(len(c) for c in curves)
+    y = np.stack([np.asarray(c, dtype=float)[:n] for c in curves])
+    mean = y.mean(0)
+    if len(y) < 2:
+        return mean, np.full(n, np.nan), np.full(n, np.nan)
+    rng = np.random.default_rng(seed)
+    boot = y[rng.integers(0, len(y), (n_boot, len(y)))].mean(1)
+    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)], axis=0)
+    return mean, lo, hi
+
+
+def time_to_threshold(x: Sequence[float], threshold: float, window: int = 100) -> int | None:
+    """First episode (1-based) at which the `window`-episode moving average of `x` reaches `threshold`; None if never.
+    The average needs a full window, so a lucky first episode does not count."""
+    x = np.asarray(x, dtype=float)
+    if x.size < window:
+        return None
+    avg = smooth(x, window)
+    hit = np.flatnonzero(avg[window - 1:] >= threshold)
+    return int(hit[0] + window) if hit.size else None
+
+
+def jumpstart(x: Sequence[float], first: int = 50) -> float:
+    """Mean of the first `first` episodes: initial performance, before much learning (Taylor & Stone's jumpstart is
+    the difference of this between the transfer and the from-scratch learner)."""
+    x = np.asarray(x, dtype=float)
+    return float(x[:first].mean()) if x.size else float("nan")
+
+
+def asymptotic(x: Sequence[float], last: int = 100) -> float:
+    """Mean of the last `last` episodes: performance at the end of the budget."""
+    x = np.asarray(x, dtype=float)
+    return float(x[-last:].mean()) if x.size else float("nan")
+
+
+def area(x: Sequence[float]) -> float:
+    """Area under a per-episode curve, per episode (the mean), so runs of different lengths compare."""
+    x = np.asarray(x, dtype=float)
+    return float(x.mean()) if x.size else float("nan")

@@ -1,0 +1,88 @@
+"""The report's tables: final greedy performance per setting, and transfer metrics per source -> target pair."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+import pandas as pd
+
+from trl_torchrl.report import stats
+from trl_torchrl.report.runs import Run, select
+
+FINAL_METRICS = ("success_rate", "collision_rate", "no_collision_rate", "return", "distance", "speed")
+
+
+def final_performance(runs: list[Run]) -> pd.DataFrame:
+    """One row per setting: each final-eval metric's mean over seeds with a 95% bootstrap CI, and the IQM of the
+    success rate where there are at least 4 seeds (below that it is just a noisier mean)."""
+    groups: dict[tuple, list[Run]] = defaultdict(list)
+    for r in runs:
+        groups[r.setting].append(r)
+    rows = []
+    for (task, algo, source, init), group in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        row = {"task": task, "algo": algo, "arm": group[0].arm, "source": source, "init": init,
+               "seeds": " ".join(str(r.seed) for r in group), "n_seeds": len(group), "budget": group[0].budget,
+               "eval_episodes": int(np.mean([r.eval["episodes"] for r in group]))}
+        for m in FINAL_METRICS:
+            row[m], row[f"{m}_lo"], row[f"{m}_hi"] = stats.bootstrap_ci([r.eval[m] for r in group])
+        succ = [r.eval["success_rate"] for r in group]
+        row["success_rate_iqm"] = stats.iqm(succ) if len(succ) >= 4 else float("nan")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def transfer_metrics(runs: list[Run], threshold: float = 0.5, window: int = 100, first: int = 50
+                     ) -> pd.DataFrame:
+    """Taylor & Stone's metrics for every (algo, source, target) with transfer runs and from-scratch runs of the
+    target: jumpstart (mean return and success of the first `first` training episodes), asymptotic return (last
+    100), final greedy success, area ratio (area under the training success curve, transfer / scratch) and time
+    to threshold (first episode at which the `window`-episode training success reaches `threshold`), with the
+    transfer - scratch differences' 95% CIs over seeds."""
+    rows = []
+    transferred = sorted({(r.algo, r.source, r.init, r.task) for r in runs if r.source is not None})
+    for algo, source, init, target in transferred:
+        tl = select(runs, algo=algo, source=source, init=init, task=target)
+        base = select(runs, algo=algo, source=None, task=target)
+        if not base:
+            continue
+        row = {"algo": algo, "source": source, "init": init, "target": target, "n_tl": len(tl),
+               "n_scratch": len(base)}
+        per_run = {
+            "jumpstart_return": lambda r: stats.jumpstart(r.episodes["return"], first),
+            "jumpstart_success": lambda r: stats.jumpstart(r.episodes["success"], first),
+            "asymptotic_return": lambda r: stats.asymptotic(r.episodes["return"]),
+        }
+        for name, fn in per_run.items():
+            a, b = [fn(r) for r in tl], [fn(r) for r in base]
+            row[f"{name}_tl"], row[f"{name}_scratch"] = float(np.mean(a)), float(np.mean(b))
+            row[f"{name}_diff"], row[f"{name}_diff_lo"], row[f"{name}_diff_hi"] = stats.diff_ci(a, b)
+        a, b = [r.eval["success_rate"] for r in tl], [r.eval["success_rate"] for r in base]
+        row["final_success_tl"], row["final_success_scratch"] = float(np.mean(a)), float(np.mean(b))
+        row["final_success_diff"], row["final_success_diff_lo"], row["final_success_diff_hi"] = stats.diff_ci(a, b)
+        area_tl = np.mean([stats.area(r.episodes["success"]) for r in tl])
+        area_base = np.mean([stats.area(r.episodes["success"]) for r in base])
+        row["area_ratio"] = float(area_tl / area_base) if area_base > 0 else float("nan")
+        for arm, group in (("tl", tl), ("scratch", base)):
+            hits = [stats.time_to_threshold(r.episodes["success"], threshold, window) for r in group]
+            reached = [h for h in hits if h is not None]
+            row[f"time_to_threshold_{arm}"] = float(np.median(reached)) if reached else float("nan")
+            row[f"reached_{arm}"] = f"{len(reached)}/{len(group)}"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def transfer_matrix(runs: list[Run], algo: str, metric: str = "success_rate") -> pd.DataFrame:
+    """Mean final `metric` of the transfer runs of `algo`: rows target task, columns source task (weight reuse
+    runs excluded; the paper's matrix is the three-rule transfer)."""
+    cells = defaultdict(list)
+    for r in runs:
+        if r.algo == algo and r.source is not None and r.init == "scratch":
+            cells[(r.task, r.source)].append(r.eval[metric])
+    if not cells:
+        return pd.DataFrame()
+    tasks = ["left", "straight", "right"]
+    frame = pd.DataFrame(np.nan, index=pd.Index(tasks, name="target"), columns=pd.Index(tasks, name="source"))
+    for (target, source), values in cells.items():
+        frame.loc[target, source] = float(np.mean(values))
+    return frame.dropna(how="all").dropna(axis=1, how="all")

@@ -73,16 +73,16 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
     budgets = sorted({r.budget for r in runs})
     seeds = sorted({r.seed for r in runs})
     parts = [f"# Report: `{root}`", "",
-             f"{len(runs)} finished runs; budgets: {', '.join(budgets) or 'none'}; seeds: "
+             (f"{len(runs)} finished runs; budgets: {', '.join(budgets) or 'none'}; seeds: "
              f"{', '.join(map(str, seeds)) or 'none'}. The paper trains 4000 episodes per run and reports single "
              "runs; here every number is a mean over seeds with a 95% percentile-bootstrap CI over seeds (no "
              "interval with one seed). Final metrics are greedy evaluations on the runs' fixed evaluation scenes "
-             "(eval.json); success = reached the task's exit without a collision.", ""]
+             "(eval.json); success = reached the task's exit without a collision."), ""]
     if notes:
         parts += ["Left out:", *[f"- {n}" for n in notes], ""]
     parts += ["## The paper's claims", "",
-              "Rule: *supported* when the 95% CI of the difference excludes 0 in the claimed direction (for "
-              "'alike': lies within +-0.10), *not supported* when it excludes 0 the other way, else *inconclusive*.",
+              ("Rule: *supported* when the 95% CI of the difference excludes 0 in the claimed direction (for "
+              "'alike': lies within +-0.10), *not supported* when it excludes 0 the other way, else *inconclusive*."),
               "", "| claim | figure | verdict | evidence |", "|---|---|---|---|"]
     for c in claims:
         parts.append(f"| {c.claim} | {c.figure} | **{c.verdict}** | {c.evidence} |")

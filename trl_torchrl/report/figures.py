@@ -6,13 +6,13 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
 
-from trl_torchrl.report import stats  # noqa: E402
-from trl_torchrl.report.runs import Run, select  # noqa: E402
-from trl_torchrl.report.tables import transfer_matrix  # noqa: E402
+from trl_torchrl.report import stats
+from trl_torchrl.report.runs import Run, select
+from trl_torchrl.report.tables import transfer_matrix
 
 TASKS = ("left", "straight", "right")
 ALGO_LABEL = {"dqn": "DQN", "dueling": "dueling DQN"}
@@ -37,11 +37,10 @@ def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100
         return None
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.4), squeeze=False)
     for ax, task in zip(axes[0], tasks):
-        for algo in ALGO_LABEL:
+        for algo, label in ALGO_LABEL.items():
             group = select(scratch, task=task, algo=algo)
             if group:
-                _band(ax, [stats.smooth(r.episodes[column], window) for r in group], ALGO_LABEL[algo],
-                      ALGO_COLOR[algo])
+                _band(ax, [stats.smooth(r.episodes[column], window) for r in group], label, ALGO_COLOR[algo])
         ax.set(title=f"{task}", xlabel="training episode", ylabel=ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)

@@ -75,7 +75,7 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
     for run in runs:
         by_setting[run.setting].append(run)
     kept = []
-    for setting, group in by_setting.items():
+    for group in by_setting.values():
         budgets = Counter(r.budget for r in group)
         best = max(budgets, key=lambda b: (int(b.split()[0]), budgets[b]))
         for r in group:

@@ -200,14 +200,21 @@ def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
 
 
-def run_settings(config: dict[str, Any], budget: bool = True) -> dict[str, Any]:
-    """The settings that make a run what it is: two configs that agree on them describe the same run (where the
-    expert was looked up, how often to log or evaluate, and a resumed run's budget may differ)."""
-    settings = {k: config.get(k) for k in ("task", "algo", "env", "seed")}
-    settings["transfer"] = {k: v for k, v in config.get("transfer", {}).items() if k != "experts_dir"}
-    if budget:
-        settings["train"] = {k: config.get("train", {}).get(k) for k in ("episodes", "frames")}
-    return settings
+def differing_settings(saved: dict[str, Any], now: dict[str, Any], budget: bool = True) -> list[str]:
+    """The config groups in which `now` describes another run than the `saved` config of a run directory.
+
+    A run is its task, algo, env, seed, transfer and (unless resuming) budget; where it looked up its expert and how
+    often it logs or evaluates do not count. Keys the saved config lacks (fields added to the schema since, at their
+    defaults) do not count either, so runs stay valid across versions."""
+    keys = ["task", "algo", "env", "seed", "transfer"] + (["train"] if budget else [])
+    ignore = {"transfer": {"experts_dir"}, "train": set(now.get("train", {})) - {"episodes", "frames"}}
+
+    def same(old: Any, new: Any, skip: set = frozenset()) -> bool:
+        if isinstance(old, dict) and isinstance(new, dict):
+            return all(k in skip or k not in new or same(v, new[k]) for k, v in old.items())
+        return old == new
+
+    return [k for k in keys if k in saved and not same(saved[k], now.get(k), ignore.get(k, set()))]
 
 
 # -- the loop -----------------------------------------------------------------------------------------------------
@@ -224,7 +231,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     meta_before = read_run(run_dir)
     if meta_before and meta_before.get("status") == "finished" and not cfg.train.resume:
         # A rerun of a finished run (e.g. of a sweep that stopped part-way) has nothing to do, if it is the same run.
-        differ = [k for k, v in run_settings(now).items() if run_settings(meta_before["config"]).get(k) != v]
+        differ = differing_settings(meta_before["config"], now)
         if differ:
             raise ConfigError(f"{run_dir} holds a finished run with other {', '.join(differ)} settings: use "
                               "run_name=<new name> or another runs_dir for this one")
@@ -237,11 +244,13 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
                               "or run_name=<new name> to start another")
         print(f"{run_dir} stopped before its first checkpoint: starting it again")
     ckpt = checkpoint.load(last_path, map_location=device) if resume else None
+    if ckpt is not None and not cfg.train.resume:
+        print(f"{run_dir} stopped at episode {ckpt['counters']['episodes']}: resuming it")
     if ckpt is not None:
-        for key, value in run_settings(now, budget=False).items():
-            if run_settings(ckpt["config"], budget=False).get(key) != value:
-                raise ConfigError(f"cannot resume {run_dir}: its {key} settings differ from the ones given now; "
-                                  "resume with the original settings or start a new run_name")
+        differ = differing_settings(ckpt["config"], now, budget=False)
+        if differ:
+            raise ConfigError(f"cannot resume {run_dir}: its {', '.join(differ)} settings differ from the ones given "
+                              "now; resume with the original settings or start a new run_name")
 
     if device.type == "cpu":
         # The Q-net is tiny: extra intra-op threads only spin and take the core from the simulator (and from a

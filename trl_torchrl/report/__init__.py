@@ -11,7 +11,6 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
@@ -129,7 +128,6 @@ def write_report(root: str | Path, out: str | Path | None = None, window: int = 
     for stem, fig in build_figures(runs, window, task, algo).items():
         figure_files[stem] = out / f"{stem}.png"
         fig.savefig(figure_files[stem], dpi=120)
-        plt.close(fig)
     claims = check_claims(runs)
     pd.DataFrame([asdict(c) for c in claims]).to_csv(out / "claims.csv", index=False)
     (out / "summary.md").write_text(summary_markdown(root, runs, notes, claims, final, metrics, figure_files, out,

@@ -1,12 +1,11 @@
 """The paper's figures from runs: each function returns a matplotlib Figure (None when the runs hold no data for
-it). Curves are means across seeds with a 95% bootstrap band; per-run curves are smoothed first."""
+it). Curves are means across seeds with a 95% bootstrap band; per-run curves are smoothed first.
+
+Figures are built with matplotlib's object API (no pyplot): no global backend or figure state, so the same
+functions serve scripts, headless CI and notebooks."""
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -35,7 +34,8 @@ def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100
     tasks = [t for t in TASKS if select(scratch, task=t)]
     if not tasks:
         return None
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.4), squeeze=False)
+    fig = Figure(figsize=(max(6.0, 4.2 * len(tasks)), 3.4))
+    axes = fig.subplots(1, len(tasks), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         for algo, label in ALGO_LABEL.items():
             group = select(scratch, task=task, algo=algo)
@@ -44,7 +44,7 @@ def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100
         ax.set(title=f"{task}", xlabel="training episode", ylabel=ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"{ylabel} during training ({window}-episode moving average; mean over seeds, 95% band)",
+    fig.suptitle(f"{ylabel} during training\n({window}-episode moving average; mean over seeds, 95% band)",
                  fontsize=10)
     fig.tight_layout()
     return fig
@@ -57,7 +57,8 @@ def transfer_bars(runs: list[Run]) -> Figure | None:
     sources = [s for s in TASKS if select(tl, source=s)]
     if not sources:
         return None
-    fig, axes = plt.subplots(1, len(sources), figsize=(4.2 * len(sources), 3.4), squeeze=False, sharey=True)
+    fig = Figure(figsize=(max(6.0, 4.2 * len(sources)), 3.6))
+    axes = fig.subplots(1, len(sources), squeeze=False, sharey=True)
     width = 0.38
     for ax, source in zip(axes[0], sources):
         for k, algo in enumerate(ALGO_LABEL):
@@ -73,12 +74,14 @@ def transfer_bars(runs: list[Run]) -> Figure | None:
                 if base:
                     ax.hlines(np.mean([r.eval["return"] for r in base]), x - width / 2, x + width / 2, color="k")
         ax.set_xticks(range(len(TASKS)), [f"target: {t}" for t in TASKS])
+        ax.set_xlim(-0.6, len(TASKS) - 0.4)
         ax.set(title=f"source: {source}", ylabel="final greedy return")
         ax.grid(alpha=0.3, axis="y")
         handles, labels = ax.get_legend_handles_labels()
         uniq = dict(zip(labels, handles))  # one entry per algo, not per bar
         ax.legend(uniq.values(), uniq.keys(), fontsize=8)
-    fig.suptitle("Return after transfer (bars: mean over seeds, 95% CI; black tick: from scratch)", fontsize=10)
+    fig.suptitle("Final greedy return after transfer\n(bars: mean over seeds, 95% CI; black tick: from scratch)",
+                 fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -90,7 +93,8 @@ def transfer_heatmaps(runs: list[Run], metric: str = "success_rate") -> Figure |
     frames = {a: f for a, f in frames.items() if not f.empty}
     if not frames:
         return None
-    fig, axes = plt.subplots(1, len(frames), figsize=(4.4 * len(frames), 3.8), squeeze=False)
+    fig = Figure(figsize=(max(6.0, 4.4 * len(frames)), 3.8))
+    axes = fig.subplots(1, len(frames), squeeze=False)
     for ax, (algo, frame) in zip(axes[0], frames.items()):
         im = ax.imshow(frame.to_numpy(), vmin=0, vmax=1, cmap="viridis")
         ax.set_xticks(range(frame.shape[1]), frame.columns)
@@ -120,7 +124,8 @@ def cumulative_reward(runs: list[Run], task: str = "left", algo: str = "dueling"
     arms = _arms(runs, task, algo)
     if not arms:
         return None
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    fig = Figure(figsize=(5.5, 3.6))
+    ax = fig.subplots()
     for k, (arm, group) in enumerate(arms.items()):
         color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
         _band(ax, [np.cumsum(r.episodes["return"]) for r in group], f"{ALGO_LABEL[algo]} {arm}", color)
@@ -136,7 +141,8 @@ def td_error(runs: list[Run], task: str = "left", algo: str = "dueling", window:
     arms = _arms(runs, task, algo)
     if not arms:
         return None
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    fig = Figure(figsize=(5.5, 3.6))
+    ax = fig.subplots()
     for k, (arm, group) in enumerate(arms.items()):
         color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
         # The loss is NaN before the first update (warm-up): curves start where it is defined.

@@ -47,7 +47,7 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
     """Finished runs under `root` (any depth), and notes on what was left out and why.
 
     Where one setting (task, algo, transfer source, init) has runs at several budgets, only the largest budget's runs
-    are kept, so a scaled-down sweep never pools with a full one."""
+    are kept, so a scaled-down sweep never pools with a full one; a seed is counted once per setting."""
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"{root} is not a directory: point the report at a sweep or runs directory")
@@ -81,7 +81,15 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
         for r in group:
             if r.budget != best:
                 notes.append(f"{r.path}: budget {r.budget}, but the setting also has runs at {best}: left out")
-        kept += [r for r in group if r.budget == best]
+        seen: set[int] = set()
+        for r in group:
+            # The same seed of one setting twice (e.g. tl_vs_scratch's scratch arm beside paper_training's, at one
+            # budget) is one run repeated, not another sample: keep the first.
+            if r.budget == best and r.seed in seen:
+                notes.append(f"{r.path}: seed {r.seed} of this setting already counted, left out")
+            elif r.budget == best:
+                seen.add(r.seed)
+                kept.append(r)
     return sorted(kept, key=lambda r: (r.task, r.algo, r.arm, r.seed)), notes
 
 

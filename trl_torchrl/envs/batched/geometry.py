@@ -1,0 +1,160 @@
+"""highway-env's four-way intersection (`IntersectionEnv._make_road`) as a table of 20 lanes in tensors.
+
+Lane `5 * c + k` is lane kind `k` added at corner `c` (0 south, 1 west, 2 north, 3 east), in highway-env's order:
+k = 0 incoming `o{c} -> ir{c}`, 1 right turn `ir{c} -> il{c-1}`, 2 left turn `ir{c} -> il{c+1}`, 3 straight
+`ir{c} -> il{c+2}`, 4 exit `il{c-1} -> o{c-1}`. That is also the order in which highway-env's
+`get_closest_lane_index` visits the lanes, so `argmin` ties resolve the same way.
+
+All lane functions take per-element lane parameters (`Lanes.take(idx)`) and evaluate both lane types, keeping
+the right one with `where`: no branching, any batch shape.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import torch
+
+LANE_WIDTH = 4.0
+SPEED_LIMIT = 10.0
+VEHICLE_LENGTH = 5.0  # AbstractLane.VEHICLE_LENGTH: on_lane / after_end margins
+N_LANES = 20
+IN, RIGHT, LEFT, STRAIGHT, EXIT = range(5)
+TURN_OF_TASK = {"right": RIGHT, "left": LEFT, "straight": STRAIGHT}
+
+
+def wrap_to_pi(x: torch.Tensor) -> torch.Tensor:
+    return torch.remainder(x + math.pi, 2 * math.pi) - math.pi  # Python-style modulo, as utils.wrap_to_pi
+
+
+def destination_corner(origin: torch.Tensor | int, turn: torch.Tensor | int):
+    """Exit corner of a route entering at `origin` and taking turn kind `turn` (RIGHT, LEFT or STRAIGHT)."""
+    shift = {RIGHT: 3, LEFT: 1, STRAIGHT: 2}
+    if isinstance(turn, int):
+        return (origin + shift[turn]) % 4
+    return (origin + torch.where(turn == RIGHT, 3, torch.where(turn == LEFT, 1, 2))) % 4
+
+
+def route_lanes(origin, turn):
+    """The three lane ids of a route: incoming, turn, exit (the exit into o{d} is added at corner d + 1)."""
+    dest = destination_corner(origin, turn)
+    return 5 * origin + IN, 5 * origin + turn, 5 * ((dest + 1) % 4) + EXIT
+
+
+@dataclass
+class Lanes:
+    """Per-lane parameters; straight lanes use start/direction/length/heading, arcs center/radius/phase/sense."""
+
+    circular: torch.Tensor  # bool
+    start: torch.Tensor  # [..., 2]
+    direction: torch.Tensor  # [..., 2] unit vector (straight)
+    length: torch.Tensor
+    heading: torch.Tensor  # straight lanes' constant heading
+    center: torch.Tensor  # [..., 2]
+    radius: torch.Tensor
+    start_phase: torch.Tensor
+    sense: torch.Tensor  # +1 clockwise (in highway-env's sense), -1 otherwise
+    priority: torch.Tensor  # int64
+    is_exit: torch.Tensor  # bool: an `il -> o` lane (arrival and removal tests)
+
+    def take(self, idx: torch.Tensor) -> Lanes:
+        return Lanes(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
+    def to(self, device=None, dtype=None) -> Lanes:
+        out = {}
+        for f in fields(self):
+            t = getattr(self, f.name)
+            out[f.name] = t.to(device=device, dtype=dtype if t.is_floating_point() else None)
+        return Lanes(**out)
+
+
+def build_lanes(device=None, dtype=torch.float32) -> Lanes:
+    """The 20 lanes, computed as `_make_road` does (float64, then cast)."""
+    w = LANE_WIDTH
+    right_r = w + 5
+    left_r = right_r + w
+    outer = right_r + w / 2
+    access = 100.0
+    rows = []
+    for corner in range(4):
+        a = math.radians(90 * corner)
+        rot = torch.tensor([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]], dtype=torch.float64)
+        prio = 3 if corner % 2 else 1
+
+        def v(x, y):
+            return rot @ torch.tensor([x, y], dtype=torch.float64)
+
+        rows.append(("s", v(w / 2, access + outer), v(w / 2, outer), prio, False))
+        rows.append(("c", v(outer, outer), right_r, a + math.pi, a + 1.5 * math.pi, True, prio))
+        rows.append(("c", v(-left_r + w / 2, left_r - w / 2), left_r, a, a - 0.5 * math.pi, False, prio - 1))
+        rows.append(("s", v(w / 2, outer), v(w / 2, -outer), prio, False))
+        rows.append(("s", v(outer, w / 2), v(access + outer, w / 2), prio, True))  # exit: end -> start, flipped
+    cols: dict[str, list] = {f.name: [] for f in fields(Lanes)}
+    zero2 = torch.zeros(2, dtype=torch.float64)
+    for row in rows:
+        if row[0] == "s":
+            _, start, end, prio, is_exit = row
+            d = end - start
+            length = torch.linalg.norm(d)
+            vals = dict(circular=False, start=start, direction=d / length, length=length,
+                        heading=torch.atan2(d[1], d[0]), center=zero2, radius=1.0, start_phase=0.0, sense=1.0,
+                        priority=prio, is_exit=is_exit)
+        else:
+            _, center, radius, p0, p1, clockwise, prio = row
+            sense = 1.0 if clockwise else -1.0
+            vals = dict(circular=True, start=zero2, direction=zero2, length=radius * (p1 - p0) * sense, heading=0.0,
+                        center=center, radius=float(radius), start_phase=p0, sense=sense, priority=prio,
+                        is_exit=False)
+        for k, val in vals.items():
+            cols[k].append(torch.as_tensor(val, dtype=torch.float64) if not isinstance(val, bool) else val)
+    lanes = Lanes(
+        circular=torch.tensor(cols["circular"]),
+        start=torch.stack(cols["start"]), direction=torch.stack(cols["direction"]),
+        length=torch.stack(cols["length"]), heading=torch.stack(cols["heading"]),
+        center=torch.stack(cols["center"]), radius=torch.stack(cols["radius"]),
+        start_phase=torch.stack(cols["start_phase"]), sense=torch.stack(cols["sense"]),
+        priority=torch.tensor([int(p) for p in cols["priority"]]), is_exit=torch.tensor(cols["is_exit"]),
+    )
+    return lanes.to(device=device, dtype=dtype)
+
+
+def local_coordinates(lane: Lanes, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(longitudinal, lateral) of world points in their lanes (`StraightLane` / `CircularLane.local_coordinates`)."""
+    dx, dy = x - lane.start[..., 0], y - lane.start[..., 1]
+    ux, uy = lane.direction[..., 0], lane.direction[..., 1]
+    s_straight, r_straight = dx * ux + dy * uy, -dx * uy + dy * ux
+    cx, cy = x - lane.center[..., 0], y - lane.center[..., 1]
+    phi = lane.start_phase + wrap_to_pi(torch.atan2(cy, cx) - lane.start_phase)
+    s_arc = lane.sense * (phi - lane.start_phase) * lane.radius
+    r_arc = lane.sense * (lane.radius - torch.sqrt(cx * cx + cy * cy))
+    return torch.where(lane.circular, s_arc, s_straight), torch.where(lane.circular, r_arc, r_straight)
+
+
+def heading_at(lane: Lanes, s: torch.Tensor) -> torch.Tensor:
+    phi = lane.sense * s / lane.radius + lane.start_phase
+    return torch.where(lane.circular, phi + 0.5 * math.pi * lane.sense, lane.heading.expand_as(phi))
+
+
+def position(lane: Lanes, s: torch.Tensor, r: torch.Tensor | float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    ux, uy = lane.direction[..., 0], lane.direction[..., 1]
+    xs, ys = lane.start[..., 0] + s * ux - r * uy, lane.start[..., 1] + s * uy + r * ux
+    phi = lane.sense * s / lane.radius + lane.start_phase
+    rad = lane.radius - r * lane.sense
+    xa, ya = lane.center[..., 0] + rad * torch.cos(phi), lane.center[..., 1] + rad * torch.sin(phi)
+    return torch.where(lane.circular, xa, xs), torch.where(lane.circular, ya, ys)
+
+
+def on_lane(lane: Lanes, s: torch.Tensor, r: torch.Tensor, margin: float = 0.0) -> torch.Tensor:
+    return (r.abs() <= LANE_WIDTH / 2 + margin) & (s >= -VEHICLE_LENGTH) & (s < lane.length + VEHICLE_LENGTH)
+
+
+def closest_lane(lanes: Lanes, x: torch.Tensor, y: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
+    """`RoadNetwork.get_closest_lane_index`: argmin over all 20 lanes of |lat| + distance past the ends +
+    |heading error| (`distance_with_heading`). Returns lane ids shaped like `x`."""
+    shape = x.shape
+    xs, ys, hs = x.reshape(-1, 1), y.reshape(-1, 1), heading.reshape(-1, 1)
+    s, r = local_coordinates(lanes, xs, ys)  # [M, 20]
+    angle = wrap_to_pi(hs - heading_at(lanes, s)).abs()
+    dist = r.abs() + (s - lanes.length).clamp(min=0) + (-s).clamp(min=0) + angle
+    return dist.argmin(-1).reshape(shape)

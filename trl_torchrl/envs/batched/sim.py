@@ -1,0 +1,222 @@
+"""B intersection scenes as in `TaskIntersectionEnv`: reset (spawning, 3 s warm-up, challenger, ego), one decision
+(20 frames with the ego's action), observation, reward, termination, removal and spawning of vehicles.
+
+Random draws are counter-based (`dynamics.uniform`): draw k of a scene depends only on the scene's key, so a scene
+replays the same way whatever the batch size or the other scenes do. They follow highway-env's distributions,
+not its numpy stream: a batched scene is not the highway-env scene of the same seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from trl_torchrl.envs.batched import dynamics as dyn
+from trl_torchrl.envs.batched import geometry as geo
+from trl_torchrl.envs.batched.dynamics import State
+
+
+@dataclass
+class SimConfig:
+    task: str = "left"
+    action: str = "accel"
+    duration: float = 15.0
+    simulation_frequency: int = 20
+    spawn_probability: float = 0.6
+    initial_vehicle_count: int = 10
+    vehicles_count: int = 15  # observed rows: the ego + the 14 nearest
+    absolute: bool = True
+    features_range: tuple = ((-100.0, 100.0), (-100.0, 100.0), (-20.0, 20.0), (-20.0, 20.0))  # x, y, vx, vy
+    accelerations: tuple = (-5.0, 0.0, 5.0)
+    speed_range: tuple = (0.0, 10.0)
+    target_speeds: tuple = (0.0, 4.5, 9.0)
+    collision_reward: float = -5.0
+    high_speed_reward: float = 1.0
+    arrived_reward: float = 1.0
+    reward_speed_range: tuple = (7.0, 9.0)
+    max_vehicles: int = 32  # slots per scene, the ego included; a spawn into a full scene is skipped
+
+
+# Draw-number blocks: 8 numbers per spawn attempt; reset uses attempts 0..15, decision t attempt 16 + t.
+_EGO_ATTEMPT, _CHALLENGER_ATTEMPT, _FIRST_STEP_ATTEMPT = 14, 15, 16
+PERCEPTION_DISTANCE = 200.0  # AbstractEnv.PERCEPTION_DISTANCE = 5 * MAX_SPEED
+
+
+class Simulator:
+    def __init__(self, cfg: SimConfig, batch_size: int, device="cpu", dtype=torch.float32) -> None:
+        self.cfg, self.batch_size, self.device, self.dtype = cfg, batch_size, torch.device(device), dtype
+        self.lanes = geo.build_lanes(self.device, dtype)
+        self.dt = 1.0 / cfg.simulation_frequency
+        self.frames = int(cfg.simulation_frequency)  # one decision per second (policy_frequency 1)
+        self.turn = geo.TURN_OF_TASK[cfg.task]
+        dest = geo.destination_corner(0, self.turn)
+        self.exit_lane = 5 * ((dest + 1) % 4) + geo.EXIT
+        self.accelerations = torch.tensor(cfg.accelerations, device=self.device, dtype=dtype)
+        self.target_speeds = torch.tensor(cfg.target_speeds, device=self.device, dtype=dtype)
+        self.state = State.empty(batch_size, cfg.max_vehicles, self.device, dtype)
+        self.spawn_overflows = 0  # spawns skipped because a scene had no free slot
+
+    # -- spawning ---------------------------------------------------------------------------------------------------
+    def spawn(self, st: State, attempt: torch.Tensor | int, longitudinal: float, position_deviation: float = 1.0,
+              speed_deviation: float = 1.0, probability: float = 0.6, go_straight: bool = False) -> None:
+        """`IntersectionEnv._spawn_vehicle` in every scene of `st`: with `probability`, a vehicle on a random
+        incoming lane, `longitudinal + 5 + N(0, position_deviation)` m along it at `8 + N(0, speed_deviation)` m/s,
+        heading for a random other exit; dropped if it would be within 15 m of a vehicle."""
+        dt = self.dtype
+        draw = attempt * 8
+
+        def u(k):
+            return dyn.uniform(st.key, draw + k, dt)
+
+        def nrm(k):
+            return dyn.normal(st.key, draw + k, dt)
+
+        ok = u(0) <= probability
+        r0 = (u(1) * 4).long().clamp(max=3)
+        r1 = (r0 + 2) % 4 if go_straight else (r0 + 1 + (u(2) * 3).long().clamp(max=2)) % 4
+        turn = torch.tensor([0, geo.LEFT, geo.STRAIGHT, geo.RIGHT], device=st.x.device)[(r1 - r0) % 4]
+        lon = longitudinal + 5.0 + nrm(3) * position_deviation
+        speed = 8.0 + nrm(4) * speed_deviation
+        lane_in = self.lanes.take(5 * r0)
+        x, y = geo.position(lane_in, lon)
+        heading = geo.heading_at(lane_in, lon)
+        d2 = (st.x - x.unsqueeze(1)) ** 2 + (st.y - y.unsqueeze(1)) ** 2
+        ok = ok & ~(st.alive & (d2 < 15.0**2)).any(1)
+        free = ~st.alive
+        free[:, 0] = False  # slot 0 is the ego's
+        has_free = free.any(1)
+        self.spawn_overflows += int((ok & ~has_free).sum())
+        ok = ok & has_free
+        slot = free.to(torch.int8).argmax(1)
+        b = ok.nonzero(as_tuple=True)[0]
+        if b.numel() == 0:
+            return
+        n = slot[b]
+        route = torch.stack(geo.route_lanes(r0, turn), -1)
+        st.x[b, n], st.y[b, n], st.heading[b, n], st.speed[b, n] = x[b], y[b], heading[b], speed[b]
+        st.alive[b, n], st.crashed[b, n], st.yielding[b, n], st.has_impact[b, n] = True, False, False, False
+        st.lane[b, n] = geo.closest_lane(self.lanes, x[b], y[b], heading[b])
+        st.route[b, n], st.stage[b, n] = route[b], 0
+        st.target_speed[b, n] = speed[b]  # ControlledVehicle: target speed = initial speed
+        st.delta[b, n] = dyn.DELTA_RANGE[0] + (dyn.DELTA_RANGE[1] - dyn.DELTA_RANGE[0]) * u(5)[b]  # randomize_behavior
+        st.impact_x[b, n], st.impact_y[b, n] = 0.0, 0.0
+        st.order[b, n] = 2 * attempt if isinstance(attempt, int) else 2 * attempt[b]  # appended to the list
+
+    # -- reset ------------------------------------------------------------------------------------------------------
+    def new_scenes(self, keys: torch.Tensor) -> State:
+        """`IntersectionEnv._reset` for len(keys) scenes: initial vehicles, 3 s of traffic, the challenger, the
+        ego (60 + 5 N(1, 1) m along the south incoming lane at 10 m/s), then nobody within 20 m of the ego."""
+        c = self.cfg
+        st = State.empty(keys.numel(), c.max_vehicles, self.device, self.dtype)
+        st.key = keys.to(self.device)
+        n0 = c.initial_vehicle_count
+        starts = torch.linspace(0, 80, n0, dtype=torch.float64).tolist() if n0 > 0 else []
+        for t in range(n0 - 1):
+            self.spawn(st, t, starts[t], probability=0.6)  # _make_vehicles uses the default probability
+        for _ in range(3 * self.frames):
+            dyn.frame(self.lanes, st, self.dt, c.action, ego_present=False, speed_range=c.speed_range)
+        self.spawn(st, _CHALLENGER_ATTEMPT, 60.0, position_deviation=0.1, speed_deviation=0.0, probability=1.0,
+                   go_straight=True)
+        lane0 = self.lanes.take(torch.zeros(keys.numel(), dtype=torch.long, device=self.device))
+        lon = 60.0 + 5.0 * (1.0 + dyn.normal(st.key, _EGO_ATTEMPT * 8, self.dtype))
+        x, y = geo.position(lane0, lon)
+        st.x[:, 0], st.y[:, 0] = x, y
+        st.heading[:, 0] = geo.heading_at(lane0, torch.full_like(lon, 60.0))
+        st.speed[:, 0] = geo.SPEED_LIMIT
+        st.alive[:, 0] = True
+        st.order[:, 0] = 2 * _CHALLENGER_ATTEMPT + 1  # appended after the challenger
+        st.lane[:, 0] = geo.closest_lane(self.lanes, x, y, st.heading[:, 0])
+        st.route[:, 0] = torch.tensor(geo.route_lanes(0, self.turn), device=self.device)
+        # MDPVehicle snaps its target to the nearest allowed speed (9 of 0, 4.5, 9); the accel ego ignores it
+        st.target_speed[:, 0] = self._snap_speed(st.speed[:, 0], 0) if c.action == "meta" else geo.SPEED_LIMIT
+        near = ((st.x - x.unsqueeze(1)) ** 2 + (st.y - y.unsqueeze(1)) ** 2) < 20.0**2
+        near[:, 0] = False
+        st.alive = st.alive & ~near
+        st.time = torch.zeros_like(st.time)
+        st.odometer = torch.zeros_like(st.odometer)
+        return st
+
+    def _speed_index(self, speed: torch.Tensor) -> torch.Tensor:
+        ts = self.target_speeds
+        return torch.round((speed - ts[0]) / (ts[-1] - ts[0]) * (ts.numel() - 1)).clamp(0, ts.numel() - 1).long()
+
+    def _snap_speed(self, speed: torch.Tensor, shift: int) -> torch.Tensor:
+        return self.target_speeds[(self._speed_index(speed) + shift).clamp(0, self.target_speeds.numel() - 1)]
+
+    def reset(self, idx: torch.Tensor, keys: torch.Tensor) -> None:
+        """Replace scenes `idx` of the batch with new scenes of the given keys; the others are untouched."""
+        self.state.assign(idx, self.new_scenes(keys))
+
+    # -- one decision -------------------------------------------------------------------------------------------------
+    def step(self, action: torch.Tensor) -> dict[str, torch.Tensor]:
+        st, c = self.state, self.cfg
+        action = action.to(self.device).long().view(-1)
+        if c.action == "accel":
+            st.ego_accel = self.accelerations[action]
+        else:  # MDPVehicle: SLOWER / IDLE / FASTER from the current speed's index
+            shifted = self._snap_speed(st.speed[:, 0], 0)
+            shifted = torch.where(action == 0, self._snap_speed(st.speed[:, 0], -1), shifted)
+            shifted = torch.where(action == 2, self._snap_speed(st.speed[:, 0], 1), shifted)
+            st.target_speed[:, 0] = torch.where(action == 1, st.target_speed[:, 0], shifted)
+        for _ in range(self.frames):
+            dyn.frame(self.lanes, st, self.dt, c.action, speed_range=c.speed_range)
+        st.time = st.time + 1
+        out = self.observe(st)
+        out["truncated"] = st.time >= c.duration
+        out["terminated"] = out["crashed"] | out["arrived"]
+        # after the observation: vehicles 20 m before the end of an exit lane leave, then maybe a new one comes
+        own = self.lanes.take(st.lane)
+        s, _ = geo.local_coordinates(own, st.x, st.y)
+        leaving = own.is_exit & (s >= own.length - 4 * dyn.LENGTH)
+        leaving[:, 0] = False
+        st.alive = st.alive & ~leaving
+        self.spawn(st, _FIRST_STEP_ATTEMPT + st.time, 0.0, probability=c.spawn_probability)
+        return out
+
+    # -- observation, reward ----------------------------------------------------------------------------------------
+    def observe(self, st: State | None = None) -> dict[str, torch.Tensor]:
+        """Kinematics observation (presence, x, y, vx, vy of the ego and the 14 vehicles nearest along the ego's
+        lane, none more than 10 m behind it or 200 m away, normalised and clipped to [-1, 1]), reward and flags."""
+        st = self.state if st is None else st
+        c = self.cfg
+        bsz, n = st.x.shape
+        ego_lane = self.lanes.take(st.lane[:, :1].expand(-1, n))
+        s, _ = geo.local_coordinates(ego_lane, st.x, st.y)
+        lane_dist = s - s[:, :1]
+        d2 = (st.x - st.x[:, :1]) ** 2 + (st.y - st.y[:, :1]) ** 2
+        valid = st.alive & (d2 < PERCEPTION_DISTANCE**2) & (lane_dist > -2 * dyn.LENGTH)
+        valid[:, 0] = False
+        k = min(c.vehicles_count - 1, n - 1)
+        sort_key = torch.where(valid, lane_dist.abs(), torch.full_like(lane_dist, math.inf))
+        vals, idx = sort_key.topk(k, dim=1, largest=False, sorted=True)
+        present = torch.isfinite(vals)
+        vx, vy = st.speed * torch.cos(st.heading), st.speed * torch.sin(st.heading)
+        feats = torch.stack([st.x, st.y, vx, vy], -1)  # [B, N, 4]
+        ego = feats[:, 0]
+        others = feats.gather(1, idx.unsqueeze(-1).expand(-1, -1, 4))
+        if not c.absolute:
+            others = others - ego.unsqueeze(1)
+        rows = torch.cat([ego.unsqueeze(1), others], 1)
+        lo = torch.tensor([r[0] for r in c.features_range], device=self.device, dtype=self.dtype)
+        hi = torch.tensor([r[1] for r in c.features_range], device=self.device, dtype=self.dtype)
+        rows = (-1 + (rows - lo) * 2 / (hi - lo)).clamp(-1, 1)
+        presence = torch.cat([torch.ones(bsz, 1, device=self.device, dtype=torch.bool), present], 1)
+        obs = torch.cat([presence.to(self.dtype).unsqueeze(-1), rows], -1) * presence.unsqueeze(-1)
+        if obs.shape[1] < c.vehicles_count:
+            obs = torch.cat([obs, obs.new_zeros(bsz, c.vehicles_count - obs.shape[1], 5)], 1)
+
+        lane = self.lanes.take(st.lane[:, 0])
+        s_e, r_e = geo.local_coordinates(lane, st.x[:, 0], st.y[:, 0])
+        crashed = st.crashed[:, 0]
+        arrived = (st.lane[:, 0] == self.exit_lane) & (s_e >= 25.0)
+        on_road = geo.on_lane(lane, s_e, r_e)
+        speed = st.speed[:, 0]
+        lo_v, hi_v = c.reward_speed_range
+        high_speed = ((speed - lo_v) / (hi_v - lo_v)).clamp(0, 1)
+        reward = c.collision_reward * crashed.to(self.dtype) + c.high_speed_reward * high_speed
+        reward = torch.where(arrived, torch.full_like(reward, c.arrived_reward), reward) * on_road.to(self.dtype)
+        return {"observation": obs, "reward": reward, "crashed": crashed, "arrived": arrived,
+                "success": arrived & ~crashed, "speed": speed, "distance": st.odometer.clone()}
+

@@ -11,7 +11,7 @@ from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
-from trl_torchrl.envs import ACTIONS, TASKS
+from trl_torchrl.envs import ACTIONS, BACKENDS, TASKS
 from trl_torchrl.envs.highway import PAPER_CONFIG
 from trl_torchrl.modules import ALGOS, SCHEDULES
 
@@ -29,6 +29,8 @@ class TaskConfig:
 class EnvConfig:
     action: str = "accel"  # action space: accel (paper eq. 21, {-5, 0, +5} m/s^2) or meta (SLOWER/IDLE/FASTER)
     num_workers: int = 1  # env processes stepped in parallel by the collector (1: exact stop-and-resume)
+    backend: str = "highway"  # simulator: highway (highway-env, the reference) or batched (torch, many scenes at once)
+    batch_size: int = 1  # scenes the batched backend steps at once (its collector batch); highway: use num_workers
     duration: int = 15  # [s] episode time limit (paper: 15)
     simulation_frequency: int = 20  # [Hz] simulation steps per second (paper: 20); one decision per second
     spawn_probability: float = 0.6  # chance per second that a new surrounding vehicle enters
@@ -140,6 +142,11 @@ def validate(cfg: Any) -> None:
     _one_of(cfg.task.name, tuple(TASKS), "task", "task")
     _one_of(cfg.algo.name, ALGOS, "algo", "algo")
     _one_of(cfg.env.action, ACTIONS, "action space", "env.action")
+    _one_of(cfg.env.backend, BACKENDS, "backend", "env.backend")
+    if cfg.env.backend == "batched" and cfg.env.num_workers != 1:
+        raise ConfigError("env.backend=batched steps env.batch_size scenes in one process: drop env.num_workers")
+    if cfg.env.backend == "highway" and cfg.env.batch_size != 1:
+        raise ConfigError("env.batch_size is for env.backend=batched; highway-env scales with env.num_workers=N")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
     _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")
     _one_of(cfg.algo.exploration.schedule, SCHEDULES, "schedule", "algo.exploration.schedule")
@@ -155,7 +162,7 @@ def validate(cfg: Any) -> None:
             f"or train.frames=N (got {cfg.train.frames})"
         )
     positive = {
-        "env.num_workers": cfg.env.num_workers, "algo.batch_size": cfg.algo.batch_size,
+        "env.num_workers": cfg.env.num_workers, "env.batch_size": cfg.env.batch_size, "algo.batch_size": cfg.algo.batch_size,
         "algo.buffer_size": cfg.algo.buffer_size, "algo.target_period": cfg.algo.target_period,
         "algo.exploration.steps": cfg.algo.exploration.steps, "transfer.steps": cfg.transfer.steps,
         "train.eval_episodes": cfg.train.eval_episodes, "train.final_eval_episodes": cfg.train.final_eval_episodes,

@@ -87,8 +87,11 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def build_env(cfg: DictConfig, seed: int, num_workers: int):
+def build_env(cfg: DictConfig, seed: int, num_workers: int, backend: str = "highway"):
     overrides = env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True))
+    if backend == "batched":  # num_workers scenes in one torch simulator (env.batch_size)
+        return make_env(cfg.task.name, seed=seed, backend="batched", batch_size=num_workers, action=cfg.env.action,
+                        **overrides)
     return make_env(cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **overrides)
 
 
@@ -259,8 +262,11 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
-    workers = cfg.env.num_workers
-    env = build_env(cfg, cfg.seed, workers)
+    # scenes stepped per collector batch: highway-env processes, or the batched backend's batch; evaluation (and the
+    # expert's spec check) always runs in highway-env, the reference
+    backend = cfg.env.get("backend", "highway")
+    workers = cfg.env.batch_size if backend == "batched" else cfg.env.num_workers
+    env = build_env(cfg, cfg.seed, workers, backend)
     eval_env = build_env(cfg, EVAL_SEED, 1)
     expert, expert_record = build_expert(cfg, eval_env, device)
     qnet, greedy, exploration, policy = build_policy(cfg, env, expert, expert_record, device)

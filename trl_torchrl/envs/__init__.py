@@ -12,7 +12,9 @@ from torchrl.envs import Compose, EnvBase, ParallelEnv, RewardSum, StepCounter, 
 from trl_torchrl.envs.highway import ACTIONS, TASKS
 from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_seed, highway_config
 
-__all__ = ["ACTIONS", "INFO_KEYS", "TASKS", "IntersectionEnv", "episode_seed", "highway_config", "make_env"]
+BACKENDS: tuple[str, ...] = ("highway", "batched")
+
+__all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "TASKS", "IntersectionEnv", "episode_seed", "highway_config", "make_env"]
 
 
 def _worker_env(task: str, action: str, seed: int | None, overrides: dict) -> IntersectionEnv:
@@ -67,6 +69,8 @@ def make_env(
     device: str | torch.device = "cpu",
     action: str = "accel",
     render_mode: str | None = None,
+    backend: str = "highway",
+    batch_size: int = 1,
     **overrides: Any,
 ) -> EnvBase:
     """The intersection for `task` ("left", "straight", "right") as a TorchRL env.
@@ -75,7 +79,22 @@ def make_env(
     SLOWER/IDLE/FASTER); `overrides` go to the highway-env config (e.g. `spawn_probability=0.3`, `duration=20`).
     `num_workers > 1` steps that many scenes in as many processes (batch size `[num_workers]`). The env carries
     `episode_reward` (RewardSum) and `step_count` (StepCounter).
+
+    `backend="batched"` steps `batch_size` scenes at once in torch on `device` (`trl_torchrl.envs.batched`, batch
+    size `[batch_size]`, finished scenes reset on their own); `backend="highway"` (default) is the reference.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}: valid backends are {', '.join(BACKENDS)}")
+    if backend == "batched":
+        if num_workers != 1 or render_mode is not None:
+            raise ValueError("backend='batched' takes batch_size=B instead of num_workers, and does not render")
+        from trl_torchrl.envs.batched import BatchedIntersectionEnv  # torch-only; imported when asked for
+
+        batched = BatchedIntersectionEnv(task, action=action, batch_size=batch_size, seed=seed, device=device,
+                                         **overrides)
+        return TransformedEnv(batched, Compose(StepCounter(), RewardSum()))
+    if batch_size != 1:
+        raise ValueError("batch_size is for backend='batched'; the highway backend batches with num_workers")
     highway_config(task, action, **overrides)  # fail fast, before any worker starts
     if num_workers < 1:
         raise ValueError(f"num_workers must be >= 1, got {num_workers}")

@@ -113,10 +113,9 @@ def not_zero(x: torch.Tensor, eps: float = 1e-2) -> torch.Tensor:
 
 
 # -- controllers ----------------------------------------------------------------------------------------------------
-def steering_control(lane: Lanes, x, y, heading, speed) -> torch.Tensor:
-    """`ControlledVehicle.steering_control`: lateral P-control -> heading reference -> heading P-control ->
-    steering through the bicycle model (eqs. 14-18)."""
-    s, r = geo.local_coordinates(lane, x, y)
+def steering_control(lane: Lanes, s: torch.Tensor, r: torch.Tensor, heading, speed) -> torch.Tensor:
+    """`ControlledVehicle.steering_control` given the (s, r) coordinates in the target lane `lane`: lateral
+    P-control -> heading reference -> heading P-control -> steering through the bicycle model (eqs. 14-18)."""
     future_heading = geo.heading_at(lane, s + speed * TAU_PURSUIT)
     heading_cmd = torch.asin((-KP_LATERAL * r / not_zero(speed)).clamp(-1, 1))
     heading_ref = future_heading + heading_cmd.clamp(-math.pi / 4, math.pi / 4)
@@ -125,54 +124,57 @@ def steering_control(lane: Lanes, x, y, heading, speed) -> torch.Tensor:
     return torch.atan(2 * torch.tan(slip)).clamp(-MAX_STEERING, MAX_STEERING)
 
 
-def _front_vehicle(lanes: Lanes, st: State, lane_ids: torch.Tensor, rows: tuple | None = None):
+def _front_vehicle(lanes: Lanes, st: State, coords: geo.Coords, lane_ids: torch.Tensor, rows: tuple | None = None):
     """`Road.neighbour_vehicles(v, lane)`'s front vehicle: the nearest other vehicle at or ahead of v's projection
-    on `lane`, among those on it within a 1 m margin. `rows` (b, i) restricts the search to some vehicles."""
-    x, y = (st.x, st.y) if rows is None else (st.x[rows], st.y[rows])
-    lane = lanes.take(lane_ids)
-    s_i, _ = geo.local_coordinates(lane, x, y)
-    pair = lanes.take(lane_ids.unsqueeze(-1).expand(*lane_ids.shape, st.x.shape[1]))
-    xs, ys = (st.x.unsqueeze(1), st.y.unsqueeze(1)) if rows is None else (st.x[rows[0]], st.y[rows[0]])
-    s_j, r_j = geo.local_coordinates(pair, xs, ys)
+    on `lane`, among those on it within a 1 m margin. `rows` (b, i) restricts the search to some vehicles
+    (`lane_ids` then has one lane per row)."""
     n = st.x.shape[1]
     if rows is None:
+        s_i, _ = coords.at(lane_ids)
+        s_j, r_j = coords.pairwise(lane_ids)  # [B, N, N]
         other = st.alive.unsqueeze(1) & ~torch.eye(n, dtype=torch.bool, device=st.x.device)
     else:
-        other = st.alive[rows[0]] & (torch.arange(n, device=st.x.device) != rows[1].unsqueeze(-1))
-    ahead = other & geo.on_lane(pair, s_j, r_j, margin=1.0) & (s_j >= s_i.unsqueeze(-1))
+        b, i = rows
+        s_i = coords.s[b, i, lane_ids]
+        idx = lane_ids.view(-1, 1, 1).expand(-1, n, 1)
+        s_j, r_j = coords.s[b].gather(-1, idx).squeeze(-1), coords.r[b].gather(-1, idx).squeeze(-1)  # [P, N]
+        other = st.alive[b] & (torch.arange(n, device=st.x.device) != i.unsqueeze(-1))
+    length = lanes.length[lane_ids].unsqueeze(-1)
+    on = (r_j.abs() <= geo.LANE_WIDTH / 2 + 1.0) & (s_j >= -geo.VEHICLE_LENGTH) & (s_j < length + geo.VEHICLE_LENGTH)
+    ahead = other & on & (s_j >= s_i.unsqueeze(-1))
     _, j_front = torch.where(ahead, s_j, torch.full_like(s_j, math.inf)).min(-1)
     return j_front, ahead.any(-1)
 
 
-def _idm(st: State, lanes: Lanes, j_front: torch.Tensor, has_front: torch.Tensor) -> torch.Tensor:
+def _idm(st: State, s_own: torch.Tensor, s_own_pair: torch.Tensor, j_front: torch.Tensor,
+         has_front: torch.Tensor) -> torch.Tensor:
     """`IDMVehicle.acceleration` (eqs. 19-20, Table I) given each vehicle's front vehicle; the gap is measured along
     the vehicle's own (closest) lane, as `lane_distance_to` does."""
-    own = lanes.take(st.lane)
-    s_i, _ = geo.local_coordinates(own, st.x, st.y)
     target = st.target_speed.clamp(0, geo.SPEED_LIMIT)
     acc = COMFORT_ACC_MAX * (1 - torch.pow(st.speed.clamp(min=0) / not_zero(target).abs(), st.delta))
-    xf, yf = st.x.gather(1, j_front), st.y.gather(1, j_front)
-    s_f, _ = geo.local_coordinates(own, xf, yf)
+    s_f = s_own_pair.gather(-1, j_front.unsqueeze(-1)).squeeze(-1)
     v_front, h_front = st.speed.gather(1, j_front), st.heading.gather(1, j_front)
     # dv = (v_i - v_j) . direction_i, with velocity = speed * direction (no slip angle, as highway-env)
     dv = st.speed - v_front * (torch.cos(h_front) * torch.cos(st.heading) + torch.sin(h_front) * torch.sin(st.heading))
     d_star = DISTANCE_WANTED + st.speed * TIME_WANTED + st.speed * dv / (2 * math.sqrt(-COMFORT_ACC_MAX * COMFORT_ACC_MIN))
-    gap_term = COMFORT_ACC_MAX * (d_star / not_zero(s_f - s_i)) ** 2
+    gap_term = COMFORT_ACC_MAX * (d_star / not_zero(s_f - s_own)) ** 2
     return acc - torch.where(has_front, gap_term, torch.zeros_like(acc))
 
 
-def idm_acceleration(lanes: Lanes, st: State, target_lane: torch.Tensor) -> torch.Tensor:
+def idm_acceleration(lanes: Lanes, st: State, coords: geo.Coords, target_lane: torch.Tensor) -> torch.Tensor:
     """IDMVehicle.act's longitudinal command: IDM behind the front vehicle of the closest lane and, while the
     target lane differs (the last 2.5 m of a lane), the min with IDM behind the target lane's front vehicle."""
-    j_front, has_front = _front_vehicle(lanes, st, st.lane)
-    acc = _idm(st, lanes, j_front, has_front)
+    s_own, _ = coords.at(st.lane)
+    s_own_pair, _ = coords.pairwise(st.lane)
+    j_front, has_front = _front_vehicle(lanes, st, coords, st.lane)
+    acc = _idm(st, s_own, s_own_pair, j_front, has_front)
     switching = st.alive & (target_lane != st.lane)
     if bool(switching.any()):
         rows = switching.nonzero(as_tuple=True)
-        j_t, has_t = _front_vehicle(lanes, st, target_lane[rows], rows)
+        j_t, has_t = _front_vehicle(lanes, st, coords, target_lane[rows], rows)
         j2, has2 = j_front.clone(), torch.zeros_like(has_front)
         j2[rows], has2[rows] = j_t, has_t
-        acc = torch.where(switching, torch.minimum(acc, _idm(st, lanes, j2, has2)), acc)
+        acc = torch.where(switching, torch.minimum(acc, _idm(st, s_own, s_own_pair, j2, has2)), acc)
     return acc.clamp(-ACC_MAX, ACC_MAX)
 
 
@@ -234,10 +236,10 @@ def _upper_pairs(mask: torch.Tensor) -> torch.Tensor:
 
 
 # -- the regulation ----------------------------------------------------------------------------------------------
-def predict_along_route(lanes: Lanes, st: State, times: torch.Tensor):
+def predict_along_route(lanes: Lanes, st: State, coords: geo.Coords, times: torch.Tensor):
     """`ControlledVehicle.predict_trajectory_constant_speed`: positions and headings at `times` [T], at constant
     speed along the remaining route, starting from the longitudinal coordinate in the *closest* lane."""
-    s0, _ = geo.local_coordinates(lanes.take(st.lane), st.x, st.y)
+    s0, _ = coords.at(st.lane)
     lon = s0.unsqueeze(-1) + st.speed.unsqueeze(-1) * times  # [B, N, T]
     stage = st.stage.unsqueeze(-1).expand_as(lon).clone()
     route = st.route.unsqueeze(2).expand(*lon.shape, 3)
@@ -251,21 +253,24 @@ def predict_along_route(lanes: Lanes, st: State, times: torch.Tensor):
     return px, py, geo.heading_at(lane, lon)
 
 
-def regulate(lanes: Lanes, st: State, ego_can_yield: bool = False) -> None:
+def regulate(lanes: Lanes, st: State, coords: geo.Coords) -> None:
     """`RegulatedRoad.enforce_road_rules` (YIELD_DURATION 0): release last round's yielders to the speed limit,
     then every lower-priority vehicle of a pair whose 3 s predictions overlap yields (target speed 0). Equal
     priorities: the one behind yields. The ego never yields (MDPVehicle; the accel ego ignores target speeds)."""
     st.target_speed = torch.where(st.yielding, torch.full_like(st.target_speed, geo.SPEED_LIMIT), st.target_speed)
     st.yielding = torch.zeros_like(st.yielding)
     times = PREDICTION_TIMES.to(device=st.x.device, dtype=st.x.dtype)
-    px, py, ph = predict_along_route(lanes, st, times)  # [B, N, T]
+    px, py, ph = predict_along_route(lanes, st, coords, times)  # [B, N, T]
     both = st.alive.unsqueeze(2) & st.alive.unsqueeze(1)
-    # spherical pre-check at each time, then the accurate rectangle test on the survivors only
-    near = ((px.unsqueeze(2) - px.unsqueeze(1)) ** 2 + (py.unsqueeze(2) - py.unsqueeze(1)) ** 2) <= LENGTH**2
-    b, i, j = _upper_pairs(both & near.any(-1))
+    # candidates: predicted trajectories whose bounding boxes come within a length; then the per-time spherical
+    # pre-check and the accurate rectangle test, on the candidates only
+    lo_x, hi_x, lo_y, hi_y = px.amin(-1), px.amax(-1), py.amin(-1), py.amax(-1)
+    gap_x = torch.maximum(lo_x.unsqueeze(2) - hi_x.unsqueeze(1), lo_x.unsqueeze(1) - hi_x.unsqueeze(2))
+    gap_y = torch.maximum(lo_y.unsqueeze(2) - hi_y.unsqueeze(1), lo_y.unsqueeze(1) - hi_y.unsqueeze(2))
+    b, i, j = _upper_pairs(both & (gap_x <= LENGTH) & (gap_y <= LENGTH))
     if b.numel() == 0:
         return
-    near_t = near[b, i, j]  # [P, T]
+    near_t = ((px[b, i] - px[b, j]) ** 2 + (py[b, i] - py[b, j]) ** 2) <= LENGTH**2  # [P, T]
     xi, yi, hi, xj, yj, hj = px[b, i], py[b, i], ph[b, i], px[b, j], py[b, j], ph[b, j]
     box = (1.5 * LENGTH, 0.9 * WIDTH)
     hit = corners_inside(xi, yi, hi, *box, xj, yj, hj, *box) | corners_inside(xj, yj, hj, *box, xi, yi, hi, *box)
@@ -284,28 +289,31 @@ def regulate(lanes: Lanes, st: State, ego_can_yield: bool = False) -> None:
     loser = torch.where(i_yields, i, j)
     yielding = torch.zeros_like(st.yielding)
     yielding[loser_b, loser] = True
-    if not ego_can_yield:
-        yielding[:, 0] = False
+    yielding[:, 0] = False
     st.yielding = yielding
     st.target_speed = torch.where(yielding, torch.zeros_like(st.target_speed), st.target_speed)
 
 
 # -- one simulation frame ------------------------------------------------------------------------------------------
 def frame(lanes: Lanes, st: State, dt: float, ego_mode: str, ego_present: bool = True,
-          speed_range: tuple[float, float] = (0.0, 10.0)) -> None:
+          speed_range: tuple[float, float] = (0.0, 10.0), coords: geo.Coords | None = None) -> geo.Coords:
     """One `road.act()` + `road.step(dt)` in place. `ego_mode`: "accel" (AccelVehicle: held acceleration clipped to
-    `speed_range`) or "meta" (MDPVehicle: P-control to its target speed)."""
+    `speed_range`) or "meta" (MDPVehicle: P-control to its target speed). `coords`: the all-lane coordinates of the
+    current positions, if known (the return value of the previous frame)."""
+    coords = geo.all_lanes(lanes, st.x, st.y) if coords is None else coords
     # act: follow_road (switch to the next route lane 2.5 m before the end), then steering and acceleration
     n = st.x.shape[1]
     is_ego = torch.zeros(n, dtype=torch.bool, device=st.x.device)
     is_ego[0] = True
-    target = lanes.take(st.route.gather(-1, st.stage.unsqueeze(-1)).squeeze(-1))
-    s_t, _ = geo.local_coordinates(target, st.x, st.y)
-    advance = st.alive & (~st.crashed | is_ego) & (st.stage < 2) & (s_t > target.length - geo.VEHICLE_LENGTH / 2)
+    target_id = st.route.gather(-1, st.stage.unsqueeze(-1)).squeeze(-1)
+    s_t, _ = coords.at(target_id)
+    advance = (st.alive & (~st.crashed | is_ego) & (st.stage < 2)
+               & (s_t > lanes.length[target_id] - geo.VEHICLE_LENGTH / 2))
     st.stage = st.stage + advance.long()
-    target = lanes.take(st.route.gather(-1, st.stage.unsqueeze(-1)).squeeze(-1))
-    steering = steering_control(target, st.x, st.y, st.heading, st.speed)
-    acc = idm_acceleration(lanes, st, st.route.gather(-1, st.stage.unsqueeze(-1)).squeeze(-1))
+    target_id = st.route.gather(-1, st.stage.unsqueeze(-1)).squeeze(-1)
+    s_t, r_t = coords.at(target_id)
+    steering = steering_control(lanes.take(target_id), s_t, r_t, st.heading, st.speed)
+    acc = idm_acceleration(lanes, st, coords, target_id)
     if ego_present:
         if ego_mode == "accel":
             ego_acc = st.ego_accel
@@ -321,11 +329,11 @@ def frame(lanes: Lanes, st: State, dt: float, ego_mode: str, ego_present: bool =
     due = (st.road_steps % period) == 0
     if bool(due.any()):
         if bool(due.all()):
-            regulate(lanes, st)
+            regulate(lanes, st, coords)
         else:
             idx = due.nonzero(as_tuple=True)[0]
             sub = st.index(idx)
-            regulate(lanes, sub)
+            regulate(lanes, sub, geo.Coords(coords.s[idx], coords.r[idx], coords.lane_heading[idx]))
             st.target_speed[idx], st.yielding[idx] = sub.target_speed, sub.yielding
 
     # kinematic bicycle (eqs. 22-27 in highway-env's form); crashed vehicles brake to a stop with straight wheels
@@ -346,8 +354,10 @@ def frame(lanes: Lanes, st: State, dt: float, ego_mode: str, ego_present: bool =
     nv = st.speed + acc * dt
     st.x, st.y = torch.where(live, nx, st.x), torch.where(live, ny, st.y)
     st.heading, st.speed = torch.where(live, nh, st.heading), torch.where(live, nv, st.speed)
-    st.lane = torch.where(live, geo.closest_lane(lanes, st.x, st.y, st.heading), st.lane)
-    collide(st, dt)
+    coords = geo.all_lanes(lanes, st.x, st.y)
+    st.lane = torch.where(live, geo.closest_lane(lanes, st.x, st.y, st.heading, coords), st.lane)
+    collide(st, dt)  # moves nobody: the coordinates stay valid for the next frame
+    return coords
 
 
 def collide(st: State, dt: float) -> None:

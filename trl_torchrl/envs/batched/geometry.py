@@ -42,6 +42,9 @@ def route_lanes(origin, turn):
     return 5 * origin + IN, 5 * origin + turn, 5 * ((dest + 1) % 4) + EXIT
 
 
+_VECTORS = ("start", "direction", "center")
+
+
 @dataclass
 class Lanes:
     """Per-lane parameters; straight lanes use start/direction/length/heading, arcs center/radius/phase/sense."""
@@ -60,6 +63,11 @@ class Lanes:
 
     def take(self, idx: torch.Tensor) -> Lanes:
         return Lanes(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
+    def unsqueeze(self) -> Lanes:
+        """Add a trailing broadcast dim (e.g. each vehicle's lane against all vehicles' positions)."""
+        return Lanes(**{f.name: getattr(self, f.name).unsqueeze(-2 if f.name in _VECTORS else -1)
+                        for f in fields(self)})
 
     def to(self, device=None, dtype=None) -> Lanes:
         out = {}
@@ -149,12 +157,53 @@ def on_lane(lane: Lanes, s: torch.Tensor, r: torch.Tensor, margin: float = 0.0) 
     return (r.abs() <= LANE_WIDTH / 2 + margin) & (s >= -VEHICLE_LENGTH) & (s < lane.length + VEHICLE_LENGTH)
 
 
-def closest_lane(lanes: Lanes, x: torch.Tensor, y: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
+@dataclass
+class Coords:
+    """Every vehicle's local coordinates in all 20 lanes ([..., 20]), computed once per frame and shared by the
+    controllers, IDM, the regulation and the closest-lane lookup (gathers replace per-pair lane maths)."""
+
+    s: torch.Tensor
+    r: torch.Tensor
+    lane_heading: torch.Tensor  # lane heading at s
+
+    def at(self, lane_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(s, r) of each vehicle in its own lane `lane_ids` (shaped like the vehicles)."""
+        idx = lane_ids.unsqueeze(-1)
+        return self.s.gather(-1, idx).squeeze(-1), self.r.gather(-1, idx).squeeze(-1)
+
+    def pairwise(self, lane_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(s, r) [B, N(i), N(j)] of every vehicle j in the lane `lane_ids[b, i]` of vehicle i."""
+        idx = lane_ids.unsqueeze(-1).expand(*lane_ids.shape, lane_ids.shape[-1])
+        return self.s.transpose(1, 2).gather(1, idx), self.r.transpose(1, 2).gather(1, idx)
+
+
+def all_lanes(lanes: Lanes, x: torch.Tensor, y: torch.Tensor) -> Coords:
+    """Local coordinates of points `x, y` [...] in all lanes: straight lanes by projection, arcs by angle (only
+    the 8 arcs pay for atan2)."""
+    straight = (~lanes.circular).nonzero(as_tuple=True)[0]
+    arcs = lanes.circular.nonzero(as_tuple=True)[0]
+    xs, ys = x.unsqueeze(-1), y.unsqueeze(-1)
+    st, ar = lanes.take(straight), lanes.take(arcs)
+    dx, dy = xs - st.start[:, 0], ys - st.start[:, 1]
+    ux, uy = st.direction[:, 0], st.direction[:, 1]
+    s_s, r_s = dx * ux + dy * uy, -dx * uy + dy * ux
+    cx, cy = xs - ar.center[:, 0], ys - ar.center[:, 1]
+    phi = ar.start_phase + wrap_to_pi(torch.atan2(cy, cx) - ar.start_phase)
+    s_a = ar.sense * (phi - ar.start_phase) * ar.radius
+    r_a = ar.sense * (ar.radius - torch.sqrt(cx * cx + cy * cy))
+    h_a = phi + 0.5 * math.pi * ar.sense
+    order = torch.argsort(torch.cat([straight, arcs]))
+    s = torch.cat([s_s, s_a], -1)[..., order]
+    r = torch.cat([r_s, r_a], -1)[..., order]
+    h = torch.cat([st.heading.expand_as(s_s), h_a], -1)[..., order]
+    return Coords(s, r, h)
+
+
+def closest_lane(lanes: Lanes, x: torch.Tensor, y: torch.Tensor, heading: torch.Tensor,
+                 coords: Coords | None = None) -> torch.Tensor:
     """`RoadNetwork.get_closest_lane_index`: argmin over all 20 lanes of |lat| + distance past the ends +
     |heading error| (`distance_with_heading`). Returns lane ids shaped like `x`."""
-    shape = x.shape
-    xs, ys, hs = x.reshape(-1, 1), y.reshape(-1, 1), heading.reshape(-1, 1)
-    s, r = local_coordinates(lanes, xs, ys)  # [M, 20]
-    angle = wrap_to_pi(hs - heading_at(lanes, s)).abs()
-    dist = r.abs() + (s - lanes.length).clamp(min=0) + (-s).clamp(min=0) + angle
-    return dist.argmin(-1).reshape(shape)
+    c = all_lanes(lanes, x, y) if coords is None else coords
+    angle = wrap_to_pi(heading.unsqueeze(-1) - c.lane_heading).abs()
+    dist = c.r.abs() + (c.s - lanes.length).clamp(min=0) + (-c.s).clamp(min=0) + angle
+    return dist.argmin(-1)

@@ -115,8 +115,10 @@ class Simulator:
         starts = torch.linspace(0, 80, n0, dtype=torch.float64).tolist() if n0 > 0 else []
         for t in range(n0 - 1):
             self.spawn(st, t, starts[t], probability=0.6)  # _make_vehicles uses the default probability
+        coords = None
         for _ in range(3 * self.frames):
-            dyn.frame(self.lanes, st, self.dt, c.action, ego_present=False, speed_range=c.speed_range)
+            coords = dyn.frame(self.lanes, st, self.dt, c.action, ego_present=False, speed_range=c.speed_range,
+                               coords=coords)
         self.spawn(st, _CHALLENGER_ATTEMPT, 60.0, position_deviation=0.1, speed_deviation=0.0, probability=1.0,
                    go_straight=True)
         lane0 = self.lanes.take(torch.zeros(keys.numel(), dtype=torch.long, device=self.device))
@@ -160,8 +162,9 @@ class Simulator:
             shifted = torch.where(action == 0, self._snap_speed(st.speed[:, 0], -1), shifted)
             shifted = torch.where(action == 2, self._snap_speed(st.speed[:, 0], 1), shifted)
             st.target_speed[:, 0] = torch.where(action == 1, st.target_speed[:, 0], shifted)
+        coords = None
         for _ in range(self.frames):
-            dyn.frame(self.lanes, st, self.dt, c.action, speed_range=c.speed_range)
+            coords = dyn.frame(self.lanes, st, self.dt, c.action, speed_range=c.speed_range, coords=coords)
         st.time = st.time + 1
         out = self.observe(st)
         out["truncated"] = st.time >= c.duration
@@ -182,7 +185,7 @@ class Simulator:
         st = self.state if st is None else st
         c = self.cfg
         bsz, n = st.x.shape
-        ego_lane = self.lanes.take(st.lane[:, :1].expand(-1, n))
+        ego_lane = self.lanes.take(st.lane[:, 0]).unsqueeze()
         s, _ = geo.local_coordinates(ego_lane, st.x, st.y)
         lane_dist = s - s[:, :1]
         d2 = (st.x - st.x[:, :1]) ** 2 + (st.y - st.y[:, :1]) ** 2

@@ -1,0 +1,168 @@
+"""The batched simulator as a TorchRL env: batch size [B], the highway backend's specs and keys, partial resets.
+
+Seeding: `set_seed(s)` gives scene b the stream key `mix(s, b)`; its k-th episode is the scene key
+`mix(stream_b, k)`. A scene's episodes depend only on (s, b, k) and its own actions, not on the batch size or on
+when the other scenes reset. `episodes_started` counts the episodes begun per scene.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from trl_torchrl.envs.batched.dynamics import mix32
+from trl_torchrl.envs.batched.sim import SimConfig, Simulator
+from trl_torchrl.envs.intersection import highway_config
+
+# highway-env config keys the batched backend follows; every other key must keep the paper's value.
+SUPPORTED = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count", "collision_reward",
+             "high_speed_reward", "arrived_reward", "reward_speed_range", "accelerations", "speed_range")
+
+
+def sim_config(task: str, action: str, **overrides: Any) -> SimConfig:
+    """The simulator config for a highway-backend config (validated by `highway_config`); settings the batched
+    backend does not model fail here, by name."""
+    config = highway_config(task, action, **overrides)
+    default = highway_config(task, action)
+    obs, obs0 = dict(config["observation"]), dict(default["observation"])
+    absolute = obs.pop("absolute")
+    obs0.pop("absolute")
+    vehicles_count = obs.pop("vehicles_count")
+    obs0.pop("vehicles_count")
+    unsupported = [k for k in config if k not in (*SUPPORTED, "observation") and config[k] != default[k]]
+    unsupported += [f"observation.{k}" for k in set(obs) | set(obs0) if obs.get(k) != obs0.get(k)]
+    if unsupported:
+        raise ValueError(f"the batched backend does not model {', '.join(sorted(unsupported))}: use "
+                         f"backend='highway' for these (it follows {', '.join(SUPPORTED)}, observation.absolute "
+                         "and observation.vehicles_count)")
+    if config["policy_frequency"] != 1:
+        raise ValueError("the batched backend makes one decision per second (policy_frequency 1)")
+    fr = config["observation"]["features_range"]
+    return SimConfig(
+        task=task, action=action, duration=float(config["duration"]),
+        simulation_frequency=int(config["simulation_frequency"]),
+        spawn_probability=float(config["spawn_probability"]),
+        initial_vehicle_count=int(config["initial_vehicle_count"]), vehicles_count=int(vehicles_count),
+        absolute=bool(absolute), features_range=tuple(tuple(fr[k]) for k in ("x", "y", "vx", "vy")),
+        accelerations=tuple(config["accelerations"]), speed_range=tuple(config["speed_range"]),
+        target_speeds=tuple(config["action"].get("target_speeds", (0.0, 4.5, 9.0))),
+        collision_reward=float(config["collision_reward"]), high_speed_reward=float(config["high_speed_reward"]),
+        arrived_reward=float(config["arrived_reward"]), reward_speed_range=tuple(config["reward_speed_range"]),
+    )
+
+
+def _seed_key(seed: int) -> int:
+    """A 32-bit key from any Python int seed."""
+    return int(np.random.SeedSequence(int(seed) % 2**128).generate_state(1)[0])
+
+
+class BatchedIntersectionEnv(EnvBase):
+    """B intersection scenes stepped at once in torch (see `trl_torchrl.envs.batched`)."""
+
+    batch_locked = True
+
+    def __init__(self, task: str, action: str = "accel", batch_size: int = 1, seed: int | None = None,
+                 device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32, max_vehicles: int = 32,
+                 **overrides: Any) -> None:
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        cfg = sim_config(task, action, **overrides)
+        cfg.max_vehicles = max_vehicles
+        super().__init__(device=device, batch_size=torch.Size([batch_size]))
+        self.task, self.action_space_name, self.cfg = task, action, cfg
+        self.sim = Simulator(cfg, batch_size, device=self.device, dtype=dtype)
+        b, dev = (batch_size,), self.device
+        scalar = (batch_size, 1)
+        obs_shape = (batch_size, cfg.vehicles_count, 5)
+        self.observation_spec = Composite(
+            observation=Unbounded(obs_shape, dtype=torch.float32, device=dev),
+            crashed=Categorical(2, scalar, dtype=torch.bool, device=dev),
+            arrived=Categorical(2, scalar, dtype=torch.bool, device=dev),
+            success=Categorical(2, scalar, dtype=torch.bool, device=dev),
+            speed=Unbounded(scalar, dtype=torch.float32, device=dev),
+            distance=Unbounded(scalar, dtype=torch.float32, device=dev),
+            shape=b,
+        )
+        n_actions = len(cfg.accelerations) if action == "accel" else len(cfg.target_speeds)
+        self.action_spec = Categorical(n_actions, shape=b, dtype=torch.int64, device=dev)
+        self.reward_spec = Unbounded(scalar, dtype=torch.float32, device=dev)
+        self.done_spec = Composite(
+            {k: Categorical(2, scalar, dtype=torch.bool, device=dev) for k in ("done", "terminated", "truncated")},
+            shape=b,
+        )
+        self._stream = torch.zeros(batch_size, dtype=torch.int64, device=dev)
+        self._episodes = torch.zeros(batch_size, dtype=torch.int64, device=dev)
+        self._last: dict[str, torch.Tensor] | None = None
+        self._set_seed(seed)
+
+    # -- seeding -----------------------------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
+        scenes = torch.arange(self.batch_size[0], dtype=torch.int64, device=self.device)
+        self._stream = mix32(mix32(scenes + 0x51ED270B) ^ _seed_key(seed))
+        self._episodes = torch.zeros_like(self._episodes)
+
+    @property
+    def episodes_started(self) -> int:
+        """Episodes begun since the last `set_seed`, over all scenes."""
+        return int(self._episodes.sum())
+
+    @episodes_started.setter
+    def episodes_started(self, value: int) -> None:
+        # exact resume is defined for one scene (the trainer sets it when the env is not parallel)
+        if self.batch_size[0] != 1:
+            raise ValueError("episodes_started can be set only with batch_size 1; reseed a batched env instead")
+        self._episodes.fill_(int(value))
+
+    def scene_keys(self, scenes: torch.Tensor) -> torch.Tensor:
+        """The scene key of the next episode of each scene in `scenes`."""
+        return mix32(mix32(self._stream[scenes]) ^ mix32(self._episodes[scenes] * 2 + 1))
+
+    # -- EnvBase API -------------------------------------------------------------------------------------------
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        bsz = self.batch_size[0]
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(bsz).to(self.device)
+        if mask is None or self._last is None:
+            mask = torch.ones(bsz, dtype=torch.bool, device=self.device)
+        scenes = mask.nonzero(as_tuple=True)[0]
+        self.sim.reset(scenes, self.scene_keys(scenes))
+        self._episodes[scenes] += 1
+        fresh = self.sim.observe(self.sim.state.index(scenes))
+        if self._last is None:
+            self._last = {k: v.clone() for k, v in self.sim.observe().items()}
+        for k, v in fresh.items():
+            self._last[k][scenes] = v
+        false = torch.zeros(bsz, 1, dtype=torch.bool, device=self.device)
+        return self._to_td(self._last, done=false, terminated=false, truncated=false)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        out = self.sim.step(tensordict.get("action").reshape(-1))
+        self._last = {k: out[k] for k in ("observation", "reward", "crashed", "arrived", "success", "speed",
+                                          "distance")}
+        term, trunc = out["terminated"].unsqueeze(-1), out["truncated"].unsqueeze(-1)
+        td = self._to_td(out, done=term | trunc, terminated=term, truncated=trunc)
+        td.set("reward", out["reward"].to(torch.float32).unsqueeze(-1))
+        return td
+
+    def _to_td(self, out: dict, *, done, terminated, truncated) -> TensorDict:
+        f32 = torch.float32
+        return TensorDict(
+            {
+                "observation": out["observation"].to(f32),
+                "crashed": out["crashed"].unsqueeze(-1),
+                "arrived": out["arrived"].unsqueeze(-1),
+                "success": out["success"].unsqueeze(-1),
+                "speed": out["speed"].to(f32).unsqueeze(-1),
+                "distance": out["distance"].to(f32).unsqueeze(-1),
+                "done": done, "terminated": terminated, "truncated": truncated,
+            },
+            batch_size=self.batch_size, device=self.device,
+        )
+

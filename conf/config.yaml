@@ -27,3 +27,8 @@ hydra:
     subdir: ${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed}}
   job:
     chdir: false
+  callbacks:
+    # -m: a launcher whose extra is not installed, or a Ray address that does not answer, stops the sweep
+    # with a one-line error before any job starts (trl_torchrl/launchers.py).
+    launcher_check:
+      _target_: trl_torchrl.launchers.LauncherCheck

@@ -15,6 +15,7 @@ import os
 import random
 import sys
 import time
+import warnings
 from collections import deque
 from datetime import datetime, timezone
 from pathlib import Path
@@ -76,6 +77,10 @@ register()
 # Installed packages carry the configs inside (pyproject maps conf/ to trl_torchrl/conf); a checkout has conf/.
 _PACKAGED_CONF = Path(__file__).parent / "conf"
 CONFIG_PATH = str(_PACKAGED_CONF if _PACKAGED_CONF.is_dir() else Path(__file__).parent.parent / "conf")
+# conf/hydra/launcher/{ray,submitit_*}.yaml share their plugin's config name on purpose: Hydra validates them
+# against the plugin's schema when it is installed, and they still compose when it is not (launchers.py then names
+# the extra). Hydra 1.3 warns about that match as deprecated; it is the intended behaviour here.
+warnings.filterwarnings("ignore", message=r"(?s).*is validated against ConfigStore schema with the same name")
 
 
 # -- builders ----------------------------------------------------------------------------------------------------

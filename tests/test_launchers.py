@@ -1,0 +1,141 @@
+"""Sweeps through the Hydra launchers of conf/hydra/launcher/: Ray against a real local cluster, submitit's local
+executor for the SLURM path, and the one-line errors for a missing extra and a Ray address that does not answer."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO, TINY
+
+SWEEP = [*TINY, "seed=0,1"]
+
+
+def run_cli(*args: str, env: dict | None = None, timeout: float = 300, prelude: str = ""
+            ) -> subprocess.CompletedProcess:
+    """`python -m trl_torchrl.train -m ARGS` (a sweep), after `prelude` (Python run first in that process)."""
+    full_env = {**os.environ, "WANDB_SILENT": "true", "HYDRA_FULL_ERROR": "0", **(env or {})}
+    full_env.pop("WANDB_API_KEY", None)
+    code = f"{prelude}\nimport runpy, sys\nsys.argv[0] = 'train'\nrunpy.run_module('trl_torchrl.train', run_name='__main__')"
+    return subprocess.run([sys.executable, "-c", code, "-m", *args], capture_output=True, text=True, cwd=REPO,
+                          env=full_env, timeout=timeout)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def assert_finished(runs: Path, seeds=(0, 1)) -> None:
+    for seed in seeds:
+        run = runs / f"left_dueling_scratch_seed{seed}"
+        assert json.loads((run / "run.json").read_text())["status"] == "finished"
+        assert (run / "eval.json").is_file() and (run / "checkpoints" / "best.pt").is_file()
+
+
+# -- Ray ----------------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ray_head():
+    """A Ray head on this machine (`ray start --head --block`), its address; stopped with its own SIGTERM handler."""
+    pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="needs pip install 'trl-torchrl[ray]'")
+    port = free_port()
+    temp_dir = tempfile.mkdtemp(prefix="trlray")  # short: Ray's unix sockets live under it (108-byte limit)
+    log = open(Path(temp_dir) / "head.log", "w+")
+    head = subprocess.Popen(
+        [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--port", str(port),
+         "--node-ip-address", "127.0.0.1", "--num-cpus", "2", "--include-dashboard=false",
+         "--disable-usage-stats", "--temp-dir", temp_dir, "--block"],
+        stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while "Ray runtime started" not in Path(log.name).read_text():
+            assert head.poll() is None and time.monotonic() < deadline, Path(log.name).read_text()[-3000:]
+            time.sleep(0.5)
+        yield f"127.0.0.1:{port}"
+    finally:
+        head.send_signal(signal.SIGTERM)  # --block: the head kills the Ray processes it started
+        try:
+            head.wait(60)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+        log.close()
+
+
+# `ray start` turns on token authentication; a driver given an explicit address must ask for it (the token is in
+# ~/.ray/auth_token, written by the head).
+RAY_DRIVER_ENV = {"RAY_AUTH_MODE": "token", "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+@pytest.mark.ray
+def test_ray_sweep_runs_its_jobs_on_the_cluster(ray_head, tmp_path):
+    out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address={ray_head}", f"runs_dir={tmp_path}",
+                  *SWEEP, env=RAY_DRIVER_ENV)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "Connected to Ray cluster" in out.stderr and "(_run_job pid=" in out.stdout + out.stderr
+    assert_finished(tmp_path)
+
+
+@pytest.mark.ray
+def test_ray_worker_reports_a_missing_expert(ray_head, tmp_path):
+    out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address={ray_head}", f"runs_dir={tmp_path}",
+                  "transfer.source=straight", *TINY, "seed=0", env=RAY_DRIVER_ENV, timeout=180)
+    assert out.returncode != 0
+    assert f"no finished dueling run of task 'straight' under {tmp_path}" in out.stderr
+
+
+def test_ray_address_that_does_not_answer_fails_in_seconds(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="needs pip install 'trl-torchrl[ray]'")
+    port = free_port()  # closed again: nothing listens there
+    t0 = time.monotonic()
+    out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address=127.0.0.1:{port}", f"runs_dir={tmp_path}",
+                  *SWEEP, timeout=120)
+    assert time.monotonic() - t0 < 60  # Ray alone retries such an address for many minutes
+    assert out.returncode == 2, out.stderr[-3000:]
+    assert out.stderr.strip().splitlines()[-1].startswith(f"error: no Ray cluster answers at 127.0.0.1:{port}")
+    assert not list(tmp_path.iterdir())
+
+
+# -- submitit -----------------------------------------------------------------------------------------------------
+def test_submitit_local_sweep(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="needs pip install 'trl-torchrl[slurm]'")
+    out = run_cli("hydra/launcher=submitit_local", f"runs_dir={tmp_path}", *SWEEP)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "Submitit 'local' sweep output dir" in out.stdout + out.stderr
+    assert_finished(tmp_path)
+    assert len(list((tmp_path / ".submitit").glob("*/*_log.out"))) == 2  # one log per submitit job
+
+
+# -- a launcher whose extra is not installed ----------------------------------------------------------------------
+# Both plugins are installed where CI runs this; `None` in sys.modules is how Python marks a module as absent, so
+# the CLI below sees an environment without the plugin (Hydra's plugin scan then warns that it cannot import it).
+@pytest.mark.parametrize("launcher,plugin,extra", [("ray", "hydra_ray_launcher", "ray"),
+                                                    ("submitit_slurm", "hydra_submitit_launcher", "slurm")])
+def test_missing_extra_is_a_one_line_error(tmp_path, launcher, plugin, extra):
+    out = run_cli(f"hydra/launcher={launcher}", f"runs_dir={tmp_path}", *SWEEP, timeout=120,
+                  prelude=f"import sys, warnings\nsys.modules['hydra_plugins.{plugin}'] = None\n"
+                          "warnings.filterwarnings('ignore', message='(?s).*Error importing')")
+    assert out.returncode == 2, out.stderr[-3000:]
+    assert out.stderr.strip() == (f"error: hydra/launcher={launcher} needs its Hydra plugin, which is not installed: "
+                                  f"pip install 'trl-torchrl[{extra}]'")
+    assert not list(tmp_path.iterdir())
+
+
+def test_launcher_configs_ship_in_the_wheel():
+    patterns = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    conf = REPO / "conf"
+    shipped = {p for pattern in patterns["trl_torchrl.conf"] for p in glob.glob(pattern, root_dir=conf)}
+    assert {"hydra/launcher/ray.yaml", "hydra/launcher/submitit_slurm.yaml", "hydra/launcher/submitit_local.yaml"} \
+        <= shipped
+    assert shipped == {str(p.relative_to(conf)) for p in conf.rglob("*.yaml")}

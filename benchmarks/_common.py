@@ -1,4 +1,4 @@
-"""Helpers shared by the benchmark scripts: running CLI jobs a few at a time, and learning-curve statistics."""
+"""Helpers shared by the benchmark scripts: running CLI jobs a few at a time."""
 
 from __future__ import annotations
 
@@ -7,18 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from trl_torchrl.transfer import read_run
-
-
-def episodes_to_success(episodes_csv: Path, threshold: float = 0.8, window: int = 100) -> int | None:
-    """First training episode at which the success rate over the last `window` episodes reaches `threshold`."""
-    df = pd.read_csv(episodes_csv)
-    rolling = df["success"].rolling(window).mean()
-    hit = np.flatnonzero(rolling.to_numpy() >= threshold)
-    return int(df["episode"].iloc[hit[0]]) if hit.size else None
 
 
 def run_grid(jobs: list[list[str]], parallel: int) -> None:

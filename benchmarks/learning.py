@@ -18,10 +18,11 @@ from pathlib import Path
 
 import pandas as pd
 import torch
-from _common import episodes_to_success, run_grid, train_command
+from _common import run_grid, train_command
 
 from trl_torchrl.envs import make_env
 from trl_torchrl.evaluate import run_episodes, summarize
+from trl_torchrl.report import stats
 from trl_torchrl.transfer import read_run
 
 
@@ -70,7 +71,8 @@ def main() -> None:
                      "episodes": ev["train_episodes"], "success_rate": ev["success_rate"],
                      "no_collision_rate": ev["no_collision_rate"], "return": ev["return"], "speed": ev["speed"],
                      "eval_episodes": ev["episodes"],
-                     "episodes_to_80pct": episodes_to_success(run_dir / "episodes.csv"),
+                     "episodes_to_80pct": stats.time_to_threshold(pd.read_csv(run_dir / "episodes.csv")["success"],
+                                                                  0.8),
                      "wall_s": (pd.Timestamp(meta["finished_at"]) - pd.Timestamp(meta["started_at"])).total_seconds()})
     for task in sorted({r["task"] for r in rows}):
         base = always_accelerate(task, args.eval_episodes)

@@ -1,0 +1,222 @@
+"""Experiments as Hydra sweeps, the report and the notebook, on a tiny generated sweep; statistics on known inputs."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import shutil
+from datetime import datetime
+from pathlib import Path
+
+import nbformat
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import REPO, TINY, cli, rows
+from nbclient import NotebookClient
+
+from trl_torchrl.report import FIGURES, load_runs, stats, write_report
+
+SCALE = ["experiment.scale=0.001"]  # budgets shrink to 1-4 episodes; TINY fixes them at 4
+
+
+def sweep(runs_dir: Path, *overrides: str):
+    return cli("trl_torchrl.train", "-m", f"runs_dir={runs_dir}", *TINY, *SCALE, *overrides)
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory) -> Path:
+    """paper_training on left and straight, paper_transfer into left, and tl_vs_scratch, each through the joblib
+    launcher (two jobs at a time on this machine)."""
+    runs = tmp_path_factory.mktemp("sweep")
+    for args in (["+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "seed=0"],
+                 ["+experiment=paper_transfer", "transfer.source=left,straight", "task=left", "algo=dqn,dueling",
+                  "seed=0"],
+                 ["+experiment=tl_vs_scratch", "seed=0,1"]):
+        out = sweep(runs, *args)
+        assert out.returncode == 0, out.stderr[-3000:]
+    return runs
+
+
+def _finished(run_dir: Path) -> dict:
+    meta = json.loads((run_dir / "run.json").read_text())
+    assert meta["status"] == "finished"
+    return meta
+
+
+def test_experiment_sweeps_write_their_grid(tiny_sweep):
+    training = tiny_sweep / "paper_training_scale0.001"
+    names = {p.name for p in training.iterdir() if p.is_dir()}
+    assert names == {f"{t}_{a}_scratch_seed0" for t in ("left", "straight") for a in ("dqn", "dueling")}
+    transfer = tiny_sweep / "paper_transfer_scale0.001"
+    for algo in ("dqn", "dueling"):
+        meta = _finished(transfer / f"left_{algo}_tl-straight_seed0")
+        # The expert is the same algo's seed-0 run of the source task, from the paper_training directory.
+        assert Path(meta["transfer"]["expert"]["path"]).parent.parent == training / f"straight_{algo}_scratch_seed0"
+        assert meta["config"]["experiment"] == {"name": "paper_transfer", "scale": 0.001}
+    arms = {p.name for p in (tiny_sweep / "tl_vs_scratch_scale0.001").iterdir() if p.is_dir()}
+    assert arms == {f"left_dueling_{arm}_seed{s}" for arm in ("scratch", "tl-straight") for s in (0, 1)}
+
+
+def test_sweep_jobs_run_in_parallel(tiny_sweep):
+    spans = []
+    for run in (tiny_sweep / "paper_training_scale0.001").iterdir():
+        if run.is_dir():
+            meta = _finished(run)
+            spans.append((datetime.fromisoformat(meta["started_at"]), datetime.fromisoformat(meta["finished_at"])))
+    spans.sort()
+    # With two jobs at a time, some run starts before the one started just before it has finished.
+    assert any(later[0] < earlier[1] for earlier, later in itertools.pairwise(spans))
+
+
+def test_rerun_of_a_finished_sweep_starts_no_training(tiny_sweep):
+    training = tiny_sweep / "paper_training_scale0.001"
+    before = {p: p.stat().st_mtime_ns for p in training.glob("*/episodes.csv")}
+    out = sweep(tiny_sweep, "+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "seed=0")
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.count("already finished") == 4
+    assert before == {p: p.stat().st_mtime_ns for p in training.glob("*/episodes.csv")}
+
+
+def test_stopped_sweep_job_resumes(tmp_path):
+    # A job stopped after its checkpoint at episode 2 (its run.json still says running), as a kill leaves it.
+    runs = tmp_path / "runs"
+    job_dir = runs / "paper_training_scale0.001"
+    out = cli("trl_torchrl.train", f"runs_dir={job_dir}", *TINY, *SCALE, "+experiment=paper_training", "task=right",
+              "algo=dqn", "train.episodes=2")
+    assert out.returncode == 0, out.stderr[-2000:]
+    run = job_dir / "right_dqn_scratch_seed0"
+    meta = json.loads((run / "run.json").read_text())
+    (run / "run.json").write_text(json.dumps({**meta, "status": "running"}))
+    first_two = rows(run / "episodes.csv")
+    out = sweep(runs, "+experiment=paper_training", "task=right", "algo=dqn", "seed=0")
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "stopped at episode 2: resuming it" in out.stdout
+    episodes = rows(run / "episodes.csv")
+    assert len(episodes) == 4 and episodes[:2] == first_two
+    assert _finished(run)["episodes"] == 4
+
+
+def test_failed_job_does_not_stop_its_siblings(tmp_path):
+    # No experts exist, so the transfer job fails; the from-scratch job beside it still finishes.
+    out = sweep(tmp_path, "task=right", "algo=dqn", "transfer.source=null,straight")
+    assert out.returncode != 0
+    assert "no finished dqn run of task 'straight'" in out.stderr
+    _finished(tmp_path / "right_dqn_scratch_seed0")
+
+
+def test_finished_run_with_other_budget_is_not_skipped_silently(tiny_sweep, tmp_path):
+    runs = tmp_path / "runs"
+    shutil.copytree(tiny_sweep / "paper_training_scale0.001", runs / "paper_training_scale0.001")
+    out = sweep(runs, "+experiment=paper_training", "task=left", "algo=dqn", "seed=0", "train.episodes=6")
+    assert out.returncode != 0
+    assert "holds a finished run with other train settings" in out.stderr
+
+
+def test_report_writes_every_figure_and_table(tiny_sweep, tmp_path):
+    out = cli("trl_torchrl.report", str(tiny_sweep), "--out", str(tmp_path / "report"), "--window", "2")
+    assert out.returncode == 0, out.stderr[-2000:]
+    report = tmp_path / "report"
+    for stem in FIGURES:
+        assert (report / f"{stem}.png").stat().st_size > 1000, stem
+    final = pd.read_csv(report / "final_performance.csv")
+    # tl_vs_scratch's seed-0 scratch arm repeats paper_training's run: counted once.
+    scratch = final[(final.task == "left") & (final.algo == "dueling") & (final.arm == "scratch")]
+    assert scratch.n_seeds.item() == 2 and scratch.seeds.item() == "0 1"
+    metrics = pd.read_csv(report / "transfer_metrics.csv")
+    pair = metrics[(metrics.algo == "dueling") & (metrics.source == "straight") & (metrics.target == "left")]
+    assert len(pair) == 1 and pair.n_tl.item() == 2
+    summary = (report / "summary.md").read_text()
+    claims = pd.read_csv(report / "claims.csv")
+    assert len(claims) == 7 and set(claims.verdict) <= {"supported", "not supported", "inconclusive"}
+    for claim in claims.claim:
+        assert claim in summary
+    assert "Not drawn" not in summary
+
+
+def test_report_logs_to_wandb_offline(tiny_sweep, tmp_path):
+    out = cli("trl_torchrl.report", str(tiny_sweep / "paper_training_scale0.001"), "--out", str(tmp_path),
+              "--wandb", "--mode", "offline")
+    assert out.returncode == 0, out.stderr[-2000:]
+    run_dirs = list((tmp_path / "wandb").glob("offline-run-*"))
+    assert len(run_dirs) == 1
+    images = list(run_dirs[0].glob("files/media/images/report/*.png"))
+    assert len(images) == 3  # Figs. 5-7: the only ones a from-scratch sweep can draw
+    assert list(run_dirs[0].glob("files/media/table/report/*.table.json"))
+
+
+def test_report_on_a_missing_directory_is_one_line(tmp_path):
+    out = cli("trl_torchrl.report", str(tmp_path / "nope"))
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "is not a directory" in out.stderr
+
+
+def test_notebook_executes_on_the_sweep(tiny_sweep):
+    path = REPO / "notebooks" / "paper_figures.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "strip outputs before committing"
+    os.environ["TRL_RUNS"], os.environ["TRL_WINDOW"] = str(tiny_sweep), "2"
+    try:
+        NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+                       ).execute()
+    finally:
+        del os.environ["TRL_RUNS"], os.environ["TRL_WINDOW"]
+    images = [o for c in nb.cells for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
+    assert len(images) == len(FIGURES)
+
+
+# -- statistics on known inputs ----------------------------------------------------------------------------------
+def test_bootstrap_ci_covers_the_true_mean_at_its_level():
+    rng = np.random.default_rng(0)
+    covered = 0
+    for trial in range(200):
+        x = rng.normal(3.0, 1.0, 30)
+        _, lo, hi = stats.bootstrap_ci(x, n_boot=1000, seed=trial)
+        covered += lo <= 3.0 <= hi
+    assert 0.88 <= covered / 200 <= 0.99
+
+
+def test_bootstrap_ci_needs_two_values():
+    assert stats.bootstrap_ci([0.4])[0] == 0.4 and np.isnan(stats.bootstrap_ci([0.4])[1])
+    est, lo, hi = stats.diff_ci([1.0, 1.1, 0.9], [0.0, 0.1, -0.1])
+    assert est == pytest.approx(1.0) and 0 < lo < est < hi
+
+
+def test_iqm_drops_the_outer_quartiles():
+    assert stats.iqm([1, 2, 3, 4, 100, -100, 2.5, 3.5]) == pytest.approx(np.mean([2, 2.5, 3, 3.5]))
+
+
+def test_time_to_threshold_needs_a_full_window():
+    x = [1.0] + [0.0] * 9 + [1.0] * 10
+    # Episodes 11-14 are successes: the 5-episode average first reaches 0.8 at episode 14.
+    assert stats.time_to_threshold(x, 0.8, window=5) == 14
+    assert stats.time_to_threshold(x[:12], 0.8, window=5) is None
+    assert stats.time_to_threshold([1.0] * 3, 0.5, window=5) is None
+
+
+def test_smooth_and_band():
+    assert stats.smooth([0, 2, 4, 6], 2).tolist() == [0, 1, 3, 5]
+    mean, lo, hi = stats.curve_band([[0, 1, 2], [2, 3, 4, 5]])
+    assert mean.tolist() == [1, 2, 3] and (lo <= mean).all() and (mean <= hi).all()
+    assert np.isnan(stats.curve_band([[1, 2]])[1]).all()
+
+
+def test_load_runs_keeps_the_largest_budget(tiny_sweep, tmp_path):
+    runs_dir = tmp_path / "runs"
+    src = tiny_sweep / "paper_training_scale0.001" / "left_dqn_scratch_seed0"
+    for name, episodes in (("small", 4), ("large", 9)):
+        shutil.copytree(src, runs_dir / name)
+        meta = json.loads((runs_dir / name / "run.json").read_text())
+        meta["config"]["train"]["episodes"] = episodes
+        (runs_dir / name / "run.json").write_text(json.dumps(meta))
+    runs, notes = load_runs(runs_dir)
+    assert [r.path.name for r in runs] == ["large"]
+    assert any("small" in n and "9 episodes" in n for n in notes)
+
+
+def test_write_report_on_partial_runs_says_what_is_missing(tiny_sweep, tmp_path):
+    report = write_report(tiny_sweep / "paper_training_scale0.001", tmp_path)
+    assert set(report["figures"]) == {"fig05_return", "fig06_distance", "fig07_speed"}
+    summary = (tmp_path / "summary.md").read_text()
+    assert summary.count("Not drawn: the runs hold no data for it.") == len(FIGURES) - 3

@@ -6,16 +6,17 @@ from __future__ import annotations
 import glob
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
 import pytest
+from setuptools.config.pyprojecttoml import read_configuration
 
 from conftest import REPO, TINY
 
@@ -28,8 +29,8 @@ def run_cli(*args: str, env: dict | None = None, timeout: float = 300, prelude: 
     full_env = {**os.environ, "WANDB_SILENT": "true", "HYDRA_FULL_ERROR": "0", **(env or {})}
     full_env.pop("WANDB_API_KEY", None)
     code = f"{prelude}\nimport runpy, sys\nsys.argv[0] = 'train'\nrunpy.run_module('trl_torchrl.train', run_name='__main__')"
-    return subprocess.run([sys.executable, "-c", code, "-m", *args], capture_output=True, text=True, cwd=REPO,
-                          env=full_env, timeout=timeout)
+    return subprocess.run([sys.executable, "-c", code, "-m", *args], check=False, capture_output=True, text=True,
+                          cwd=REPO, env=full_env, timeout=timeout)
 
 
 def free_port() -> int:
@@ -52,16 +53,17 @@ def ray_head():
     pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="needs pip install 'trl-torchrl[ray]'")
     port = free_port()
     temp_dir = tempfile.mkdtemp(prefix="trlray")  # short: Ray's unix sockets live under it (108-byte limit)
-    log = open(Path(temp_dir) / "head.log", "w+")
-    head = subprocess.Popen(
-        [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--port", str(port),
-         "--node-ip-address", "127.0.0.1", "--num-cpus", "2", "--include-dashboard=false",
-         "--disable-usage-stats", "--temp-dir", temp_dir, "--block"],
-        stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    log = Path(temp_dir) / "head.log"
+    with log.open("w") as log_file:  # the child keeps its own copy of the descriptor
+        head = subprocess.Popen(
+            [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--port", str(port),
+             "--node-ip-address", "127.0.0.1", "--num-cpus", "2", "--include-dashboard=false",
+             "--disable-usage-stats", "--temp-dir", temp_dir, "--block"],
+            stdout=log_file, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
-        while "Ray runtime started" not in Path(log.name).read_text():
-            assert head.poll() is None and time.monotonic() < deadline, Path(log.name).read_text()[-3000:]
+        while "Ray runtime started" not in log.read_text():
+            assert head.poll() is None and time.monotonic() < deadline, log.read_text()[-3000:]
             time.sleep(0.5)
         yield f"127.0.0.1:{port}"
     finally:
@@ -70,7 +72,7 @@ def ray_head():
             head.wait(60)
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
-        log.close()
+        shutil.rmtree(temp_dir, ignore_errors=True)
 
 
 # `ray start` turns on token authentication; a driver given an explicit address must ask for it (the token is in
@@ -133,7 +135,7 @@ def test_missing_extra_is_a_one_line_error(tmp_path, launcher, plugin, extra):
 
 
 def test_launcher_configs_ship_in_the_wheel():
-    patterns = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    patterns = read_configuration(REPO / "pyproject.toml", expand=False)["tool"]["setuptools"]["package-data"]
     conf = REPO / "conf"
     shipped = {p for pattern in patterns["trl_torchrl.conf"] for p in glob.glob(pattern, root_dir=conf)}
     assert {"hydra/launcher/ray.yaml", "hydra/launcher/submitit_slurm.yaml", "hydra/launcher/submitit_local.yaml"} \

@@ -120,7 +120,7 @@ def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.devi
                               f"{expert_record['num_cells']}, student is {cfg.algo.name} {list(cfg.algo.num_cells)}; "
                               "use transfer.init=scratch or a matching algo")
         qnet.load_state_dict(expert[0].state_dict())
-    action_spec = env.action_spec.to(device)
+    action_spec = env.action_spec_unbatched.to(device)  # per scene: the policy sees batches of any size
     greedy = make_greedy_policy(qnet, action_spec)
     x = cfg.algo.exploration
     exploration = TransferExploration(
@@ -133,7 +133,7 @@ def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.devi
 
 def build_loss(cfg: DictConfig, greedy, env):
     loss = DQNLoss(greedy, loss_function=cfg.algo.loss, delay_value=True, double_dqn=cfg.algo.double_dqn,
-                   action_space=env.action_spec)
+                   action_space=env.action_spec_unbatched)
     loss.make_value_estimator(gamma=cfg.algo.gamma)
     if cfg.algo.target_update == "hard":
         updater = HardUpdate(loss, value_network_update_interval=cfg.algo.target_period)

@@ -119,6 +119,16 @@ def test_submitit_local_sweep(tmp_path):
     assert len(list((tmp_path / ".submitit").glob("*/*_log.out"))) == 2  # one log per submitit job
 
 
+def test_slurm_launcher_without_sbatch_is_a_one_line_error(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="needs pip install 'trl-torchrl[slurm]'")
+    if shutil.which("sbatch"):
+        pytest.skip("this machine has SLURM's sbatch")
+    out = run_cli("hydra/launcher=submitit_slurm", f"runs_dir={tmp_path}", *SWEEP, timeout=120)
+    assert out.returncode == 2, out.stderr[-3000:]
+    assert out.stderr.strip().startswith("error: hydra/launcher=submitit_slurm submits with SLURM's sbatch")
+    assert not list(tmp_path.iterdir())
+
+
 # -- a launcher whose extra is not installed ----------------------------------------------------------------------
 # Both plugins are installed where CI runs this; `None` in sys.modules is how Python marks a module as absent, so
 # the CLI below sees an environment without the plugin (Hydra's plugin scan then warns that it cannot import it).

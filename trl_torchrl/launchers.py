@@ -1,14 +1,15 @@
 """Checks a multirun's launcher before Hydra hands it the jobs (registered as a Hydra callback in conf/config.yaml).
 
 The launcher configs in conf/hydra/launcher/ compose without their plugin installed, so that this check, not a
-Hydra stack trace, tells the user which extra to install. A Ray address that does not answer is caught here too:
-Ray itself retries a dead address for many minutes.
+Hydra stack trace, tells the user which extra to install. A Ray address that does not answer is caught here too
+(Ray itself retries a dead address for many minutes), and a SLURM launcher on a machine without sbatch.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import os
+import shutil
 import socket
 import sys
 from typing import Any
@@ -62,6 +63,10 @@ def check_launcher(config: DictConfig) -> None:
     error = missing_extra(target, config.hydra.runtime.choices.get("hydra/launcher", target))
     if error:
         raise LauncherError(error)
+    if target.endswith(".SlurmLauncher") and shutil.which("sbatch") is None:
+        # submitit would fail on the first job with a stack trace from its subprocess call.
+        raise LauncherError("hydra/launcher=submitit_slurm submits with SLURM's sbatch, which is not on PATH: run the "
+                            "sweep from a cluster's login node, or use hydra/launcher=submitit_local on this machine")
     if target.startswith("hydra_plugins.hydra_ray_launcher."):
         address = ray_address(launcher)
         if address is not None:

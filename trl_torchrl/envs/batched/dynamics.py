@@ -78,6 +78,19 @@ class State:
         for f in fields(self):
             getattr(self, f.name)[idx] = getattr(other, f.name)
 
+    def slots(self, n: int) -> State:
+        """A view of the first `n` vehicle slots (per-scene fields as they are)."""
+        return State(**{f.name: (t[:, :n] if t.dim() >= 2 else t) for f in fields(self) for t in [getattr(self, f.name)]})
+
+    def put_slots(self, sub: State) -> None:
+        """Write back a `slots(n)` state whose fields were replaced."""
+        for f in fields(self):
+            t, u = getattr(self, f.name), getattr(sub, f.name)
+            if t.dim() >= 2:
+                t[:, :u.shape[1]] = u
+            else:
+                setattr(self, f.name, u)
+
     def clone(self) -> State:
         return State(**{f.name: getattr(self, f.name).clone() for f in fields(self)})
 
@@ -124,14 +137,15 @@ def steering_control(lane: Lanes, s: torch.Tensor, r: torch.Tensor, heading, spe
     return torch.atan(2 * torch.tan(slip)).clamp(-MAX_STEERING, MAX_STEERING)
 
 
-def _front_vehicle(lanes: Lanes, st: State, coords: geo.Coords, lane_ids: torch.Tensor, rows: tuple | None = None):
+def _front_vehicle(lanes: Lanes, st: State, coords: geo.Coords, lane_ids: torch.Tensor, rows: tuple | None = None,
+                   pair: tuple | None = None):
     """`Road.neighbour_vehicles(v, lane)`'s front vehicle: the nearest other vehicle at or ahead of v's projection
     on `lane`, among those on it within a 1 m margin. `rows` (b, i) restricts the search to some vehicles
     (`lane_ids` then has one lane per row)."""
     n = st.x.shape[1]
     if rows is None:
         s_i, _ = coords.at(lane_ids)
-        s_j, r_j = coords.pairwise(lane_ids)  # [B, N, N]
+        s_j, r_j = coords.pairwise(lane_ids) if pair is None else pair  # [B, N, N]
         other = st.alive.unsqueeze(1) & ~torch.eye(n, dtype=torch.bool, device=st.x.device)
     else:
         b, i = rows
@@ -165,8 +179,8 @@ def idm_acceleration(lanes: Lanes, st: State, coords: geo.Coords, target_lane: t
     """IDMVehicle.act's longitudinal command: IDM behind the front vehicle of the closest lane and, while the
     target lane differs (the last 2.5 m of a lane), the min with IDM behind the target lane's front vehicle."""
     s_own, _ = coords.at(st.lane)
-    s_own_pair, _ = coords.pairwise(st.lane)
-    j_front, has_front = _front_vehicle(lanes, st, coords, st.lane)
+    s_own_pair, r_own_pair = coords.pairwise(st.lane)
+    j_front, has_front = _front_vehicle(lanes, st, coords, st.lane, pair=(s_own_pair, r_own_pair))
     acc = _idm(st, s_own, s_own_pair, j_front, has_front)
     switching = st.alive & (target_lane != st.lane)
     if bool(switching.any()):
@@ -271,10 +285,12 @@ def regulate(lanes: Lanes, st: State, coords: geo.Coords) -> None:
     if b.numel() == 0:
         return
     near_t = ((px[b, i] - px[b, j]) ** 2 + (py[b, i] - py[b, j]) ** 2) <= LENGTH**2  # [P, T]
-    xi, yi, hi, xj, yj, hj = px[b, i], py[b, i], ph[b, i], px[b, j], py[b, j], ph[b, j]
+    pair, t = near_t.nonzero(as_tuple=True)  # the rectangle test only where the spheres touch
+    bb, ii, jj = b[pair], i[pair], j[pair]
+    xi, yi, hi, xj, yj, hj = px[bb, ii, t], py[bb, ii, t], ph[bb, ii, t], px[bb, jj, t], py[bb, jj, t], ph[bb, jj, t]
     box = (1.5 * LENGTH, 0.9 * WIDTH)
     hit = corners_inside(xi, yi, hi, *box, xj, yj, hj, *box) | corners_inside(xj, yj, hj, *box, xi, yi, hi, *box)
-    conflict = (hit & near_t).any(-1)
+    conflict = torch.zeros(b.shape, dtype=torch.long, device=b.device).index_add_(0, pair, hit.long()) > 0
     b, i, j = b[conflict], i[conflict], j[conflict]
     pi, pj = lanes.priority[st.lane[b, i]], lanes.priority[st.lane[b, j]]
     ci, si = torch.cos(st.heading[b, i]), torch.sin(st.heading[b, i])

@@ -115,10 +115,11 @@ class Simulator:
         starts = torch.linspace(0, 80, n0, dtype=torch.float64).tolist() if n0 > 0 else []
         for t in range(n0 - 1):
             self.spawn(st, t, starts[t], probability=0.6)  # _make_vehicles uses the default probability
-        coords = None
+        sub, coords = st.slots(self.used_slots(st)), None
         for _ in range(3 * self.frames):
-            coords = dyn.frame(self.lanes, st, self.dt, c.action, ego_present=False, speed_range=c.speed_range,
+            coords = dyn.frame(self.lanes, sub, self.dt, c.action, ego_present=False, speed_range=c.speed_range,
                                coords=coords)
+        st.put_slots(sub)
         self.spawn(st, _CHALLENGER_ATTEMPT, 60.0, position_deviation=0.1, speed_deviation=0.0, probability=1.0,
                    go_straight=True)
         lane0 = self.lanes.take(torch.zeros(keys.numel(), dtype=torch.long, device=self.device))
@@ -139,6 +140,13 @@ class Simulator:
         st.time = torch.zeros_like(st.time)
         st.odometer = torch.zeros_like(st.odometer)
         return st
+
+    @staticmethod
+    def used_slots(st: State) -> int:
+        """1 + the highest slot occupied in any scene, rounded up to a multiple of 4 (fewer distinct shapes)."""
+        occupied = st.alive.any(0).nonzero()
+        top = int(occupied.max()) + 1 if occupied.numel() else 1
+        return min(st.x.shape[1], -(-top // 4) * 4)
 
     def _speed_index(self, speed: torch.Tensor) -> torch.Tensor:
         ts = self.target_speeds
@@ -162,9 +170,12 @@ class Simulator:
             shifted = torch.where(action == 0, self._snap_speed(st.speed[:, 0], -1), shifted)
             shifted = torch.where(action == 2, self._snap_speed(st.speed[:, 0], 1), shifted)
             st.target_speed[:, 0] = torch.where(action == 1, st.target_speed[:, 0], shifted)
+        # the pairwise work grows with the square of the slots: simulate only up to the highest occupied one
+        sub = st.slots(self.used_slots(st))
         coords = None
         for _ in range(self.frames):
-            coords = dyn.frame(self.lanes, st, self.dt, c.action, speed_range=c.speed_range, coords=coords)
+            coords = dyn.frame(self.lanes, sub, self.dt, c.action, speed_range=c.speed_range, coords=coords)
+        st.put_slots(sub)
         st.time = st.time + 1
         out = self.observe(st)
         out["truncated"] = st.time >= c.duration

@@ -1,0 +1,266 @@
+"""The batched backend against highway-env, the reference: lanes and routes, one decision from injected scenes,
+whole episodes without spawns, collision tests, partial resets, seeding, specs, a tiny training run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from highway_env import utils
+from torchrl.envs.utils import check_env_specs
+
+from tests.conftest import rows, train
+from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.envs.batched import dynamics as dyn
+from trl_torchrl.envs.batched import geometry as geo
+from trl_torchrl.envs.batched.reference import check_lane_table, lane_ids, state_from_highway
+from trl_torchrl.envs.batched.sim import SimConfig, Simulator
+from trl_torchrl.envs.highway import TaskIntersectionEnv
+from trl_torchrl.envs.intersection import highway_config
+
+F64 = torch.float64
+
+
+def highway(task="left", action="accel", **overrides) -> TaskIntersectionEnv:
+    return TaskIntersectionEnv(config=highway_config(task, action, **overrides))
+
+
+def sim_for(task="left", action="accel", batch=1, dtype=F64, **kw) -> Simulator:
+    return Simulator(SimConfig(task=task, action=action, **kw), batch, dtype=dtype)
+
+
+def state_error(st: dyn.State, vehicles, alive_in) -> float:
+    """Max |position|, |speed|, |heading| error over the slots whose highway-env vehicle is still on the road."""
+    worst = 0.0
+    for n, v in enumerate(vehicles):
+        if v in alive_in:
+            dh = float(geo.wrap_to_pi(st.heading[0, n] - torch.tensor(v.heading, dtype=F64)))
+            worst = max(worst, abs(float(st.x[0, n]) - v.position[0]), abs(float(st.y[0, n]) - v.position[1]),
+                        abs(float(st.speed[0, n]) - v.speed), abs(dh))
+    return worst
+
+
+# -- geometry ---------------------------------------------------------------------------------------------------
+def test_lane_table_matches_highway_lanes():
+    env = highway()
+    env.reset(seed=0)
+    net = env.road.network
+    lanes = geo.build_lanes(dtype=F64)
+    check_lane_table(net, lanes)
+    rng = np.random.default_rng(0)
+    for index, i in lane_ids(net).items():
+        hl, lane = net.get_lane(index), lanes.take(torch.tensor(i))
+        assert float(lane.length) == pytest.approx(hl.length, abs=1e-9)
+        assert int(lane.priority) == hl.priority
+        for s in np.linspace(-5, hl.length + 5, 13):
+            for r in (-1.5, 0.0, 2.0):
+                x, y = geo.position(lane, torch.tensor(s, dtype=F64), torch.tensor(r, dtype=F64))
+                np.testing.assert_allclose([float(x), float(y)], hl.position(s, r), atol=1e-9)
+            assert float(geo.heading_at(lane, torch.tensor(s, dtype=F64))) == pytest.approx(hl.heading_at(s), abs=1e-9)
+        pts = rng.uniform(-60, 60, size=(50, 2))
+        s, r = geo.local_coordinates(lane, torch.tensor(pts[:, 0]), torch.tensor(pts[:, 1]))
+        np.testing.assert_allclose(np.stack([s, r], 1), [hl.local_coordinates(p) for p in pts], atol=1e-9)
+    # the closest-lane lookup (distance with heading) over random poses
+    pts, heads = rng.uniform(-40, 40, size=(400, 2)), rng.uniform(-np.pi, np.pi, size=400)
+    ours = geo.closest_lane(lanes, torch.tensor(pts[:, 0]), torch.tensor(pts[:, 1]), torch.tensor(heads))
+    ids = lane_ids(net)
+    theirs = [ids[net.get_closest_lane_index(p, h)] for p, h in zip(pts, heads)]
+    assert ours.tolist() == theirs
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_route_geometry_matches_the_ego_route(task):
+    env = highway(task)
+    env.reset(seed=1)
+    ids = lane_ids(env.road.network)
+    route = [ids[(a, b, 0)] for a, b, _ in env.vehicle.route]
+    assert route == list(geo.route_lanes(0, geo.TURN_OF_TASK[task]))
+    lanes = geo.build_lanes(dtype=F64)
+    for index, i in zip(env.vehicle.route, route):
+        hl, lane = env.road.network.get_lane((*index[:2], 0)), lanes.take(torch.tensor(i))
+        for s in np.linspace(0, hl.length, 9):
+            x, y = geo.position(lane, torch.tensor(s, dtype=F64))
+            np.testing.assert_allclose([float(x), float(y)], hl.position(s, 0), atol=1e-9)
+            assert float(geo.heading_at(lane, torch.tensor(s, dtype=F64))) == pytest.approx(hl.heading_at(s), abs=1e-9)
+
+
+# -- dynamics -----------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("task,action", [("left", "accel"), ("straight", "accel"), ("right", "meta")])
+def test_each_decision_matches_highway_from_injected_scenes(task, action):
+    """Every decision of whole episodes: copy the highway-env scene in, step both with the same action, compare
+    every vehicle, the observation, reward and flags (spawning off on both sides)."""
+    worst, steps, crashes = 0.0, 0, 0
+    for seed in range(3):
+        env = highway(task, action, spawn_probability=0.0)
+        env.reset(seed=seed)
+        sim = sim_for(task, action, spawn_probability=0.0)
+        actions = np.random.default_rng(seed).integers(0, 3, size=15)
+        for a in actions:
+            sim.state, vehicles = state_from_highway(env)
+            obs, reward, terminated, truncated, info = env.step(int(a))
+            out = sim.step(torch.tensor([int(a)]))
+            worst = max(worst, state_error(sim.state, vehicles, env.road.vehicles))
+            np.testing.assert_allclose(out["observation"][0].numpy(), obs, atol=1e-6)
+            assert float(out["reward"]) == pytest.approx(reward, abs=1e-9)
+            assert bool(out["crashed"]) == info["crashed"] and bool(out["arrived"]) == info["arrived"]
+            assert bool(out["terminated"]) == terminated and bool(out["truncated"]) == truncated
+            assert float(out["distance"]) == pytest.approx(info["distance"], abs=1e-6)
+            steps, crashes = steps + 1, crashes + info["crashed"]
+            if terminated or truncated:
+                break
+    assert worst < 1e-6, worst
+    assert steps >= 15
+
+
+def test_whole_episode_without_spawns_matches_highway():
+    """One copy at reset, then both run on their own for whole episodes (always accelerate: collisions too)."""
+    for seed in range(4):
+        env = highway("left", spawn_probability=0.0)
+        env.reset(seed=seed)
+        sim = sim_for("left", spawn_probability=0.0)
+        sim.state, vehicles = state_from_highway(env)
+        for _ in range(15):
+            obs, reward, terminated, truncated, info = env.step(2)
+            out = sim.step(torch.tensor([2]))
+            assert state_error(sim.state, vehicles, env.road.vehicles) < 1e-5
+            assert bool(out["crashed"]) == info["crashed"] and float(out["reward"]) == pytest.approx(reward, abs=1e-6)
+            if terminated or truncated:
+                break
+
+
+def box(x, y, h, speed=0.0):
+    return dict(x=torch.tensor([x], dtype=F64), y=torch.tensor([y], dtype=F64), h=torch.tensor([h], dtype=F64),
+                vx=torch.tensor([speed * math.cos(h)], dtype=F64), vy=torch.tensor([speed * math.sin(h)], dtype=F64))
+
+
+def sat(a, b, dt=0.05):
+    return dyn.sat_collision(a["x"], a["y"], a["h"], a["vx"], a["vy"], b["x"], b["y"], b["h"], b["vx"], b["vy"], dt)
+
+
+def test_collision_constructed_boxes():
+    inter, will, _, _ = sat(box(0, 0, 0), box(4.9, 0, 0))  # 5 m long boxes, 0.1 m overlap
+    assert inter.item() and will.item()
+    inter, will, _, _ = sat(box(0, 0, 0), box(5.05, 0, 0))  # a 5 cm gap: a near miss, standing still
+    assert not inter.item() and not will.item()
+    inter, will, tx, _ = sat(box(0, 0, 0, speed=2.0), box(5.05, 0, 0))  # closes the gap within dt: a push back
+    assert not inter.item() and will.item() and tx.item() < 0
+    inter, will, _, _ = sat(box(0, 0, math.pi / 2), box(3.4, 0, 0))  # T-bone: 1 + 2.5 m reach, 0.1 m overlap
+    assert inter.item()
+    inter, will, _, _ = sat(box(0, 0, math.pi / 4), box(4.5, 0, math.pi / 4))  # diagonal neighbours: no contact
+    assert not inter.item()
+
+
+def test_collision_matches_highway_on_random_boxes():
+    rng = np.random.default_rng(0)
+    n = 3000
+    a, b = rng.uniform(-4, 4, size=(n, 2)), rng.uniform(-4, 4, size=(n, 2))
+    ha, hb = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
+    va, vb = rng.uniform(0, 10, n), rng.uniform(0, 10, n)
+    t = lambda v: torch.tensor(v, dtype=F64)  # noqa: E731
+    inter, will, tx, ty = dyn.sat_collision(t(a[:, 0]), t(a[:, 1]), t(ha), t(va * np.cos(ha)), t(va * np.sin(ha)),
+                                            t(b[:, 0]), t(b[:, 1]), t(hb), t(vb * np.cos(hb)), t(vb * np.sin(hb)), 0.05)
+    rect = lambda p, h: np.array([[-2.5, -1], [-2.5, 1], [2.5, 1], [2.5, -1]]) @ np.array(  # noqa: E731
+        [[np.cos(h), np.sin(h)], [-np.sin(h), np.cos(h)]]) + p
+    for k in range(n):
+        pa, pb = rect(a[k], ha[k]), rect(b[k], hb[k])
+        ref = utils.are_polygons_intersecting(np.vstack([pa, pa[:1]]), np.vstack([pb, pb[:1]]),
+                                              va[k] * np.array([np.cos(ha[k]), np.sin(ha[k])]) * 0.05,
+                                              vb[k] * np.array([np.cos(hb[k]), np.sin(hb[k])]) * 0.05)
+        assert (bool(inter[k]), bool(will[k])) == (ref[0], ref[1]), k
+        if ref[1]:
+            np.testing.assert_allclose([float(tx[k]), float(ty[k])], ref[2], atol=1e-9)
+    assert 0.1 < inter.double().mean() < 0.9  # both outcomes are exercised
+    # the regulation's corner test, against utils.rotated_rectangles_intersect
+    box_ = (7.5, 1.8)
+    hit = dyn.corners_inside(t(a[:, 0]), t(a[:, 1]), t(ha), *box_, t(b[:, 0]), t(b[:, 1]), t(hb), *box_) | \
+        dyn.corners_inside(t(b[:, 0]), t(b[:, 1]), t(hb), *box_, t(a[:, 0]), t(a[:, 1]), t(ha), *box_)
+    ref = [utils.rotated_rectangles_intersect((a[k], *box_, ha[k]), (b[k], *box_, hb[k])) for k in range(n)]
+    assert hit.tolist() == ref
+
+
+# -- the env ------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("action", ["accel", "meta"])
+def test_specs_match_the_highway_backend(action):
+    env = make_env("left", backend="batched", batch_size=3, seed=0, action=action)
+    ref = make_env("left", seed=0, action=action)
+    check_env_specs(env)
+    assert env.batch_size == torch.Size([3])
+    for spec_name in ("full_observation_spec", "full_action_spec", "full_reward_spec", "full_done_spec"):
+        ours, theirs = getattr(env, spec_name), getattr(ref, spec_name)
+        assert set(ours.keys(True, True)) == set(theirs.keys(True, True)), spec_name
+        for key in theirs.keys(True, True):
+            assert ours[key].shape == torch.Size([3]) + theirs[key].shape, key
+            assert ours[key].dtype == theirs[key].dtype, key
+            assert type(ours[key]) is type(theirs[key]), key
+    assert env.action_spec.space.n == ref.action_spec.space.n
+
+
+def rollout(env, steps, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+
+    def policy(td):
+        return td.set("action", torch.randint(0, 3, td.batch_size, generator=gen))
+
+    env.set_seed(0)
+    return env.rollout(steps, policy, break_when_any_done=False)
+
+
+def test_seeding_is_reproducible_and_independent_of_the_batch():
+    a = rollout(make_env("left", backend="batched", batch_size=4, seed=0), 6)
+    b = rollout(make_env("left", backend="batched", batch_size=4, seed=0), 6)
+    assert (a["next", "observation"] == b["next", "observation"]).all()
+    # scene 1's first episode is the same scene whatever the batch size (first observations)
+    small = make_env("left", backend="batched", batch_size=2, seed=5).reset()
+    large = make_env("left", backend="batched", batch_size=6, seed=5).reset()
+    assert (small["observation"][1] == large["observation"][1]).all()
+    other = make_env("left", backend="batched", batch_size=2, seed=6).reset()
+    assert not (other["observation"] == small["observation"]).all()
+
+
+def test_partial_reset_leaves_other_scenes_untouched():
+    env = make_env("left", backend="batched", batch_size=4, seed=0)
+    td = env.reset()
+    td = env.step(td.set("action", torch.full((4,), 1)))["next"]
+    sim = env.base_env.sim
+    before = sim.state.clone()
+    episodes = env.base_env._episodes.clone()
+    reset = torch.tensor([False, True, False, False]).unsqueeze(-1)
+    out = env.reset(td.clone().set("_reset", reset))
+    after = sim.state
+    keep = torch.tensor([0, 2, 3])
+    for name in ("x", "y", "heading", "speed", "alive", "crashed", "time", "odometer"):
+        assert torch.equal(getattr(after, name)[keep], getattr(before, name)[keep]), name
+    assert int(after.time[1]) == 0 and float(after.odometer[1]) == 0.0
+    assert (out["observation"][keep] == td["observation"][keep]).all()
+    assert env.base_env._episodes.tolist() == (episodes + torch.tensor([0, 1, 0, 0])).tolist()
+
+
+def test_auto_reset_rollout_counts_episodes():
+    env = make_env("left", backend="batched", batch_size=8, seed=1, duration=4)
+    td = rollout(env, 9)
+    done = td["next", "done"].squeeze(-1)
+    assert done.any(1).all()  # 4 s episodes: every scene finished at least once in 9 decisions
+    assert (td["next", "step_count"].squeeze(-1).max() <= 4)
+    finished = td["next"][done]
+    assert (finished["success"] == (finished["arrived"] & ~finished["crashed"])).all()
+    assert env.base_env.episodes_started > 8
+
+
+def test_bad_settings_fail_by_name():
+    with pytest.raises(ValueError, match="unknown backend"):
+        make_env("left", backend="gpu")
+    with pytest.raises(ValueError, match="does not model other_vehicles_type"):
+        make_env("left", backend="batched", other_vehicles_type="highway_env.vehicle.behavior.LinearVehicle")
+    with pytest.raises(ValueError, match="batch_size"):
+        make_env("left", batch_size=4)
+
+
+def test_tiny_training_on_the_batched_backend(tmp_path):
+    out = train(tmp_path, "env.backend=batched", "env.batch_size=4", "run_name=batched")
+    assert out.returncode == 0, out.stderr[-3000:]
+    episodes = rows(tmp_path / "batched" / "episodes.csv")
+    assert len(episodes) >= 4
+    assert all(int(r["length"]) <= 5 for r in episodes)
+    assert (tmp_path / "batched" / "eval.json").is_file()

@@ -1,10 +1,12 @@
 """Env throughput: raw highway-env vs the TorchRL env with 1 and 2 workers, measured alternately in one run.
 
-    python benchmarks/env_throughput.py [--task left] [--steps 300] [--rounds 3]
+    python benchmarks/env_throughput.py [--task left] [--steps 300] [--rounds 3] [--batched 1,64,1024,4096]
 
 Every variant runs the same config and the same scenes (episode k of stream `seed` is the scene
 `episode_seed(seed, k)`) under the same fixed pseudo-random action sequence; rounds alternate the variants so that
 drift in machine load hits them alike. Last line: ratio_single=<torchrl 1 worker / raw> ratio_parallel=<2 / raw>.
+`--batched B1,B2,...` also measures the batched torch backend at those batch sizes (`--batched-steps` env steps of
+B decisions each, auto-resets included) in the same rounds, and prints its decisions/s and ratio to raw highway-env.
 """
 
 from __future__ import annotations
@@ -53,13 +55,32 @@ def torchrl_steps_per_s(env, steps: int, seed: int) -> float:
     return (steps // n) * n / (time.perf_counter() - t0)
 
 
+def batched_steps_per_s(env, steps: int, seed: int) -> float:
+    """Decisions per second of a batched-backend env (B scenes per step), random actions, auto-resets included."""
+    gen = torch.Generator().manual_seed(seed)
+
+    def policy(td):
+        return td.set("action", torch.randint(0, 3, td.batch_size, generator=gen))
+
+    env.set_seed(seed)
+    td = env.reset()  # the first full reset (B scenes built at once) is not part of the stepping rate
+    t0 = time.perf_counter()
+    env.rollout(steps, policy, break_when_any_done=False, auto_reset=False, tensordict=td)
+    return steps * env.batch_size.numel() / (time.perf_counter() - t0)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left")
     parser.add_argument("--steps", type=int, default=300, help="decisions per variant and round")
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--batched", default="", help="batch sizes of the batched backend, e.g. 1,64,1024,4096")
+    parser.add_argument("--batched-steps", type=int, default=5, help="env steps per batch size and round")
+    parser.add_argument("--device", default="cpu", help="device of the batched backend")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    sizes = [int(b) for b in args.batched.split(",") if b]
+    batched = {b: make_env(args.task, seed=0, backend="batched", batch_size=b, device=args.device) for b in sizes}
 
     single = make_env(args.task, seed=0)
     parallel = make_env(args.task, seed=0, num_workers=2)
@@ -68,10 +89,15 @@ def main() -> None:
         results["raw"].append(raw_steps_per_s(args.task, args.steps, seed=r))
         results["torchrl_1"].append(torchrl_steps_per_s(single, args.steps, seed=r))
         results["torchrl_2"].append(torchrl_steps_per_s(parallel, args.steps, seed=r))
+        for b, env in batched.items():
+            results.setdefault(f"batched_{b}", []).append(batched_steps_per_s(env, args.batched_steps, seed=r))
         print(f"round {r}: " + "  ".join(f"{k}={v[-1]:.1f}/s" for k, v in results.items()), flush=True)
     parallel.close()
     med = {k: statistics.median(v) for k, v in results.items()}
     print("median steps/s: " + "  ".join(f"{k}={v:.1f}" for k, v in med.items()))
+    for b in sizes:
+        print(f"batched B={b}: {med[f'batched_{b}']:.0f} decisions/s = {med[f'batched_{b}'] / med['raw']:.1f}x raw "
+              f"highway-env ({args.device})")
     print(f"ratio_single={med['torchrl_1'] / med['raw']:.3f} ratio_parallel={med['torchrl_2'] / med['raw']:.3f}")
 
 

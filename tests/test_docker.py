@@ -14,10 +14,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import REPO
 from packaging.specifiers import SpecifierSet
 from setuptools.config.pyprojecttoml import read_configuration
-
-from conftest import REPO
 
 DOCKERFILE = REPO / "Dockerfile"
 

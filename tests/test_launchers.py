@@ -16,9 +16,8 @@ import time
 from pathlib import Path
 
 import pytest
-from setuptools.config.pyprojecttoml import read_configuration
-
 from conftest import REPO, TINY
+from setuptools.config.pyprojecttoml import read_configuration
 
 SWEEP = [*TINY, "seed=0,1"]
 

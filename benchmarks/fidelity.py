@@ -1,0 +1,193 @@
+"""Fidelity of the batched backend to highway-env, at two levels.
+
+    python benchmarks/fidelity.py [--scenes 20] [--highway-episodes 200] [--batched-episodes 1000] [--out f.json]
+
+Step level: a highway-env scene (spawning off) is copied into the batched simulator at reset, then both run on
+their own with the same actions, for 1 s (one decision) and for the whole episode; errors in position (m), speed
+(m/s) and heading (rad) over every vehicle still on the road, in float64 and in float32 (the backend's default).
+
+Distribution level: always brake, always accelerate and uniformly random policies, per task: collision rate,
+arrival rate (at the task's exit), episode length (decisions) and mean ego speed (m/s), with 95% bootstrap
+intervals for each backend and for the difference (batched - highway). highway-env scenes are episodes of stream
+0 (`episode_seed(0, k)`); batched scenes are the first episodes of scenes 0..n-1 of stream 0. The two backends
+draw their scenes from the same distributions but with different random generators, so only distributions compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from trl_torchrl.envs import TASKS, episode_seed
+from trl_torchrl.envs.batched import geometry as geo
+from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
+from trl_torchrl.envs.batched.reference import state_from_highway
+from trl_torchrl.envs.batched.sim import SimConfig, Simulator
+from trl_torchrl.envs.highway import TaskIntersectionEnv
+from trl_torchrl.envs.intersection import highway_config
+
+POLICIES = ("brake", "accelerate", "random")
+
+
+def policy_actions(policy: str, n: int, rng: np.random.Generator) -> np.ndarray:
+    if policy == "brake":
+        return np.zeros(n, dtype=np.int64)
+    if policy == "accelerate":
+        return np.full(n, 2, dtype=np.int64)
+    return rng.integers(0, 3, size=n)
+
+
+# -- step level ------------------------------------------------------------------------------------------------
+def errors(st, vehicles, on_road) -> tuple[float, float, float]:
+    pos = spd = hed = 0.0
+    for n, v in enumerate(vehicles):
+        if v in on_road:
+            pos = max(pos, float(np.hypot(float(st.x[0, n]) - v.position[0], float(st.y[0, n]) - v.position[1])))
+            spd = max(spd, abs(float(st.speed[0, n]) - v.speed))
+            hed = max(hed, abs(float(geo.wrap_to_pi(st.heading[0, n].double() - v.heading))))
+    return pos, spd, hed
+
+
+def step_level(task: str, scenes: int, dtype: torch.dtype) -> dict:
+    one, whole = [], []
+    for seed in range(scenes):
+        env = TaskIntersectionEnv(config=highway_config(task, spawn_probability=0.0))
+        env.reset(seed=episode_seed(0, seed))
+        sim = Simulator(SimConfig(task=task, spawn_probability=0.0), 1, dtype=dtype)
+        st, vehicles = state_from_highway(env, dtype=dtype)
+        sim.state = st
+        actions = np.random.default_rng(seed).integers(0, 3, size=15)
+        worst = (0.0, 0.0, 0.0)
+        for t, a in enumerate(actions):
+            _, _, terminated, truncated, _ = env.step(int(a))
+            sim.step(torch.tensor([int(a)]))
+            err = errors(sim.state, vehicles, env.road.vehicles)
+            if t == 0:
+                one.append(err)
+            worst = tuple(max(w, e) for w, e in zip(worst, err))
+            if terminated or truncated:
+                break
+        whole.append(worst)
+    one_a, whole_a = np.array(one), np.array(whole)
+    return {f"{span}_{what}_{stat}": float(fn(arr[:, k]))
+            for span, arr in (("1s", one_a), ("episode", whole_a))
+            for k, what in enumerate(("position_m", "speed_mps", "heading_rad"))
+            for stat, fn in (("max", np.max), ("median", np.median))}
+
+
+# -- distribution level -------------------------------------------------------------------------------------------
+def highway_episodes(task: str, policy: str, n: int) -> dict[str, np.ndarray]:
+    env = TaskIntersectionEnv(config=highway_config(task))
+    rng = np.random.default_rng(1)
+    out = {k: [] for k in ("crashed", "arrived", "length", "speed")}
+    for k in range(n):
+        env.reset(seed=episode_seed(0, k))
+        speeds = []
+        for a in policy_actions(policy, 100, rng):
+            _, _, terminated, truncated, info = env.step(int(a))
+            speeds.append(info["speed"])
+            if terminated or truncated:
+                break
+        out["crashed"].append(float(info["crashed"]))
+        out["arrived"].append(float(info["arrived"]))
+        out["length"].append(len(speeds))
+        out["speed"].append(float(np.mean(speeds)))
+    return {k: np.asarray(v, dtype=float) for k, v in out.items()}
+
+
+def batched_episodes(task: str, policy: str, n: int) -> dict[str, np.ndarray]:
+    """The first episode of each of n scenes (no length bias from a fixed time window)."""
+    env = BatchedIntersectionEnv(task, batch_size=n, seed=0)
+    sim = env.sim
+    scenes = torch.arange(n)
+    sim.reset(scenes, env.scene_keys(scenes))
+    rng = np.random.default_rng(1)
+    done = torch.zeros(n, dtype=torch.bool)
+    res = {k: torch.zeros(n) for k in ("crashed", "arrived", "length", "speed")}
+    speed_sum = torch.zeros(n)
+    for t in range(int(sim.cfg.duration)):
+        out = sim.step(torch.as_tensor(policy_actions(policy, n, rng)))
+        speed_sum += torch.where(done, 0.0, out["speed"].float())
+        ends = (out["terminated"] | out["truncated"]) & ~done
+        res["crashed"][ends] = out["crashed"][ends].float()
+        res["arrived"][ends] = out["arrived"][ends].float()
+        res["length"][ends] = t + 1
+        res["speed"][ends] = speed_sum[ends] / (t + 1)
+        done |= ends
+        if bool(done.all()):
+            break
+    return {k: v.numpy().astype(float) for k, v in res.items()}
+
+
+def bootstrap_ci(x: np.ndarray, rng: np.random.Generator, resamples: int = 2000) -> tuple[float, float]:
+    means = x[rng.integers(0, len(x), size=(resamples, len(x)))].mean(1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def diff_ci(a: np.ndarray, b: np.ndarray, rng: np.random.Generator, resamples: int = 2000) -> tuple[float, float]:
+    da = a[rng.integers(0, len(a), size=(resamples, len(a)))].mean(1)
+    db = b[rng.integers(0, len(b), size=(resamples, len(b)))].mean(1)
+    return float(np.percentile(da - db, 2.5)), float(np.percentile(da - db, 97.5))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--scenes", type=int, default=20, help="step-level scenes per task")
+    parser.add_argument("--highway-episodes", type=int, default=200, help="per task and policy")
+    parser.add_argument("--batched-episodes", type=int, default=1000, help="per task and policy")
+    parser.add_argument("--out", default="", help="write the numbers as JSON here")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    tasks = args.tasks.split(",")
+    report: dict = {"step_level": {}, "distribution": {}, "settings": vars(args)}
+
+    for task in tasks:
+        for name, dtype in (("float64", torch.float64), ("float32", torch.float32)):
+            r = step_level(task, args.scenes, dtype)
+            report["step_level"][f"{task}/{name}"] = r
+            print(f"step {task:8s} {name}: 1 s max pos {r['1s_position_m_max']:.2e} m, speed "
+                  f"{r['1s_speed_mps_max']:.2e} m/s, heading {r['1s_heading_rad_max']:.2e} rad | episode max pos "
+                  f"{r['episode_position_m_max']:.2e} (median {r['episode_position_m_median']:.2e}) m, speed "
+                  f"{r['episode_speed_mps_max']:.2e} m/s, heading {r['episode_heading_rad_max']:.2e} rad", flush=True)
+
+    rng = np.random.default_rng(0)
+    for task in tasks:
+        for policy in POLICIES:
+            t0 = time.perf_counter()
+            hw = highway_episodes(task, policy, args.highway_episodes)
+            t_hw = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            bt = batched_episodes(task, policy, args.batched_episodes)
+            t_bt = time.perf_counter() - t0
+            cell = {"highway_seconds": t_hw, "batched_seconds": t_bt}
+            line = []
+            for metric in ("crashed", "arrived", "length", "speed"):
+                lo_h, hi_h = bootstrap_ci(hw[metric], rng)
+                lo_b, hi_b = bootstrap_ci(bt[metric], rng)
+                lo_d, hi_d = diff_ci(bt[metric], hw[metric], rng)
+                d = float(bt[metric].mean() - hw[metric].mean())
+                agree = lo_d - 1e-6 <= 0 <= hi_d + 1e-6  # float32 vs float64 rounding on constant metrics
+                cell[metric] = {"highway": float(hw[metric].mean()), "highway_ci": [lo_h, hi_h],
+                                "batched": float(bt[metric].mean()), "batched_ci": [lo_b, hi_b],
+                                "difference": d, "difference_ci": [lo_d, hi_d], "agree": bool(agree)}
+                line.append(f"{metric} {hw[metric].mean():.3f} [{lo_h:.3f},{hi_h:.3f}] vs {bt[metric].mean():.3f} "
+                            f"[{lo_b:.3f},{hi_b:.3f}] diff {d:+.3f} [{lo_d:+.3f},{hi_d:+.3f}]"
+                            f"{'' if agree else ' *'}")
+            report["distribution"][f"{task}/{policy}"] = cell
+            print(f"dist {task:8s} {policy:10s} (highway {len(hw['crashed'])} eps {t_hw:.0f} s, batched "
+                  f"{len(bt['crashed'])} eps {t_bt:.1f} s): " + "; ".join(line), flush=True)
+    agree = [m["agree"] for c in report["distribution"].values() for k, m in c.items() if isinstance(m, dict)]
+    print(f"distribution: {sum(agree)}/{len(agree)} metric cells with 0 inside the 95% CI of the difference "
+          "(* marks the others)")
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(report, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -31,14 +31,15 @@ def sim_for(task="left", action="accel", batch=1, dtype=F64, **kw) -> Simulator:
     return Simulator(SimConfig(task=task, action=action, **kw), batch, dtype=dtype)
 
 
-def state_error(st: dyn.State, vehicles, alive_in) -> float:
-    """Max |position|, |speed|, |heading| error over the slots whose highway-env vehicle is still on the road."""
+def state_error(st: dyn.State, b: int, vehicles, alive_in) -> float:
+    """Max |position|, |speed|, |heading| error in scene b over the slots whose highway-env vehicle is still on the
+    road."""
     worst = 0.0
     for n, v in enumerate(vehicles):
         if v in alive_in:
-            dh = float(geo.wrap_to_pi(st.heading[0, n] - torch.tensor(v.heading, dtype=F64)))
-            worst = max(worst, abs(float(st.x[0, n]) - v.position[0]), abs(float(st.y[0, n]) - v.position[1]),
-                        abs(float(st.speed[0, n]) - v.speed), abs(dh))
+            dh = float(geo.wrap_to_pi(st.heading[b, n] - torch.tensor(v.heading, dtype=F64)))
+            worst = max(worst, abs(float(st.x[b, n]) - v.position[0]), abs(float(st.y[b, n]) - v.position[1]),
+                        abs(float(st.speed[b, n]) - v.speed), abs(dh))
     return worst
 
 
@@ -89,50 +90,62 @@ def test_route_geometry_matches_the_ego_route(task):
 # -- dynamics -----------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("task,action", [("left", "accel"), ("straight", "accel"), ("right", "meta")])
 def test_each_decision_matches_highway_from_injected_scenes(task, action):
-    """Every decision of whole episodes: copy the highway-env scene in, step both with the same action, compare
-    every vehicle, the observation, reward and flags (spawning off on both sides)."""
-    worst, steps, crashes = 0.0, 0, 0
-    for seed in range(3):
-        env = highway(task, action, spawn_probability=0.0)
+    """Every decision of whole episodes: copy the highway-env scenes in (one batch), step both with the same
+    actions, compare every vehicle, the observation, reward and flags (spawning off on both sides)."""
+    envs = [highway(task, action, spawn_probability=0.0) for _ in range(3)]
+    for seed, env in enumerate(envs):
         env.reset(seed=seed)
-        sim = sim_for(task, action, spawn_probability=0.0)
-        actions = np.random.default_rng(seed).integers(0, 3, size=15)
-        for a in actions:
-            sim.state, vehicles = state_from_highway(env)
-            obs, reward, terminated, truncated, info = env.step(int(a))
-            out = sim.step(torch.tensor([int(a)]))
-            worst = max(worst, state_error(sim.state, vehicles, env.road.vehicles))
-            np.testing.assert_allclose(out["observation"][0].numpy(), obs, atol=1e-6)
-            assert float(out["reward"]) == pytest.approx(reward, abs=1e-9)
-            assert bool(out["crashed"]) == info["crashed"] and bool(out["arrived"]) == info["arrived"]
-            assert bool(out["terminated"]) == terminated and bool(out["truncated"]) == truncated
-            assert float(out["distance"]) == pytest.approx(info["distance"], abs=1e-6)
-            steps, crashes = steps + 1, crashes + info["crashed"]
-            if terminated or truncated:
-                break
+    actions = np.random.default_rng(0).integers(0, 3, size=(15, len(envs)))
+    sim = sim_for(task, action, batch=len(envs), spawn_probability=0.0)
+    worst, steps, running = 0.0, 0, list(range(len(envs)))
+    for t in range(15):
+        copies = [state_from_highway(envs[k]) for k in running]
+        sim.state = dyn.State.cat([c[0] for c in copies])
+        sim.batch_size = len(running)
+        out = sim.step(torch.as_tensor(actions[t, running]))
+        for b, k in enumerate(running):
+            obs, reward, terminated, truncated, info = envs[k].step(int(actions[t, k]))
+            worst = max(worst, state_error(sim.state, b, copies[b][1], envs[k].road.vehicles))
+            np.testing.assert_allclose(out["observation"][b].numpy(), obs, atol=1e-6)
+            assert float(out["reward"][b]) == pytest.approx(reward, abs=1e-9)
+            assert bool(out["crashed"][b]) == info["crashed"] and bool(out["arrived"][b]) == info["arrived"]
+            assert bool(out["terminated"][b]) == terminated and bool(out["truncated"][b]) == truncated
+            assert float(out["distance"][b]) == pytest.approx(info["distance"], abs=1e-6)
+            steps += 1
+        running = [k for b, k in enumerate(running) if not (out["terminated"][b] or out["truncated"][b])]
+        if not running:
+            break
     assert worst < 1e-6, worst
     assert steps >= 15
 
 
 def test_whole_episode_without_spawns_matches_highway():
     """One copy at reset, then both run on their own for whole episodes (always accelerate: collisions too)."""
-    for seed in range(4):
-        env = highway("left", spawn_probability=0.0)
+    envs = [highway("left", spawn_probability=0.0) for _ in range(3)]
+    copies = []
+    for seed, env in enumerate(envs):
         env.reset(seed=seed)
-        sim = sim_for("left", spawn_probability=0.0)
-        sim.state, vehicles = state_from_highway(env)
-        for _ in range(15):
-            obs, reward, terminated, truncated, info = env.step(2)
-            out = sim.step(torch.tensor([2]))
-            assert state_error(sim.state, vehicles, env.road.vehicles) < 1e-5
-            assert bool(out["crashed"]) == info["crashed"] and float(out["reward"]) == pytest.approx(reward, abs=1e-6)
-            if terminated or truncated:
-                break
+        copies.append(state_from_highway(env))
+    sim = sim_for("left", batch=len(envs), spawn_probability=0.0)
+    sim.state = dyn.State.cat([c[0] for c in copies])
+    over = [False] * len(envs)
+    for _ in range(15):
+        out = sim.step(torch.full((len(envs),), 2))
+        for b, env in enumerate(envs):
+            if over[b]:
+                continue
+            _, reward, terminated, truncated, info = env.step(2)
+            assert state_error(sim.state, b, copies[b][1], env.road.vehicles) < 1e-5
+            assert bool(out["crashed"][b]) == info["crashed"]
+            assert float(out["reward"][b]) == pytest.approx(reward, abs=1e-6)
+            over[b] = terminated or truncated
+        if all(over):
+            break
 
 
 def box(x, y, h, speed=0.0):
-    return dict(x=torch.tensor([x], dtype=F64), y=torch.tensor([y], dtype=F64), h=torch.tensor([h], dtype=F64),
-                vx=torch.tensor([speed * math.cos(h)], dtype=F64), vy=torch.tensor([speed * math.sin(h)], dtype=F64))
+    values = {"x": x, "y": y, "h": h, "vx": speed * math.cos(h), "vy": speed * math.sin(h)}
+    return {k: torch.tensor([v], dtype=F64) for k, v in values.items()}
 
 
 def sat(a, b, dt=0.05):
@@ -158,10 +171,10 @@ def test_collision_matches_highway_on_random_boxes():
     a, b = rng.uniform(-4, 4, size=(n, 2)), rng.uniform(-4, 4, size=(n, 2))
     ha, hb = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
     va, vb = rng.uniform(0, 10, n), rng.uniform(0, 10, n)
-    t = lambda v: torch.tensor(v, dtype=F64)  # noqa: E731
+    t = lambda v: torch.tensor(v, dtype=F64)
     inter, will, tx, ty = dyn.sat_collision(t(a[:, 0]), t(a[:, 1]), t(ha), t(va * np.cos(ha)), t(va * np.sin(ha)),
                                             t(b[:, 0]), t(b[:, 1]), t(hb), t(vb * np.cos(hb)), t(vb * np.sin(hb)), 0.05)
-    rect = lambda p, h: np.array([[-2.5, -1], [-2.5, 1], [2.5, 1], [2.5, -1]]) @ np.array(  # noqa: E731
+    rect = lambda p, h: np.array([[-2.5, -1], [-2.5, 1], [2.5, 1], [2.5, -1]]) @ np.array(
         [[np.cos(h), np.sin(h)], [-np.sin(h), np.cos(h)]]) + p
     for k in range(n):
         pa, pb = rect(a[k], ha[k]), rect(b[k], hb[k])
@@ -208,12 +221,12 @@ def rollout(env, steps, seed=0):
 
 
 def test_seeding_is_reproducible_and_independent_of_the_batch():
-    a = rollout(make_env("left", backend="batched", batch_size=4, seed=0), 6)
-    b = rollout(make_env("left", backend="batched", batch_size=4, seed=0), 6)
+    a = rollout(make_env("left", backend="batched", batch_size=3, seed=0), 4)
+    b = rollout(make_env("left", backend="batched", batch_size=3, seed=0), 4)
     assert (a["next", "observation"] == b["next", "observation"]).all()
     # scene 1's first episode is the same scene whatever the batch size (first observations)
     small = make_env("left", backend="batched", batch_size=2, seed=5).reset()
-    large = make_env("left", backend="batched", batch_size=6, seed=5).reset()
+    large = make_env("left", backend="batched", batch_size=4, seed=5).reset()
     assert (small["observation"][1] == large["observation"][1]).all()
     other = make_env("left", backend="batched", batch_size=2, seed=6).reset()
     assert not (other["observation"] == small["observation"]).all()

@@ -59,9 +59,9 @@ class State:
 
     @classmethod
     def empty(cls, batch: int, n: int, device, dtype) -> State:
-        f = dict(device=device, dtype=dtype)
-        b = dict(device=device, dtype=torch.bool)
-        i = dict(device=device, dtype=torch.int64)
+        f = {"device": device, "dtype": dtype}
+        b = {"device": device, "dtype": torch.bool}
+        i = {"device": device, "dtype": torch.int64}
         z = torch.zeros
         return cls(x=z(batch, n, **f), y=z(batch, n, **f), heading=z(batch, n, **f), speed=z(batch, n, **f),
                    alive=z(batch, n, **b), crashed=z(batch, n, **b), lane=z(batch, n, **i),
@@ -70,6 +70,11 @@ class State:
                    impact_y=z(batch, n, **f), has_impact=z(batch, n, **b), ego_accel=z(batch, **f),
                    odometer=z(batch, **f), road_steps=z(batch, **i), time=z(batch, **i), key=z(batch, **i),
                    order=z(batch, n, **i))
+
+    @classmethod
+    def cat(cls, states: list[State]) -> State:
+        """Scenes of several states side by side (e.g. highway-env scenes copied in one by one)."""
+        return cls(**{f.name: torch.cat([getattr(s, f.name) for s in states]) for f in fields(cls)})
 
     def index(self, idx) -> State:
         return State(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
@@ -126,10 +131,11 @@ def not_zero(x: torch.Tensor, eps: float = 1e-2) -> torch.Tensor:
 
 
 # -- controllers ----------------------------------------------------------------------------------------------------
-def steering_control(lane: Lanes, s: torch.Tensor, r: torch.Tensor, heading, speed) -> torch.Tensor:
-    """`ControlledVehicle.steering_control` given the (s, r) coordinates in the target lane `lane`: lateral
+def steering_control(lanes: Lanes, lane_ids: torch.Tensor, s: torch.Tensor, r: torch.Tensor, heading,
+                     speed) -> torch.Tensor:
+    """`ControlledVehicle.steering_control` given the (s, r) coordinates in the target lane `lane_ids`: lateral
     P-control -> heading reference -> heading P-control -> steering through the bicycle model (eqs. 14-18)."""
-    future_heading = geo.heading_at(lane, s + speed * TAU_PURSUIT)
+    future_heading = geo.heading_at_ids(lanes, lane_ids, s + speed * TAU_PURSUIT)
     heading_cmd = torch.asin((-KP_LATERAL * r / not_zero(speed)).clamp(-1, 1))
     heading_ref = future_heading + heading_cmd.clamp(-math.pi / 4, math.pi / 4)
     heading_rate = KP_HEADING * geo.wrap_to_pi(heading_ref - heading)
@@ -193,12 +199,15 @@ def idm_acceleration(lanes: Lanes, st: State, coords: geo.Coords, target_lane: t
 
 
 # -- pairwise geometry -------------------------------------------------------------------------------------------
+# rect_corners(include_midpoints, include_center), in half-lengths / half-widths: corners, center, midpoints
+_CORNERS_X = torch.tensor([-1.0, -1, 1, 1, 0, -1, 1, 0, 0], dtype=torch.float64)
+_CORNERS_Y = torch.tensor([-1.0, 1, 1, -1, 0, 0, 0, -1, 1], dtype=torch.float64)
+
 def corners_inside(c1x, c1y, h1, l1, w1, c2x, c2y, h2, l2, w2) -> torch.Tensor:
     """`utils.has_corner_inside(rect1, rect2)`: any of rect1's corners, edge midpoints or center inside rect2, with
     highway-env's `point_in_rotated_rectangle` (which rotates by +angle; kept as is)."""
-    hl, hw = l1 / 2, w1 / 2
-    px = torch.tensor([-hl, -hl, hl, hl, 0, -hl, hl, 0, 0], dtype=c1x.dtype, device=c1x.device)
-    py = torch.tensor([-hw, hw, hw, -hw, 0, 0, 0, -hw, hw], dtype=c1x.dtype, device=c1x.device)
+    px = _CORNERS_X.to(device=c1x.device, dtype=c1x.dtype) * (l1 / 2)
+    py = _CORNERS_Y.to(device=c1x.device, dtype=c1x.dtype) * (w1 / 2)
     c1, s1 = torch.cos(h1).unsqueeze(-1), torch.sin(h1).unsqueeze(-1)
     wx = c1x.unsqueeze(-1) + c1 * px - s1 * py
     wy = c1y.unsqueeze(-1) + s1 * px + c1 * py
@@ -328,7 +337,7 @@ def frame(lanes: Lanes, st: State, dt: float, ego_mode: str, ego_present: bool =
     st.stage = st.stage + advance.long()
     target_id = st.route.gather(-1, st.stage.unsqueeze(-1)).squeeze(-1)
     s_t, r_t = coords.at(target_id)
-    steering = steering_control(lanes.take(target_id), s_t, r_t, st.heading, st.speed)
+    steering = steering_control(lanes, target_id, s_t, r_t, st.heading, st.speed)
     acc = idm_acceleration(lanes, st, coords, target_id)
     if ego_present:
         if ego_mode == "accel":

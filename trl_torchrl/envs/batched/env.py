@@ -127,7 +127,7 @@ class BatchedIntersectionEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         bsz = self.batch_size[0]
         mask = None
-        if tensordict is not None and "_reset" in tensordict.keys():
+        if tensordict is not None and "_reset" in tensordict:
             mask = tensordict.get("_reset").reshape(bsz).to(self.device)
         if mask is None or self._last is None:
             mask = torch.ones(bsz, dtype=torch.bool, device=self.device)

@@ -90,7 +90,7 @@ def build_lanes(device=None, dtype=torch.float32) -> Lanes:
         rot = torch.tensor([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]], dtype=torch.float64)
         prio = 3 if corner % 2 else 1
 
-        def v(x, y):
+        def v(x, y, rot=rot):
             return rot @ torch.tensor([x, y], dtype=torch.float64)
 
         rows.append(("s", v(w / 2, access + outer), v(w / 2, outer), prio, False))
@@ -105,15 +105,15 @@ def build_lanes(device=None, dtype=torch.float32) -> Lanes:
             _, start, end, prio, is_exit = row
             d = end - start
             length = torch.linalg.norm(d)
-            vals = dict(circular=False, start=start, direction=d / length, length=length,
-                        heading=torch.atan2(d[1], d[0]), center=zero2, radius=1.0, start_phase=0.0, sense=1.0,
-                        priority=prio, is_exit=is_exit)
+            vals = {"circular": False, "start": start, "direction": d / length, "length": length,
+                    "heading": torch.atan2(d[1], d[0]), "center": zero2, "radius": 1.0, "start_phase": 0.0,
+                    "sense": 1.0, "priority": prio, "is_exit": is_exit}
         else:
             _, center, radius, p0, p1, clockwise, prio = row
             sense = 1.0 if clockwise else -1.0
-            vals = dict(circular=True, start=zero2, direction=zero2, length=radius * (p1 - p0) * sense, heading=0.0,
-                        center=center, radius=float(radius), start_phase=p0, sense=sense, priority=prio,
-                        is_exit=False)
+            vals = {"circular": True, "start": zero2, "direction": zero2, "length": radius * (p1 - p0) * sense,
+                    "heading": 0.0, "center": center, "radius": float(radius), "start_phase": p0, "sense": sense,
+                    "priority": prio, "is_exit": False}
         for k, val in vals.items():
             cols[k].append(torch.as_tensor(val, dtype=torch.float64) if not isinstance(val, bool) else val)
     lanes = Lanes(
@@ -177,26 +177,44 @@ class Coords:
         return self.s.transpose(1, 2).gather(1, idx), self.r.transpose(1, 2).gather(1, idx)
 
 
+def _split(lanes: Lanes) -> dict:
+    """The straight and arc lanes' parameters as flat tensors, cached on the table (all_lanes runs every frame)."""
+    cached = getattr(lanes, "_split_cache", None)
+    if cached is None:
+        straight = (~lanes.circular).nonzero(as_tuple=True)[0]
+        arcs = lanes.circular.nonzero(as_tuple=True)[0]
+        st, ar = lanes.take(straight), lanes.take(arcs)
+        cached = {"sx": st.start[:, 0], "sy": st.start[:, 1], "ux": st.direction[:, 0], "uy": st.direction[:, 1],
+                  "heading": st.heading, "cx": ar.center[:, 0], "cy": ar.center[:, 1], "phase": ar.start_phase,
+                  "sense": ar.sense, "radius": ar.radius, "order": torch.argsort(torch.cat([straight, arcs]))}
+        lanes._split_cache = cached
+    return cached
+
+
 def all_lanes(lanes: Lanes, x: torch.Tensor, y: torch.Tensor) -> Coords:
     """Local coordinates of points `x, y` [...] in all lanes: straight lanes by projection, arcs by angle (only
     the 8 arcs pay for atan2)."""
-    straight = (~lanes.circular).nonzero(as_tuple=True)[0]
-    arcs = lanes.circular.nonzero(as_tuple=True)[0]
+    p = _split(lanes)
     xs, ys = x.unsqueeze(-1), y.unsqueeze(-1)
-    st, ar = lanes.take(straight), lanes.take(arcs)
-    dx, dy = xs - st.start[:, 0], ys - st.start[:, 1]
-    ux, uy = st.direction[:, 0], st.direction[:, 1]
-    s_s, r_s = dx * ux + dy * uy, -dx * uy + dy * ux
-    cx, cy = xs - ar.center[:, 0], ys - ar.center[:, 1]
-    phi = ar.start_phase + wrap_to_pi(torch.atan2(cy, cx) - ar.start_phase)
-    s_a = ar.sense * (phi - ar.start_phase) * ar.radius
-    r_a = ar.sense * (ar.radius - torch.sqrt(cx * cx + cy * cy))
-    h_a = phi + 0.5 * math.pi * ar.sense
-    order = torch.argsort(torch.cat([straight, arcs]))
+    dx, dy = xs - p["sx"], ys - p["sy"]
+    s_s, r_s = dx * p["ux"] + dy * p["uy"], dy * p["ux"] - dx * p["uy"]
+    cx, cy = xs - p["cx"], ys - p["cy"]
+    phi = p["phase"] + wrap_to_pi(torch.atan2(cy, cx) - p["phase"])
+    s_a = p["sense"] * (phi - p["phase"]) * p["radius"]
+    r_a = p["sense"] * (p["radius"] - torch.sqrt(cx * cx + cy * cy))
+    h_a = phi + 0.5 * math.pi * p["sense"]
+    order = p["order"]
     s = torch.cat([s_s, s_a], -1)[..., order]
     r = torch.cat([r_s, r_a], -1)[..., order]
-    h = torch.cat([st.heading.expand_as(s_s), h_a], -1)[..., order]
+    h = torch.cat([p["heading"].expand_as(s_s), h_a], -1)[..., order]
     return Coords(s, r, h)
+
+
+def heading_at_ids(lanes: Lanes, ids: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """`heading_at` of lanes given by id, gathering only the parameters it needs."""
+    sense, radius, phase = lanes.sense[ids], lanes.radius[ids], lanes.start_phase[ids]
+    phi = sense * s / radius + phase
+    return torch.where(lanes.circular[ids], phi + 0.5 * math.pi * sense, lanes.heading[ids])
 
 
 def closest_lane(lanes: Lanes, x: torch.Tensor, y: torch.Tensor, heading: torch.Tensor,

@@ -57,7 +57,7 @@ def state_from_highway(gym_env, max_vehicles: int = 32, dtype=torch.float64) -> 
     st.ego_accel[0] = float(getattr(ego, "commanded_acceleration", 0.0))
     st.odometer[0] = float(getattr(ego, "odometer", 0.0))
     st.road_steps[0] = int(road.steps)
-    st.time[0] = int(round(gym_env.time))
+    st.time[0] = round(gym_env.time)
     return st, vehicles
 
 

@@ -19,6 +19,13 @@ def test_installed_wheel_lists_the_config_groups(tmp_path):
     out = subprocess.run([python, "-m", "trl_torchrl.train", "--help"], capture_output=True, text=True,
                          cwd=tmp_path, check=True)
     assert "task: left, right, straight" in out.stdout and "transfer: default" in out.stdout
+    assert "experiment: paper_training, paper_transfer, tl_vs_scratch" in out.stdout
+    # Every subpackage of the checkout is in the wheel (the package list in pyproject.toml is explicit).
+    init_files = (REPO / "trl_torchrl").glob("**/__init__.py")
+    subpackages = sorted(".".join(p.parent.relative_to(REPO).parts) for p in init_files)
+    code = f"import importlib; [importlib.import_module(m) for m in {subpackages}]"
+    imported = subprocess.run([python, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=False)
+    assert imported.returncode == 0, imported.stderr[-2000:]
     where = subprocess.run([python, "-c", "import trl_torchrl.train as t; print(t.CONFIG_PATH)"],
                            capture_output=True, text=True, cwd=tmp_path, check=True).stdout
     assert str(tmp_path / "venv") in where  # the packaged copy, not the checkout's conf/

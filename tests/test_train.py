@@ -32,6 +32,14 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
     assert (run / "logs" / run.name / "scalars" / "train").is_dir()  # TorchRL CSVLogger scalars
 
 
+def test_run_with_two_env_workers_finishes_cleanly(tmp_path):
+    out = train(tmp_path, "task=right", "env.num_workers=2")
+    assert out.returncode == 0, out.stderr[-2000:]
+    run = tmp_path / "right_dueling_scratch_seed0"
+    assert json.loads((run / "run.json").read_text())["status"] == "finished"
+    assert len(rows(run / "episodes.csv")) >= 4
+
+
 def test_two_seeded_runs_are_identical_and_seeds_differ(tmp_path):
     for name in ("a", "b"):
         assert train(tmp_path, f"run_name={name}").returncode == 0

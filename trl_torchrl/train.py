@@ -412,7 +412,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         collector.update_policy_weights_()
 
     bar.close()
-    collector.shutdown()
+    collector.shutdown()  # closes the training env (and its workers) too
     final = evaluate(cfg.train.final_eval_episodes)
     final.update(task=cfg.task.name, algo=cfg.algo.name, seed=cfg.seed, source=source,
                  train_episodes=c["episodes"], train_frames=c["frames"], eval_seed=EVAL_SEED)
@@ -422,7 +422,6 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     meta.update(status="finished", finished_at=datetime.now(timezone.utc).isoformat(), episodes=c["episodes"],
                 frames=c["frames"])
     write_json(run_dir / "run.json", meta)
-    env.close()
     eval_env.close()
     print(f"finished {run_name}: {c['episodes']} episodes, {c['frames']} steps; eval success "
           f"{final['success_rate']:.2f} (no collision {final['no_collision_rate']:.2f}) over "

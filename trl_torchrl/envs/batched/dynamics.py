@@ -155,9 +155,8 @@ def _front_vehicle(lanes: Lanes, st: State, coords: geo.Coords, lane_ids: torch.
         other = st.alive.unsqueeze(1) & ~torch.eye(n, dtype=torch.bool, device=st.x.device)
     else:
         b, i = rows
-        s_i = coords.s[b, i, lane_ids]
-        idx = lane_ids.view(-1, 1, 1).expand(-1, n, 1)
-        s_j, r_j = coords.s[b].gather(-1, idx).squeeze(-1), coords.r[b].gather(-1, idx).squeeze(-1)  # [P, N]
+        s_i = coords.s[b, i, coords.col[lane_ids]]
+        s_j, r_j = coords.column(lane_ids, rows)  # [P, N]
         other = st.alive[b] & (torch.arange(n, device=st.x.device) != i.unsqueeze(-1))
     length = lanes.length[lane_ids].unsqueeze(-1)
     on = (r_j.abs() <= geo.LANE_WIDTH / 2 + 1.0) & (s_j >= -geo.VEHICLE_LENGTH) & (s_j < length + geo.VEHICLE_LENGTH)
@@ -358,7 +357,7 @@ def frame(lanes: Lanes, st: State, dt: float, ego_mode: str, ego_present: bool =
         else:
             idx = due.nonzero(as_tuple=True)[0]
             sub = st.index(idx)
-            regulate(lanes, sub, geo.Coords(coords.s[idx], coords.r[idx], coords.lane_heading[idx]))
+            regulate(lanes, sub, coords.index(idx))
             st.target_speed[idx], st.yielding[idx] = sub.target_speed, sub.yielding
 
     # kinematic bicycle (eqs. 22-27 in highway-env's form); crashed vehicles brake to a stop with straight wheels

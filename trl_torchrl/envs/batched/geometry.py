@@ -3,7 +3,7 @@
 Lane `5 * c + k` is lane kind `k` added at corner `c` (0 south, 1 west, 2 north, 3 east), in highway-env's order:
 k = 0 incoming `o{c} -> ir{c}`, 1 right turn `ir{c} -> il{c-1}`, 2 left turn `ir{c} -> il{c+1}`, 3 straight
 `ir{c} -> il{c+2}`, 4 exit `il{c-1} -> o{c-1}`. That is also the order in which highway-env's
-`get_closest_lane_index` visits the lanes, so `argmin` ties resolve the same way.
+`get_closest_lane_index` visits the lanes.
 
 All lane functions take per-element lane parameters (`Lanes.take(idx)`) and evaluate both lane types, keeping
 the right one with `where`: no branching, any batch shape.
@@ -160,21 +160,33 @@ def on_lane(lane: Lanes, s: torch.Tensor, r: torch.Tensor, margin: float = 0.0) 
 @dataclass
 class Coords:
     """Every vehicle's local coordinates in all 20 lanes ([..., 20]), computed once per frame and shared by the
-    controllers, IDM, the regulation and the closest-lane lookup (gathers replace per-pair lane maths)."""
+    controllers, IDM, the regulation and the closest-lane lookup (gathers replace per-pair lane maths). Columns are
+    in `ids` order (straight lanes, then arcs: no reordering copy); `col` maps a lane id to its column."""
 
     s: torch.Tensor
     r: torch.Tensor
     lane_heading: torch.Tensor  # lane heading at s
+    col: torch.Tensor  # [20] lane id -> column
+    ids: torch.Tensor  # [20] column -> lane id
 
     def at(self, lane_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(s, r) of each vehicle in its own lane `lane_ids` (shaped like the vehicles)."""
-        idx = lane_ids.unsqueeze(-1)
+        idx = self.col[lane_ids].unsqueeze(-1)
         return self.s.gather(-1, idx).squeeze(-1), self.r.gather(-1, idx).squeeze(-1)
 
     def pairwise(self, lane_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(s, r) [B, N(i), N(j)] of every vehicle j in the lane `lane_ids[b, i]` of vehicle i."""
-        idx = lane_ids.unsqueeze(-1).expand(*lane_ids.shape, lane_ids.shape[-1])
+        idx = self.col[lane_ids].unsqueeze(-1).expand(*lane_ids.shape, lane_ids.shape[-1])
         return self.s.transpose(1, 2).gather(1, idx), self.r.transpose(1, 2).gather(1, idx)
+
+    def index(self, idx) -> Coords:
+        return Coords(self.s[idx], self.r[idx], self.lane_heading[idx], self.col, self.ids)
+
+    def column(self, lane_ids: torch.Tensor, rows: tuple) -> tuple[torch.Tensor, torch.Tensor]:
+        """(s, r) [P, N] of every vehicle of scene rows[0] in the lane `lane_ids` [P]."""
+        n = self.s.shape[-2]
+        idx = self.col[lane_ids].view(-1, 1, 1).expand(-1, n, 1)
+        return self.s[rows[0]].gather(-1, idx).squeeze(-1), self.r[rows[0]].gather(-1, idx).squeeze(-1)
 
 
 def _split(lanes: Lanes) -> dict:
@@ -186,7 +198,9 @@ def _split(lanes: Lanes) -> dict:
         st, ar = lanes.take(straight), lanes.take(arcs)
         cached = {"sx": st.start[:, 0], "sy": st.start[:, 1], "ux": st.direction[:, 0], "uy": st.direction[:, 1],
                   "heading": st.heading, "cx": ar.center[:, 0], "cy": ar.center[:, 1], "phase": ar.start_phase,
-                  "sense": ar.sense, "radius": ar.radius, "order": torch.argsort(torch.cat([straight, arcs]))}
+                  "sense": ar.sense, "radius": ar.radius, "ids": torch.cat([straight, arcs]),
+                  "col": torch.argsort(torch.cat([straight, arcs]))}
+        cached["length"] = lanes.length[cached["ids"]]
         lanes._split_cache = cached
     return cached
 
@@ -203,11 +217,9 @@ def all_lanes(lanes: Lanes, x: torch.Tensor, y: torch.Tensor) -> Coords:
     s_a = p["sense"] * (phi - p["phase"]) * p["radius"]
     r_a = p["sense"] * (p["radius"] - torch.sqrt(cx * cx + cy * cy))
     h_a = phi + 0.5 * math.pi * p["sense"]
-    order = p["order"]
-    s = torch.cat([s_s, s_a], -1)[..., order]
-    r = torch.cat([r_s, r_a], -1)[..., order]
-    h = torch.cat([p["heading"].expand_as(s_s), h_a], -1)[..., order]
-    return Coords(s, r, h)
+    s, r = torch.cat([s_s, s_a], -1), torch.cat([r_s, r_a], -1)
+    h = torch.cat([p["heading"].expand_as(s_s), h_a], -1)
+    return Coords(s, r, h, p["col"], p["ids"])
 
 
 def heading_at_ids(lanes: Lanes, ids: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
@@ -223,5 +235,6 @@ def closest_lane(lanes: Lanes, x: torch.Tensor, y: torch.Tensor, heading: torch.
     |heading error| (`distance_with_heading`). Returns lane ids shaped like `x`."""
     c = all_lanes(lanes, x, y) if coords is None else coords
     angle = wrap_to_pi(heading.unsqueeze(-1) - c.lane_heading).abs()
-    dist = c.r.abs() + (c.s - lanes.length).clamp(min=0) + (-c.s).clamp(min=0) + angle
-    return dist.argmin(-1)
+    dist = c.r.abs() + (c.s - _split(lanes)["length"]).clamp(min=0) + (-c.s).clamp(min=0) + angle
+    # columns are straight lanes then arcs: an exact tie (measure zero) may resolve differently than by id
+    return c.ids[dist.argmin(-1)]

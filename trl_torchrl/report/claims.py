@@ -134,6 +134,11 @@ def _transfer_left(runs: list[Run]) -> list[Claim]:
     ev_jump, ev_cum, ev_td = [], [], []
     for source in sources:
         tl = select(runs, task="left", algo="dueling", source=source, init="scratch")
+        base = select(runs, task="left", algo="dueling", source=None, budget=tl[0].budget)
+        if not base:
+            for ev in (ev_jump, ev_cum, ev_td):
+                ev.append(f"{source}->left: no from-scratch runs at the same budget ({tl[0].budget})")
+            continue
         d = stats.diff_ci([stats.jumpstart(r.episodes["return"]) for r in tl],
                           [stats.jumpstart(r.episodes["return"]) for r in base])
         jump.append(_greater(*d))

@@ -52,7 +52,7 @@ def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100
 
 def transfer_bars(runs: list[Run]) -> Figure | None:
     """Figs. 8-9: final greedy return of transfer runs, one panel per source task, bars per target task and algo
-    (95% CI over seeds as error bars); the from-scratch mean of each target is the black tick."""
+    (95% CI over seeds as error bars); the from-scratch mean of each target at the same budget is the black tick."""
     tl = [r for r in runs if r.source is not None and r.init == "scratch"]
     sources = [s for s in TASKS if select(tl, source=s)]
     if not sources:
@@ -70,7 +70,7 @@ def transfer_bars(runs: list[Run]) -> Figure | None:
                 err = None if np.isnan(lo) else [[mean - lo], [hi - mean]]
                 x = i + (k - 0.5) * width
                 ax.bar(x, mean, width, color=ALGO_COLOR[algo], yerr=err, capsize=3, label=f"{ALGO_LABEL[algo]} + TL")
-                base = select(runs, source=None, algo=algo, task=target)
+                base = select(runs, source=None, algo=algo, task=target, budget=group[0].budget)
                 if base:
                     ax.hlines(np.mean([r.eval["return"] for r in base]), x - width / 2, x + width / 2, color="k")
         ax.set_xticks(range(len(TASKS)), [f"target: {t}" for t in TASKS])
@@ -112,11 +112,15 @@ def transfer_heatmaps(runs: list[Run], metric: str = "success_rate") -> Figure |
 
 
 def _arms(runs: list[Run], task: str, algo: str) -> dict[str, list[Run]]:
-    group = select(runs, task=task, algo=algo)
+    """From-scratch and transfer runs of `task` and `algo` by arm, at the from-scratch runs' budget."""
+    scratch = select(runs, task=task, algo=algo, source=None)
+    if not scratch:
+        return {}
     arms: dict[str, list[Run]] = {}
-    for r in sorted(group, key=lambda r: (r.source is not None, r.arm)):
+    for r in sorted(select(runs, task=task, algo=algo, budget=scratch[0].budget),
+                    key=lambda r: (r.source is not None, r.arm)):
         arms.setdefault(r.arm, []).append(r)
-    return arms if "scratch" in arms and len(arms) > 1 else {}
+    return arms if len(arms) > 1 else {}
 
 
 def cumulative_reward(runs: list[Run], task: str = "left", algo: str = "dueling") -> Figure | None:

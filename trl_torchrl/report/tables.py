@@ -35,7 +35,7 @@ def final_performance(runs: list[Run]) -> pd.DataFrame:
 def transfer_metrics(runs: list[Run], threshold: float = 0.5, window: int = 100, first: int = 50
                      ) -> pd.DataFrame:
     """Taylor & Stone's metrics for every (algo, source, target) with transfer runs and from-scratch runs of the
-    target: jumpstart (mean return and success of the first `first` training episodes), asymptotic return (last
+    target at the same budget: jumpstart (mean return and success of the first `first` training episodes), asymptotic return (last
     100), final greedy success, area ratio (area under the training success curve, transfer / scratch) and time
     to threshold (first episode at which the `window`-episode training success reaches `threshold`), with the
     transfer - scratch differences' 95% CIs over seeds."""
@@ -43,8 +43,8 @@ def transfer_metrics(runs: list[Run], threshold: float = 0.5, window: int = 100,
     transferred = sorted({(r.algo, r.source, r.init, r.task) for r in runs if r.source is not None})
     for algo, source, init, target in transferred:
         tl = select(runs, algo=algo, source=source, init=init, task=target)
-        base = select(runs, algo=algo, source=None, task=target)
-        if not base:
+        base = select(runs, algo=algo, source=None, task=target, budget=tl[0].budget)
+        if not base:  # the metrics compare learners at one budget
             continue
         row = {"algo": algo, "source": source, "init": init, "target": target, "n_tl": len(tl),
                "n_scratch": len(base)}

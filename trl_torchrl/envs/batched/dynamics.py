@@ -140,7 +140,9 @@ def steering_control(lanes: Lanes, lane_ids: torch.Tensor, s: torch.Tensor, r: t
     heading_ref = future_heading + heading_cmd.clamp(-math.pi / 4, math.pi / 4)
     heading_rate = KP_HEADING * geo.wrap_to_pi(heading_ref - heading)
     slip = torch.asin((LENGTH / 2 / not_zero(speed) * heading_rate).clamp(-1, 1))
-    return torch.atan(2 * torch.tan(slip)).clamp(-MAX_STEERING, MAX_STEERING)
+    # atan(2 tan(slip)) written with atan2: in float32, asin(1) rounds above pi/2 and tan() flips sign there, which
+    # would steer a saturated (near-standstill) vehicle the wrong way
+    return torch.atan2(2 * torch.sin(slip), torch.cos(slip)).clamp(-MAX_STEERING, MAX_STEERING)
 
 
 def _front_vehicle(lanes: Lanes, st: State, coords: geo.Coords, lane_ids: torch.Tensor, rows: tuple | None = None,

@@ -204,7 +204,10 @@ class Simulator:
         valid[:, 0] = False
         k = min(c.vehicles_count - 1, n - 1)
         sort_key = torch.where(valid, lane_dist.abs(), torch.full_like(lane_dist, math.inf))
-        vals, idx = sort_key.topk(k, dim=1, largest=False, sorted=True)
+        # a stable sort in highway-env's list order: vehicles on a crossing road share one lane distance
+        by_order = st.order.argsort(dim=1)
+        by_key = sort_key.gather(1, by_order).sort(dim=1, stable=True)
+        vals, idx = by_key.values[:, :k], by_order.gather(1, by_key.indices[:, :k])
         present = torch.isfinite(vals)
         vx, vy = st.speed * torch.cos(st.heading), st.speed * torch.sin(st.heading)
         feats = torch.stack([st.x, st.y, vx, vy], -1)  # [B, N, 4]

@@ -88,35 +88,56 @@ def test_route_geometry_matches_the_ego_route(task):
 
 
 # -- dynamics -----------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("task,action", [("left", "accel"), ("straight", "accel"), ("right", "meta")])
-def test_each_decision_matches_highway_from_injected_scenes(task, action):
+@pytest.mark.parametrize("task,action,dtype", [("left", "accel", F64), ("straight", "accel", F64),
+                                               ("right", "meta", F64), ("right", "accel", torch.float32)])
+def test_each_decision_matches_highway_from_injected_scenes(task, action, dtype):
     """Every decision of whole episodes: copy the highway-env scenes in (one batch), step both with the same
-    actions, compare every vehicle, the observation, reward and flags (spawning off on both sides)."""
-    envs = [highway(task, action, spawn_probability=0.0) for _ in range(3)]
+    actions, compare every vehicle, the observation, reward and flags. highway-env spawns; its new vehicles are
+    copied in with the rest at the next decision."""
+    envs = [highway(task, action) for _ in range(3)]
     for seed, env in enumerate(envs):
         env.reset(seed=seed)
     actions = np.random.default_rng(0).integers(0, 3, size=(15, len(envs)))
-    sim = sim_for(task, action, batch=len(envs), spawn_probability=0.0)
+    sim = sim_for(task, action, batch=len(envs), dtype=dtype, spawn_probability=0.0)
+    tol = 1e-6 if dtype == F64 else 1e-3
+    # float32 state: a yielding vehicle (target 0 -> IDM divides by 0.01 m/s) hovers near 0.01 m/s, where IDM is
+    # ill-conditioned; its speed may differ by about that much
+    state_tol = tol if dtype == F64 else 2e-2
     worst, steps, running = 0.0, 0, list(range(len(envs)))
     for t in range(15):
-        copies = [state_from_highway(envs[k]) for k in running]
+        copies = [state_from_highway(envs[k], dtype=dtype) for k in running]
         sim.state = dyn.State.cat([c[0] for c in copies])
         sim.batch_size = len(running)
         out = sim.step(torch.as_tensor(actions[t, running]))
         for b, k in enumerate(running):
             obs, reward, terminated, truncated, info = envs[k].step(int(actions[t, k]))
             worst = max(worst, state_error(sim.state, b, copies[b][1], envs[k].road.vehicles))
-            np.testing.assert_allclose(out["observation"][b].numpy(), obs, atol=1e-6)
-            assert float(out["reward"][b]) == pytest.approx(reward, abs=1e-9)
+            ours = out["observation"][b].numpy()
+            if dtype != F64:  # float32 breaks the exact lane-distance ties of crossing-road vehicles differently
+                ours, obs = (o[np.lexsort(o.T[::-1].round(3))] for o in (ours, obs))
+            np.testing.assert_allclose(ours, obs, atol=tol)
+            assert float(out["reward"][b]) == pytest.approx(reward, abs=tol)
             assert bool(out["crashed"][b]) == info["crashed"] and bool(out["arrived"][b]) == info["arrived"]
             assert bool(out["terminated"][b]) == terminated and bool(out["truncated"][b]) == truncated
-            assert float(out["distance"][b]) == pytest.approx(info["distance"], abs=1e-6)
+            assert float(out["distance"][b]) == pytest.approx(info["distance"], abs=tol)
             steps += 1
         running = [k for b, k in enumerate(running) if not (out["terminated"][b] or out["truncated"][b])]
         if not running:
             break
-    assert worst < 1e-6, worst
+    assert worst < state_tol, worst
     assert steps >= 15
+
+
+def test_steering_at_standstill_has_the_same_sign_in_float32():
+    """A stopped vehicle off its lane heading saturates the controller (asin(1)); float32 must not flip it."""
+    lanes32, lanes64 = geo.build_lanes(dtype=torch.float32), geo.build_lanes(dtype=F64)
+    ids = torch.tensor([geo.EXIT, geo.EXIT])
+    s, r, heading = [2.0, 2.0], [0.3, -0.3], [-0.16, 0.16]
+    out = [dyn.steering_control(lanes, ids, torch.tensor(s, dtype=dt), torch.tensor(r, dtype=dt),
+                                torch.tensor(heading, dtype=dt), torch.zeros(2, dtype=dt))
+           for lanes, dt in ((lanes32, torch.float32), (lanes64, F64))]
+    torch.testing.assert_close(out[0].double(), out[1], atol=1e-6, rtol=0)
+    assert out[1].abs().max() == pytest.approx(math.pi / 3)
 
 
 def test_whole_episode_without_spawns_matches_highway():

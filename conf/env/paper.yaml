@@ -3,6 +3,8 @@
 # N = 15 observed vehicles). Any other highway-env key goes under extra, e.g. env.extra={vehicles_count: 10}.
 action: accel
 num_workers: 1
+backend: highway  # or batched: env.batch_size scenes in one torch simulator (trl_torchrl/envs/batched)
+batch_size: 1
 duration: 15
 simulation_frequency: 20
 spawn_probability: 0.6

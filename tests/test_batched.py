@@ -23,6 +23,15 @@ from trl_torchrl.envs.intersection import highway_config
 F64 = torch.float64
 
 
+@pytest.fixture(autouse=True)
+def one_thread():
+    """As the trainer runs it: small tensors, where OpenMP threads only spin (and stall on a busy machine)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def highway(task="left", action="accel", **overrides) -> TaskIntersectionEnv:
     return TaskIntersectionEnv(config=highway_config(task, action, **overrides))
 

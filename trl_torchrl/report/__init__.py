@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from trl_torchrl.report import figures
-from trl_torchrl.report.claims import Claim, check_claims
+from trl_torchrl.report.claims import MIN_SEEDS, Claim, check_claims
 from trl_torchrl.report.runs import Run, load_runs, select
 from trl_torchrl.report.tables import final_performance, transfer_metrics
 
@@ -81,7 +81,8 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
         parts += ["Left out:", *[f"- {n}" for n in notes], ""]
     parts += ["## The paper's claims", "",
               ("Rule: *supported* when the 95% CI of the difference excludes 0 in the claimed direction (for "
-              "'alike': lies within +-0.10), *not supported* when it excludes 0 the other way, else *inconclusive*."),
+              "'alike': lies within +-0.10), *not supported* when it excludes 0 the other way, else *inconclusive*; "
+              f"always *inconclusive* below {MIN_SEEDS} seeds per arm (then no interval is shown)."),
               "", "| claim | figure | verdict | evidence |", "|---|---|---|---|"]
     for c in claims:
         parts.append(f"| {c.claim} | {c.figure} | **{c.verdict}** | {c.evidence} |")

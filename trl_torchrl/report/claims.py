@@ -1,7 +1,7 @@
 """The paper's claims, each checked against the runs: supported, not supported or inconclusive, with the evidence.
 
 The rule for "A beats B": the 95% bootstrap CI (over seeds) of mean(A) - mean(B) lies above 0 -> supported; below
-0 -> not supported; otherwise (or with fewer than 2 seeds an arm) -> inconclusive. "A and B alike": the CI lies
+0 -> not supported; otherwise (or with fewer than MIN_SEEDS seeds in an arm) -> inconclusive. "A and B alike": the CI lies
 within +-ALIKE_MARGIN -> supported; it excludes 0 -> not supported; otherwise inconclusive.
 """
 
@@ -17,6 +17,23 @@ from trl_torchrl.report.tables import transfer_matrix
 
 SUPPORTED, NOT_SUPPORTED, INCONCLUSIVE = "supported", "not supported", "inconclusive"
 ALIKE_MARGIN = 0.10  # success-rate points within which two agents count as alike
+# Seeds per arm before a verdict: a bootstrap over 2 seeds has 3 distinct resamples, and its interval is far too
+# narrow to carry a claim (the estimate and that interval are still reported).
+MIN_SEEDS = 3
+
+
+def _enough(*groups) -> bool:
+    return all(len(g) >= MIN_SEEDS for g in groups)
+
+
+def _diff(a, b) -> tuple[float, float, float]:
+    est, lo, hi = stats.diff_ci(a, b)
+    return (est, lo, hi) if _enough(a, b) else (est, float("nan"), float("nan"))
+
+
+def _pooled(pairs) -> tuple[float, float, float]:
+    est, lo, hi = stats.pooled_diff_ci(pairs)
+    return (est, lo, hi) if all(_enough(a, b) for a, b in pairs) else (est, float("nan"), float("nan"))
 
 
 @dataclass
@@ -55,7 +72,7 @@ def _dueling_vs_dqn(runs: list[Run]) -> list[Claim]:
     for task in ("left", "straight"):
         d, q = select(runs, task=task, algo="dueling", source=None), select(runs, task=task, algo="dqn", source=None)
         if d and q:
-            diff = stats.diff_ci(_success(d), _success(q))
+            diff = _diff(_success(d), _success(q))
             verdicts.append(_greater(*diff))
             evidence.append(f"{task}: dueling - DQN final success {_fmt(*diff)} (seeds {len(d)} vs {len(q)})")
         else:
@@ -65,7 +82,7 @@ def _dueling_vs_dqn(runs: list[Run]) -> list[Claim]:
                         _combine(verdicts), "; ".join(evidence)))
     d, q = select(runs, task="right", algo="dueling", source=None), select(runs, task="right", algo="dqn", source=None)
     if d and q:
-        est, lo, hi = stats.diff_ci(_success(d), _success(q))
+        est, lo, hi = _diff(_success(d), _success(q))
         if np.isnan(lo):
             verdict = INCONCLUSIVE
         elif -ALIKE_MARGIN <= lo and hi <= ALIKE_MARGIN:
@@ -88,7 +105,7 @@ def _diagonal(runs: list[Run]) -> Claim:
                 continue
             diag = _success(select(runs, algo=algo, task=target, source=target, init="scratch"))
             others = [s for s in frame.columns if s != target and not np.isnan(frame.loc[target, s])]
-            diffs = {s: stats.diff_ci(diag, _success(select(runs, algo=algo, task=target, source=s, init="scratch")))
+            diffs = {s: _diff(diag, _success(select(runs, algo=algo, task=target, source=s, init="scratch")))
                      for s in others}
             if any(not np.isnan(hi) and hi < 0 for _, _, hi in diffs.values()):
                 verdicts.append(NOT_SUPPORTED)
@@ -113,7 +130,7 @@ def _dueling_tl_vs_dqn_tl(runs: list[Run]) -> Claim:
         return Claim("Dueling DQN + TL beats DQN + TL", "Figs. 8-10", INCONCLUSIVE,
                      "needs transfer runs of both algos for the same source -> target")
     pairs = [(_success(select(d, task=t, source=s)), _success(select(q, task=t, source=s))) for t, s in cells]
-    pooled = stats.pooled_diff_ci(pairs)
+    pooled = _pooled(pairs)
     per_cell = ", ".join(f"{s}->{t} {np.mean(a) - np.mean(b):+.2f}" for (t, s), (a, b) in zip(cells, pairs))
     return Claim("Dueling DQN + TL beats DQN + TL", "Figs. 8-10", _greater(*pooled),
                  f"final success, dueling - DQN averaged over {len(cells)} source->target cells {_fmt(*pooled)}; "
@@ -139,16 +156,16 @@ def _transfer_left(runs: list[Run]) -> list[Claim]:
             for ev in (ev_jump, ev_cum, ev_td):
                 ev.append(f"{source}->left: no from-scratch runs at the same budget ({tl[0].budget})")
             continue
-        d = stats.diff_ci([stats.jumpstart(r.episodes["return"]) for r in tl],
+        d = _diff([stats.jumpstart(r.episodes["return"]) for r in tl],
                           [stats.jumpstart(r.episodes["return"]) for r in base])
         jump.append(_greater(*d))
         ev_jump.append(f"{source}->left: mean return of the first 50 episodes, TL - scratch {_fmt(*d)} "
                        f"(seeds {len(tl)} vs {len(base)})")
-        d = stats.diff_ci([stats.area(r.episodes["return"]) for r in tl], [stats.area(r.episodes["return"])
+        d = _diff([stats.area(r.episodes["return"]) for r in tl], [stats.area(r.episodes["return"])
                                                                            for r in base])
         cum.append(_greater(*d))
         ev_cum.append(f"{source}->left: mean training return (cumulative reward / episodes), TL - scratch {_fmt(*d)}")
-        d = stats.diff_ci([-stats.area(r.episodes["td_loss"].dropna()) for r in tl],
+        d = _diff([-stats.area(r.episodes["td_loss"].dropna()) for r in tl],
                           [-stats.area(r.episodes["td_loss"].dropna()) for r in base])
         td.append(_greater(*d))
         ev_td.append(f"{source}->left: mean TD loss, scratch - TL {_fmt(*d)} (positive: lower with TL)")

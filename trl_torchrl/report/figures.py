@@ -123,40 +123,42 @@ def _arms(runs: list[Run], task: str, algo: str) -> dict[str, list[Run]]:
     return arms if len(arms) > 1 else {}
 
 
-def cumulative_reward(runs: list[Run], task: str = "left", algo: str = "dueling") -> Figure | None:
-    """Fig. 11: cumulative training reward with and without transfer."""
+def _with_without(runs: list[Run], task: str, algo: str, curves, **axes_kw) -> Figure | None:
+    """One curve (mean and band over seeds) per arm, from scratch in grey; `curves(group)` gives the per-run curves
+    of an arm and the episode they start at, or None to leave the arm out."""
     arms = _arms(runs, task, algo)
     if not arms:
         return None
     fig = Figure(figsize=(5.5, 3.6))
     ax = fig.subplots()
     for k, (arm, group) in enumerate(arms.items()):
-        color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
-        _band(ax, [np.cumsum(r.episodes["return"]) for r in group], f"{ALGO_LABEL[algo]} {arm}", color)
-    ax.set(xlabel="training episode", ylabel="cumulative reward", title=f"{task}: with and without transfer")
+        drawn = curves(group)
+        if drawn is not None:
+            color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
+            _band(ax, drawn[0], f"{ALGO_LABEL[algo]} {arm}", color, x0=drawn[1])
+    ax.set(xlabel="training episode", **axes_kw)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def cumulative_reward(runs: list[Run], task: str = "left", algo: str = "dueling") -> Figure | None:
+    """Fig. 11: cumulative training reward with and without transfer."""
+    return _with_without(runs, task, algo, lambda group: ([np.cumsum(r.episodes["return"]) for r in group], 1),
+                         ylabel="cumulative reward", title=f"{task}: with and without transfer")
 
 
 def td_error(runs: list[Run], task: str = "left", algo: str = "dueling", window: int = 50) -> Figure | None:
     """Fig. 12: TD loss (the paper's "error of Q-table") per training episode with and without transfer."""
-    arms = _arms(runs, task, algo)
-    if not arms:
-        return None
-    fig = Figure(figsize=(5.5, 3.6))
-    ax = fig.subplots()
-    for k, (arm, group) in enumerate(arms.items()):
-        color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
+
+    def curves(group):
         # The loss is NaN before the first update (warm-up): curves start where it is defined.
-        curves = [r.episodes["td_loss"].dropna().to_numpy() for r in group]
-        if min(len(c) for c in curves) == 0:
-            continue
+        losses = [r.episodes["td_loss"].dropna().to_numpy() for r in group]
+        if min(len(c) for c in losses) == 0:
+            return None
         x0 = int(min(r.episodes["td_loss"].first_valid_index() or 0 for r in group)) + 1
-        _band(ax, [stats.smooth(c, window) for c in curves], f"{ALGO_LABEL[algo]} {arm}", color, x0=x0)
-    ax.set(xlabel="training episode", ylabel="TD loss", yscale="log", title=f"{task}: TD error ({window}-ep avg)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+        return [stats.smooth(c, window) for c in losses], x0
+
+    return _with_without(runs, task, algo, curves, ylabel="TD loss", yscale="log",
+                         title=f"{task}: TD error ({window}-ep avg)")

@@ -78,16 +78,15 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
     for group in by_setting.values():
         budgets = Counter(r.budget for r in group)
         best = max(budgets, key=lambda b: (int(b.split()[0]), budgets[b]))
+        seen: set[int] = set()
         for r in group:
             if r.budget != best:
                 notes.append(f"{r.path}: budget {r.budget}, but the setting also has runs at {best}: left out")
-        seen: set[int] = set()
-        for r in group:
-            # The same seed of one setting twice (e.g. tl_vs_scratch's scratch arm beside paper_training's, at one
-            # budget) is one run repeated, not another sample: keep the first.
-            if r.budget == best and r.seed in seen:
+            elif r.seed in seen:
+                # The same seed of one setting twice (e.g. tl_vs_scratch's scratch arm beside paper_training's, at
+                # one budget) is one run repeated, not another sample: keep the first.
                 notes.append(f"{r.path}: seed {r.seed} of this setting already counted, left out")
-            elif r.budget == best:
+            else:
                 seen.add(r.seed)
                 kept.append(r)
     return sorted(kept, key=lambda r: (r.task, r.algo, r.arm, r.seed)), notes

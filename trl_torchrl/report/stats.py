@@ -7,7 +7,7 @@ there is no interval (NaN), and claims built on it are reported as inconclusive.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from scipy import stats as scipy_stats
@@ -22,20 +22,18 @@ def iqm(x: Sequence[float]) -> float:
     return float(scipy_stats.trim_mean(x, 0.25)) if x.size else float("nan")
 
 
-def bootstrap_ci(x: Sequence[float], stat: Callable[[np.ndarray], float] = np.mean, n_boot: int = N_BOOT,
-                 level: float = LEVEL, seed: int = 0) -> tuple[float, float, float]:
-    """(estimate, low, high): `stat` of `x` and its percentile-bootstrap interval (NaN bounds below 2 values)."""
+def bootstrap_ci(x: Sequence[float], n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0
+                 ) -> tuple[float, float, float]:
+    """(mean, low, high): the mean of `x` and its percentile-bootstrap interval (NaN bounds below 2 values)."""
     x = np.asarray(x, dtype=float)
     if x.size == 0:
         return float("nan"), float("nan"), float("nan")
-    estimate = float(stat(x))
     if x.size < 2:
-        return estimate, float("nan"), float("nan")
+        return float(x.mean()), float("nan"), float("nan")
     rng = np.random.default_rng(seed)
-    samples = x[rng.integers(0, x.size, (n_boot, x.size))]
-    boot = np.array([stat(s) for s in samples]) if stat is not np.mean else samples.mean(1)
+    boot = x[rng.integers(0, x.size, (n_boot, x.size))].mean(1)
     lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
-    return estimate, float(lo), float(hi)
+    return float(x.mean()), float(lo), float(hi)
 
 
 def diff_ci(a: Sequence[float], b: Sequence[float], n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0

@@ -35,10 +35,10 @@ def final_performance(runs: list[Run]) -> pd.DataFrame:
 def transfer_metrics(runs: list[Run], threshold: float = 0.5, window: int = 100, first: int = 50
                      ) -> pd.DataFrame:
     """Taylor & Stone's metrics for every (algo, source, target) with transfer runs and from-scratch runs of the
-    target at the same budget: jumpstart (mean return and success of the first `first` training episodes), asymptotic return (last
-    100), final greedy success, area ratio (area under the training success curve, transfer / scratch) and time
-    to threshold (first episode at which the `window`-episode training success reaches `threshold`), with the
-    transfer - scratch differences' 95% CIs over seeds."""
+    target at the same budget: jumpstart (mean return and success of the first `first` training episodes),
+    asymptotic return (last 100), final greedy success, area ratio (area under the training success curve, transfer
+    / scratch) and time to threshold (first episode at which the `window`-episode training success reaches
+    `threshold`), with the transfer - scratch differences' 95% CIs over seeds."""
     rows = []
     transferred = sorted({(r.algo, r.source, r.init, r.task) for r in runs if r.source is not None})
     for algo, source, init, target in transferred:

@@ -291,6 +291,38 @@ def test_auto_reset_rollout_counts_episodes():
     assert env.base_env.episodes_started > 8
 
 
+def test_auto_reset_keeps_each_episodes_last_transition():
+    # the collector's data: a reset of finished scenes must not overwrite their last step's reward and flags
+    accelerate = lambda td: td.set("action", torch.full(td.batch_size, 2))  # noqa: E731
+    env = make_env("left", backend="batched", batch_size=16, seed=3)
+    auto = env.rollout(15, accelerate, break_when_any_done=False)["next"]
+    env.set_seed(3)
+    td, by_hand = env.reset(), []
+    for _ in range(15):
+        td = env.step(accelerate(td))
+        by_hand.append(td["next"].clone())
+        td = env.reset(td["next"].clone().set("_reset", td["next", "done"])) if td["next", "done"].any() \
+            else td["next"]
+    by_hand = torch.stack(by_hand, 1)
+    for key in ("reward", "crashed", "arrived", "distance", "done"):
+        assert torch.equal(auto[key], by_hand[key]), key
+    crashed = auto["crashed"] & auto["done"]
+    assert crashed.any()  # always accelerating on the left turn crashes about half the episodes
+    assert (auto["reward"][crashed] <= -4.0).all() and (auto["distance"][auto["done"]] > 0).all()
+
+
+def test_batched_evaluation_plays_one_episode_per_scene():
+    from trl_torchrl.evaluate import run_episodes, summarize
+
+    env = make_env("left", backend="batched", batch_size=32)
+    top = int(env.action_spec.space.n) - 1
+    metrics = summarize(run_episodes(env, lambda td: td.set("action", torch.full(td.batch_size, top)), 32))
+    assert metrics["episodes"] == 32 and 0.2 < metrics["collision_rate"] < 0.8
+    assert metrics["arrival_rate"] - metrics["collision_rate"] <= metrics["success_rate"] <= metrics["arrival_rate"]
+    with pytest.raises(ValueError, match="batch_size=10"):
+        run_episodes(env, lambda td: td, 10)
+
+
 def test_bad_settings_fail_by_name():
     with pytest.raises(ValueError, match="unknown backend"):
         make_env("left", backend="gpu")

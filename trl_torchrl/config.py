@@ -92,6 +92,7 @@ class TrainConfig:
     eval_every: int = 250  # greedy evaluation every this many training episodes (0: only at the end)
     eval_episodes: int = 50  # evaluation episodes during training
     final_eval_episodes: int = 100  # evaluation episodes at the end (eval.json)
+    eval_backend: str = "highway"  # simulator of the greedy evaluations: highway (the reference) or batched (all at once)
     checkpoint_every: int = 100  # write checkpoints/last.pt every this many episodes
     resume: bool = False  # continue the run in run_dir from checkpoints/last.pt
     progress: bool = True  # show a progress bar
@@ -147,6 +148,7 @@ def validate(cfg: Any) -> None:
         raise ConfigError("env.backend=batched steps env.batch_size scenes in one process: drop env.num_workers")
     if cfg.env.backend == "highway" and cfg.env.batch_size != 1:
         raise ConfigError("env.batch_size is for env.backend=batched; highway-env scales with env.num_workers=N")
+    _one_of(cfg.train.eval_backend, BACKENDS, "evaluation backend", "train.eval_backend")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
     _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")
     _one_of(cfg.algo.exploration.schedule, SCHEDULES, "schedule", "algo.exploration.schedule")

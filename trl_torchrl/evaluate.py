@@ -26,8 +26,11 @@ EVAL_SEED = 1_000_003  # evaluation stream; training streams use the run's seed 
 
 def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int = EVAL_SEED
                  ) -> list[dict[str, float]]:
-    """Run `episodes` greedy episodes on `env` (a single, unbatched env) and return their metrics."""
+    """Run `episodes` greedy episodes on `env` and return their metrics. An unbatched env plays them one after
+    another; a batched-backend env (batch size [episodes]) plays them all at once, scene b's first episode each."""
     env.set_seed(seed)
+    if env.batch_size:
+        return _batched_episodes(env, policy, episodes)
     results = []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):
@@ -43,6 +46,29 @@ def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed
                 "success": float(nxt["success"][-1]),
             })
     return results
+
+
+def _batched_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int) -> list[dict[str, float]]:
+    if env.batch_size.numel() != episodes:
+        raise ValueError(f"a batched evaluation env plays one episode per scene: batch size {tuple(env.batch_size)} "
+                         f"for {episodes} episodes; build it with batch_size={episodes}")
+    # every scene's first episode ends by the time limit; the scenes reset after it are not counted
+    horizon = int(env.base_env.cfg.duration)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        nxt = env.rollout(horizon, policy, break_when_any_done=False)["next"]
+    done = nxt["done"].reshape(episodes, -1)
+    last = done.long().argmax(1)  # index of each scene's first done step
+    first = torch.arange(done.shape[1]).unsqueeze(0) <= last.unsqueeze(1)
+
+    def at_end(key):
+        return nxt[key].reshape(episodes, -1).gather(1, last.unsqueeze(1)).squeeze(1).double()
+
+    reward, speed = (nxt[k].reshape(episodes, -1).double() for k in ("reward", "speed"))
+    returns, speeds = (reward * first).sum(1), (speed * first).sum(1) / (last + 1)
+    ends = {k: at_end(k) for k in ("distance", "crashed", "arrived", "success")}
+    return [{"return": float(returns[b]), "length": int(last[b]) + 1, "distance": float(ends["distance"][b]),
+             "speed": float(speeds[b]), "crashed": float(ends["crashed"][b]), "arrived": float(ends["arrived"][b]),
+             "success": float(ends["success"][b])} for b in range(episodes)]
 
 
 def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:

@@ -44,6 +44,7 @@ from trl_torchrl.transfer import ExpertError, env_specs, find_expert, load_exper
 EPISODE_FIELDS = ["episode", "frames", "return", "length", "distance", "speed", "crashed", "arrived", "success",
                   "epsilon", "p_expert", "frac_expert", "frac_random", "frac_student", "td_loss", "max_q",
                   "wall_time"]
+MAX_Q_EVERY = 8  # updates between mean-max-Q samples (logged per episode, as train/max_q)
 REPLAY_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
                ("next", "terminated")]
 
@@ -318,8 +319,15 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
             "logger": logger.state_dict() if cfg.logger.backend != "wandb" else {"local": {"id": _wandb_id(logger)}},
             "expert": expert_record, "started_at": meta["started_at"]})
 
+    batched_eval_envs: dict[int, Any] = {}
+
     def evaluate(n: int) -> dict[str, Any]:
-        metrics = summarize(run_episodes(eval_env, greedy, n))
+        if cfg.train.eval_backend == "batched":  # n scenes of the evaluation stream, stepped together
+            if n not in batched_eval_envs:
+                batched_eval_envs[n] = build_env(cfg, EVAL_SEED, n, "batched")
+            metrics = summarize(run_episodes(batched_eval_envs[n], greedy, n))
+        else:
+            metrics = summarize(run_episodes(eval_env, greedy, n))
         for k, v in metrics.items():
             logger.log_scalar(f"eval/{k}", v, step=c["frames"])
         better = (metrics["success_rate"], metrics["return"]) >= (c["best_success"], c["best_return"])
@@ -357,14 +365,18 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
                 optim.step()
                 updater.step()
                 c["updates"] += 1
-                with torch.no_grad():
-                    update_stats["loss"].append(loss_td["loss"].item())
-                    update_stats["max_q"].append(qnet(sample.select("observation"))["action_value"].max(-1)[0]
-                                                 .mean().item())
+                update_stats["loss"].append(loss_td["loss"].item())
+                if c["updates"] % MAX_Q_EVERY == 0:  # a second forward pass: a sample of the updates is enough
+                    with torch.no_grad():
+                        update_stats["max_q"].append(qnet(sample.select("observation"))["action_value"].max(-1)[0]
+                                                     .mean().item())
             t_updates += time.perf_counter() - t0
 
         nxt = data["next"]
         done = nxt["done"].view(-1)
+        if done.any():  # the updates since the last finished episode, shared by the episodes ending in this batch
+            update_means = {k: float(np.mean(v)) if v else float("nan") for k, v in update_stats.items()}
+            update_stats = {"loss": [], "max_q": []}
         for w in range(data.numel()):
             acc[w]["speed"] += float(nxt["speed"][w])
             acc[w]["rules"][int(data["transfer_rule"][w])] += 1
@@ -378,11 +390,9 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
                    "crashed": int(nxt["crashed"][w]), "arrived": int(nxt["arrived"][w]),
                    "success": int(nxt["success"][w]), "epsilon": exploration.eps, "p_expert": exploration.p_expert,
                    **{f"frac_{RULES[k]}": float(rules[k]) for k in RULES},
-                   "td_loss": float(np.mean(update_stats["loss"])) if update_stats["loss"] else float("nan"),
-                   "max_q": float(np.mean(update_stats["max_q"])) if update_stats["max_q"] else float("nan"),
+                   "td_loss": update_means["loss"], "max_q": update_means["max_q"],
                    "wall_time": wall_start + time.perf_counter() - t_start}
             acc[w] = {"speed": 0.0, "rules": np.zeros(3)}
-            update_stats = {"loss": [], "max_q": []}
             episode_log.write(row)
             for k, v in row.items():
                 if k not in ("frames",):
@@ -395,8 +405,6 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
             recent.append((row["return"], row["success"]))
             if not by_frames:
                 bar.update(1)
-            bar.set_postfix(sps=f"{sps:.1f}", ret=f"{np.mean([r for r, _ in recent]):.2f}",
-                            succ=f"{np.mean([s for _, s in recent]):.2f}", eps=f"{exploration.eps:.2f}")
             if cfg.train.eval_every and c["episodes"] % cfg.train.eval_every == 0:
                 m = evaluate(cfg.train.eval_episodes)
                 bar.write(f"episode {c['episodes']}: eval success {m['success_rate']:.2f} "
@@ -404,6 +412,10 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
             if c["episodes"] % cfg.train.checkpoint_every == 0:
                 c["wall_time"] = row["wall_time"]
                 save_last()
+        if recent and done.any():  # once per batch: a batched env finishes several episodes per step
+            bar.set_postfix(sps=f"{sps:.1f}", ret=f"{np.mean([r for r, _ in recent]):.2f}",
+                            succ=f"{np.mean([s for _, s in recent]):.2f}", eps=f"{exploration.eps:.2f}",
+                            refresh=False)
         if by_frames:
             bar.update(data.numel())
         finished = c["frames"] >= cfg.train.frames if by_frames else c["episodes"] >= cfg.train.episodes
@@ -415,7 +427,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     collector.shutdown()  # closes the training env (and its workers) too
     final = evaluate(cfg.train.final_eval_episodes)
     final.update(task=cfg.task.name, algo=cfg.algo.name, seed=cfg.seed, source=source,
-                 train_episodes=c["episodes"], train_frames=c["frames"], eval_seed=EVAL_SEED)
+                 train_episodes=c["episodes"], train_frames=c["frames"], eval_seed=EVAL_SEED,
+                 eval_backend=cfg.train.eval_backend)
     write_json(run_dir / "eval.json", final)
     save_last()
     episode_log.close()
@@ -423,6 +436,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
                 frames=c["frames"])
     write_json(run_dir / "run.json", meta)
     eval_env.close()
+    for env_b in batched_eval_envs.values():
+        env_b.close()
     print(f"finished {run_name}: {c['episodes']} episodes, {c['frames']} steps; eval success "
           f"{final['success_rate']:.2f} (no collision {final['no_collision_rate']:.2f}) over "
           f"{final['episodes']} episodes -> {run_dir}")

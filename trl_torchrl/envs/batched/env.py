@@ -15,7 +15,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from trl_torchrl.envs.batched.dynamics import mix32
+from trl_torchrl.envs.batched.dynamics import State, mix32
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.intersection import highway_config
 
@@ -98,6 +98,10 @@ class BatchedIntersectionEnv(EnvBase):
         self._stream = torch.zeros(batch_size, dtype=torch.int64, device=dev)
         self._episodes = torch.zeros(batch_size, dtype=torch.int64, device=dev)
         self._last: dict[str, torch.Tensor] | None = None
+        # the next episode of every scene, built ahead: building a scene simulates 3 s of traffic (60 frames), whose
+        # cost is mostly per call, so stale entries are rebuilt together only when a resetting scene needs its own
+        self._pool: State | None = None
+        self._ready = torch.zeros(batch_size, dtype=torch.bool, device=dev)
         self._set_seed(seed)
 
     # -- seeding -----------------------------------------------------------------------------------------------
@@ -106,6 +110,7 @@ class BatchedIntersectionEnv(EnvBase):
         scenes = torch.arange(self.batch_size[0], dtype=torch.int64, device=self.device)
         self._stream = mix32(mix32(scenes + 0x51ED270B) ^ _seed_key(seed))
         self._episodes = torch.zeros_like(self._episodes)
+        self._ready = torch.zeros_like(self._ready)
 
     @property
     def episodes_started(self) -> int:
@@ -118,10 +123,25 @@ class BatchedIntersectionEnv(EnvBase):
         if self.batch_size[0] != 1:
             raise ValueError("episodes_started can be set only with batch_size 1; reseed a batched env instead")
         self._episodes.fill_(int(value))
+        self._ready = torch.zeros_like(self._ready)
 
     def scene_keys(self, scenes: torch.Tensor) -> torch.Tensor:
         """The scene key of the next episode of each scene in `scenes`."""
         return mix32(mix32(self._stream[scenes]) ^ mix32(self._episodes[scenes] * 2 + 1))
+
+    def _start_episodes(self, scenes: torch.Tensor) -> None:
+        """Start the next episode of `scenes` from the pool, first rebuilding every stale entry if one of theirs is."""
+        if bool((~self._ready[scenes]).any()):
+            stale = (~self._ready).nonzero(as_tuple=True)[0]
+            built = self.sim.new_scenes(self.scene_keys(stale))
+            if self._pool is None:  # the first reset rebuilds every scene
+                self._pool = built
+            else:
+                self._pool.assign(stale, built)
+            self._ready[stale] = True
+        self.sim.state.assign(scenes, self._pool.index(scenes))
+        self._ready[scenes] = False
+        self._episodes[scenes] += 1
 
     # -- EnvBase API -------------------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -132,11 +152,11 @@ class BatchedIntersectionEnv(EnvBase):
         if mask is None or self._last is None:
             mask = torch.ones(bsz, dtype=torch.bool, device=self.device)
         scenes = mask.nonzero(as_tuple=True)[0]
-        self.sim.reset(scenes, self.scene_keys(scenes))
-        self._episodes[scenes] += 1
+        self._start_episodes(scenes)
         fresh = self.sim.observe(self.sim.state.index(scenes))
-        if self._last is None:
-            self._last = {k: v.clone() for k, v in self.sim.observe().items()}
+        # new tensors: the last step's are in its output tensordict ("next" of the finished scenes' last step), which
+        # an in-place write would overwrite with the new scenes' values
+        self._last = {k: v.clone() for k, v in (self._last or self.sim.observe()).items()}
         for k, v in fresh.items():
             self._last[k][scenes] = v
         false = torch.zeros(bsz, 1, dtype=torch.bool, device=self.device)

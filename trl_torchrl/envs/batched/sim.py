@@ -226,10 +226,10 @@ class Simulator:
 
         lane = self.lanes.take(st.lane[:, 0])
         s_e, r_e = geo.local_coordinates(lane, st.x[:, 0], st.y[:, 0])
-        crashed = st.crashed[:, 0]
+        crashed = st.crashed[:, 0].clone()  # copies: a reset writes the state in place, these go out in tensordicts
         arrived = (st.lane[:, 0] == self.exit_lane) & (s_e >= 25.0)
         on_road = geo.on_lane(lane, s_e, r_e)
-        speed = st.speed[:, 0]
+        speed = st.speed[:, 0].clone()
         lo_v, hi_v = c.reward_speed_range
         high_speed = ((speed - lo_v) / (hi_v - lo_v)).clamp(0, 1)
         reward = c.collision_reward * crashed.to(self.dtype) + c.high_speed_reward * high_speed

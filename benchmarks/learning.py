@@ -5,8 +5,10 @@
 
 Each grid cell is `task:algo:seeds`. Runs go `--jobs` at a time through the real CLI (`python -m
 trl_torchrl.train`); a finished run is skipped and an interrupted one resumed, so the script can be rerun until
-done. Every trained agent's greedy success comes from its eval.json (100 fixed evaluation scenes); the baseline
-is always-accelerate on the same scenes. Writes <out>/summary.json and summary.csv and prints a table.
+done. Every trained agent's greedy success comes from its eval.json (100 fixed evaluation scenes); the baselines
+are always-accelerate on the same scenes and, with `--sb3-seeds`, Stable-Baselines3's DQN (benchmarks/sb3_dqn.py).
+Extra Hydra overrides after `--` go to every run, e.g. `-- env.backend=batched env.batch_size=32` to train on the
+batched backend (evaluation stays in highway-env). Writes <out>/summary.json and summary.csv and prints a table.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -46,6 +49,9 @@ def main() -> None:
                         default=["left:dueling:0,1,2", "straight:dueling:0", "right:dueling:0", "left:dqn:0",
                                  "straight:dqn:0", "right:dqn:0"])
     parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--sb3-seeds", default="",
+                        help="also train Stable-Baselines3's DQN with these seeds on every task of the grid, e.g. "
+                             "0,1,2 (benchmarks/sb3_dqn.py; pip install 'trl-torchrl[bench]')")
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run")
     args = parser.parse_args()
 
@@ -61,6 +67,13 @@ def main() -> None:
                                                  f"train.final_eval_episodes={args.eval_episodes}", *args.overrides])
             if cmd:
                 jobs.append(cmd)
+    sb3 = [(task, seed, runs_dir / f"sb3_dqn_{task}_seed{seed}.json")
+           for task in sorted({c.split(":")[0] for c in args.grid})
+           for seed in (int(s) for s in args.sb3_seeds.split(",") if s)]
+    jobs += [[sys.executable, str(Path(__file__).parent / "sb3_dqn.py"), "--task", task, "--seed", str(seed),
+              "--frames", str(args.frames), "--eval-episodes", str(args.eval_episodes), "--out", str(path)]
+             for task, seed, path in sb3 if not path.is_file()]
+    runs_dir.mkdir(parents=True, exist_ok=True)
     run_grid(jobs, args.jobs)
 
     rows = []
@@ -74,6 +87,12 @@ def main() -> None:
                      "episodes_to_80pct": stats.time_to_threshold(pd.read_csv(run_dir / "episodes.csv")["success"],
                                                                   0.8),
                      "wall_s": (pd.Timestamp(meta["finished_at"]) - pd.Timestamp(meta["started_at"])).total_seconds()})
+    for task, seed, path in sb3:
+        ev = json.loads(path.read_text())
+        rows.append({"task": task, "algo": "sb3_dqn", "seed": seed, "frames": ev["frames"], "episodes": None,
+                     "success_rate": ev["success_rate"], "no_collision_rate": ev["no_collision_rate"],
+                     "return": ev["return"], "speed": ev["speed"], "eval_episodes": ev["episodes"],
+                     "episodes_to_80pct": None, "wall_s": ev["wall_s"]})
     for task in sorted({r["task"] for r in rows}):
         base = always_accelerate(task, args.eval_episodes)
         rows.append({"task": task, "algo": "always_accelerate", "seed": None, "frames": 0, "episodes": 0,

@@ -3,6 +3,7 @@ whole episodes without spawns, collision tests, partial resets, seeding, specs, 
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -333,9 +334,11 @@ def test_bad_settings_fail_by_name():
 
 
 def test_tiny_training_on_the_batched_backend(tmp_path):
-    out = train(tmp_path, "env.backend=batched", "env.batch_size=4", "run_name=batched")
+    out = train(tmp_path, "env.backend=batched", "env.batch_size=4", "run_name=batched", "train.eval_backend=batched",
+                "train.final_eval_episodes=6")
     assert out.returncode == 0, out.stderr[-3000:]
     episodes = rows(tmp_path / "batched" / "episodes.csv")
     assert len(episodes) >= 4
     assert all(int(r["length"]) <= 5 for r in episodes)
-    assert (tmp_path / "batched" / "eval.json").is_file()
+    final = json.loads((tmp_path / "batched" / "eval.json").read_text())
+    assert final["eval_backend"] == "batched" and final["episodes"] == 6

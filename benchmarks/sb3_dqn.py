@@ -1,0 +1,123 @@
+"""Stable-Baselines3's DQN on the same intersection, as a baseline for benchmarks/learning.py.
+
+    pip install 'trl-torchrl[bench]'
+    python benchmarks/sb3_dqn.py --task left --seed 0 --frames 20000
+
+SB3 trains on the batched backend (B scenes as an SB3 `VecEnv`, one gradient step per transition, as the
+trainer's `algo.updates_per_step=1`) with the trainer's DQN hyperparameters (`conf/algo/dqn.yaml`), and is
+evaluated greedily in highway-env on the trainer's 100 evaluation scenes, as every agent of the benchmark.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from trl_torchrl.envs import make_env
+from trl_torchrl.envs.batched import BatchedIntersectionEnv
+from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
+
+try:
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.vec_env import VecEnv
+except ImportError as err:  # pragma: no cover - an optional benchmark dependency
+    raise SystemExit("the SB3 baseline needs stable-baselines3: pip install 'trl-torchrl[bench]'") from err
+
+
+class BatchedVecEnv(VecEnv):
+    """The batched backend as an SB3 VecEnv: finished scenes reset at once, their last observation in the info."""
+
+    def __init__(self, task: str, num_envs: int, seed: int) -> None:
+        self.env = BatchedIntersectionEnv(task, batch_size=num_envs, seed=seed)
+        obs_shape = tuple(self.env.observation_spec["observation"].shape[1:])
+        super().__init__(num_envs, gym.spaces.Box(-1.0, 1.0, obs_shape, np.float32),
+                         gym.spaces.Discrete(int(self.env.action_spec.space.n)))
+        self._td = None
+        self._actions = None
+
+    def reset(self):
+        self._td = self.env.reset()
+        return self._td["observation"].numpy().copy()
+
+    def step_async(self, actions) -> None:
+        self._actions = torch.as_tensor(actions, dtype=torch.int64).view(-1)
+
+    def step_wait(self):
+        nxt = self.env.step(self._td.set("action", self._actions))["next"]
+        obs = nxt["observation"].numpy().copy()
+        reward = nxt["reward"].view(-1).numpy().copy()
+        done, terminated = nxt["done"].view(-1).numpy().copy(), nxt["terminated"].view(-1).numpy()
+        infos = [{} for _ in range(self.num_envs)]
+        self._td = nxt
+        if done.any():
+            for i in np.flatnonzero(done):  # SB3 bootstraps through a time limit, not through a terminal state
+                infos[i] = {"terminal_observation": obs[i].copy(), "TimeLimit.truncated": not bool(terminated[i])}
+            self._td = self.env.reset(nxt.clone().set("_reset", nxt["done"]))
+            obs = self._td["observation"].numpy().copy()
+        return obs, reward, done, infos
+
+    def close(self) -> None:
+        self.env.close()
+
+    def get_attr(self, attr_name, indices=None):
+        return [getattr(self, attr_name)] * self.num_envs
+
+    def set_attr(self, attr_name, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name, *args, indices=None, **kwargs):
+        raise NotImplementedError(method_name)
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False] * self.num_envs
+
+
+def train_and_evaluate(task: str, seed: int, frames: int, num_envs: int = 32, eval_episodes: int = 100) -> dict:
+    torch.set_num_threads(1)
+    venv = BatchedVecEnv(task, num_envs, seed)
+    model = DQN("MlpPolicy", venv, learning_rate=5e-4, buffer_size=15000, learning_starts=256, batch_size=64,
+                gamma=0.95, train_freq=1, gradient_steps=num_envs, target_update_interval=512,
+                exploration_initial_eps=1.0, exploration_final_eps=0.05, exploration_fraction=min(1.0, 6000 / frames),
+                max_grad_norm=10.0, policy_kwargs={"net_arch": [128, 128]}, seed=seed, device="cpu")
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=frames)
+    wall = time.perf_counter() - t0
+    env = make_env(task, seed=EVAL_SEED)
+
+    def policy(td):
+        action, _ = model.predict(td["observation"].numpy(), deterministic=True)
+        return td.set("action", torch.as_tensor(action, dtype=torch.int64))
+
+    metrics = summarize(run_episodes(env, policy, eval_episodes))
+    env.close()
+    venv.close()
+    return {"task": task, "algo": "sb3_dqn", "seed": seed, "frames": int(model.num_timesteps), "wall_s": wall,
+            **metrics}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="left")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--frames", type=int, default=20000)
+    parser.add_argument("--num-envs", type=int, default=32)
+    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--out", help="also write the result to this JSON file (written when finished)")
+    args = parser.parse_args()
+    result = json.dumps(train_and_evaluate(args.task, args.seed, args.frames, args.num_envs, args.eval_episodes),
+                        indent=2)
+    if args.out:
+        tmp = Path(args.out).with_suffix(".tmp")
+        tmp.write_text(result)
+        tmp.replace(args.out)
+    print(result)
+
+
+if __name__ == "__main__":
+    main()

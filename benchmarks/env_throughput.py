@@ -75,7 +75,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300, help="decisions per variant and round")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--batched", default="", help="batch sizes of the batched backend, e.g. 1,64,1024,4096")
-    parser.add_argument("--batched-steps", type=int, default=5, help="env steps per batch size and round")
+    parser.add_argument("--batched-steps", type=int, default=20,
+                        help="env steps per batch size and round (episodes last about 9: fewer understate the resets)")
     parser.add_argument("--device", default="cpu", help="device of the batched backend")
     args = parser.parse_args()
     torch.set_num_threads(1)

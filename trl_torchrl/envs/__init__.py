@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import sys
 from typing import Any
 
 import numpy as np
@@ -20,7 +21,8 @@ __all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "TASKS", "IntersectionEnv", "epis
 def _worker_env(task: str, action: str, seed: int | None, overrides: dict) -> IntersectionEnv:
     # One BLAS/OpenMP thread per worker: on a small machine the workers otherwise fight over the cores.
     torch.set_num_threads(1)
-    return IntersectionEnv(task, action=action, seed=seed, **overrides)
+    sys.setswitchinterval(5e-4)  # the scene prefetch thread hands the interpreter back within 0.5 ms
+    return IntersectionEnv(task, action=action, seed=seed, prefetch=True, **overrides)
 
 
 class IntersectionParallelEnv(ParallelEnv):

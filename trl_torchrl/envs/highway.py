@@ -121,6 +121,8 @@ class TaskIntersectionEnv(IntersectionEnv):
     odometer and the arrival flag, and `action={"type": "Accel"}` selects :class:`AccelAction`.
     """
 
+    frame_hook = None  # called before each simulation frame, if set (a background reset pauses there)
+
     @classmethod
     def default_config(cls) -> dict:
         config = super().default_config()
@@ -143,6 +145,17 @@ class TaskIntersectionEnv(IntersectionEnv):
             raise ValueError(f"unknown action type {kind!r}: use 'Accel' or 'DiscreteMetaAction'")
         self.observation_space = self.observation_type.space()
         self.action_space = self.action_type.space()
+
+    def _make_road(self) -> None:
+        super()._make_road()
+        step = self.road.step
+
+        def hooked_step(dt: float) -> None:
+            if self.frame_hook is not None:
+                self.frame_hook()
+            step(dt)
+
+        self.road.step = hooked_step
 
     def has_arrived(self, vehicle: Vehicle, exit_distance: float = 25) -> bool:
         return super().has_arrived(vehicle, exit_distance) and vehicle.lane_index[1] == self.config["destination"]

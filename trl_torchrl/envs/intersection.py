@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import threading
 from typing import Any
 
 import numpy as np
@@ -49,6 +50,52 @@ def highway_config(task: str, action: str = "accel", **overrides: Any) -> dict:
     return config
 
 
+class ScenePrefetcher:
+    """Builds the next episode's scene in a second highway-env instance, on a thread that runs only while the
+    owner waits for work (it pauses at every simulation frame while the owner steps). A highway-env reset
+    simulates 3 s of traffic, about three decisions' work; in a parallel env's lock step a worker that resets
+    stalls the others, unless its scene was built while it waited for them."""
+
+    def __init__(self, config: dict) -> None:
+        self.env = TaskIntersectionEnv(config=config)
+        self.idle = threading.Event()  # set while the owner waits: the background reset may run
+        self.idle.set()
+        self._finished = threading.Event()
+        self._finished.set()
+        self._seed: int | None = None
+        self._result: tuple | None = None
+        self._error: BaseException | None = None
+
+    def start(self, seed: int) -> None:
+        self._seed, self._result, self._error = seed, None, None
+        self._finished.clear()
+        self.env.frame_hook = self.idle.wait
+        threading.Thread(target=self._build, daemon=True).start()
+
+    def _build(self) -> None:
+        try:
+            self._result = self.env.reset(seed=self._seed)
+        except BaseException as err:  # re-raised in the owner's thread by take()
+            self._error = err
+        finally:
+            self._finished.set()
+
+    def take(self, seed: int) -> tuple | None:
+        """(gym env, obs, info) of the scene `seed` if that is the one built (waiting for it), else None."""
+        self.idle.set()
+        self._finished.wait()
+        if self._error is not None:
+            raise self._error
+        if self._seed != seed or self._result is None:
+            return None
+        self.env.frame_hook = None
+        return self.env, *self._result
+
+    def wait(self) -> None:
+        self.idle.set()
+        self._finished.wait()
+
+
 class IntersectionEnv(EnvBase):
     """One highway-env intersection scene per env, stepped once per decision (1 s).
 
@@ -65,6 +112,7 @@ class IntersectionEnv(EnvBase):
         seed: int | None = None,
         render_mode: str | None = None,
         device: str | torch.device = "cpu",
+        prefetch: bool = False,
         **overrides: Any,
     ) -> None:
         config = highway_config(task, action, **overrides)
@@ -91,6 +139,8 @@ class IntersectionEnv(EnvBase):
         self.episodes_started = 0
         self._scene_seed: int | None = None
         self._t = 0
+        # prefetch: the next episode's scene is built in the background (parallel-env workers; same scenes)
+        self._prefetch = ScenePrefetcher(config) if prefetch and render_mode is None else None
 
     # -- EnvBase API ---------------------------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
@@ -101,10 +151,31 @@ class IntersectionEnv(EnvBase):
         self._scene_seed = episode_seed(self._seed, self.episodes_started)
         self.episodes_started += 1
         self._t = 0
-        obs, info = self.gym_env.reset(seed=self._scene_seed)
-        return self._to_td(obs, info, done=False, terminated=False, truncated=False)
+        if self._prefetch is None:
+            obs, info = self.gym_env.reset(seed=self._scene_seed)
+            return self._to_td(obs, info, done=False, terminated=False, truncated=False)
+        built = self._prefetch.take(self._scene_seed)  # None after a reseed: another scene was built
+        self._prefetch.idle.clear()
+        if built is None:
+            obs, info = self.gym_env.reset(seed=self._scene_seed)
+        else:
+            env, obs, info = built
+            self._prefetch.env, self.gym_env = self.gym_env, env
+        self._prefetch.start(episode_seed(self._seed, self.episodes_started))
+        td = self._to_td(obs, info, done=False, terminated=False, truncated=False)
+        self._prefetch.idle.set()
+        return td
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self._prefetch is None:
+            return self._step_scene(tensordict)
+        self._prefetch.idle.clear()  # the background reset pauses at its next frame
+        try:
+            return self._step_scene(tensordict)
+        finally:
+            self._prefetch.idle.set()
+
+    def _step_scene(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = int(tensordict.get("action"))
         try:
             obs, reward, terminated, truncated, info = self.gym_env.step(action)
@@ -143,5 +214,8 @@ class IntersectionEnv(EnvBase):
         return self.gym_env.render()
 
     def close(self, *, raise_if_closed: bool = True) -> None:
+        if self._prefetch is not None:
+            self._prefetch.wait()
+            self._prefetch.env.close()
         self.gym_env.close()
         super().close(raise_if_closed=raise_if_closed)

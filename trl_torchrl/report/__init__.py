@@ -71,12 +71,15 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
                      metrics: pd.DataFrame, figure_files: dict[str, Path], out: Path, threshold: float) -> str:
     budgets = sorted({r.budget for r in runs})
     seeds = sorted({r.seed for r in runs})
+    # eval.json files written before train.eval_backend existed were all highway-env evaluations
+    sims = sorted({r.eval.get("eval_backend", "highway") for r in runs})
+    where = " and ".join({"highway": "in highway-env", "batched": "on the batched backend"}.get(b, b) for b in sims)
     parts = [f"# Report: `{root}`", "",
              (f"{len(runs)} finished runs; budgets: {', '.join(budgets) or 'none'}; seeds: "
              f"{', '.join(map(str, seeds)) or 'none'}. The paper trains 4000 episodes per run and reports single "
              "runs; here every number is a mean over seeds with a 95% percentile-bootstrap CI over seeds (no "
-             "interval with one seed). Final metrics are greedy evaluations on the runs' fixed evaluation scenes "
-             "(eval.json); success = reached the task's exit without a collision."), ""]
+             "interval with one seed). Final metrics are greedy evaluations on the runs' fixed evaluation scenes, "
+             f"{where or 'in highway-env'} (eval.json); success = reached the task's exit without a collision."), ""]
     if notes:
         parts += ["Left out:", *[f"- {n}" for n in notes], ""]
     parts += ["## The paper's claims", "",

@@ -53,7 +53,7 @@ def _batched_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int)
         raise ValueError(f"a batched evaluation env plays one episode per scene: batch size {tuple(env.batch_size)} "
                          f"for {episodes} episodes; build it with batch_size={episodes}")
     # every scene's first episode ends by the time limit; the scenes reset after it are not counted
-    horizon = int(env.base_env.cfg.duration)
+    horizon = int(getattr(env, "base_env", env).cfg.duration)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         nxt = env.rollout(horizon, policy, break_when_any_done=False)["next"]
     done = nxt["done"].reshape(episodes, -1)

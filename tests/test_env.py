@@ -110,6 +110,31 @@ def test_parallel_env_steps_each_worker_like_its_own_env():
         assert alone["next", "done"].any()  # the comparison crosses an episode boundary (a reset in the worker)
 
 
+def test_prefetched_scenes_are_the_scenes_and_are_used():
+    """A worker's background-built next scene is the one a plain reset would build, and the reset takes it."""
+    from trl_torchrl.envs.intersection import IntersectionEnv
+
+    plain = IntersectionEnv("left", seed=7)
+    fetching = IntersectionEnv("left", seed=7, prefetch=True)
+    try:
+        a = plain.rollout(25, always(2), break_when_any_done=False)
+        gym_envs = []
+        fetching.set_seed(7)
+        td = fetching.reset()
+        for _ in range(25):
+            td = fetching.step_and_maybe_reset(always(2)(td))[1]
+            gym_envs.append(fetching.gym_env)
+        fetching.set_seed(7)
+        b = fetching.rollout(25, always(2), break_when_any_done=False)
+    finally:
+        plain.close()
+        fetching.close()
+    assert torch.equal(a["next", "observation"], b["next", "observation"])
+    assert torch.equal(a["next", "reward"], b["next", "reward"])
+    assert a["next", "done"].sum() >= 2  # the second episode onwards starts from a prefetched scene
+    assert len({id(e) for e in gym_envs}) == 2  # the two highway-env instances swap at each reset
+
+
 def test_distance_is_the_integrated_path_length():
     env = make_env("right", seed=5)
     td, _ = empty_road(env)

@@ -238,3 +238,20 @@ def test_relative_observation_is_the_absolute_one_minus_the_ego():
     present = absolute[1:, 0] > 0
     torch.testing.assert_close(rel[0], ego)  # the ego row stays absolute
     torch.testing.assert_close(rel[1:][present, 1:], (absolute[1:][present, 1:] - ego[1:]).clamp(-1, 1))
+
+
+@pytest.mark.parametrize("backend", ["highway", "batched"])
+def test_time_feature_is_the_fraction_of_the_episode_left(backend):
+    def run(time_feature):
+        env = make_env("left", seed=4, backend=backend, duration=4, time_feature=time_feature)
+        check_env_specs(env)
+        return env.rollout(6, always(0), break_when_any_done=False).reshape(-1)
+
+    plain, timed = run(False), run(True)
+    assert timed["observation"].shape[-2:] == (15, 6)
+    torch.testing.assert_close(timed["observation"][..., :5], plain["observation"])  # the paper's features untouched
+    steps = timed["step_count"].squeeze(-1).float()
+    torch.testing.assert_close(timed["observation"][..., 0, 5], 1 - steps / 4)
+    torch.testing.assert_close(timed["next", "observation"][..., 0, 5], 1 - timed["next", "step_count"][..., 0] / 4)
+    assert (timed["observation"][..., 1:, 5] == 0).all()
+    assert timed["next", "truncated"].any()  # the rollout crossed a time-out, where the clock reads 0

@@ -114,3 +114,23 @@ def test_help_lists_the_groups():
         assert group in out.stdout, out.stdout
 
 
+
+
+def test_terminal_timeouts_reach_the_replay_buffer(tmp_path):
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    def stored(name, *overrides):
+        out = train(tmp_path, f"run_name={name}", "env.backend=batched", "env.batch_size=4", "env.duration=3",
+                    "train.eval_backend=batched", *overrides)
+        assert out.returncode == 0, out.stderr[-2000:]
+        buffer = ReplayBuffer(storage=LazyTensorStorage(15000))
+        buffer.load_state_dict(torch.load(tmp_path / name / "checkpoints/last.pt", weights_only=False)["buffer"])
+        return buffer[:]
+
+    default = stored("bootstrap")
+    timed = stored("timed", "env.time_feature=true", "algo.bootstrap_timeouts=false")
+    # 3 s scenes time out often: by default those transitions bootstrap (done, not terminated) ...
+    assert (default["next", "done"] & ~default["next", "terminated"]).any()
+    # ... and with bootstrap_timeouts=false every episode end is terminal; the clock is in the observation.
+    assert (timed["next", "done"] == timed["next", "terminated"]).all() and timed["next", "done"].any()
+    assert timed["observation"].shape[-2:] == (15, 6) and default["observation"].shape[-2:] == (15, 5)

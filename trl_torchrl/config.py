@@ -36,6 +36,7 @@ class EnvConfig:
     spawn_probability: float = 0.6  # chance per second that a new surrounding vehicle enters
     initial_vehicle_count: int = 10  # surrounding vehicles placed at reset
     relative: bool = False  # observe other vehicles' x, y, vx, vy relative to the ego (ego row stays absolute)
+    time_feature: bool = False  # observe the fraction of the episode left (one more feature; not in the paper)
     extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {vehicles_count: 10}
 
 
@@ -61,6 +62,7 @@ class AlgoConfig:
     target_period: int = 512  # updates between hard target copies
     tau: float = 0.005  # soft-update rate
     double_dqn: bool = False  # Double DQN targets
+    bootstrap_timeouts: bool = True  # bootstrap the TD target at the time limit (false: a time-out ends the return)
     loss: str = "l2"  # TD loss: l2 (paper eq. 8) or smooth_l1
     grad_clip: float = 10.0  # max gradient norm
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
@@ -125,6 +127,8 @@ def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
     overrides = {k: env_cfg[k] for k in keys}
     if env_cfg.get("relative"):
         overrides["observation"] = {**PAPER_CONFIG["observation"], "absolute": False}
+    if env_cfg.get("time_feature"):
+        overrides["time_feature"] = True  # a make_env switch (TimeLeft), not a highway-env key
     return {**overrides, **env_cfg["extra"]}
 
 

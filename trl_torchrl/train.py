@@ -352,6 +352,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         data = data.reshape(-1)
         c["frames"] += data.numel()
         exploration.step(data.numel())
+        if not cfg.algo.bootstrap_timeouts:  # the loss bootstraps unless terminated: make time-outs terminal too
+            data.set(("next", "terminated"), data.get(("next", "done")).clone())
         buffer.extend(data.select(*REPLAY_KEYS))
 
         if c["frames"] >= cfg.algo.warmup_steps:

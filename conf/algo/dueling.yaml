@@ -15,6 +15,7 @@ target_update: hard
 target_period: 512
 tau: 0.005
 double_dqn: false
+bootstrap_timeouts: true  # TorchRL bootstraps at truncation; false makes a 15 s time-out end the return
 loss: l2
 grad_clip: 10.0
 exploration:

@@ -12,6 +12,7 @@ from torchrl.envs import Compose, EnvBase, ParallelEnv, RewardSum, StepCounter, 
 
 from trl_torchrl.envs.highway import ACTIONS, TASKS
 from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_seed, highway_config
+from trl_torchrl.envs.transforms import TimeLeft
 
 BACKENDS: tuple[str, ...] = ("highway", "batched")
 
@@ -73,6 +74,7 @@ def make_env(
     render_mode: str | None = None,
     backend: str = "highway",
     batch_size: int = 1,
+    time_feature: bool = False,
     **overrides: Any,
 ) -> EnvBase:
     """The intersection for `task` ("left", "straight", "right") as a TorchRL env.
@@ -80,7 +82,8 @@ def make_env(
     `action` picks the action space ("accel": the paper's {-5, 0, +5} m/s^2, "meta": highway-env's
     SLOWER/IDLE/FASTER); `overrides` go to the highway-env config (e.g. `spawn_probability=0.3`, `duration=20`).
     `num_workers > 1` steps that many scenes in as many processes (batch size `[num_workers]`). The env carries
-    `episode_reward` (RewardSum) and `step_count` (StepCounter).
+    `episode_reward` (RewardSum) and `step_count` (StepCounter). `time_feature=True` adds the fraction of the
+    episode left as one more observation feature (`TimeLeft`; not in the paper).
 
     `backend="batched"` steps `batch_size` scenes at once in torch on `device` (`trl_torchrl.envs.batched`, batch
     size `[batch_size]`, finished scenes reset on their own); `backend="highway"` (default) is the reference.
@@ -94,7 +97,7 @@ def make_env(
 
         batched = BatchedIntersectionEnv(task, action=action, batch_size=batch_size, seed=seed, device=device,
                                          **overrides)
-        return TransformedEnv(batched, Compose(StepCounter(), RewardSum()))
+        return TransformedEnv(batched, _transforms(task, action, time_feature, overrides))
     if batch_size != 1:
         raise ValueError("batch_size is for backend='batched'; the highway backend batches with num_workers")
     highway_config(task, action, **overrides)  # fail fast, before any worker starts
@@ -118,4 +121,12 @@ def make_env(
             use_buffers=False,
         )
         base._task, base._worker_seeds = task, seeds
-    return TransformedEnv(base, Compose(StepCounter(), RewardSum()))
+    return TransformedEnv(base, _transforms(task, action, time_feature, overrides))
+
+
+def _transforms(task: str, action: str, time_feature: bool, overrides: dict) -> Compose:
+    transforms = [StepCounter(), RewardSum()]
+    if time_feature:
+        config = highway_config(task, action, **overrides)
+        transforms.append(TimeLeft(round(config["duration"] * config["policy_frequency"])))
+    return Compose(*transforms)

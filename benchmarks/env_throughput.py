@@ -2,9 +2,12 @@
 
     python benchmarks/env_throughput.py [--task left] [--steps 300] [--rounds 3] [--batched 1,64,1024,4096]
 
-Every variant runs the same config and the same scenes (episode k of stream `seed` is the scene
-`episode_seed(seed, k)`) under the same fixed pseudo-random action sequence; rounds alternate the variants so that
-drift in machine load hits them alike. Last line: ratio_single=<torchrl 1 worker / raw> ratio_parallel=<2 / raw>.
+Every variant runs the same config and uniformly random actions; the single-process variants also share the scenes
+(episode k of stream `seed` is the scene `episode_seed(seed, k)`) and the action sequence. Rounds alternate the
+variants so that drift in machine load hits them alike. Two workers are measured two ways: a `ParallelEnv` stepped
+in lock step (`torchrl_2_lockstep`: every step waits for the slower worker), and TorchRL's `MultiAsyncCollector`
+over two single-scene envs (`torchrl_2`: each worker steps on its own; the trainer's `env.collector=async`).
+Last line: ratio_single=<torchrl 1 worker / raw> ratio_parallel=<torchrl_2 / raw>.
 `--batched B1,B2,...` also measures the batched torch backend at those batch sizes (`--batched-steps` env steps of
 B decisions each, auto-resets included) in the same rounds, and prints its decisions/s and ratio to raw highway-env.
 """
@@ -18,7 +21,9 @@ import time
 import numpy as np
 import torch
 
-from trl_torchrl.envs import episode_seed, make_env
+from torchrl.collectors import MultiAsyncCollector
+
+from trl_torchrl.envs import episode_seed, make_env, worker_env_fns
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
 
@@ -55,6 +60,14 @@ def torchrl_steps_per_s(env, steps: int, seed: int) -> float:
     return (steps // n) * n / (time.perf_counter() - t0)
 
 
+def collector_steps_per_s(batches, steps: int) -> float:
+    """Frames per second drawn from a running collector's iterator (its workers started and reset already)."""
+    t0, frames = time.perf_counter(), 0
+    while frames < steps:
+        frames += next(batches).numel()
+    return frames / (time.perf_counter() - t0)
+
+
 def batched_steps_per_s(env, steps: int, seed: int) -> float:
     """Decisions per second of a batched-backend env (B scenes per step), random actions, auto-resets included."""
     gen = torch.Generator().manual_seed(seed)
@@ -85,20 +98,29 @@ def main() -> None:
 
     single = make_env(args.task, seed=0)
     parallel = make_env(args.task, seed=0, num_workers=2)
-    results: dict[str, list[float]] = {"raw": [], "torchrl_1": [], "torchrl_2": []}
+    # no policy: the collector's RandomPolicy (uniform actions). One transition per batch, as the trainer draws them;
+    # between rounds each worker holds at most one finished step, so the other variants run on an idle machine
+    collector = MultiAsyncCollector(worker_env_fns(args.task, seed=0, num_workers=2), None, frames_per_batch=1,
+                                    total_frames=-1)
+    batches = iter(collector)
+    next(batches)  # workers started, first scenes built
+    results: dict[str, list[float]] = {"raw": [], "torchrl_1": [], "torchrl_2_lockstep": [], "torchrl_2": []}
     for r in range(args.rounds):
         results["raw"].append(raw_steps_per_s(args.task, args.steps, seed=r))
         results["torchrl_1"].append(torchrl_steps_per_s(single, args.steps, seed=r))
-        results["torchrl_2"].append(torchrl_steps_per_s(parallel, args.steps, seed=r))
+        results["torchrl_2_lockstep"].append(torchrl_steps_per_s(parallel, args.steps, seed=r))
+        results["torchrl_2"].append(collector_steps_per_s(batches, args.steps))
         for b, env in batched.items():
             results.setdefault(f"batched_{b}", []).append(batched_steps_per_s(env, args.batched_steps, seed=r))
         print(f"round {r}: " + "  ".join(f"{k}={v[-1]:.1f}/s" for k, v in results.items()), flush=True)
     parallel.close()
+    collector.shutdown()
     med = {k: statistics.median(v) for k, v in results.items()}
     print("median steps/s: " + "  ".join(f"{k}={v:.1f}" for k, v in med.items()))
     for b in sizes:
         print(f"batched B={b}: {med[f'batched_{b}']:.0f} decisions/s = {med[f'batched_{b}'] / med['raw']:.1f}x raw "
               f"highway-env ({args.device})")
+    print(f"lock-step ParallelEnv(2): ratio {med['torchrl_2_lockstep'] / med['raw']:.3f}")
     print(f"ratio_single={med['torchrl_1'] / med['raw']:.3f} ratio_parallel={med['torchrl_2'] / med['raw']:.3f}")
 
 

@@ -76,6 +76,8 @@ def test_wandb_offline_and_tensorboard(tmp_path):
     (["train.episodes=0"], "the training budget must be positive: set train.episodes=N"),
     (["transfer.source=north"], "valid values are left, straight, right"),
     (["train.resume=true"], "train.resume=true but"),
+    (["env.collector=async"], "env.collector=async steps env.num_workers >= 2 highway-env processes"),
+    (["env.collector=eager"], "valid values are sync, async"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, overrides, message):
     out = train(tmp_path, *overrides)
@@ -134,3 +136,14 @@ def test_terminal_timeouts_reach_the_replay_buffer(tmp_path):
     # ... and with bootstrap_timeouts=false every episode end is terminal; the clock is in the observation.
     assert (timed["next", "done"] == timed["next", "terminated"]).all() and timed["next", "done"].any()
     assert timed["observation"].shape[-2:] == (15, 6) and default["observation"].shape[-2:] == (15, 5)
+
+
+def test_async_workers_act_on_the_learners_schedule(tmp_path):
+    # the exploration schedule lives in the learner; the workers' policy copies only follow it through the weight
+    # sync: with epsilon at 0 after 4 steps, workers that kept their own copy would act at random throughout
+    out = train(tmp_path, "task=right", "env.num_workers=2", "env.collector=async", "train.episodes=10",
+                "train.eval_every=0", "algo.exploration.steps=4", "algo.exploration.eps_end=0.0")
+    assert out.returncode == 0, out.stderr[-2000:]
+    episodes = rows(tmp_path / "right_dueling_scratch_seed0" / "episodes.csv")
+    assert len(episodes) == 10 and all(1 <= int(r["length"]) <= 5 for r in episodes)
+    assert all(float(r["frac_random"]) == 0.0 for r in episodes[4:])

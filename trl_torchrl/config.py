@@ -31,6 +31,7 @@ class EnvConfig:
     num_workers: int = 1  # env processes stepped in parallel by the collector (1: exact stop-and-resume)
     backend: str = "highway"  # simulator: highway (highway-env, the reference) or batched (torch, many scenes at once)
     batch_size: int = 1  # scenes the batched backend steps at once (its collector batch); highway: use num_workers
+    collector: str = "sync"  # num_workers > 1: sync (lock step, reproducible) or async (no barrier, faster; not exact)
     duration: int = 15  # [s] episode time limit (paper: 15)
     simulation_frequency: int = 20  # [Hz] simulation steps per second (paper: 20); one decision per second
     spawn_probability: float = 0.6  # chance per second that a new surrounding vehicle enters
@@ -152,6 +153,10 @@ def validate(cfg: Any) -> None:
         raise ConfigError("env.backend=batched steps env.batch_size scenes in one process: drop env.num_workers")
     if cfg.env.backend == "highway" and cfg.env.batch_size != 1:
         raise ConfigError("env.batch_size is for env.backend=batched; highway-env scales with env.num_workers=N")
+    _one_of(cfg.env.collector, ("sync", "async"), "collector", "env.collector")
+    if cfg.env.collector == "async" and (cfg.env.backend != "highway" or cfg.env.num_workers < 2):
+        raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "
+                          "env.num_workers=2 (or more) on env.backend=highway, or drop env.collector")
     _one_of(cfg.train.eval_backend, BACKENDS, "evaluation backend", "train.eval_backend")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
     _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")

@@ -16,7 +16,7 @@ import random
 import sys
 import time
 import warnings
-from collections import deque
+from collections import defaultdict, deque
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -28,7 +28,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
-from torchrl.collectors import Collector
+from torchrl.collectors import Collector, MultiAsyncCollector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from torchrl.record.loggers import Logger, get_logger
@@ -36,7 +36,7 @@ from tqdm import tqdm
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import ConfigError, env_overrides_from, register, validate
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import make_env, worker_env_fns
 from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import RULES, TransferExploration, make_greedy_policy, make_qnet
 from trl_torchrl.transfer import ExpertError, env_specs, find_expert, load_expert, read_run
@@ -99,6 +99,11 @@ def build_env(cfg: DictConfig, seed: int, num_workers: int, backend: str = "high
         return make_env(cfg.task.name, seed=seed, backend="batched", batch_size=num_workers, action=cfg.env.action,
                         **overrides)
     return make_env(cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **overrides)
+
+
+def resumed_stream_seed(seed: int, episodes: int) -> int:
+    """The scene stream of a resumed parallel run: fresh scenes, reproducible from the seed and the resume point."""
+    return int(np.random.SeedSequence([seed, episodes]).generate_state(1)[0])
 
 
 def build_expert(cfg: DictConfig, env, device: torch.device):
@@ -272,8 +277,9 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     # expert's spec check) always runs in highway-env, the reference
     backend = cfg.env.get("backend", "highway")
     workers = cfg.env.batch_size if backend == "batched" else cfg.env.num_workers
-    env = build_env(cfg, cfg.seed, workers, backend)
+    asynchronous = cfg.env.collector == "async"
     eval_env = build_env(cfg, EVAL_SEED, 1)
+    env = eval_env if asynchronous else build_env(cfg, cfg.seed, workers, backend)  # async: specs only; see below
     expert, expert_record = build_expert(cfg, eval_env, device)
     qnet, greedy, exploration, policy = build_policy(cfg, env, expert, expert_record, device)
     loss, updater = build_loss(cfg, greedy, env)
@@ -292,8 +298,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         c.update(ckpt["counters"])
         if workers == 1:  # exact: the next training episode replays the scene it would have had
             env.base_env.episodes_started = c["episodes"]
-        else:  # approximate: fresh scene streams, episodes in flight at the checkpoint are dropped
-            env.set_seed(int(np.random.SeedSequence([cfg.seed, c["episodes"]]).generate_state(1)[0]))
+        elif not asynchronous:  # approximate: fresh scene streams, episodes in flight at the checkpoint are dropped
+            env.set_seed(resumed_stream_seed(cfg.seed, c["episodes"]))
 
     config_dict = OmegaConf.to_container(cfg, resolve=True)
     source = cfg.transfer.source or (expert_record or {}).get("task")  # an explicit checkpoint names its own task
@@ -306,8 +312,17 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     logger = build_logger(cfg, run_dir, run_name, source, (ckpt or {}).get("logger"))
     episode_log = EpisodeLog(run_dir / "episodes.csv", c["episodes"] if ckpt is not None else None)
 
-    collector = Collector(env, policy, frames_per_batch=workers, total_frames=-1, policy_device=device,
-                          env_device="cpu", storing_device=device)
+    if asynchronous:
+        # each worker process steps its own scene and policy copy and hands over transitions one at a time, so no
+        # worker waits for a slower one (a lock step loses ~20% here); the batch order is not reproducible
+        seed = cfg.seed if ckpt is None else resumed_stream_seed(cfg.seed, c["episodes"])
+        fns = worker_env_fns(cfg.task.name, seed=seed, num_workers=workers, action=cfg.env.action,
+                             **env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True)))
+        collector = MultiAsyncCollector(fns, policy, frames_per_batch=1, total_frames=-1, policy_device=device,
+                                        env_device="cpu", storing_device=device)
+    else:
+        collector = Collector(env, policy, frames_per_batch=workers, total_frames=-1, policy_device=device,
+                              env_device="cpu", storing_device=device)
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
 
@@ -342,7 +357,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     done_so_far = c["frames"] if by_frames else c["episodes"]
     bar = tqdm(total=budget, initial=done_so_far, unit="step" if by_frames else "ep", disable=not cfg.train.progress,
                dynamic_ncols=True, file=sys.stderr)
-    acc = [{"speed": 0.0, "rules": np.zeros(3)} for _ in range(workers)]
+    acc: dict[int, dict] = defaultdict(lambda: {"speed": 0.0, "rules": np.zeros(3)})  # by trajectory id
     update_stats = {"loss": [], "max_q": []}
     recent = deque(maxlen=50)
     t_start, frames_start, updates_start, wall_start = time.perf_counter(), c["frames"], c["updates"], c["wall_time"]
@@ -379,22 +394,23 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         if done.any():  # the updates since the last finished episode, shared by the episodes ending in this batch
             update_means = {k: float(np.mean(v)) if v else float("nan") for k, v in update_stats.items()}
             update_stats = {"loss": [], "max_q": []}
-        for w in range(data.numel()):
-            acc[w]["speed"] += float(nxt["speed"][w])
-            acc[w]["rules"][int(data["transfer_rule"][w])] += 1
+        traj_ids = data["collector", "traj_ids"].view(-1).tolist()
+        for w, traj in enumerate(traj_ids):
+            acc[traj]["speed"] += float(nxt["speed"][w])
+            acc[traj]["rules"][int(data["transfer_rule"][w])] += 1
             if not done[w]:
                 continue
             c["episodes"] += 1
             length = int(nxt["step_count"][w])
-            rules = acc[w]["rules"] / max(acc[w]["rules"].sum(), 1)
+            episode = acc.pop(traj)
+            rules = episode["rules"] / max(episode["rules"].sum(), 1)
             row = {"episode": c["episodes"], "frames": c["frames"], "return": float(nxt["episode_reward"][w]),
-                   "length": length, "distance": float(nxt["distance"][w]), "speed": acc[w]["speed"] / length,
+                   "length": length, "distance": float(nxt["distance"][w]), "speed": episode["speed"] / length,
                    "crashed": int(nxt["crashed"][w]), "arrived": int(nxt["arrived"][w]),
                    "success": int(nxt["success"][w]), "epsilon": exploration.eps, "p_expert": exploration.p_expert,
                    **{f"frac_{RULES[k]}": float(rules[k]) for k in RULES},
                    "td_loss": update_means["loss"], "max_q": update_means["max_q"],
                    "wall_time": wall_start + time.perf_counter() - t_start}
-            acc[w] = {"speed": 0.0, "rules": np.zeros(3)}
             episode_log.write(row)
             for k, v in row.items():
                 if k not in ("frames",):

@@ -5,6 +5,7 @@ action: accel
 num_workers: 1
 backend: highway  # or batched: env.batch_size scenes in one torch simulator (trl_torchrl/envs/batched)
 batch_size: 1
+collector: sync  # or async: num_workers highway-env processes step without waiting for each other (MultiAsyncCollector)
 duration: 15
 simulation_frequency: 20
 spawn_probability: 0.6

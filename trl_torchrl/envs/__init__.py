@@ -16,7 +16,8 @@ from trl_torchrl.envs.transforms import TimeLeft
 
 BACKENDS: tuple[str, ...] = ("highway", "batched")
 
-__all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "TASKS", "IntersectionEnv", "episode_seed", "highway_config", "make_env"]
+__all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "TASKS", "IntersectionEnv", "episode_seed", "highway_config", "make_env",
+           "worker_env_fns"]
 
 
 def _worker_env(task: str, action: str, seed: int | None, overrides: dict) -> IntersectionEnv:
@@ -122,6 +123,20 @@ def make_env(
         )
         base._task, base._worker_seeds = task, seeds
     return TransformedEnv(base, _transforms(task, action, time_feature, overrides))
+
+
+def worker_env_fns(task: str, *, seed: int | None = None, num_workers: int = 2, action: str = "accel",
+                   time_feature: bool = False, **overrides: Any) -> list:
+    """One env factory per worker, for collectors that step each worker on its own (TorchRL's
+    `MultiAsyncCollector`): worker i gets the scene stream `worker_seeds(seed, num_workers)[i]`, as in
+    `make_env(..., num_workers=num_workers)`, but no worker waits for the others."""
+    highway_config(task, action, **overrides)  # fail fast, before any worker starts
+    return [functools.partial(_async_worker_env, task, action, s, time_feature, overrides)
+            for s in worker_seeds(seed, num_workers)]
+
+
+def _async_worker_env(task: str, action: str, seed: int | None, time_feature: bool, overrides: dict) -> EnvBase:
+    return TransformedEnv(_worker_env(task, action, seed, overrides), _transforms(task, action, time_feature, overrides))
 
 
 def _transforms(task: str, action: str, time_feature: bool, overrides: dict) -> Compose:

@@ -154,3 +154,26 @@ def test_epsilon_schedules():
     assert epsilon(100, 1.0, 0.05, 100, "exponential") == pytest.approx(0.05 + 0.95 / 100)
     with pytest.raises(ValueError, match="valid schedules are linear, exponential"):
         epsilon(0, 1.0, 0.05, 100, "cosine")
+
+
+def test_ego_attention_ignores_row_order_and_absent_rows():
+    qnet = make_qnet("dueling", (15, 5), 3, [32, 32], encoder="attention")
+    obs = torch.rand(6, 15, 5)
+    obs[..., 0] = (torch.rand(6, 15) > 0.4).float()
+    obs[:, 0, 0] = 1.0
+    q = qnet(TensorDict({"observation": obs}, [6]))["action_value"]
+    order = torch.cat([torch.tensor([0]), torch.randperm(14) + 1])  # the ego row stays first
+    shuffled = qnet(TensorDict({"observation": obs[:, order]}, [6]))["action_value"]
+    torch.testing.assert_close(shuffled, q)
+    noise = obs.clone()
+    absent = noise[..., 0] < 0.5
+    noise[..., 1:][absent] = torch.rand(int(absent.sum()), 4)  # whatever an absent row holds
+    torch.testing.assert_close(qnet(TensorDict({"observation": noise}, [6]))["action_value"], q)
+    present = obs.clone()
+    present[:, 1:, 1:] += 0.5 * obs[:, 1:, :1]  # move every present vehicle: the values change
+    assert not torch.allclose(qnet(TensorDict({"observation": present}, [6]))["action_value"], q)
+
+
+def test_unknown_encoder_is_rejected():
+    with pytest.raises(ValueError, match="valid encoders are mlp, attention"):
+        make_qnet("dqn", (15, 5), 3, encoder="transformer")

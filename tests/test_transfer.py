@@ -101,3 +101,16 @@ def test_lookup_skips_transfer_trained_runs(expert_runs, tmp_path):
     assert train(runs, "task=straight", "transfer.checkpoint=" + str(find_expert(runs, "straight", "dqn")),
                  "algo=dueling", "train.episodes=1").returncode == 0  # a newer straight run, but transfer-trained
     assert find_expert(runs, "straight", "dueling") == runs / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt"
+
+
+def test_attention_student_trains_and_cannot_reuse_mlp_weights(expert_runs, tmp_path):
+    out = train(tmp_path, "task=left", "algo.encoder=attention", "run_name=attn")
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert float(rows(tmp_path / "attn" / "episodes.csv")[-1]["td_loss"]) > 0
+    guided = train(tmp_path, "task=left", "algo.encoder=attention", "transfer.source=straight",
+                   f"transfer.experts_dir={expert_runs}", "run_name=guided")  # an MLP expert still guides
+    assert guided.returncode == 0, guided.stderr[-2000:]
+    reuse = train(tmp_path, "task=left", "algo.encoder=attention", "transfer.source=straight",
+                  f"transfer.experts_dir={expert_runs}", "transfer.init=expert", "run_name=reuse")
+    assert reuse.returncode != 0 and "transfer.init=expert needs the same network" in reuse.stderr
+    assert not (tmp_path / "reuse" / "episodes.csv").exists()

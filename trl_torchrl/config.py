@@ -13,7 +13,7 @@ from hydra.core.config_store import ConfigStore
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, TASKS
 from trl_torchrl.envs.highway import PAPER_CONFIG
-from trl_torchrl.modules import ALGOS, SCHEDULES
+from trl_torchrl.modules import ALGOS, ENCODERS, SCHEDULES
 
 
 class ConfigError(ValueError):
@@ -53,6 +53,7 @@ class ExplorationConfig:
 class AlgoConfig:
     name: str = "dueling"  # dqn (MLP Q-net) or dueling (value + mean-subtracted advantage heads)
     num_cells: list[int] = field(default_factory=lambda: [128, 128])  # hidden layer widths
+    encoder: str = "mlp"  # observation encoder: mlp (flattened rows; the paper's) or attention (ego attends over rows)
     gamma: float = 0.95  # discount factor
     lr: float = 5e-4  # Adam learning rate
     batch_size: int = 64  # transitions per gradient step
@@ -158,6 +159,7 @@ def validate(cfg: Any) -> None:
         raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "
                           "env.num_workers=2 (or more) on env.backend=highway, or drop env.collector")
     _one_of(cfg.train.eval_backend, BACKENDS, "evaluation backend", "train.eval_backend")
+    _one_of(cfg.algo.encoder, ENCODERS, "encoder", "algo.encoder")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
     _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")
     _one_of(cfg.algo.exploration.schedule, SCHEDULES, "schedule", "algo.exploration.schedule")

@@ -117,13 +117,15 @@ def build_expert(cfg: DictConfig, env, device: torch.device):
 
 def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.device):
     obs_shape = env.observation_spec["observation"].shape[len(env.batch_size):]
-    qnet = make_qnet(cfg.algo.name, obs_shape, int(env.action_spec.space.n), cfg.algo.num_cells).to(device)
+    qnet = make_qnet(cfg.algo.name, obs_shape, int(env.action_spec.space.n), cfg.algo.num_cells,
+                     cfg.algo.encoder).to(device)
     if cfg.transfer.init == "expert":
         if expert is None:
             raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
-        if (expert_record["algo"], expert_record["num_cells"]) != (cfg.algo.name, list(cfg.algo.num_cells)):
-            raise ExpertError(f"transfer.init=expert needs the same network: expert is {expert_record['algo']} "
-                              f"{expert_record['num_cells']}, student is {cfg.algo.name} {list(cfg.algo.num_cells)}; "
+        net = (expert_record["algo"], expert_record["num_cells"], expert_record["encoder"])
+        if net != (cfg.algo.name, list(cfg.algo.num_cells), cfg.algo.encoder):
+            raise ExpertError(f"transfer.init=expert needs the same network: expert is {' '.join(map(str, net))}, "
+                              f"student is {cfg.algo.name} {list(cfg.algo.num_cells)} {cfg.algo.encoder}; "
                               "use transfer.init=scratch or a matching algo")
         qnet.load_state_dict(expert[0].state_dict())
     action_spec = env.action_spec_unbatched.to(device)  # per scene: the policy sees batches of any size

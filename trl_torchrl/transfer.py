@@ -75,12 +75,13 @@ def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.devic
         raise ExpertError(f"expert {path} does not fit the target env ({diff}): train the expert with the same "
                           "env settings (env.action, observation config) or pick a matching checkpoint")
     algo_cfg = ckpt["config"]["algo"]
-    qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"])
+    encoder = algo_cfg.get("encoder", "mlp")  # checkpoints from before the option are MLPs
+    qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"], encoder)
     qnet.load_state_dict(ckpt["qnet"])
     qnet.to(device)
     policy = make_greedy_policy(qnet, env.action_spec.to(device))
     policy.requires_grad_(False)
     policy.eval()
     record = {"path": str(path.resolve()), "sha256": checkpoint.sha256(path), "algo": algo_cfg["name"],
-              "num_cells": list(algo_cfg["num_cells"]), "task": ckpt["config"]["task"]["name"]}
+              "num_cells": list(algo_cfg["num_cells"]), "encoder": encoder, "task": ckpt["config"]["task"]["name"]}
     return policy, record

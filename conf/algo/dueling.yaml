@@ -5,6 +5,7 @@
 # learning benchmark, so the greedy policy has most of it to settle); lr 5e-4 with gradient-norm clip 10.
 name: dueling
 num_cells: [128, 128]
+encoder: mlp  # or attention: the ego attends over the vehicle rows (not in the paper)
 gamma: 0.95
 lr: 5.0e-4
 batch_size: 64

@@ -16,6 +16,7 @@ from torchrl.data import TensorSpec
 from torchrl.modules import MLP, QValueModule
 
 ALGOS = ("dqn", "dueling")
+ENCODERS = ("mlp", "attention")
 
 
 class DuelingCombine(nn.Module):
@@ -35,15 +36,45 @@ def _trunk(obs_shape: Sequence[int], num_cells: Sequence[int]) -> nn.Module:
     )
 
 
-def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Sequence[int] = (128, 128)
-              ) -> TensorDictSequential:
-    """The Q-network for `algo` ("dqn" or "dueling"): `observation` -> `action_value` (+ `state_value`, `advantage`)."""
+class EgoAttention(nn.Module):
+    """Ego-attention encoder (after Leurent & Mercat, "Social attention for autonomous decision-making in dense
+    traffic", 2019): every vehicle row is embedded by a shared MLP, and the ego's embedding attends over the rows of
+    the vehicles present (feature 0 is `presence`). Unlike a flat MLP it does not depend on which row a vehicle lands
+    in, and the observation sorts vehicles by distance, so rows swap vehicles as traffic moves.
+    [..., vehicles, features] -> [..., out_features]."""
+
+    def __init__(self, n_features: int, out_features: int, embed: int = 64, heads: int = 2) -> None:
+        super().__init__()
+        self.embed = MLP(in_features=n_features, out_features=embed, num_cells=[embed], activation_class=nn.ReLU,
+                         activate_last_layer=True)
+        self.attention = nn.MultiheadAttention(embed, heads, batch_first=True)
+        self.out = nn.Sequential(nn.Linear(embed, out_features), nn.ReLU())
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        lead, (n, f) = obs.shape[:-2], obs.shape[-2:]
+        x = obs.reshape(-1, n, f)
+        e = self.embed(x)
+        absent = x[..., 0] < 0.5
+        absent[:, 0] = False  # the ego row is always there
+        mixed, _ = self.attention(e[:, :1], e, e, key_padding_mask=absent, need_weights=False)
+        return self.out(mixed[:, 0] + e[:, 0]).reshape(*lead, -1)
+
+
+def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Sequence[int] = (128, 128),
+              encoder: str = "mlp") -> TensorDictSequential:
+    """The Q-network for `algo` ("dqn" or "dueling"): `observation` -> `action_value` (+ `state_value`, `advantage`).
+
+    `encoder` turns the [vehicles, features] observation into `hidden`: "mlp" (flattened, hidden layers
+    `num_cells`; the paper's network) or "attention" (`EgoAttention` with `num_cells[-1]` outputs)."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}: valid algos are {', '.join(ALGOS)}")
+    if encoder not in ENCODERS:
+        raise ValueError(f"unknown encoder {encoder!r}: valid encoders are {', '.join(ENCODERS)}")
     if not num_cells:
         raise ValueError("num_cells needs at least one hidden layer")
     hidden = num_cells[-1]
-    trunk = TensorDictModule(_trunk(obs_shape, num_cells), in_keys=["observation"], out_keys=["hidden"])
+    body = _trunk(obs_shape, num_cells) if encoder == "mlp" else EgoAttention(int(obs_shape[-1]), hidden)
+    trunk = TensorDictModule(body, in_keys=["observation"], out_keys=["hidden"])
     if algo == "dqn":
         head = TensorDictModule(nn.Linear(hidden, n_actions), in_keys=["hidden"], out_keys=["action_value"])
         return TensorDictSequential(trunk, head)

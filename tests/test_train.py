@@ -147,3 +147,12 @@ def test_async_workers_act_on_the_learners_schedule(tmp_path):
     episodes = rows(tmp_path / "right_dueling_scratch_seed0" / "episodes.csv")
     assert len(episodes) == 10 and all(1 <= int(r["length"]) <= 5 for r in episodes)
     assert all(float(r["frac_random"]) == 0.0 for r in episodes[4:])
+
+
+def test_video_of_a_checkpoint_plays_the_env_it_was_trained_on(tmp_path):
+    assert train(tmp_path, "env.time_feature=true", "run_name=timed", "train.episodes=2").returncode == 0
+    gif = tmp_path / "timed.gif"
+    out = cli("trl_torchrl.envs.video", "--task", "left", "--checkpoint",
+              str(tmp_path / "timed" / "checkpoints" / "best.pt"), "--out", str(gif))
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert gif.stat().st_size > 0

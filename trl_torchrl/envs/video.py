@@ -66,15 +66,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="scene stream seed (episode 0 of it is played)")
     parser.add_argument("--out", default="episode.gif")
     args = parser.parse_args()
-    policy, action = None, "accel"
+    policy, action, overrides = None, "accel", {}
     if args.checkpoint:
         from trl_torchrl import checkpoint
+        from trl_torchrl.config import env_overrides_from
         from trl_torchrl.transfer import load_expert
-        action = checkpoint.load(args.checkpoint)["specs"]["action"]
-        probe = make_env(args.task, action=action)
+        env_cfg = checkpoint.load(args.checkpoint)["config"]["env"]
+        action, overrides = env_cfg["action"], env_overrides_from(env_cfg)  # the scene the agent was trained on
+        probe = make_env(args.task, action=action, **overrides)
         policy, _ = load_expert(args.checkpoint, probe, action, torch.device("cpu"))
         probe.close()
-    print(record_episode(args.task, args.out, policy, seed=args.seed, action=action))
+    print(record_episode(args.task, args.out, policy, seed=args.seed, action=action, **overrides))
 
 
 if __name__ == "__main__":

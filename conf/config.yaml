@@ -1,6 +1,7 @@
 # trl-torchrl trainer config. The schema (trl_torchrl/config.py) documents every field and rejects unknown keys.
 #   python -m trl_torchrl.train task=left algo=dueling
 #   python -m trl_torchrl.train task=left transfer.source=straight
+#   python -m trl_torchrl.train task=left recipe=paper   (the paper's agent as stated: MLP, no clock)
 #   python -m trl_torchrl.train -m +experiment=paper_training experiment.scale=0.1   (conf/experiment/)
 defaults:
   - schema
@@ -9,6 +10,8 @@ defaults:
   - transfer: default
   - env: paper
   - logger: csv
+  # recipe=attention (default): ego-attention Q-net + the clock; recipe=paper: the paper's MLP agent (conf/recipe/)
+  - recipe: attention
   # -m sweeps run their jobs in parallel on the local cores (n_jobs=-1); each job uses one thread.
   - override hydra/launcher: joblib
   - _self_

@@ -129,9 +129,9 @@ def test_terminal_timeouts_reach_the_replay_buffer(tmp_path):
         buffer.load_state_dict(torch.load(tmp_path / name / "checkpoints/last.pt", weights_only=False)["buffer"])
         return buffer[:]
 
-    default = stored("bootstrap")
+    default = stored("bootstrap", "recipe=paper")
     timed = stored("timed", "env.time_feature=true", "algo.bootstrap_timeouts=false")
-    # 3 s scenes time out often: by default those transitions bootstrap (done, not terminated) ...
+    # 3 s scenes time out often: in the paper's recipe those transitions bootstrap (done, not terminated) ...
     assert (default["next", "done"] & ~default["next", "terminated"]).any()
     # ... and with bootstrap_timeouts=false every episode end is terminal; the clock is in the observation.
     assert (timed["next", "done"] == timed["next", "terminated"]).all() and timed["next", "done"].any()

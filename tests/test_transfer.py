@@ -103,14 +103,19 @@ def test_lookup_skips_transfer_trained_runs(expert_runs, tmp_path):
     assert find_expert(runs, "straight", "dueling") == runs / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt"
 
 
-def test_attention_student_trains_and_cannot_reuse_mlp_weights(expert_runs, tmp_path):
-    out = train(tmp_path, "task=left", "algo.encoder=attention", "run_name=attn")
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert float(rows(tmp_path / "attn" / "episodes.csv")[-1]["td_loss"]) > 0
-    guided = train(tmp_path, "task=left", "algo.encoder=attention", "transfer.source=straight",
-                   f"transfer.experts_dir={expert_runs}", "run_name=guided")  # an MLP expert still guides
+def test_recipes_train_and_weights_are_reused_only_by_the_same_network(expert_runs, tmp_path):
+    # the experts are of the default recipe (ego attention, the clock); the paper's recipe trains an MLP on 15 x 5
+    paper = train(tmp_path, "task=left", "recipe=paper", "run_name=paper")
+    assert paper.returncode == 0, paper.stderr[-2000:]
+    assert float(rows(tmp_path / "paper" / "episodes.csv")[-1]["td_loss"]) > 0
+    assert torch.load(tmp_path / "paper" / "checkpoints/best.pt", weights_only=False)["specs"]["observation_shape"] \
+        == [15, 5]
+    common = ["task=left", "algo.encoder=mlp", "transfer.source=straight", f"transfer.experts_dir={expert_runs}"]
+    guided = train(tmp_path, *common, "run_name=guided")  # an attention expert guides an MLP student
     assert guided.returncode == 0, guided.stderr[-2000:]
-    reuse = train(tmp_path, "task=left", "algo.encoder=attention", "transfer.source=straight",
-                  f"transfer.experts_dir={expert_runs}", "transfer.init=expert", "run_name=reuse")
+    reuse = train(tmp_path, *common, "transfer.init=expert", "run_name=reuse")
     assert reuse.returncode != 0 and "transfer.init=expert needs the same network" in reuse.stderr
     assert not (tmp_path / "reuse" / "episodes.csv").exists()
+    mismatch = train(tmp_path, "task=left", "recipe=paper", "transfer.source=straight",
+                     f"transfer.experts_dir={expert_runs}", "run_name=mismatch")
+    assert mismatch.returncode != 0 and "does not fit the target env" in mismatch.stderr

@@ -37,7 +37,7 @@ class EnvConfig:
     spawn_probability: float = 0.6  # chance per second that a new surrounding vehicle enters
     initial_vehicle_count: int = 10  # surrounding vehicles placed at reset
     relative: bool = False  # observe other vehicles' x, y, vx, vy relative to the ego (ego row stays absolute)
-    time_feature: bool = False  # observe the fraction of the episode left (one more feature; not in the paper)
+    time_feature: bool = False  # observe the fraction of the episode left (a 6th feature; recipe=attention sets it)
     extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {vehicles_count: 10}
 
 
@@ -53,7 +53,7 @@ class ExplorationConfig:
 class AlgoConfig:
     name: str = "dueling"  # dqn (MLP Q-net) or dueling (value + mean-subtracted advantage heads)
     num_cells: list[int] = field(default_factory=lambda: [128, 128])  # hidden layer widths
-    encoder: str = "mlp"  # observation encoder: mlp (flattened rows; the paper's) or attention (ego attends over rows)
+    encoder: str = "mlp"  # observation encoder: mlp (flattened rows) or attention (ego over rows; recipe=attention)
     gamma: float = 0.95  # discount factor
     lr: float = 5e-4  # Adam learning rate
     batch_size: int = 64  # transitions per gradient step

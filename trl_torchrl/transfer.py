@@ -73,7 +73,7 @@ def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.devic
     if want != have:
         diff = ", ".join(f"{k}: expert {have.get(k)} vs target {want[k]}" for k in want if have.get(k) != want[k])
         raise ExpertError(f"expert {path} does not fit the target env ({diff}): train the expert with the same "
-                          "env settings (env.action, observation config) or pick a matching checkpoint")
+                          "env settings (env.action, recipe, observation config) or pick a matching checkpoint")
     algo_cfg = ckpt["config"]["algo"]
     encoder = algo_cfg.get("encoder", "mlp")  # checkpoints from before the option are MLPs
     qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"], encoder)

@@ -5,7 +5,6 @@
 # learning benchmark, so the greedy policy has most of it to settle); lr 5e-4 with gradient-norm clip 10.
 name: dqn
 num_cells: [128, 128]
-encoder: mlp  # or attention: the ego attends over the vehicle rows (not in the paper)
 gamma: 0.95
 lr: 5.0e-4
 batch_size: 64
@@ -16,7 +15,6 @@ target_update: hard
 target_period: 512
 tau: 0.005
 double_dqn: false
-bootstrap_timeouts: true  # TorchRL bootstraps at truncation; false makes a 15 s time-out end the return
 loss: l2
 grad_clip: 10.0
 exploration:

@@ -11,5 +11,4 @@ simulation_frequency: 20
 spawn_probability: 0.6
 initial_vehicle_count: 10
 relative: false
-time_feature: false  # true: observe the fraction of the episode left (not in the paper)
 extra: {}

@@ -4,6 +4,8 @@
 #   python -m trl_torchrl.train -m +experiment=paper_training experiment.scale=0.1 seed=0,1,2,3,4
 # Runs go to ${runs_dir}/paper_training (…_scale0.1 when scaled); a rerun skips the jobs already finished.
 # These runs are the experts of paper_transfer and tl_vs_scratch.
+defaults:
+  - override /recipe: paper  # the paper's agent, as its Section IV ran it
 experiment:
   name: paper_training
 train:

@@ -5,6 +5,8 @@
 #   python -m trl_torchrl.train -m +experiment=paper_training
 #   python -m trl_torchrl.train -m +experiment=paper_transfer
 # Each job takes the expert with its own seed (else the newest) from the paper_training directory.
+defaults:
+  - override /recipe: paper  # the paper's agent, as its Section IV ran it
 experiment:
   name: paper_transfer
 train:

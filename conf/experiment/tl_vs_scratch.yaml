@@ -4,6 +4,7 @@
 #   python -m trl_torchrl.train -m +experiment=paper_training task=straight algo=dueling
 #   python -m trl_torchrl.train -m +experiment=tl_vs_scratch
 defaults:
+  - override /recipe: paper  # the paper's agent, as its Section IV ran it
   - override /task: left
   - override /algo: dueling
 experiment:

@@ -323,8 +323,9 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         collector = MultiAsyncCollector(fns, policy, frames_per_batch=1, total_frames=-1, policy_device=device,
                                         env_device="cpu", storing_device=device)
     else:
+        # the Q-policy keeps no recurrent state, so it needs none of the transforms (InitTracker) TorchRL would add
         collector = Collector(env, policy, frames_per_batch=workers, total_frames=-1, policy_device=device,
-                              env_device="cpu", storing_device=device)
+                              env_device="cpu", storing_device=device, auto_register_policy_transforms=False)
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
 

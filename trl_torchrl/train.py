@@ -316,7 +316,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
 
     if asynchronous:
         # each worker process steps its own scene and policy copy and hands over transitions one at a time, so no
-        # worker waits for a slower one (a lock step loses ~20% here); the batch order is not reproducible
+        # worker waits for a slower one (2 workers: 1.90x one process here, lock step 1.43x); the order of the
+        # transitions is not reproducible
         seed = cfg.seed if ckpt is None else resumed_stream_seed(cfg.seed, c["episodes"])
         fns = worker_env_fns(cfg.task.name, seed=seed, num_workers=workers, action=cfg.env.action,
                              **env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True)))

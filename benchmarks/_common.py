@@ -1,7 +1,9 @@
-"""Helpers shared by the benchmark scripts: running CLI jobs a few at a time."""
+"""Helpers shared by the benchmark scripts: running CLI jobs a few at a time, writing their summaries."""
 
 from __future__ import annotations
 
+import csv
+import json
 import subprocess
 import sys
 import time
@@ -32,3 +34,14 @@ def train_command(runs_dir: Path, run_name: str, overrides: list[str]) -> list[s
     resume = (runs_dir / run_name / "checkpoints" / "last.pt").is_file()
     return [sys.executable, "-m", "trl_torchrl.train", f"runs_dir={runs_dir}", f"run_name={run_name}",
             "train.progress=false", f"train.resume={str(resume).lower()}", *overrides]
+
+
+def write_summary(out: str | Path, rows: list[dict]) -> None:
+    """<out>/summary.json and summary.csv: one row per measured setting."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(rows, indent=2))
+    with (out / "summary.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)

@@ -20,7 +20,6 @@ import time
 
 import numpy as np
 import torch
-
 from torchrl.collectors import MultiAsyncCollector
 
 from trl_torchrl.envs import episode_seed, make_env, worker_env_fns

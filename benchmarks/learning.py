@@ -14,14 +14,13 @@ batched backend (evaluation stays in highway-env). Writes <out>/summary.json and
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
 
 import pandas as pd
 import torch
-from _common import run_grid, train_command
+from _common import run_grid, train_command, write_summary
 
 from trl_torchrl.envs import make_env
 from trl_torchrl.evaluate import run_episodes, summarize
@@ -99,13 +98,7 @@ def main() -> None:
                      "success_rate": base["success_rate"], "no_collision_rate": base["no_collision_rate"],
                      "return": base["return"], "speed": base["speed"], "eval_episodes": base["episodes"],
                      "episodes_to_80pct": None, "wall_s": None})
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(rows, indent=2))
-    with (out / "summary.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_summary(args.out, rows)
     print(pd.DataFrame(rows).to_string(index=False))
 
 

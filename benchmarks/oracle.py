@@ -17,12 +17,10 @@ always-accelerate on the same scenes.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import time
-from pathlib import Path
 
 import torch
+from _common import write_summary
 
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
@@ -103,13 +101,7 @@ def main() -> None:
         print(f"{task}: planner success {r['planner_success']:.3f} (collision {r['planner_collision']:.3f}, "
               f"time-out {r['planner_timeout']:.3f}) vs always-accelerate {r['accelerate_success']:.3f} "
               f"over {r['episodes']} scenes, {r['wall_s']} s", flush=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(rows, indent=2))
-    with (out / "summary.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_summary(args.out, rows)
 
 
 if __name__ == "__main__":

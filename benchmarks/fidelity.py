@@ -1,6 +1,8 @@
 """Fidelity of the batched backend to highway-env, at two levels.
 
     python benchmarks/fidelity.py [--scenes 20] [--highway-episodes 200] [--batched-episodes 1000] [--out f.json]
+        [--policies brake,accelerate,random,agent --agent 'runs/G/{task}_dueling_scratch_seed0/checkpoints/last.pt']
+    python benchmarks/fidelity.py --merge a.json b.json ... --out all.json    # cells run as separate jobs
 
 Step level: a highway-env scene (spawning off) is copied into the batched simulator at reset, then both run on
 their own with the same actions, for 1 s (one decision) and for the whole episode; errors in position (m), speed
@@ -11,6 +13,8 @@ arrival rate (at the task's exit), episode length (decisions) and mean ego speed
 intervals for each backend and for the difference (batched - highway). highway-env scenes are episodes of stream
 0 (`episode_seed(0, k)`); batched scenes are the first episodes of scenes 0..n-1 of stream 0. The two backends
 draw their scenes from the same distributions but with different random generators, so only distributions compare.
+The `agent` policy is a trained network acting greedily (`--agent`, a checkpoint path with `{task}` in it), run
+through `make_env` with its checkpoint's env settings on the evaluation stream of both backends.
 """
 
 from __future__ import annotations
@@ -18,19 +22,24 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from trl_torchrl.envs import TASKS, episode_seed
+from trl_torchrl import checkpoint
+from trl_torchrl.config import env_overrides_from
+from trl_torchrl.envs import TASKS, episode_seed, make_env
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
+from trl_torchrl.evaluate import run_episodes
+from trl_torchrl.transfer import load_expert
 
-POLICIES = ("brake", "accelerate", "random")
+POLICIES = ("brake", "accelerate", "random", "agent")
 
 
 def policy_actions(policy: str, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -123,6 +132,19 @@ def batched_episodes(task: str, policy: str, n: int) -> dict[str, np.ndarray]:
     return {k: v.numpy().astype(float) for k, v in res.items()}
 
 
+def agent_episodes(path: str, task: str, backend: str, n: int) -> dict[str, np.ndarray]:
+    """Greedy episodes of the checkpoint's network on `backend`, with the env settings it was trained with."""
+    env_cfg = checkpoint.load(path)["config"]["env"]
+    size = {"batch_size": n} if backend == "batched" else {}
+    env = make_env(task, action=env_cfg["action"], backend=backend, **size, **env_overrides_from(env_cfg))
+    policy, _ = load_expert(path, env, env_cfg["action"], torch.device("cpu"))
+    eps = run_episodes(env, policy, n)
+    env.close()
+    return {"crashed": np.array([e["crashed"] for e in eps]), "arrived": np.array([e["arrived"] for e in eps]),
+            "length": np.array([e["length"] for e in eps], dtype=float),
+            "speed": np.array([e["speed"] for e in eps])}
+
+
 def bootstrap_ci(x: np.ndarray, rng: np.random.Generator, resamples: int = 2000) -> tuple[float, float]:
     means = x[rng.integers(0, len(x), size=(resamples, len(x)))].mean(1)
     return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
@@ -137,16 +159,35 @@ def diff_ci(a: np.ndarray, b: np.ndarray, rng: np.random.Generator, resamples: i
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", default=",".join(TASKS))
-    parser.add_argument("--scenes", type=int, default=20, help="step-level scenes per task")
+    parser.add_argument("--scenes", type=int, default=20, help="step-level scenes per task (0: skip)")
     parser.add_argument("--highway-episodes", type=int, default=200, help="per task and policy")
     parser.add_argument("--batched-episodes", type=int, default=1000, help="per task and policy")
-    parser.add_argument("--out", default="", help="write the numbers as JSON here")
+    parser.add_argument("--policies", default="brake,accelerate,random",
+                        help=f"comma-separated, of {', '.join(POLICIES)} (agent needs --agent)")
+    parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
+    parser.add_argument("--merge", nargs="+", default=[], help="combine these reports (of separate jobs) into --out")
+    parser.add_argument("--out", default="", help="write the numbers as JSON here (an existing file is kept)")
     args = parser.parse_args()
+    if args.out and Path(args.out).exists():
+        parser.error(f"{args.out} exists: pick another --out or move it away")
+    if args.merge:
+        report = merge([json.loads(Path(p).read_text()) for p in args.merge])
+        print_agreement(report)
+        if args.out:
+            Path(args.out).write_text(json.dumps(report, indent=2))
+        return
+    policies = args.policies.split(",")
+    unknown = sorted(set(policies) - set(POLICIES))
+    if unknown:
+        parser.error(f"unknown policies {unknown}: choose from {', '.join(POLICIES)}")
+    if "agent" in policies and "{task}" not in args.agent:
+        parser.error("the agent policy needs --agent PATH with {task} in it, e.g. "
+                     "runs/G/{task}_dueling_scratch_seed0/checkpoints/last.pt")
     torch.set_num_threads(1)
     tasks = args.tasks.split(",")
     report: dict = {"step_level": {}, "distribution": {}, "settings": vars(args)}
 
-    for task in tasks:
+    for task in tasks if args.scenes else []:
         for name, dtype in (("float64", torch.float64), ("float32", torch.float32)):
             r = step_level(task, args.scenes, dtype)
             report["step_level"][f"{task}/{name}"] = r
@@ -157,12 +198,15 @@ def main() -> None:
 
     rng = np.random.default_rng(0)
     for task in tasks:
-        for policy in POLICIES:
+        for policy in policies:
+            agent = args.agent.format(task=task)
             t0 = time.perf_counter()
-            hw = highway_episodes(task, policy, args.highway_episodes)
+            hw = (agent_episodes(agent, task, "highway", args.highway_episodes) if policy == "agent"
+                  else highway_episodes(task, policy, args.highway_episodes))
             t_hw = time.perf_counter() - t0
             t0 = time.perf_counter()
-            bt = batched_episodes(task, policy, args.batched_episodes)
+            bt = (agent_episodes(agent, task, "batched", args.batched_episodes) if policy == "agent"
+                  else batched_episodes(task, policy, args.batched_episodes))
             t_bt = time.perf_counter() - t0
             cell = {"highway_seconds": t_hw, "batched_seconds": t_bt}
             line = []
@@ -181,12 +225,27 @@ def main() -> None:
             report["distribution"][f"{task}/{policy}"] = cell
             print(f"dist {task:8s} {policy:10s} (highway {len(hw['crashed'])} eps {t_hw:.0f} s, batched "
                   f"{len(bt['crashed'])} eps {t_bt:.1f} s): " + "; ".join(line), flush=True)
+    print_agreement(report)
+    if args.out:
+        Path(args.out).write_text(json.dumps(report, indent=2))
+
+
+def merge(reports: list[dict]) -> dict:
+    """One report from several jobs' (each a subset of tasks and policies); a cell in two reports is an error."""
+    out: dict = {"step_level": {}, "distribution": {}, "settings": [r["settings"] for r in reports]}
+    for r in reports:
+        for level in ("step_level", "distribution"):
+            twice = set(out[level]) & set(r[level])
+            if twice:
+                raise SystemExit(f"cells {sorted(twice)} are in more than one report: merge each job once")
+            out[level].update(r[level])
+    return out
+
+
+def print_agreement(report: dict) -> None:
     agree = [m["agree"] for c in report["distribution"].values() for k, m in c.items() if isinstance(m, dict)]
     print(f"distribution: {sum(agree)}/{len(agree)} metric cells with 0 inside the 95% CI of the difference "
           "(* marks the others)")
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(report, f, indent=2)
 
 
 if __name__ == "__main__":

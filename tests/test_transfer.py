@@ -119,3 +119,16 @@ def test_recipes_train_and_weights_are_reused_only_by_the_same_network(expert_ru
     mismatch = train(tmp_path, "task=left", "recipe=paper", "transfer.source=straight",
                      f"transfer.experts_dir={expert_runs}", "run_name=mismatch")
     assert mismatch.returncode != 0 and "does not fit the target env" in mismatch.stderr
+
+
+def test_an_expert_acts_on_a_batch_of_scenes(expert_runs):
+    """A checkpoint loaded against a batched-backend env acts in every scene (evaluation, fidelity, transfer)."""
+    from trl_torchrl.envs import make_env
+    from trl_torchrl.transfer import load_expert
+
+    env = make_env("left", seed=0, backend="batched", batch_size=4, time_feature=True)  # the default recipe's
+    path = expert_runs / "straight_dueling_scratch_seed0" / "checkpoints" / "last.pt"
+    policy, record = load_expert(path, env, "accel", torch.device("cpu"))
+    td = env.rollout(3, policy, break_when_any_done=False)
+    assert td["action"].shape[:2] == (4, 3) and record["task"] == "straight"
+    assert env.action_spec_unbatched.is_in(td["action"][0, 0])

@@ -79,7 +79,7 @@ def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.devic
     qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"], encoder)
     qnet.load_state_dict(ckpt["qnet"])
     qnet.to(device)
-    policy = make_greedy_policy(qnet, env.action_spec.to(device))
+    policy = make_greedy_policy(qnet, env.action_spec_unbatched.to(device))  # any batch of scenes
     policy.requires_grad_(False)
     policy.eval()
     record = {"path": str(path.resolve()), "sha256": checkpoint.sha256(path), "algo": algo_cfg["name"],

@@ -20,12 +20,14 @@ through `make_env` with its checkpoint's env settings on the evaluation stream o
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from matplotlib.figure import Figure
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
@@ -174,7 +176,7 @@ def main() -> None:
         report = merge([json.loads(Path(p).read_text()) for p in args.merge])
         print_agreement(report)
         if args.out:
-            Path(args.out).write_text(json.dumps(report, indent=2))
+            write_report(report, Path(args.out))
         return
     policies = args.policies.split(",")
     unknown = sorted(set(policies) - set(POLICIES))
@@ -227,7 +229,44 @@ def main() -> None:
                   f"{len(bt['crashed'])} eps {t_bt:.1f} s): " + "; ".join(line), flush=True)
     print_agreement(report)
     if args.out:
-        Path(args.out).write_text(json.dumps(report, indent=2))
+        write_report(report, Path(args.out))
+
+
+def write_report(report: dict, out: Path) -> None:
+    """<out> (JSON), and beside it, when there are distribution cells, a table (.csv) and a plot of the differences
+    with their 95% intervals (_differences.png)."""
+    out.write_text(json.dumps(report, indent=2))
+    cells = report["distribution"]
+    if not cells:
+        return
+    rows = [{"cell": name, "metric": metric, "highway": m["highway"], "batched": m["batched"],
+             "difference": m["difference"], "ci_low": m["difference_ci"][0], "ci_high": m["difference_ci"][1],
+             "agree": m["agree"]}
+            for name, c in cells.items() for metric, m in c.items() if isinstance(m, dict)]
+    with out.with_suffix(".csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    metrics = ("crashed", "arrived", "length", "speed")
+    units = {"crashed": "crash rate", "arrived": "arrival rate", "length": "episode length (decisions)",
+             "speed": "ego speed (m/s)"}
+    names = list(cells)
+    fig = Figure(figsize=(13, 0.45 * len(names) + 1.6), layout="constrained")
+    axes = fig.subplots(1, len(metrics), sharey=True)
+    for ax, metric in zip(axes, metrics):
+        for y, name in enumerate(names):
+            m = cells[name][metric]
+            lo, hi = m["difference_ci"]
+            color = "tab:blue" if m["agree"] else "tab:red"
+            ax.plot([lo, hi], [y, y], color=color, lw=2)
+            ax.plot(m["difference"], y, "o", color=color)
+        ax.axvline(0, color="grey", lw=1)
+        ax.set_title(units[metric], fontsize=10)
+        ax.set_xlabel("batched - highway-env")
+    axes[0].set_yticks(range(len(names)), names)
+    axes[0].invert_yaxis()  # shared: the first cell on top
+    fig.suptitle("Batched backend vs highway-env: differences with 95% bootstrap intervals (red: 0 outside)")
+    fig.savefig(out.with_name(out.stem + "_differences.png"), dpi=110)
 
 
 def merge(reports: list[dict]) -> dict:

@@ -9,7 +9,8 @@ in lock step (`torchrl_2_lockstep`: every step waits for the slower worker), and
 over two single-scene envs (`torchrl_2`: each worker steps on its own; the trainer's `env.collector=async`).
 Last line: ratio_single=<torchrl 1 worker / raw> ratio_parallel=<torchrl_2 / raw>.
 `--batched B1,B2,...` also measures the batched torch backend at those batch sizes (`--batched-steps` env steps of
-B decisions each, auto-resets included) in the same rounds, and prints its decisions/s and ratio to raw highway-env.
+B decisions each, auto-resets included) in the same rounds, and prints its decisions/s and ratio to raw highway-env;
+`--batched-threads 2` lets its tensor ops use both cores of a 2-core machine.
 """
 
 from __future__ import annotations
@@ -90,6 +91,8 @@ def main() -> None:
     parser.add_argument("--batched-steps", type=int, default=20,
                         help="env steps per batch size and round (episodes last about 9: fewer understate the resets)")
     parser.add_argument("--device", default="cpu", help="device of the batched backend")
+    parser.add_argument("--batched-threads", type=int, default=1,
+                        help="torch threads while the batched backend steps (highway-env runs use one per process)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     sizes = [int(b) for b in args.batched.split(",") if b]
@@ -109,8 +112,10 @@ def main() -> None:
         results["torchrl_1"].append(torchrl_steps_per_s(single, args.steps, seed=r))
         results["torchrl_2_lockstep"].append(torchrl_steps_per_s(parallel, args.steps, seed=r))
         results["torchrl_2"].append(collector_steps_per_s(batches, args.steps))
+        torch.set_num_threads(args.batched_threads)
         for b, env in batched.items():
             results.setdefault(f"batched_{b}", []).append(batched_steps_per_s(env, args.batched_steps, seed=r))
+        torch.set_num_threads(1)
         print(f"round {r}: " + "  ".join(f"{k}={v[-1]:.1f}/s" for k, v in results.items()), flush=True)
     parallel.close()
     collector.shutdown()
@@ -118,7 +123,7 @@ def main() -> None:
     print("median steps/s: " + "  ".join(f"{k}={v:.1f}" for k, v in med.items()))
     for b in sizes:
         print(f"batched B={b}: {med[f'batched_{b}']:.0f} decisions/s = {med[f'batched_{b}'] / med['raw']:.1f}x raw "
-              f"highway-env ({args.device})")
+              f"highway-env ({args.device}, {args.batched_threads} thread(s))")
     print(f"lock-step ParallelEnv(2): ratio {med['torchrl_2_lockstep'] / med['raw']:.3f}")
     print(f"ratio_single={med['torchrl_1'] / med['raw']:.3f} ratio_parallel={med['torchrl_2'] / med['raw']:.3f}")
 

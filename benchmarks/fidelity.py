@@ -285,6 +285,27 @@ def print_agreement(report: dict) -> None:
     agree = [m["agree"] for c in report["distribution"].values() for k, m in c.items() if isinstance(m, dict)]
     print(f"distribution: {sum(agree)}/{len(agree)} metric cells with 0 inside the 95% CI of the difference "
           "(* marks the others)")
+    report["pooled"] = pooled(report)
+    for metric, p in report["pooled"].items():
+        print(f"pooled over {p['cells']} cells: {metric} difference {p['difference']:+.4f} "
+              f"[{p['difference_ci'][0]:+.4f}, {p['difference_ci'][1]:+.4f}]")
+
+
+def pooled(report: dict) -> dict:
+    """Per metric, the mean over cells of the difference, with a normal-approximation 95% interval from each cell's
+    bootstrap interval (half-width / 1.96 as its standard error); cells with a zero-width interval (always brake:
+    no variance) are left out. A small bias that no single cell resolves shows up here."""
+    out = {}
+    for metric in ("crashed", "arrived", "length", "speed"):
+        cells = [c[metric] for c in report["distribution"].values()
+                 if c[metric]["difference_ci"][1] > c[metric]["difference_ci"][0]]
+        if not cells:
+            continue
+        d = float(np.mean([m["difference"] for m in cells]))
+        se = float(np.sqrt(sum(((m["difference_ci"][1] - m["difference_ci"][0]) / 3.92) ** 2 for m in cells))
+                   / len(cells))
+        out[metric] = {"cells": len(cells), "difference": d, "difference_ci": [d - 1.96 * se, d + 1.96 * se]}
+    return out
 
 
 if __name__ == "__main__":

@@ -174,6 +174,7 @@ def main() -> None:
         parser.error(f"{args.out} exists: pick another --out or move it away")
     if args.merge:
         report = merge([json.loads(Path(p).read_text()) for p in args.merge])
+        report["pooled"] = pooled(report)
         print_agreement(report)
         if args.out:
             write_report(report, Path(args.out))
@@ -227,6 +228,7 @@ def main() -> None:
             report["distribution"][f"{task}/{policy}"] = cell
             print(f"dist {task:8s} {policy:10s} (highway {len(hw['crashed'])} eps {t_hw:.0f} s, batched "
                   f"{len(bt['crashed'])} eps {t_bt:.1f} s): " + "; ".join(line), flush=True)
+    report["pooled"] = pooled(report)
     print_agreement(report)
     if args.out:
         write_report(report, Path(args.out))
@@ -285,7 +287,6 @@ def print_agreement(report: dict) -> None:
     agree = [m["agree"] for c in report["distribution"].values() for k, m in c.items() if isinstance(m, dict)]
     print(f"distribution: {sum(agree)}/{len(agree)} metric cells with 0 inside the 95% CI of the difference "
           "(* marks the others)")
-    report["pooled"] = pooled(report)
     for metric, p in report["pooled"].items():
         print(f"pooled over {p['cells']} cells: {metric} difference {p['difference']:+.4f} "
               f"[{p['difference_ci'][0]:+.4f}, {p['difference_ci'][1]:+.4f}]")

@@ -14,7 +14,8 @@ intervals for each backend and for the difference (batched - highway). highway-e
 0 (`episode_seed(0, k)`); batched scenes are the first episodes of scenes 0..n-1 of stream 0. The two backends
 draw their scenes from the same distributions but with different random generators, so only distributions compare.
 The `agent` policy is a trained network acting greedily (`--agent`, a checkpoint path with `{task}` in it), run
-through `make_env` with its checkpoint's env settings on the evaluation stream of both backends.
+through `make_env` with its checkpoint's env settings on the evaluation stream of both backends. `pooled` is each
+metric's difference averaged over the cells, for small biases that no single cell resolves.
 """
 
 from __future__ import annotations

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import pandas as pd
 
@@ -34,8 +35,10 @@ def main() -> None:
     parser.add_argument("--task", default="left")
     parser.add_argument("--algo", default="dueling")
     parser.add_argument("--margin", type=float, default=0.05, help="the issue's 5 points")
-    parser.add_argument("--out", default="", help="also write the result as JSON here")
+    parser.add_argument("--out", default="", help="also write the result as JSON here (an existing file is kept)")
     args = parser.parse_args()
+    if args.out and Path(args.out).exists():
+        parser.error(f"{args.out} exists: pick another --out or move it away")
 
     b, h = arm(args.batched, args.task, args.algo), arm(args.highway, args.task, args.algo)
     if set(b["eval_episodes"]) != set(h["eval_episodes"]) or set(b["frames"]) != set(h["frames"]):
@@ -53,8 +56,7 @@ def main() -> None:
           f"[{lo:+.3f}, {hi:+.3f}]; within {args.margin:.2f}: point {result['point_within_margin']}, "
           f"interval {result['ci_within_margin']}")
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=2)
+        Path(args.out).write_text(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":

@@ -30,17 +30,14 @@ import numpy as np
 import torch
 from matplotlib.figure import Figure
 
-from trl_torchrl import checkpoint
-from trl_torchrl.config import env_overrides_from
-from trl_torchrl.envs import TASKS, episode_seed, make_env
+from trl_torchrl.envs import TASKS, episode_seed
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
-from trl_torchrl.evaluate import run_episodes
-from trl_torchrl.transfer import load_expert
+from trl_torchrl.evaluate import checkpoint_episodes
 
 POLICIES = ("brake", "accelerate", "random", "agent")
 
@@ -137,15 +134,8 @@ def batched_episodes(task: str, policy: str, n: int) -> dict[str, np.ndarray]:
 
 def agent_episodes(path: str, task: str, backend: str, n: int) -> dict[str, np.ndarray]:
     """Greedy episodes of the checkpoint's network on `backend`, with the env settings it was trained with."""
-    env_cfg = checkpoint.load(path)["config"]["env"]
-    size = {"batch_size": n} if backend == "batched" else {}
-    env = make_env(task, action=env_cfg["action"], backend=backend, **size, **env_overrides_from(env_cfg))
-    policy, _ = load_expert(path, env, env_cfg["action"], torch.device("cpu"))
-    eps = run_episodes(env, policy, n)
-    env.close()
-    return {"crashed": np.array([e["crashed"] for e in eps]), "arrived": np.array([e["arrived"] for e in eps]),
-            "length": np.array([e["length"] for e in eps], dtype=float),
-            "speed": np.array([e["speed"] for e in eps])}
+    eps, _ = checkpoint_episodes(path, task, n, backend)
+    return {k: np.array([e[k] for e in eps], dtype=float) for k in ("crashed", "arrived", "length", "speed")}
 
 
 def bootstrap_ci(x: np.ndarray, rng: np.random.Generator, resamples: int = 2000) -> tuple[float, float]:

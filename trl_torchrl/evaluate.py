@@ -88,16 +88,25 @@ def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:
 
 
 # -- CLI: checkpoints on tasks, and the source x target matrix -------------------------------------------------
+def checkpoint_episodes(path: str | Path, task: str, episodes: int, backend: str = "highway"
+                        ) -> tuple[list[dict[str, float]], dict[str, Any]]:
+    """Greedy episodes of the network in checkpoint `path` on `task`, in the env settings it was trained with, on
+    `backend` (the batched one plays them all at once), and the network's record."""
+    env_cfg = checkpoint.load(path)["config"]["env"]
+    size = {"batch_size": episodes} if backend == "batched" else {}
+    env = make_env(task, seed=EVAL_SEED, action=env_cfg["action"], backend=backend, **size,
+                   **env_overrides_from(env_cfg))
+    policy, record = load_expert(path, env, env_cfg["action"], torch.device("cpu"))
+    results = run_episodes(env, policy, episodes)
+    env.close()
+    return results, record
+
+
 def evaluate_checkpoint(path: str | Path, task: str, episodes: int) -> dict[str, Any]:
     """Greedy metrics of the network in checkpoint `path` on `task` (same env settings it was trained with)."""
-
-    ckpt = checkpoint.load(path)
-    env_cfg = ckpt["config"]["env"]
-    env = make_env(task, seed=EVAL_SEED, action=env_cfg["action"], **env_overrides_from(env_cfg))
-    policy, record = load_expert(path, env, env_cfg["action"], torch.device("cpu"))
-    metrics = summarize(run_episodes(env, policy, episodes))
-    env.close()
-    return {"checkpoint": str(path), "trained_on": record["task"], "algo": record["algo"], "task": task, **metrics}
+    results, record = checkpoint_episodes(path, task, episodes)
+    return {"checkpoint": str(path), "trained_on": record["task"], "algo": record["algo"], "task": task,
+            **summarize(results)}
 
 
 def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:

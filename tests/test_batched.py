@@ -37,8 +37,8 @@ def highway(task="left", action="accel", **overrides) -> TaskIntersectionEnv:
     return TaskIntersectionEnv(config=highway_config(task, action, **overrides))
 
 
-def sim_for(task="left", action="accel", batch=1, dtype=F64, **kw) -> Simulator:
-    return Simulator(SimConfig(task=task, action=action, **kw), batch, dtype=dtype)
+def sim_for(task="left", action="accel", batch=1, dtype=F64, kernel="auto", **kw) -> Simulator:
+    return Simulator(SimConfig(task=task, action=action, **kw), batch, dtype=dtype, kernel=kernel)
 
 
 def state_error(st: dyn.State, b: int, vehicles, alive_in) -> float:
@@ -98,9 +98,10 @@ def test_route_geometry_matches_the_ego_route(task):
 
 
 # -- dynamics -----------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kernel", ["numba", "torch"])
 @pytest.mark.parametrize("task,action,dtype", [("left", "accel", F64), ("straight", "accel", F64),
                                                ("right", "meta", F64), ("right", "accel", torch.float32)])
-def test_each_decision_matches_highway_from_injected_scenes(task, action, dtype):
+def test_each_decision_matches_highway_from_injected_scenes(task, action, dtype, kernel):
     """Every decision of whole episodes: copy the highway-env scenes in (one batch), step both with the same
     actions, compare every vehicle, the observation, reward and flags. highway-env spawns; its new vehicles are
     copied in with the rest at the next decision."""
@@ -108,7 +109,7 @@ def test_each_decision_matches_highway_from_injected_scenes(task, action, dtype)
     for seed, env in enumerate(envs):
         env.reset(seed=seed)
     actions = np.random.default_rng(0).integers(0, 3, size=(15, len(envs)))
-    sim = sim_for(task, action, batch=len(envs), dtype=dtype, spawn_probability=0.0)
+    sim = sim_for(task, action, batch=len(envs), dtype=dtype, kernel=kernel, spawn_probability=0.0)
     tol = 1e-6 if dtype == F64 else 1e-3
     # float32 state: a yielding vehicle (target 0 -> IDM divides by 0.01 m/s) hovers near 0.01 m/s, where IDM is
     # ill-conditioned; its speed may differ by about that much
@@ -150,14 +151,15 @@ def test_steering_at_standstill_has_the_same_sign_in_float32():
     assert out[1].abs().max() == pytest.approx(math.pi / 3)
 
 
-def test_whole_episode_without_spawns_matches_highway():
+@pytest.mark.parametrize("kernel", ["numba", "torch"])
+def test_whole_episode_without_spawns_matches_highway(kernel):
     """One copy at reset, then both run on their own for whole episodes (always accelerate: collisions too)."""
     envs = [highway("left", spawn_probability=0.0) for _ in range(3)]
     copies = []
     for seed, env in enumerate(envs):
         env.reset(seed=seed)
         copies.append(state_from_highway(env))
-    sim = sim_for("left", batch=len(envs), spawn_probability=0.0)
+    sim = sim_for("left", batch=len(envs), kernel=kernel, spawn_probability=0.0)
     sim.state = dyn.State.cat([c[0] for c in copies])
     over = [False] * len(envs)
     for _ in range(15):
@@ -172,6 +174,49 @@ def test_whole_episode_without_spawns_matches_highway():
             over[b] = terminated or truncated
         if all(over):
             break
+
+
+class CheckedSimulator(Simulator):
+    """The torch path, every frame also run by the numba kernel from the same state and compared (float64)."""
+
+    DISCRETE = ("alive", "crashed", "lane", "stage", "yielding", "has_impact")
+    EVENTS = ("crashed", "has_impact", "yielding", "stage", "lane")
+
+    def __init__(self, cfg: SimConfig, batch: int) -> None:
+        super().__init__(cfg, batch, dtype=F64, kernel="torch")
+        self.compiled = Simulator(cfg, batch, dtype=F64, kernel="numba")
+        self.checked = {"frames": 0, "warm-up frames": 0} | {name: 0 for name in self.EVENTS}
+
+    def run_frames(self, st: dyn.State, n: int, ego_present: bool = True) -> None:
+        for _ in range(n):
+            before, theirs = st.clone(), st.clone()
+            super().run_frames(st, 1, ego_present)
+            self.compiled.run_frames(theirs, 1, ego_present)
+            live = st.alive
+            for name in self.DISCRETE:
+                assert torch.equal(getattr(theirs, name)[live], getattr(st, name)[live]), name
+            for name in ("x", "y", "heading", "speed", "target_speed", "impact_x", "impact_y"):
+                torch.testing.assert_close(getattr(theirs, name)[live], getattr(st, name)[live], atol=1e-9, rtol=0)
+            torch.testing.assert_close(theirs.odometer, st.odometer, atol=1e-9, rtol=0)
+            assert torch.equal(theirs.road_steps, st.road_steps)
+            self.checked["frames" if ego_present else "warm-up frames"] += 1
+            for name in self.EVENTS:
+                self.checked[name] += int((getattr(st, name) != getattr(before, name))[live].sum())
+
+
+@pytest.mark.parametrize("task,action", [("left", "accel"), ("right", "meta")])
+def test_compiled_frames_match_the_torch_frames(task, action):
+    """The numba kernel against the torch path, frame by frame, through new scenes' warm-up (no ego) and 15
+    decisions of 48 scenes with spawns and removals. One frame at a time, not whole episodes: a vehicle yielding
+    at a standstill steers chaotically (IDM overshoots to negative speeds), so any rounding difference between
+    two correct implementations grows over seconds."""
+    sim = CheckedSimulator(SimConfig(task=task, action=action), 48)
+    sim.state = sim.new_scenes(torch.arange(48) + 7)
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(15):
+        sim.step(torch.randint(0, 3, (48,), generator=gen))
+    assert sim.checked["frames"] == 15 * 20 and sim.checked["warm-up frames"] == 60
+    assert all(sim.checked[name] > 0 for name in sim.EVENTS), sim.checked  # crashes, pushes, yields, lanes happened
 
 
 def box(x, y, h, speed=0.0):

@@ -68,14 +68,14 @@ class BatchedIntersectionEnv(EnvBase):
 
     def __init__(self, task: str, action: str = "accel", batch_size: int = 1, seed: int | None = None,
                  device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32, max_vehicles: int = 32,
-                 **overrides: Any) -> None:
+                 kernel: str = "auto", **overrides: Any) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         cfg = sim_config(task, action, **overrides)
         cfg.max_vehicles = max_vehicles
         super().__init__(device=device, batch_size=torch.Size([batch_size]))
         self.task, self.action_space_name, self.cfg = task, action, cfg
-        self.sim = Simulator(cfg, batch_size, device=self.device, dtype=dtype)
+        self.sim = Simulator(cfg, batch_size, device=self.device, dtype=dtype, kernel=kernel)
         b, dev = (batch_size,), self.device
         scalar = (batch_size, 1)
         obs_shape = (batch_size, cfg.vehicles_count, 5)

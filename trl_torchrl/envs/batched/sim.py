@@ -44,10 +44,28 @@ _EGO_ATTEMPT, _CHALLENGER_ATTEMPT, _FIRST_STEP_ATTEMPT = 14, 15, 16
 PERCEPTION_DISTANCE = 200.0  # AbstractEnv.PERCEPTION_DISTANCE = 5 * MAX_SPEED
 
 
+KERNELS = ("auto", "numba", "torch")
+
+
 class Simulator:
-    def __init__(self, cfg: SimConfig, batch_size: int, device="cpu", dtype=torch.float32) -> None:
+    """`kernel` steps the frames: "numba" (compiled per scene, CPU; `kernel.py`), "torch" (tensor ops on any device,
+    the reference), "auto" (numba on CPU, torch elsewhere)."""
+
+    def __init__(self, cfg: SimConfig, batch_size: int, device="cpu", dtype=torch.float32, kernel: str = "auto") -> None:
         self.cfg, self.batch_size, self.device, self.dtype = cfg, batch_size, torch.device(device), dtype
         self.lanes = geo.build_lanes(self.device, dtype)
+        if kernel not in KERNELS:
+            raise ValueError(f"unknown kernel {kernel!r}: valid kernels are {', '.join(KERNELS)}")
+        if kernel == "auto":
+            kernel = "numba" if self.device.type == "cpu" else "torch"
+        if kernel == "numba" and self.device.type != "cpu":
+            raise ValueError(f"the numba kernel runs on CPU: use kernel='torch' (or 'auto') on {self.device}")
+        self.kernel = kernel
+        self._tables = None
+        if kernel == "numba":
+            from trl_torchrl.envs.batched import kernel as compiled  # numba: compiled on first use, then cached
+
+            self._compiled, self._tables = compiled, compiled.lane_table(self.lanes)
         self.dt = 1.0 / cfg.simulation_frequency
         self.frames = int(cfg.simulation_frequency)  # one decision per second (policy_frequency 1)
         self.turn = geo.TURN_OF_TASK[cfg.task]
@@ -115,11 +133,7 @@ class Simulator:
         starts = torch.linspace(0, 80, n0, dtype=torch.float64).tolist() if n0 > 0 else []
         for t in range(n0 - 1):
             self.spawn(st, t, starts[t], probability=0.6)  # _make_vehicles uses the default probability
-        sub, coords = st.slots(self.used_slots(st)), None
-        for _ in range(3 * self.frames):
-            coords = dyn.frame(self.lanes, sub, self.dt, c.action, ego_present=False, speed_range=c.speed_range,
-                               coords=coords)
-        st.put_slots(sub)
+        self.run_frames(st, 3 * self.frames, ego_present=False)
         self.spawn(st, _CHALLENGER_ATTEMPT, 60.0, position_deviation=0.1, speed_deviation=0.0, probability=1.0,
                    go_straight=True)
         lane0 = self.lanes.take(torch.zeros(keys.numel(), dtype=torch.long, device=self.device))
@@ -140,6 +154,19 @@ class Simulator:
         st.time = torch.zeros_like(st.time)
         st.odometer = torch.zeros_like(st.odometer)
         return st
+
+    def run_frames(self, st: State, n: int, ego_present: bool = True) -> None:
+        """`n` simulation frames of every scene of `st`, in place."""
+        c = self.cfg
+        if self.kernel == "numba":
+            self._compiled.frames(self._tables, st, n, self.dt, c.action, ego_present, c.speed_range)
+            return
+        # the pairwise work grows with the square of the slots: simulate only up to the highest occupied one
+        sub, coords = st.slots(self.used_slots(st)), None
+        for _ in range(n):
+            coords = dyn.frame(self.lanes, sub, self.dt, c.action, ego_present=ego_present,
+                               speed_range=c.speed_range, coords=coords)
+        st.put_slots(sub)
 
     @staticmethod
     def used_slots(st: State) -> int:
@@ -170,12 +197,7 @@ class Simulator:
             shifted = torch.where(action == 0, self._snap_speed(st.speed[:, 0], -1), shifted)
             shifted = torch.where(action == 2, self._snap_speed(st.speed[:, 0], 1), shifted)
             st.target_speed[:, 0] = torch.where(action == 1, st.target_speed[:, 0], shifted)
-        # the pairwise work grows with the square of the slots: simulate only up to the highest occupied one
-        sub = st.slots(self.used_slots(st))
-        coords = None
-        for _ in range(self.frames):
-            coords = dyn.frame(self.lanes, sub, self.dt, c.action, speed_range=c.speed_range, coords=coords)
-        st.put_slots(sub)
+        self.run_frames(st, self.frames)
         st.time = st.time + 1
         out = self.observe(st)
         out["truncated"] = st.time >= c.duration

@@ -8,9 +8,10 @@ variants so that drift in machine load hits them alike. Two workers are measured
 in lock step (`torchrl_2_lockstep`: every step waits for the slower worker), and TorchRL's `MultiAsyncCollector`
 over two single-scene envs (`torchrl_2`: each worker steps on its own; the trainer's `env.collector=async`).
 Last line: ratio_single=<torchrl 1 worker / raw> ratio_parallel=<torchrl_2 / raw>.
-`--batched B1,B2,...` also measures the batched torch backend at those batch sizes (`--batched-steps` env steps of
-B decisions each, auto-resets included) in the same rounds, and prints its decisions/s and ratio to raw highway-env;
-`--batched-threads 2` lets its tensor ops use both cores of a 2-core machine.
+`--batched B1,B2,...` also measures the batched backend at those batch sizes (`--batched-steps` env steps of B
+decisions each, auto-resets included) in the same rounds, and prints its decisions/s and ratio to raw highway-env;
+`--batched-kernels numba,torch` measures each frame kernel (compiled per scene on CPU; tensor ops, the GPU path),
+`--batched-threads 2` lets it use both cores of a 2-core machine.
 """
 
 from __future__ import annotations
@@ -92,11 +93,17 @@ def main() -> None:
                         help="env steps per batch size and round (episodes last about 9: fewer understate the resets)")
     parser.add_argument("--device", default="cpu", help="device of the batched backend")
     parser.add_argument("--batched-threads", type=int, default=1,
-                        help="torch threads while the batched backend steps (highway-env runs use one per process)")
+                        help="threads while the batched backend steps (highway-env runs use one per process)")
+    parser.add_argument("--batched-kernels", default="auto",
+                        help="frame kernels of the batched backend: any of auto, numba, torch, comma-separated")
     args = parser.parse_args()
     torch.set_num_threads(1)
     sizes = [int(b) for b in args.batched.split(",") if b]
-    batched = {b: make_env(args.task, seed=0, backend="batched", batch_size=b, device=args.device) for b in sizes}
+    kernels = [k for k in args.batched_kernels.split(",") if k]
+    batched = {(k, b): make_env(args.task, seed=0, backend="batched", batch_size=b, device=args.device, kernel=k)
+               for k in kernels for b in sizes}
+    for env in batched.values():  # compile (or load the compiled kernel) before timing
+        env.rollout(2, break_when_any_done=False)
 
     single = make_env(args.task, seed=0)
     parallel = make_env(args.task, seed=0, num_workers=2)
@@ -113,17 +120,18 @@ def main() -> None:
         results["torchrl_2_lockstep"].append(torchrl_steps_per_s(parallel, args.steps, seed=r))
         results["torchrl_2"].append(collector_steps_per_s(batches, args.steps))
         torch.set_num_threads(args.batched_threads)
-        for b, env in batched.items():
-            results.setdefault(f"batched_{b}", []).append(batched_steps_per_s(env, args.batched_steps, seed=r))
+        for (k, b), env in batched.items():
+            results.setdefault(f"batched_{k}_{b}", []).append(batched_steps_per_s(env, args.batched_steps, seed=r))
         torch.set_num_threads(1)
         print(f"round {r}: " + "  ".join(f"{k}={v[-1]:.1f}/s" for k, v in results.items()), flush=True)
     parallel.close()
     collector.shutdown()
     med = {k: statistics.median(v) for k, v in results.items()}
     print("median steps/s: " + "  ".join(f"{k}={v:.1f}" for k, v in med.items()))
-    for b in sizes:
-        print(f"batched B={b}: {med[f'batched_{b}']:.0f} decisions/s = {med[f'batched_{b}'] / med['raw']:.1f}x raw "
-              f"highway-env ({args.device}, {args.batched_threads} thread(s))")
+    for k, b in batched:
+        rate = med[f"batched_{k}_{b}"]
+        print(f"batched B={b} kernel={batched[k, b].base_env.sim.kernel}: {rate:.0f} decisions/s = "
+              f"{rate / med['raw']:.1f}x raw highway-env ({args.device}, {args.batched_threads} thread(s))")
     print(f"lock-step ParallelEnv(2): ratio {med['torchrl_2_lockstep'] / med['raw']:.3f}")
     print(f"ratio_single={med['torchrl_1'] / med['raw']:.3f} ratio_parallel={med['torchrl_2'] / med['raw']:.3f}")
 

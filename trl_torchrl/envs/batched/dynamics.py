@@ -115,7 +115,7 @@ def mix32(x: torch.Tensor) -> torch.Tensor:
 
 
 def uniform(key: torch.Tensor, counter: int | torch.Tensor, dtype) -> torch.Tensor:
-    """U(0, 1) draw number `counter` (an int, or one per scene) of each scene key ([B] int64)."""
+    """U(0, 1) draw number `counter` (an int or a tensor, broadcast against `key`) of each scene key (int64)."""
     counter = counter if isinstance(counter, torch.Tensor) else torch.full_like(key, counter)
     h = mix32(mix32(key ^ mix32(counter)) + 0x9E3779B9)
     return (h.to(torch.float64) + 0.5).div(2.0**32).to(dtype)

@@ -82,21 +82,16 @@ class Simulator:
         """`IntersectionEnv._spawn_vehicle` in every scene of `st`: with `probability`, a vehicle on a random
         incoming lane, `longitudinal + 5 + N(0, position_deviation)` m along it at `8 + N(0, speed_deviation)` m/s,
         heading for a random other exit; dropped if it would be within 15 m of a vehicle."""
-        dt = self.dtype
-        draw = attempt * 8
-
-        def u(k):
-            return dyn.uniform(st.key, draw + k, dt)
-
-        def nrm(k):
-            return dyn.normal(st.key, draw + k, dt)
-
-        ok = u(0) <= probability
-        r0 = (u(1) * 4).long().clamp(max=3)
-        r1 = (r0 + 2) % 4 if go_straight else (r0 + 1 + (u(2) * 3).long().clamp(max=2)) % 4
+        # the attempt's 8 draw numbers of every scene in one pass: [B, 8] (uniform) and [B, 2] (normal, numbers 3, 4)
+        counters = torch.as_tensor(attempt * 8, device=st.x.device).reshape(-1, 1) + torch.arange(8, device=st.x.device)
+        u = dyn.uniform(st.key.unsqueeze(1), counters, self.dtype)
+        nrm = dyn.normal(st.key.unsqueeze(1), counters[:, 3:5], self.dtype)
+        ok = u[:, 0] <= probability
+        r0 = (u[:, 1] * 4).long().clamp(max=3)
+        r1 = (r0 + 2) % 4 if go_straight else (r0 + 1 + (u[:, 2] * 3).long().clamp(max=2)) % 4
         turn = torch.tensor([0, geo.LEFT, geo.STRAIGHT, geo.RIGHT], device=st.x.device)[(r1 - r0) % 4]
-        lon = longitudinal + 5.0 + nrm(3) * position_deviation
-        speed = 8.0 + nrm(4) * speed_deviation
+        lon = longitudinal + 5.0 + nrm[:, 0] * position_deviation
+        speed = 8.0 + nrm[:, 1] * speed_deviation
         lane_in = self.lanes.take(5 * r0)
         x, y = geo.position(lane_in, lon)
         heading = geo.heading_at(lane_in, lon)
@@ -118,7 +113,7 @@ class Simulator:
         st.lane[b, n] = geo.closest_lane(self.lanes, x[b], y[b], heading[b])
         st.route[b, n], st.stage[b, n] = route[b], 0
         st.target_speed[b, n] = speed[b]  # ControlledVehicle: target speed = initial speed
-        st.delta[b, n] = dyn.DELTA_RANGE[0] + (dyn.DELTA_RANGE[1] - dyn.DELTA_RANGE[0]) * u(5)[b]  # randomize_behavior
+        st.delta[b, n] = dyn.DELTA_RANGE[0] + (dyn.DELTA_RANGE[1] - dyn.DELTA_RANGE[0]) * u[b, 5]  # randomize_behavior
         st.impact_x[b, n], st.impact_y[b, n] = 0.0, 0.0
         st.order[b, n] = 2 * attempt if isinstance(attempt, int) else 2 * attempt[b]  # appended to the list
 

@@ -118,21 +118,24 @@ def _lon(L, C, x, y, i, k):
 
 @nb.njit(cache=True, error_model="numpy")
 def _closest_lane(L, visit, rank, C, x, y, i, heading, guess):
-    """`geometry.closest_lane`: the first lane, in visiting order, of least |lat| + distance past the ends +
-    |heading error|. The sum is built term by term and a lane is dropped once it reaches the best so far
-    (rounding is monotone, so the result is the full sum's)."""
-    best, best_id = math.inf, visit[0]
+    """`geometry.closest_lane`: the lane of least |lat| + distance past the ends + |heading error|, ties to the
+    first in visiting order. The distance to `guess` (last frame's lane, nearly always still the closest) bounds
+    the search, and each lane's sum, built term by term as torch does, is dropped once a partial sum exceeds the
+    bound (rounding is monotone: the whole sum would too), mostly before its longitudinal coordinate is needed."""
+    s = _lon(L, C, x, y, i, guess)
+    best = abs(C[i, guess, 1]) + max(s - L[guess, LEN], 0.0) + max(-s, 0.0) + abs(_wrap(heading - C[i, guess, 2]))
+    best_id = guess
     for c in range(N_LANES):
         k = visit[c]
         d = abs(C[i, k, 1])
-        if d >= best:
+        if d > best or k == guess:
             continue
         s = _lon(L, C, x, y, i, k)
         d = d + max(s - L[k, LEN], 0.0) + max(-s, 0.0)
-        if d >= best:
+        if d > best:
             continue
         d = d + abs(_wrap(heading - C[i, k, 2]))
-        if d < best:
+        if d < best or (d == best and c < rank[best_id]):
             best, best_id = d, k
     return best_id
 

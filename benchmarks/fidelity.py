@@ -1,6 +1,7 @@
 """Fidelity of the batched backend to highway-env, at two levels.
 
     python benchmarks/fidelity.py [--scenes 20] [--highway-episodes 200] [--batched-episodes 1000] [--out f.json]
+        [--kernel auto|numba|torch]
         [--policies brake,accelerate,random,agent --agent 'runs/G/{task}_dueling_scratch_seed0/checkpoints/last.pt']
     python benchmarks/fidelity.py --merge a.json b.json ... --out all.json    # cells run as separate jobs
 
@@ -61,12 +62,12 @@ def errors(st, vehicles, on_road) -> tuple[float, float, float]:
     return pos, spd, hed
 
 
-def step_level(task: str, scenes: int, dtype: torch.dtype) -> dict:
+def step_level(task: str, scenes: int, dtype: torch.dtype, kernel: str = "auto") -> dict:
     one, whole = [], []
     for seed in range(scenes):
         env = TaskIntersectionEnv(config=highway_config(task, spawn_probability=0.0))
         env.reset(seed=episode_seed(0, seed))
-        sim = Simulator(SimConfig(task=task, spawn_probability=0.0), 1, dtype=dtype)
+        sim = Simulator(SimConfig(task=task, spawn_probability=0.0), 1, dtype=dtype, kernel=kernel)
         st, vehicles = state_from_highway(env, dtype=dtype)
         sim.state = st
         actions = np.random.default_rng(seed).integers(0, 3, size=15)
@@ -108,9 +109,9 @@ def highway_episodes(task: str, policy: str, n: int) -> dict[str, np.ndarray]:
     return {k: np.asarray(v, dtype=float) for k, v in out.items()}
 
 
-def batched_episodes(task: str, policy: str, n: int) -> dict[str, np.ndarray]:
+def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto") -> dict[str, np.ndarray]:
     """The first episode of each of n scenes (no length bias from a fixed time window)."""
-    env = BatchedIntersectionEnv(task, batch_size=n, seed=0)
+    env = BatchedIntersectionEnv(task, batch_size=n, seed=0, kernel=kernel)
     sim = env.sim
     scenes = torch.arange(n)
     sim.reset(scenes, env.scene_keys(scenes))
@@ -157,6 +158,7 @@ def main() -> None:
     parser.add_argument("--batched-episodes", type=int, default=1000, help="per task and policy")
     parser.add_argument("--policies", default="brake,accelerate,random",
                         help=f"comma-separated, of {', '.join(POLICIES)} (agent needs --agent)")
+    parser.add_argument("--kernel", default="auto", help="the batched backend's frame kernel: auto, numba or torch")
     parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
     parser.add_argument("--merge", nargs="+", default=[], help="combine these reports (of separate jobs) into --out")
     parser.add_argument("--out", default="", help="write the numbers as JSON here (an existing file is kept)")
@@ -183,7 +185,7 @@ def main() -> None:
 
     for task in tasks if args.scenes else []:
         for name, dtype in (("float64", torch.float64), ("float32", torch.float32)):
-            r = step_level(task, args.scenes, dtype)
+            r = step_level(task, args.scenes, dtype, args.kernel)
             report["step_level"][f"{task}/{name}"] = r
             print(f"step {task:8s} {name}: 1 s max pos {r['1s_position_m_max']:.2e} m, speed "
                   f"{r['1s_speed_mps_max']:.2e} m/s, heading {r['1s_heading_rad_max']:.2e} rad | episode max pos "
@@ -200,7 +202,7 @@ def main() -> None:
             t_hw = time.perf_counter() - t0
             t0 = time.perf_counter()
             bt = (agent_episodes(agent, task, "batched", args.batched_episodes) if policy == "agent"
-                  else batched_episodes(task, policy, args.batched_episodes))
+                  else batched_episodes(task, policy, args.batched_episodes, args.kernel))
             t_bt = time.perf_counter() - t0
             cell = {"highway_seconds": t_hw, "batched_seconds": t_bt}
             line = []

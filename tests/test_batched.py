@@ -376,6 +376,8 @@ def test_bad_settings_fail_by_name():
         make_env("left", backend="batched", other_vehicles_type="highway_env.vehicle.behavior.LinearVehicle")
     with pytest.raises(ValueError, match="batch_size"):
         make_env("left", batch_size=4)
+    with pytest.raises(ValueError, match="unknown kernel 'fast'"):
+        make_env("left", backend="batched", kernel="fast")
 
 
 def test_tiny_training_on_the_batched_backend(tmp_path):

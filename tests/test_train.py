@@ -78,6 +78,8 @@ def test_wandb_offline_and_tensorboard(tmp_path):
     (["train.resume=true"], "train.resume=true but"),
     (["env.collector=async"], "env.collector=async steps env.num_workers >= 2 highway-env processes"),
     (["env.collector=eager"], "valid values are sync, async"),
+    (["env.backend=batched", "env.kernel=cuda"], "valid values are auto, numba, torch"),
+    (["env.kernel=numba"], "env.kernel picks the batched backend's frame loop: add env.backend=batched"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, overrides, message):
     out = train(tmp_path, *overrides)

@@ -11,7 +11,7 @@ from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
-from trl_torchrl.envs import ACTIONS, BACKENDS, TASKS
+from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
 from trl_torchrl.envs.highway import PAPER_CONFIG
 from trl_torchrl.modules import ALGOS, ENCODERS, SCHEDULES
 
@@ -31,6 +31,7 @@ class EnvConfig:
     num_workers: int = 1  # env processes stepped in parallel by the collector (1: exact stop-and-resume)
     backend: str = "highway"  # simulator: highway (highway-env, the reference) or batched (torch, many scenes at once)
     batch_size: int = 1  # scenes the batched backend steps at once (its collector batch); highway: use num_workers
+    kernel: str = "auto"  # batched backend's frame loop: numba (compiled, CPU), torch (tensor ops, any device), auto
     collector: str = "sync"  # num_workers > 1: sync (lock step, reproducible) or async (no barrier, faster; not exact)
     duration: int = 15  # [s] episode time limit (paper: 15)
     simulation_frequency: int = 20  # [Hz] simulation steps per second (paper: 20); one decision per second
@@ -154,6 +155,9 @@ def validate(cfg: Any) -> None:
         raise ConfigError("env.backend=batched steps env.batch_size scenes in one process: drop env.num_workers")
     if cfg.env.backend == "highway" and cfg.env.batch_size != 1:
         raise ConfigError("env.batch_size is for env.backend=batched; highway-env scales with env.num_workers=N")
+    _one_of(cfg.env.kernel, KERNELS, "kernel", "env.kernel")
+    if cfg.env.backend == "highway" and cfg.env.kernel != "auto":
+        raise ConfigError("env.kernel picks the batched backend's frame loop: add env.backend=batched or drop it")
     _one_of(cfg.env.collector, ("sync", "async"), "collector", "env.collector")
     if cfg.env.collector == "async" and (cfg.env.backend != "highway" or cfg.env.num_workers < 2):
         raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "

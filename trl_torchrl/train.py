@@ -97,7 +97,7 @@ def build_env(cfg: DictConfig, seed: int, num_workers: int, backend: str = "high
     overrides = env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True))
     if backend == "batched":  # num_workers scenes in one torch simulator (env.batch_size)
         return make_env(cfg.task.name, seed=seed, backend="batched", batch_size=num_workers, action=cfg.env.action,
-                        **overrides)
+                        kernel=cfg.env.kernel, **overrides)
     return make_env(cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **overrides)
 
 

@@ -3,8 +3,9 @@
 # N = 15 observed vehicles). Any other highway-env key goes under extra, e.g. env.extra={vehicles_count: 10}.
 action: accel
 num_workers: 1
-backend: highway  # or batched: env.batch_size scenes in one torch simulator (trl_torchrl/envs/batched)
+backend: highway  # or batched: env.batch_size scenes in one simulator (trl_torchrl/envs/batched)
 batch_size: 1
+kernel: auto  # batched only: numba (compiled frames, CPU), torch (tensor ops, any device); auto: numba on CPU
 collector: sync  # or async: num_workers highway-env processes step without waiting for each other (MultiAsyncCollector)
 duration: 15
 simulation_frequency: 20

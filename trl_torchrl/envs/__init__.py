@@ -15,8 +15,9 @@ from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_se
 from trl_torchrl.envs.transforms import TimeLeft
 
 BACKENDS: tuple[str, ...] = ("highway", "batched")
+KERNELS: tuple[str, ...] = ("auto", "numba", "torch")  # the batched backend's frame loops (`batched/sim.py`)
 
-__all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "TASKS", "IntersectionEnv", "episode_seed", "highway_config", "make_env",
+__all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "KERNELS", "TASKS", "IntersectionEnv", "episode_seed", "highway_config", "make_env",
            "worker_env_fns"]
 
 
@@ -75,6 +76,7 @@ def make_env(
     render_mode: str | None = None,
     backend: str = "highway",
     batch_size: int = 1,
+    kernel: str = "auto",
     time_feature: bool = False,
     **overrides: Any,
 ) -> EnvBase:
@@ -86,8 +88,9 @@ def make_env(
     `episode_reward` (RewardSum) and `step_count` (StepCounter). `time_feature=True` adds the fraction of the
     episode left as one more observation feature (`TimeLeft`; not in the paper).
 
-    `backend="batched"` steps `batch_size` scenes at once in torch on `device` (`trl_torchrl.envs.batched`, batch
-    size `[batch_size]`, finished scenes reset on their own); `backend="highway"` (default) is the reference.
+    `backend="batched"` steps `batch_size` scenes at once on `device` (`trl_torchrl.envs.batched`, batch size
+    `[batch_size]`, finished scenes reset on their own; `kernel=` "numba", "torch" or "auto", the default: numba on
+    CPU); `backend="highway"` (default) is the reference.
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}: valid backends are {', '.join(BACKENDS)}")
@@ -97,10 +100,12 @@ def make_env(
         from trl_torchrl.envs.batched import BatchedIntersectionEnv  # torch-only; imported when asked for
 
         batched = BatchedIntersectionEnv(task, action=action, batch_size=batch_size, seed=seed, device=device,
-                                         **overrides)
+                                         kernel=kernel, **overrides)
         return TransformedEnv(batched, _transforms(task, action, time_feature, overrides))
     if batch_size != 1:
         raise ValueError("batch_size is for backend='batched'; the highway backend batches with num_workers")
+    if kernel != "auto":
+        raise ValueError("kernel picks the batched backend's frame loop: pass backend='batched' or drop kernel")
     highway_config(task, action, **overrides)  # fail fast, before any worker starts
     if num_workers < 1:
         raise ValueError(f"num_workers must be >= 1, got {num_workers}")

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import torch
 
+from trl_torchrl.envs import KERNELS
 from trl_torchrl.envs.batched import dynamics as dyn
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
@@ -42,9 +43,6 @@ class SimConfig:
 # Draw-number blocks: 8 numbers per spawn attempt; reset uses attempts 0..15, decision t attempt 16 + t.
 _EGO_ATTEMPT, _CHALLENGER_ATTEMPT, _FIRST_STEP_ATTEMPT = 14, 15, 16
 PERCEPTION_DISTANCE = 200.0  # AbstractEnv.PERCEPTION_DISTANCE = 5 * MAX_SPEED
-
-
-KERNELS = ("auto", "numba", "torch")
 
 
 class Simulator:
@@ -198,9 +196,10 @@ class Simulator:
         out["truncated"] = st.time >= c.duration
         out["terminated"] = out["crashed"] | out["arrived"]
         # after the observation: vehicles 20 m before the end of an exit lane leave, then maybe a new one comes
-        own = self.lanes.take(st.lane)
-        s, _ = geo.local_coordinates(own, st.x, st.y)
-        leaving = own.is_exit & (s >= own.length - 4 * dyn.LENGTH)
+        lanes = self.lanes  # exit lanes are straight: the longitudinal coordinate is a projection
+        start, direction = lanes.start[st.lane], lanes.direction[st.lane]
+        s = (st.x - start[..., 0]) * direction[..., 0] + (st.y - start[..., 1]) * direction[..., 1]
+        leaving = lanes.is_exit[st.lane] & (s >= lanes.length[st.lane] - 4 * dyn.LENGTH)
         leaving[:, 0] = False
         st.alive = st.alive & ~leaving
         self.spawn(st, _FIRST_STEP_ATTEMPT + st.time, 0.0, probability=c.spawn_probability)

@@ -215,6 +215,17 @@ def test_load_runs_keeps_the_largest_budget(tiny_sweep, tmp_path):
     assert any("small" in n and "9 episodes" in n for n in notes)
 
 
+def test_load_runs_follows_linked_run_directories(tiny_sweep, tmp_path):
+    # an arm comparison links runs of two sweeps into one directory instead of copying them
+    arms = tmp_path / "arms"
+    arms.mkdir()
+    src = tiny_sweep / "paper_training_scale0.001"
+    (arms / "a").symlink_to(src / "left_dqn_scratch_seed0", target_is_directory=True)
+    (arms / "b").symlink_to(src / "left_dueling_scratch_seed0", target_is_directory=True)
+    runs, _ = load_runs(arms)
+    assert sorted(r.path.name for r in runs) == ["a", "b"]
+
+
 def test_write_report_on_partial_runs_says_what_is_missing(tiny_sweep, tmp_path):
     report = write_report(tiny_sweep / "paper_training_scale0.001", tmp_path)
     assert set(report["figures"]) == {"fig05_return", "fig06_distance", "fig07_speed"}

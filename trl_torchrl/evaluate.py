@@ -19,7 +19,7 @@ from trl_torchrl import checkpoint
 from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
-from trl_torchrl.transfer import ExpertError, find_expert, load_expert, read_run
+from trl_torchrl.transfer import ExpertError, find_expert, load_expert, read_run, run_files
 
 EVAL_SEED = 1_000_003  # evaluation stream; training streams use the run's seed (small integers)
 
@@ -115,7 +115,7 @@ def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:
 
     runs_dir = Path(runs_dir)
     cells = []
-    metas = [(p.parent, read_run(p.parent)) for p in sorted(runs_dir.glob("**/run.json"))]
+    metas = [(p.parent, read_run(p.parent)) for p in run_files(runs_dir)]
     metas = [(d, m) for d, m in metas if m and m.get("status") == "finished"]
     for algo in sorted({m["algo"] for _, m in metas}):
         for source in TASKS:

@@ -11,6 +11,7 @@ lookup.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,16 @@ def env_specs(env: EnvBase, action: str) -> dict[str, Any]:
     return {"observation_shape": list(obs_shape), "n_actions": int(env.action_spec.space.n), "action": action}
 
 
+def run_files(runs_dir: Path) -> list[Path]:
+    """Every `run.json` under `runs_dir`, sorted, following symbolic links to run directories (`Path.glob("**")`
+    does not before Python 3.13), so a comparison can link runs from several sweeps into one directory."""
+    found = []
+    for parent, _dirs, files in os.walk(runs_dir, followlinks=True):
+        if "run.json" in files:
+            found.append(Path(parent) / "run.json")
+    return sorted(found)
+
+
 def read_run(run_dir: Path) -> dict[str, Any] | None:
     try:
         return json.loads((run_dir / "run.json").read_text())
@@ -44,7 +55,7 @@ def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None =
     `seed` if any, else the newest."""
     runs_dir = Path(runs_dir)
     candidates = []
-    for meta_path in runs_dir.glob("**/run.json"):
+    for meta_path in run_files(runs_dir):
         meta = read_run(meta_path.parent)
         scratch = not (meta or {}).get("transfer", {}).get("source")
         if meta and meta.get("status") == "finished" and meta.get("task") == source and meta.get("algo") == algo \

@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from trl_torchrl.transfer import read_run
+from trl_torchrl.transfer import read_run, run_files
 
 
 @dataclass
@@ -52,7 +52,7 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
     if not root.is_dir():
         raise FileNotFoundError(f"{root} is not a directory: point the report at a sweep or runs directory")
     runs, notes = [], []
-    for meta_path in sorted(root.glob("**/run.json")):
+    for meta_path in run_files(root):
         run_dir = meta_path.parent
         meta = read_run(run_dir)
         if meta is None:

@@ -62,7 +62,7 @@ def _seed_key(seed: int) -> int:
 
 
 class BatchedIntersectionEnv(EnvBase):
-    """B intersection scenes stepped at once in torch (see `trl_torchrl.envs.batched`)."""
+    """B intersection scenes stepped at once (see `trl_torchrl.envs.batched`); `kernel` picks the frame loop."""
 
     batch_locked = True
 

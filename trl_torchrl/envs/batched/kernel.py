@@ -3,9 +3,11 @@
 The torch frame spends its time in hundreds of small tensor ops per frame, each paying dispatch and a pass over
 [B, N, N] or [B, N, 20] memory; here one scene's 20 frames run in a compiled loop that keeps its vehicles in cache,
 and scenes run in parallel (`prange`). The maths, and the order of every step inside a frame, are `dynamics.frame`'s
-(each function below names its torch twin); `tests/test_batched.py` checks the two against each other in float64,
-frame by frame, and the torch path stays the reference and the GPU path. Arithmetic is float64 whatever the state's
-dtype (values are cast back on store).
+(each function below names its torch twin), with three shortcuts that give the same values to rounding: the
+steering-to-slip-angle chain in closed form (`_slip`), arcs' longitudinal coordinates computed only when asked for
+(`_lon`), and the closest-lane search bounded by last frame's lane. `tests/test_batched.py` checks the two kernels
+against each other in float64, frame by frame; the torch path stays the reference and the GPU path. Arithmetic is
+float64 whatever the state's dtype (values are cast back on store).
 """
 
 from __future__ import annotations
@@ -41,8 +43,7 @@ def lane_table(lanes: geo.Lanes) -> tuple[np.ndarray, ...]:
     c = lanes.to(device="cpu", dtype=None)
     cols = [c.circular, c.start[:, 0], c.start[:, 1], c.direction[:, 0], c.direction[:, 1], c.length, c.heading,
             c.center[:, 0], c.center[:, 1], c.radius, c.start_phase, c.sense]
-    table = np.stack([t.double().numpy() for t in cols], 1)
-    # the float32 table's values, in float64: the same road as the torch path of that dtype
+    table = np.stack([t.double().numpy() for t in cols], 1)  # a float32 table's values: that dtype's road
     visit = np.concatenate([np.flatnonzero(~c.circular.numpy()), np.flatnonzero(c.circular.numpy())])
     return (np.ascontiguousarray(table), c.priority.numpy().astype(np.int64), visit.astype(np.int64),
             np.argsort(visit).astype(np.int64))

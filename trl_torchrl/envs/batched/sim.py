@@ -59,7 +59,6 @@ class Simulator:
         if kernel == "numba" and self.device.type != "cpu":
             raise ValueError(f"the numba kernel runs on CPU: use kernel='torch' (or 'auto') on {self.device}")
         self.kernel = kernel
-        self._tables = None
         if kernel == "numba":
             from trl_torchrl.envs.batched import kernel as compiled  # numba: compiled on first use, then cached
 

@@ -7,7 +7,9 @@
 
 Step level: a highway-env scene (spawning off) is copied into the batched simulator at reset, then both run on
 their own with the same actions, for 1 s (one decision) and for the whole episode; errors in position (m), speed
-(m/s) and heading (rad) over every vehicle still on the road, in float64 and in float32 (the backend's default).
+(m/s) and heading (rad) over every vehicle still on the road, in float64 (the default state with the numba
+kernel) and in float32 (the torch kernel's), and the share of scenes whose episode ends the same way (crash,
+arrival or time-out, at the same decision). `--policies ""` runs the step level only.
 
 Distribution level: always brake, always accelerate and uniformly random policies, per task: collision rate,
 arrival rate (at the task's exit), episode length (decisions) and mean ego speed (m/s), with 95% bootstrap
@@ -63,7 +65,9 @@ def errors(st, vehicles, on_road) -> tuple[float, float, float]:
 
 
 def step_level(task: str, scenes: int, dtype: torch.dtype, kernel: str = "auto") -> dict:
-    one, whole = [], []
+    """Errors after 1 s and over the episode (until highway-env's episode ends), and the share of scenes whose
+    episode ends the same way (crashed, arrived, length) on both backends."""
+    one, whole, same = [], [], []
     for seed in range(scenes):
         env = TaskIntersectionEnv(config=highway_config(task, spawn_probability=0.0))
         env.reset(seed=episode_seed(0, seed))
@@ -72,21 +76,31 @@ def step_level(task: str, scenes: int, dtype: torch.dtype, kernel: str = "auto")
         sim.state = st
         actions = np.random.default_rng(seed).integers(0, 3, size=15)
         worst = (0.0, 0.0, 0.0)
-        for t, a in enumerate(actions):
-            _, _, terminated, truncated, _ = env.step(int(a))
-            sim.step(torch.tensor([int(a)]))
-            err = errors(sim.state, vehicles, env.road.vehicles)
-            if t == 0:
-                one.append(err)
-            worst = tuple(max(w, e) for w, e in zip(worst, err))
-            if terminated or truncated:
+        ends: dict[str, tuple] = {}
+        for t, a in enumerate(actions):  # both run to their own episode's end; errors while highway-env runs
+            out = sim.step(torch.tensor([int(a)]))
+            if "highway" not in ends:
+                _, _, terminated, truncated, info = env.step(int(a))
+                err = errors(sim.state, vehicles, env.road.vehicles)
+                if t == 0:
+                    one.append(err)
+                worst = tuple(max(w, e) for w, e in zip(worst, err))
+                if terminated or truncated:
+                    ends["highway"] = (bool(info["crashed"]), bool(info["arrived"]), t + 1)
+            if "batched" not in ends and bool(out["terminated"][0] | out["truncated"][0]):
+                ends["batched"] = (bool(out["crashed"][0]), bool(out["arrived"][0]), t + 1)
+            if len(ends) == 2:
                 break
         whole.append(worst)
+        same.append(ends["highway"] == ends["batched"])
     one_a, whole_a = np.array(one), np.array(whole)
-    return {f"{span}_{what}_{stat}": float(fn(arr[:, k]))
-            for span, arr in (("1s", one_a), ("episode", whole_a))
-            for k, what in enumerate(("position_m", "speed_mps", "heading_rad"))
-            for stat, fn in (("max", np.max), ("median", np.median))}
+    report = {f"{span}_{what}_{stat}": float(fn(arr[:, k]))
+              for span, arr in (("1s", one_a), ("episode", whole_a))
+              for k, what in enumerate(("position_m", "speed_mps", "heading_rad"))
+              for stat, fn in (("max", np.max), ("median", np.median))}
+    report["same_outcome"] = float(np.mean(same))
+    report["scenes"] = scenes
+    return report
 
 
 # -- distribution level -------------------------------------------------------------------------------------------
@@ -157,7 +171,7 @@ def main() -> None:
     parser.add_argument("--highway-episodes", type=int, default=200, help="per task and policy")
     parser.add_argument("--batched-episodes", type=int, default=1000, help="per task and policy")
     parser.add_argument("--policies", default="brake,accelerate,random",
-                        help=f"comma-separated, of {', '.join(POLICIES)} (agent needs --agent)")
+                        help=f"comma-separated, of {', '.join(POLICIES)} (agent needs --agent; '' for none)")
     parser.add_argument("--kernel", default="auto", help="the batched backend's frame kernel: auto, numba or torch")
     parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
     parser.add_argument("--merge", nargs="+", default=[], help="combine these reports (of separate jobs) into --out")
@@ -172,7 +186,7 @@ def main() -> None:
         if args.out:
             write_report(report, Path(args.out))
         return
-    policies = args.policies.split(",")
+    policies = [p for p in args.policies.split(",") if p]  # --policies "": the step level only
     unknown = sorted(set(policies) - set(POLICIES))
     if unknown:
         parser.error(f"unknown policies {unknown}: choose from {', '.join(POLICIES)}")
@@ -190,7 +204,8 @@ def main() -> None:
             print(f"step {task:8s} {name}: 1 s max pos {r['1s_position_m_max']:.2e} m, speed "
                   f"{r['1s_speed_mps_max']:.2e} m/s, heading {r['1s_heading_rad_max']:.2e} rad | episode max pos "
                   f"{r['episode_position_m_max']:.2e} (median {r['episode_position_m_median']:.2e}) m, speed "
-                  f"{r['episode_speed_mps_max']:.2e} m/s, heading {r['episode_heading_rad_max']:.2e} rad", flush=True)
+                  f"{r['episode_speed_mps_max']:.2e} m/s, heading {r['episode_heading_rad_max']:.2e} rad | same "
+                  f"outcome in {r['same_outcome']:.1%} of {r['scenes']} scenes", flush=True)
 
     rng = np.random.default_rng(0)
     for task in tasks:

@@ -369,6 +369,18 @@ def test_batched_evaluation_plays_one_episode_per_scene():
         run_episodes(env, lambda td: td, 10)
 
 
+def test_state_precision_follows_the_kernel():
+    """float64 state with numba (highway-env's yielding ties survive), float32 with torch; the env's outputs are
+    float32 either way."""
+    assert Simulator(SimConfig(), 2, kernel="numba").state.x.dtype == F64
+    assert Simulator(SimConfig(), 2, kernel="torch").state.x.dtype == torch.float32
+    assert Simulator(SimConfig(), 2, dtype=torch.float32, kernel="numba").state.x.dtype == torch.float32
+    env = make_env("left", backend="batched", batch_size=2, seed=0)
+    assert env.base_env.sim.state.x.dtype == F64
+    td = env.rollout(2)
+    assert td["next", "observation"].dtype == td["next", "speed"].dtype == td["next", "reward"].dtype == torch.float32
+
+
 def test_bad_settings_fail_by_name():
     with pytest.raises(ValueError, match="unknown backend"):
         make_env("left", backend="gpu")

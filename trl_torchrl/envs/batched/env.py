@@ -62,12 +62,14 @@ def _seed_key(seed: int) -> int:
 
 
 class BatchedIntersectionEnv(EnvBase):
-    """B intersection scenes stepped at once (see `trl_torchrl.envs.batched`); `kernel` picks the frame loop."""
+    """B intersection scenes stepped at once (see `trl_torchrl.envs.batched`); `kernel` picks the frame loop and
+    `dtype` the simulator state's precision (None: float64 with numba, float32 with torch; see `Simulator`).
+    Observations, rewards and the extra keys are float32 either way."""
 
     batch_locked = True
 
     def __init__(self, task: str, action: str = "accel", batch_size: int = 1, seed: int | None = None,
-                 device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32, max_vehicles: int = 32,
+                 device: str | torch.device = "cpu", dtype: torch.dtype | None = None, max_vehicles: int = 32,
                  kernel: str = "auto", **overrides: Any) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")

@@ -47,11 +47,14 @@ PERCEPTION_DISTANCE = 200.0  # AbstractEnv.PERCEPTION_DISTANCE = 5 * MAX_SPEED
 
 class Simulator:
     """`kernel` steps the frames: "numba" (compiled per scene, CPU; `kernel.py`), "torch" (tensor ops on any device,
-    the reference), "auto" (numba on CPU, torch elsewhere)."""
+    the reference), "auto" (numba on CPU, torch elsewhere). `dtype` of the state: None picks float64 for numba
+    (it computes in float64 anyway, at the same speed) and float32 for torch. float32 rounding of headings turns
+    highway-env's exact yielding ties (vehicles on opposite arms, about a third of its equal-priority conflicts)
+    into decisions by geometry, so a copied scene ends differently more often (fidelity.py's `same_outcome`)."""
 
-    def __init__(self, cfg: SimConfig, batch_size: int, device="cpu", dtype=torch.float32, kernel: str = "auto") -> None:
-        self.cfg, self.batch_size, self.device, self.dtype = cfg, batch_size, torch.device(device), dtype
-        self.lanes = geo.build_lanes(self.device, dtype)
+    def __init__(self, cfg: SimConfig, batch_size: int, device="cpu", dtype: torch.dtype | None = None,
+                 kernel: str = "auto") -> None:
+        self.cfg, self.batch_size, self.device = cfg, batch_size, torch.device(device)
         if kernel not in KERNELS:
             raise ValueError(f"unknown kernel {kernel!r}: valid kernels are {', '.join(KERNELS)}")
         if kernel == "auto":
@@ -59,6 +62,8 @@ class Simulator:
         if kernel == "numba" and self.device.type != "cpu":
             raise ValueError(f"the numba kernel runs on CPU: use kernel='torch' (or 'auto') on {self.device}")
         self.kernel = kernel
+        self.dtype = dtype = dtype or (torch.float64 if kernel == "numba" else torch.float32)
+        self.lanes = geo.build_lanes(self.device, dtype)
         if kernel == "numba":
             from trl_torchrl.envs.batched import kernel as compiled  # numba: compiled on first use, then cached
 

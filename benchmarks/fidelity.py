@@ -14,8 +14,9 @@ arrival or time-out, at the same decision). `--policies ""` runs the step level 
 Distribution level: always brake, always accelerate and uniformly random policies, per task: collision rate,
 arrival rate (at the task's exit), episode length (decisions) and mean ego speed (m/s), with 95% bootstrap
 intervals for each backend and for the difference (batched - highway). highway-env scenes are episodes of stream
-0 (`episode_seed(0, k)`); batched scenes are the first episodes of scenes 0..n-1 of stream 0. The two backends
-draw their scenes from the same distributions but with different random generators, so only distributions compare.
+S (`episode_seed(S, k)`, `--stream S`, default 0); batched scenes are the first episodes of scenes 0..n-1 of stream
+S. The two backends draw their scenes from the same distributions but with different random generators, so only
+distributions compare.
 The `agent` policy is a trained network acting greedily (`--agent`, a checkpoint path with `{task}` in it), run
 through `make_env` with its checkpoint's env settings on the evaluation stream of both backends. `pooled` is each
 metric's difference averaged over the cells, for small biases that no single cell resolves.
@@ -104,12 +105,17 @@ def step_level(task: str, scenes: int, dtype: torch.dtype, kernel: str = "auto")
 
 
 # -- distribution level -------------------------------------------------------------------------------------------
-def highway_episodes(task: str, policy: str, n: int) -> dict[str, np.ndarray]:
+def action_rng(stream: int) -> np.random.Generator:
+    """The random policy's draws; stream 0 keeps the draws of the committed results."""
+    return np.random.default_rng((1, stream) if stream else 1)
+
+
+def highway_episodes(task: str, policy: str, n: int, stream: int = 0) -> dict[str, np.ndarray]:
     env = TaskIntersectionEnv(config=highway_config(task))
-    rng = np.random.default_rng(1)
+    rng = action_rng(stream)
     out = {k: [] for k in ("crashed", "arrived", "length", "speed")}
     for k in range(n):
-        env.reset(seed=episode_seed(0, k))
+        env.reset(seed=episode_seed(stream, k))
         speeds = []
         for a in policy_actions(policy, 100, rng):
             _, _, terminated, truncated, info = env.step(int(a))
@@ -123,13 +129,13 @@ def highway_episodes(task: str, policy: str, n: int) -> dict[str, np.ndarray]:
     return {k: np.asarray(v, dtype=float) for k, v in out.items()}
 
 
-def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto") -> dict[str, np.ndarray]:
+def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto", stream: int = 0) -> dict[str, np.ndarray]:
     """The first episode of each of n scenes (no length bias from a fixed time window)."""
-    env = BatchedIntersectionEnv(task, batch_size=n, seed=0, kernel=kernel)
+    env = BatchedIntersectionEnv(task, batch_size=n, seed=stream, kernel=kernel)
     sim = env.sim
     scenes = torch.arange(n)
     sim.reset(scenes, env.scene_keys(scenes))
-    rng = np.random.default_rng(1)
+    rng = action_rng(stream)
     done = torch.zeros(n, dtype=torch.bool)
     res = {k: torch.zeros(n) for k in ("crashed", "arrived", "length", "speed")}
     speed_sum = torch.zeros(n)
@@ -172,6 +178,8 @@ def main() -> None:
     parser.add_argument("--batched-episodes", type=int, default=1000, help="per task and policy")
     parser.add_argument("--policies", default="brake,accelerate,random",
                         help=f"comma-separated, of {', '.join(POLICIES)} (agent needs --agent; '' for none)")
+    parser.add_argument("--stream", type=int, default=0,
+                        help="seed stream of the fixed-policy episodes (another stream: an independent replication)")
     parser.add_argument("--kernel", default="auto", help="the batched backend's frame kernel: auto, numba or torch")
     parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
     parser.add_argument("--merge", nargs="+", default=[], help="combine these reports (of separate jobs) into --out")
@@ -213,11 +221,11 @@ def main() -> None:
             agent = args.agent.format(task=task)
             t0 = time.perf_counter()
             hw = (agent_episodes(agent, task, "highway", args.highway_episodes) if policy == "agent"
-                  else highway_episodes(task, policy, args.highway_episodes))
+                  else highway_episodes(task, policy, args.highway_episodes, args.stream))
             t_hw = time.perf_counter() - t0
             t0 = time.perf_counter()
             bt = (agent_episodes(agent, task, "batched", args.batched_episodes) if policy == "agent"
-                  else batched_episodes(task, policy, args.batched_episodes, args.kernel))
+                  else batched_episodes(task, policy, args.batched_episodes, args.kernel, args.stream))
             t_bt = time.perf_counter() - t0
             cell = {"highway_seconds": t_hw, "batched_seconds": t_bt}
             line = []

@@ -8,6 +8,11 @@ steering-to-slip-angle chain in closed form (`_slip`), arcs' longitudinal coordi
 (`_lon`), and the closest-lane search bounded by last frame's lane. `tests/test_batched.py` checks the two kernels
 against each other in float64, frame by frame; the torch path stays the reference and the GPU path. Arithmetic is
 float64 whatever the state's dtype (values are cast back on store).
+
+Every helper is inlined (`inline="always"`): a call that passes arrays updates their reference counts atomically,
+and in these few-flop helpers that cost about twice the work itself (the kernel ran 2.9 us per scene-frame with
+calls, 0.96 us inlined, bit for bit the same states). The price is compile time: about 45 s on first use per
+state dtype, then loaded from numba's cache.
 """
 
 from __future__ import annotations
@@ -71,7 +76,7 @@ def _clip(a, lo, hi):
     return min(max(a, lo), hi)
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _heading_at(L, k, s):
     """`geometry.heading_at` / `heading_at_ids`."""
     if L[k, CIRCULAR] > 0.5:
@@ -79,7 +84,7 @@ def _heading_at(L, k, s):
     return L[k, HEAD]
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _position(L, k, s):
     """`geometry.position` on the lane's center line."""
     if L[k, CIRCULAR] > 0.5:
@@ -88,7 +93,7 @@ def _position(L, k, s):
     return L[k, SX] + s * L[k, UX], L[k, SY] + s * L[k, UY]
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _all_lanes(L, x, y, C):
     """`geometry.all_lanes` into C [m, 20, (s, r, lane heading)]: everything for straight lanes, the lateral
     coordinate for arcs; an arc's longitudinal coordinate and heading cost an atan2 and are computed when first
@@ -117,7 +122,7 @@ def _lon(L, C, x, y, i, k):
     return C[i, k, 0]
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _closest_lane(L, visit, rank, C, x, y, i, heading, guess):
     """`geometry.closest_lane`: the lane of least |lat| + distance past the ends + |heading error|, ties to the
     first in visiting order. The distance to `guess` (last frame's lane, nearly always still the closest) bounds
@@ -141,7 +146,7 @@ def _closest_lane(L, visit, rank, C, x, y, i, heading, guess):
     return best_id
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _slip(L, k, s, r, heading, speed):
     """`dynamics.steering_control` in target lane k at (s, r), then the bicycle model's slip angle
     beta = atan(tan(steering) / 2), as (cos beta, sin beta) in closed form. The controller asks for a slip
@@ -149,8 +154,10 @@ def _slip(L, k, s, r, heading, speed):
     slip angle itself, unless the steering saturates at +-pi/3 (tan = +-sqrt(3)). Six inverse and direct
     trigonometric calls per vehicle and frame fewer than the torch path, the same value to rounding."""
     future_heading = _heading_at(L, k, s + speed * TAU_PURSUIT)
-    heading_cmd = math.asin(_clip(-KP_LATERAL * r / _not_zero(speed), -1.0, 1.0))
-    heading_ref = future_heading + _clip(heading_cmd, -math.pi / 4, math.pi / 4)
+    heading_ref = future_heading
+    if r != 0.0:  # on the center line (most vehicles on straight lanes) the correction is asin(0) = 0
+        heading_cmd = math.asin(_clip(-KP_LATERAL * r / _not_zero(speed), -1.0, 1.0))
+        heading_ref = future_heading + _clip(heading_cmd, -math.pi / 4, math.pi / 4)
     heading_rate = KP_HEADING * _wrap(heading_ref - heading)
     u = _clip(LENGTH / 2 / _not_zero(speed) * heading_rate, -1.0, 1.0)
     c = math.sqrt(1.0 - u * u)
@@ -161,7 +168,7 @@ def _slip(L, k, s, r, heading, speed):
     return cos_beta, half_tan * cos_beta
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _front_vehicle(L, C, x, y, i, k):
     """`dynamics._front_vehicle`: the nearest other vehicle on lane k (1 m margin) at or ahead of i's projection
     on it; -1 if none."""
@@ -176,7 +183,7 @@ def _front_vehicle(L, C, x, y, i, k):
     return front
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _idm(L, C, x, y, cos_h, sin_h, speed, target_speed, delta, own, i, front):
     """`dynamics._idm`: IDM acceleration of i behind `front` (-1: free road), the gap along i's own lane."""
     v = speed[i]
@@ -190,7 +197,7 @@ def _idm(L, C, x, y, cos_h, sin_h, speed, target_speed, delta, own, i, front):
     return acc - COMFORT_ACC_MAX * (d_star / _not_zero(gap)) ** 2
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _corners_inside(c1x, c1y, h1, l1, w1, c2x, c2y, h2, l2, w2):
     """`dynamics.corners_inside`."""
     c1, s1, c2, s2 = math.cos(h1), math.sin(h1), math.cos(h2), math.sin(h2)
@@ -202,7 +209,7 @@ def _corners_inside(c1x, c1y, h1, l1, w1, c2x, c2y, h2, l2, w2):
     return False
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _regulate(L, prio, C, x, y, cos_h, sin_h, speed, lane, route, stage, target_speed, yielding, order, ego, P, box):
     """`dynamics.regulate`: release last round's yielders, predict 3 s along the routes, make the lower-priority
     vehicle of every conflicting pair yield (never the ego)."""
@@ -259,12 +266,12 @@ def _regulate(L, prio, C, x, y, cos_h, sin_h, speed, lane, route, stage, target_
             target_speed[i] = 0.0
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _interval_distance(lo_a, hi_a, lo_b, hi_b):
     return lo_b - hi_a if lo_a < lo_b else lo_a - hi_b
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _sat(ax, ay, ca, sa, avx, avy, bx, by, cb, sb, bvx, bvy, dt):
     """`dynamics.sat_collision` for one pair (headings as cos, sin): (intersecting, will intersect within dt,
     separating translation)."""
@@ -294,7 +301,7 @@ def _sat(ax, ay, ca, sa, avx, avy, bx, by, cb, sb, bvx, bvy, dt):
     return intersecting, will, best * sign * tx, best * sign * ty
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _collide(x, y, cos_h, sin_h, speed, crashed, impact_x, impact_y, has_impact, order, dt, last):
     """`dynamics.collide`: crash intersecting pairs; push apart those that will intersect within dt (a vehicle in
     several such pairs keeps the push of the last pair in highway-env's loop order)."""
@@ -376,9 +383,10 @@ def run_frames(L, prio, visit, rank, x, y, heading, speed, alive, crashed, lane,
                 Y[i] = Y[i] + V[i] * (sin_h[i] * cb + cos_h[i] * sb) * dt + (IY[i] if HI[i] else 0.0)
                 Cr[i] = Cr[i] or HI[i]
                 HI[i], IX[i], IY[i] = False, 0.0, 0.0
-                Hd[i] = Hd[i] + V[i] * sb / (LENGTH / 2) * dt
+                h = Hd[i] + V[i] * sb / (LENGTH / 2) * dt
                 V[i] = V[i] + a * dt
-                cos_h[i], sin_h[i] = math.cos(Hd[i]), math.sin(Hd[i])
+                if h != Hd[i]:  # straight wheels or standstill: the heading, and so its cos and sin, stay
+                    Hd[i], cos_h[i], sin_h[i] = h, math.cos(h), math.sin(h)
             _all_lanes(L, X, Y, C)
             for i in range(m):
                 Ln[i] = _closest_lane(L, visit, rank, C, X, Y, i, Hd[i], Ln[i])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import glob
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -48,9 +49,13 @@ def assert_finished(runs: Path, seeds=(0, 1)) -> None:
 # -- Ray ----------------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def ray_head():
-    """A Ray head on this machine (`ray start --head --block`), its address; stopped with its own SIGTERM handler."""
+    """A Ray head on this machine (`ray start --head --block`): its address and the environment a driver needs to
+    join it; stopped with its own SIGTERM handler. `ray start` turns on token authentication, and Ray >= 2.61 no
+    longer makes the token itself: the head and its drivers share one through RAY_AUTH_TOKEN (nothing is written to
+    ~/.ray)."""
     pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="needs pip install 'trl-torchrl[ray]'")
     port = free_port()
+    token = {"RAY_AUTH_TOKEN": secrets.token_hex(32)}
     temp_dir = tempfile.mkdtemp(prefix="trlray")  # short: Ray's unix sockets live under it (108-byte limit)
     log = Path(temp_dir) / "head.log"
     with log.open("w") as log_file:  # the child keeps its own copy of the descriptor
@@ -58,13 +63,14 @@ def ray_head():
             [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--port", str(port),
              "--node-ip-address", "127.0.0.1", "--num-cpus", "2", "--include-dashboard=false",
              "--disable-usage-stats", "--temp-dir", temp_dir, "--block"],
-            stdout=log_file, stderr=subprocess.STDOUT, start_new_session=True)
+            stdout=log_file, stderr=subprocess.STDOUT, start_new_session=True, env={**os.environ, **token})
     try:
         deadline = time.monotonic() + 120
         while "Ray runtime started" not in log.read_text():
             assert head.poll() is None and time.monotonic() < deadline, log.read_text()[-3000:]
             time.sleep(0.5)
-        yield f"127.0.0.1:{port}"
+        # a driver given an explicit address must ask for token authentication
+        yield f"127.0.0.1:{port}", {"RAY_AUTH_MODE": "token", "RAY_USAGE_STATS_ENABLED": "0", **token}
     finally:
         head.send_signal(signal.SIGTERM)  # --block: the head kills the Ray processes it started
         try:
@@ -74,15 +80,11 @@ def ray_head():
         shutil.rmtree(temp_dir, ignore_errors=True)
 
 
-# `ray start` turns on token authentication; a driver given an explicit address must ask for it (the token is in
-# ~/.ray/auth_token, written by the head).
-RAY_DRIVER_ENV = {"RAY_AUTH_MODE": "token", "RAY_USAGE_STATS_ENABLED": "0"}
-
-
 @pytest.mark.ray
 def test_ray_sweep_runs_its_jobs_on_the_cluster(ray_head, tmp_path):
-    out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address={ray_head}", f"runs_dir={tmp_path}",
-                  *SWEEP, env=RAY_DRIVER_ENV)
+    address, driver_env = ray_head
+    out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address={address}", f"runs_dir={tmp_path}",
+                  *SWEEP, env=driver_env)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "Connected to Ray cluster" in out.stderr and "(_run_job pid=" in out.stdout + out.stderr
     assert_finished(tmp_path)
@@ -90,8 +92,9 @@ def test_ray_sweep_runs_its_jobs_on_the_cluster(ray_head, tmp_path):
 
 @pytest.mark.ray
 def test_ray_worker_reports_a_missing_expert(ray_head, tmp_path):
-    out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address={ray_head}", f"runs_dir={tmp_path}",
-                  "transfer.source=straight", *TINY, "seed=0", env=RAY_DRIVER_ENV, timeout=180)
+    address, driver_env = ray_head
+    out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address={address}", f"runs_dir={tmp_path}",
+                  "transfer.source=straight", *TINY, "seed=0", env=driver_env, timeout=180)
     assert out.returncode != 0
     assert f"no finished dueling run of task 'straight' under {tmp_path}" in out.stderr
 

@@ -7,7 +7,7 @@ express (a task name, a positive budget) are in `validate`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -68,6 +68,7 @@ class AlgoConfig:
     bootstrap_timeouts: bool = True  # bootstrap the TD target at the time limit (false: a time-out ends the return)
     loss: str = "l2"  # TD loss: l2 (paper eq. 8) or smooth_l1
     grad_clip: float = 10.0  # max gradient norm
+    compile: bool = False  # train.seeds runs: torch.compile the stacked update (eager with a warning if it fails)
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
 
 
@@ -101,6 +102,7 @@ class TrainConfig:
     checkpoint_every: int = 100  # write checkpoints/last.pt every this many episodes
     resume: bool = False  # continue the run in run_dir from checkpoints/last.pt
     progress: bool = True  # show a progress bar
+    seeds: Optional[list[int]] = None  # train these seeds as K members of one process (batched backend); null: `seed`
 
 
 @dataclass

@@ -123,7 +123,7 @@ def make_env(
             num_threads=1,
             mp_start_method="fork",
             # Without buffers the parent blocks on the pipes; with them it spin-polls shared memory, which takes a
-            # whole core away from the workers on a small machine (measured: 0.96x raw with buffers).
+            # whole core away from the workers on a small machine (results/README.md, Speed).
             use_buffers=False,
         )
         base._task, base._worker_seeds = task, seeds

@@ -10,9 +10,9 @@ against each other in float64, frame by frame; the torch path stays the referenc
 float64 whatever the state's dtype (values are cast back on store).
 
 Every helper is inlined (`inline="always"`): a call that passes arrays updates their reference counts atomically,
-and in these few-flop helpers that cost about twice the work itself (the kernel ran 2.9 us per scene-frame with
-calls, 0.96 us inlined, bit for bit the same states). The price is compile time: about 45 s on first use per
-state dtype, then loaded from numba's cache.
+and in these few-flop helpers that costs more than the work itself; inlined, the states are the same bit for bit.
+The price is compile time on first use per state dtype, then the kernel is loaded from numba's cache. What the
+inlining changed, and the kernel's speed, are measured in results/README.md (Speed; results/speed/).
 """
 
 from __future__ import annotations

@@ -48,10 +48,10 @@ PERCEPTION_DISTANCE = 200.0  # AbstractEnv.PERCEPTION_DISTANCE = 5 * MAX_SPEED
 class Simulator:
     """`kernel` steps the frames: "numba" (compiled per scene, CPU; `kernel.py`), "torch" (tensor ops on any device,
     the reference), "auto" (numba on CPU, torch elsewhere). `dtype` of the state: None picks float64 for numba
-    (it computes in float64 anyway, at the same speed) and float32 for torch. float32 rounding of headings turns
-    highway-env's yielding ties (vehicles on opposite arms: 26% of its equal-priority conflicts are exact ties,
-    `benchmarks/scenes.py`) into decisions by geometry, so a copied scene ends differently more often
-    (`benchmarks/fidelity.py`'s `same_outcome`)."""
+    (it computes in float64 anyway) and float32 for torch. float32 rounding of headings turns highway-env's
+    yielding ties (vehicles on opposite arms, as far "behind" as each other; how often: `benchmarks/scenes.py`)
+    into decisions by geometry, so a copied scene ends differently more often (`benchmarks/fidelity.py`'s
+    `same_outcome`; both measured in results/README.md, results/fidelity/)."""
 
     def __init__(self, cfg: SimConfig, batch_size: int, device="cpu", dtype: torch.dtype | None = None,
                  kernel: str = "auto") -> None:

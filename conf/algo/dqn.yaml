@@ -1,7 +1,7 @@
 # Plain DQN (paper eqs. 7-9): an MLP Q-network; same hyperparameters as dueling so the two compare fairly.
-# Hyperparameters (the paper gives none) follow rl-agents' intersection DQN, adapted to ~8-decision episodes:
-# MLP [128, 128], gamma 0.95 (a 15 s horizon: 0.95^15 = 0.46 still credits arrival), batch 64, buffer 15000,
-# hard target copy every 512 updates; epsilon 1 -> 0.05 over 6000 steps (~750 episodes, under a third of the 20k-step
+# Hyperparameters (the paper gives none) follow rl-agents' intersection DQN, adapted to short episodes (15
+# decisions at most): MLP [128, 128], gamma 0.95 (a 15 s horizon: 0.95^15 = 0.46 still credits arrival), batch 64,
+# buffer 15000, hard target copy every 512 updates; epsilon 1 -> 0.05 over 6000 steps (under a third of the 20k-step
 # learning benchmark, so the greedy policy has most of it to settle); lr 5e-4 with gradient-norm clip 10.
 name: dqn
 num_cells: [128, 128]

@@ -1,7 +1,7 @@
 # Dueling DQN (paper eqs. 10-12): shared trunk, value head V(s) and advantage head A(s, a), Q = V + A - mean A.
-# Hyperparameters (the paper gives none) follow rl-agents' intersection DQN, adapted to ~8-decision episodes:
-# MLP [128, 128], gamma 0.95 (a 15 s horizon: 0.95^15 = 0.46 still credits arrival), batch 64, buffer 15000,
-# hard target copy every 512 updates; epsilon 1 -> 0.05 over 6000 steps (~750 episodes, under a third of the 20k-step
+# Hyperparameters (the paper gives none) follow rl-agents' intersection DQN, adapted to short episodes (15
+# decisions at most): MLP [128, 128], gamma 0.95 (a 15 s horizon: 0.95^15 = 0.46 still credits arrival), batch 64,
+# buffer 15000, hard target copy every 512 updates; epsilon 1 -> 0.05 over 6000 steps (under a third of the 20k-step
 # learning benchmark, so the greedy policy has most of it to settle); lr 5e-4 with gradient-norm clip 10.
 name: dueling
 num_cells: [128, 128]

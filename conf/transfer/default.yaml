@@ -3,7 +3,7 @@
 #   transfer.checkpoint=<path>   an explicit expert checkpoint
 # Defaults: beta0 = 0.8 trusts the expert for most early actions but keeps 20% for the student's own
 # epsilon-greedy rules from the first step, so the replay buffer also sees the student's mistakes; T_tran = 3000
-# steps (~400 episodes) hands over before epsilon ends (T_exp = algo.exploration.steps = 6000), so the
+# steps hands over before epsilon ends (T_exp = algo.exploration.steps = 6000), so the
 # student then explores around the expert's behaviour rather than the random one.
 source: null
 checkpoint: null

@@ -4,11 +4,11 @@
 _target_: hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher
 # submitit's pickled jobs and their stdout/stderr, one folder per SLURM job id, beside the runs.
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j
-# Wall-clock limit of one job, minutes (the 4000-episode main job is estimated at about 40).
+# Wall-clock limit of one job, minutes (how long runs take: results/README.md).
 timeout_min: 120
 # Cores per job: one for the simulator and learner, one spare for Python and I/O; raise it with env.num_workers.
 cpus_per_task: 2
-# Memory per job, GB (a job's 15k-transition replay buffer and networks take well under 1 GB).
+# Memory per job, GB (a job's peak memory, replay buffer and networks included: results/README.md, Speed).
 mem_gb: 4
 # GPUs per job's node: 0 trains on CPU; 1 puts the learner on CUDA (device=auto).
 gpus_per_node: 0

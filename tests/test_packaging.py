@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import site
 import subprocess
 import sys
+import sysconfig
 import venv
+from pathlib import Path
 
 from conftest import REPO
 
@@ -13,9 +16,19 @@ def test_installed_wheel_lists_the_config_groups(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-q",
                     "-w", str(tmp_path / "dist")], check=True, capture_output=True)
     wheel = next((tmp_path / "dist").glob("trl_torchrl-*.whl"))
-    venv.create(tmp_path / "venv", system_site_packages=True, with_pip=True)
+    venv.create(tmp_path / "venv", with_pip=True)
     python = tmp_path / "venv" / "bin" / "python"
     subprocess.run([python, "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True, capture_output=True)
+    # The dependencies come from this interpreter's site-packages (a venv's or the system's; system_site_packages
+    # would see only the base interpreter's). A .pth appends them after the inner venv's own site-packages, so the
+    # wheel's copy is found first, and its lines are plain paths: the editable install's finder there never runs.
+    # Written after the install, so pip does not see this interpreter's trl-torchrl as one to replace.
+    inner = subprocess.run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                           capture_output=True, text=True, check=True).stdout.strip()
+    outer = [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"], *site.getsitepackages()]
+    if site.ENABLE_USER_SITE:
+        outer.append(site.getusersitepackages())
+    (Path(inner) / "outer-interpreter.pth").write_text("\n".join(dict.fromkeys(outer)) + "\n")
     out = subprocess.run([python, "-m", "trl_torchrl.train", "--help"], capture_output=True, text=True,
                          cwd=tmp_path, check=True)
     assert "task: left, right, straight" in out.stdout and "transfer: default" in out.stdout

@@ -2,7 +2,8 @@
 
 Seeding: `set_seed(s)` gives scene b the stream key `mix(s, b)`; its k-th episode is the scene key
 `mix(stream_b, k)`. A scene's episodes depend only on (s, b, k) and its own actions, not on the batch size or on
-when the other scenes reset. `episodes_started` counts the episodes begun per scene.
+when the other scenes reset. `seed_scenes` gives chosen scenes the streams of seeds of their own (scene 0's
+stream of each seed), as Gymnasium seeds sub-envs. `episodes_started` counts the episodes begun per scene.
 """
 
 from __future__ import annotations
@@ -61,6 +62,11 @@ def _seed_key(seed: int) -> int:
     return int(np.random.SeedSequence(int(seed) % 2**128).generate_state(1)[0])
 
 
+def _stream_key(scenes: torch.Tensor, seed_key) -> torch.Tensor:
+    """The stream key of scene index `scenes` under a seed's 32-bit key."""
+    return mix32(mix32(scenes + 0x51ED270B) ^ seed_key)
+
+
 class BatchedIntersectionEnv(EnvBase):
     """B intersection scenes stepped at once (see `trl_torchrl.envs.batched`); `kernel` picks the frame loop and
     `dtype` the simulator state's precision (None: float64 with numba, float32 with torch; see `Simulator`).
@@ -110,9 +116,22 @@ class BatchedIntersectionEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
         scenes = torch.arange(self.batch_size[0], dtype=torch.int64, device=self.device)
-        self._stream = mix32(mix32(scenes + 0x51ED270B) ^ _seed_key(seed))
+        self._stream = _stream_key(scenes, _seed_key(seed))
         self._episodes = torch.zeros_like(self._episodes)
         self._ready = torch.zeros_like(self._ready)
+
+    def seed_scenes(self, scenes: torch.Tensor, seeds: list[int | None]) -> None:
+        """Give scene `scenes[j]` the stream of scene 0 of an env seeded `seeds[j]` (None: a fresh random seed) and
+        restart its episode count: its episodes then depend on its own seed alone, not on its index (Gymnasium's
+        per-sub-env seeds; with batch size 1 this is `set_seed(seeds[0])`)."""
+        scenes = torch.as_tensor(scenes, dtype=torch.int64, device=self.device).reshape(-1)
+        if scenes.numel() != len(seeds):
+            raise ValueError(f"{len(seeds)} seeds for {scenes.numel()} scenes")
+        keys = [_seed_key(int(np.random.SeedSequence().generate_state(1)[0]) if s is None else s) for s in seeds]
+        keys_t = torch.tensor(keys, dtype=torch.int64, device=self.device)
+        self._stream[scenes] = _stream_key(torch.zeros_like(scenes), keys_t)
+        self._episodes[scenes] = 0
+        self._ready[scenes] = False
 
     @property
     def episodes_started(self) -> int:

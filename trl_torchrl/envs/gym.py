@@ -1,0 +1,71 @@
+"""Gymnasium entry points of `trl_torchrl/Intersection-v0` (registered by `import trl_torchrl`).
+
+    gymnasium.make("trl_torchrl/Intersection-v0", task="left")                      # highway-env, the reference
+    gymnasium.make("trl_torchrl/Intersection-v0", task="left", backend="batched")   # one batched-simulator scene
+    gymnasium.make_vec("trl_torchrl/Intersection-v0", num_envs=1024, task="left")   # the batched simulator
+
+`backend=` is a keyword of the env: `make` defaults to "highway"; `make_vec` with the vector entry point (its
+default mode) is the batched simulator ("batched", the only value it takes), and `vectorization_mode="sync"` or
+`"async"` steps `num_envs` envs of `make` (highway-env by default) instead. Every env takes `task` ("left",
+"straight", "right"), `action` ("accel": the paper's {-5, 0, +5} m/s^2; "meta": SLOWER/IDLE/FASTER) and highway-env
+config overrides (e.g. `duration=20`), as `make_env` does; the batched ones also `kernel` and `device`. Every step's
+info has `crashed`, `arrived` (at the task's own exit), `success` (arrived, not crashed), `speed` and `distance`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from trl_torchrl.envs import BACKENDS
+from trl_torchrl.envs.highway import TaskIntersectionEnv
+from trl_torchrl.envs.intersection import highway_config
+
+ENV_ID = "trl_torchrl/Intersection-v0"
+
+
+class HighwayIntersectionEnv(TaskIntersectionEnv):
+    """The highway backend's env with `success` in its info, as the batched envs report it, and the observation
+    space bounded to [-1, 1] where the config normalises and clips the features (highway-env declares it
+    unbounded; the batched simulator always normalises and clips)."""
+
+    def define_spaces(self) -> None:
+        super().define_spaces()
+        obs = self.observation_type
+        if getattr(obs, "normalize", False) and getattr(obs, "clip", False):
+            self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=self.observation_space.shape,
+                                                          dtype=np.float32)
+
+    def _info(self, obs, action=None) -> dict:
+        info = super()._info(obs, action)
+        info["success"] = bool(info["arrived"] and not info["crashed"])
+        return info
+
+
+def make_gym_env(task: str = "left", backend: str = "highway", action: str = "accel",
+                 render_mode: str | None = None, **kwargs: Any) -> gymnasium.Env:
+    """`gymnasium.make`'s entry point: highway-env's intersection for `task`, or (`backend="batched"`) one scene of
+    the batched simulator (which takes `kernel`, `device` and `dtype` in `kwargs`)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}: valid backends are {', '.join(BACKENDS)}")
+    if backend == "batched":
+        from trl_torchrl.envs.batched.gym import BatchedGymEnv
+
+        return BatchedGymEnv(task, action=action, render_mode=render_mode, **kwargs)
+    for key in ("kernel", "device", "dtype"):
+        if key in kwargs:
+            raise ValueError(f"{key}= is for backend='batched'")
+    return HighwayIntersectionEnv(config=highway_config(task, action, **kwargs), render_mode=render_mode)
+
+
+def make_vector_env(num_envs: int = 1, task: str = "left", backend: str = "batched", action: str = "accel",
+                    **kwargs: Any) -> gymnasium.vector.VectorEnv:
+    """`gymnasium.make_vec`'s vector entry point: `num_envs` scenes of the batched simulator in one VectorEnv."""
+    if backend != "batched":
+        raise ValueError(f"make_vec's vector entry point is the batched simulator, not backend={backend!r}: pass "
+                         "vectorization_mode='sync' or 'async' for highway-env sub-envs")
+    from trl_torchrl.envs.batched.gym import IntersectionVectorEnv
+
+    return IntersectionVectorEnv(num_envs, task=task, action=action, **kwargs)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
 import torch
 from conftest import cli, rows, train
 
@@ -67,25 +66,13 @@ def test_wandb_offline_and_tensorboard(tmp_path):
     assert list((tmp_path / "tb" / "logs").rglob("events.out.tfevents.*"))
 
 
-@pytest.mark.parametrize("overrides,message", [
-    (["task=uturn"], "Could not find 'task/uturn'"),
-    (["algo=ppo"], "Could not find 'algo/ppo'"),
-    (["logger=mlflow"], "Could not find 'logger/mlflow'"),
-    (["train.episodez=3"], "Key 'episodez' not in 'TrainConfig'"),
-    (["train.episodes=many"], "Value 'many' of type 'str' could not be converted to Integer"),
-    (["train.episodes=0"], "the training budget must be positive: set train.episodes=N"),
-    (["transfer.source=north"], "valid values are left, straight, right"),
-    (["train.resume=true"], "train.resume=true but"),
-    (["env.collector=async"], "env.collector=async steps env.num_workers >= 2 highway-env processes"),
-    (["env.collector=eager"], "valid values are sync, async"),
-    (["env.backend=batched", "env.kernel=cuda"], "valid values are auto, numba, torch"),
-    (["env.kernel=numba"], "env.kernel picks the batched backend's frame loop: add env.backend=batched"),
-])
-def test_bad_input_is_one_clear_line(tmp_path, overrides, message):
-    out = train(tmp_path, *overrides)
-    assert out.returncode != 0
-    assert message in out.stderr, out.stderr[-2000:]
+def test_bad_input_is_one_clear_line(tmp_path):
+    # The config's errors themselves are checked in-process (tests/test_config.py); this is how the CLI shows one.
+    out = train(tmp_path, "algo.lr=-1")
+    assert out.returncode == 2, out.stderr[-2000:]
     assert "Traceback" not in out.stderr
+    errors = [line for line in out.stderr.splitlines() if line.startswith("error:")]
+    assert errors == ["error: algo.lr must be > 0, got -1.0: e.g. algo.lr=0.0005 (the default)"], out.stderr[-2000:]
 
 
 def test_existing_run_is_never_overwritten(tmp_path):

@@ -6,10 +6,12 @@ express (a task name, a positive budget) are in `validate`.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
 from trl_torchrl.envs.highway import PAPER_CONFIG
@@ -147,6 +149,68 @@ def _one_of(value: Any, valid: tuple | list, what: str, key: str) -> None:
         raise ConfigError(f"unknown {what} {value!r} for {key}: valid values are {', '.join(map(str, valid))}")
 
 
+# Bounds of the schema's numeric fields: (test, the bound as the error states it). Tests are written so that NaN
+# fails them all (a comparison with NaN is false).
+_POSITIVE = (lambda v: v > 0, "> 0")
+_AT_LEAST_ONE = (lambda v: v >= 1, ">= 1")
+_NON_NEGATIVE = (lambda v: v >= 0, ">= 0")
+_PROBABILITY = (lambda v: 0 <= v <= 1, "in [0, 1]")
+_RATE = (lambda v: 0 < v <= 1, "in (0, 1]")
+# Every numeric field but the training budget (train.episodes / train.frames, checked together in `validate`).
+BOUNDS: dict[str, tuple[Any, str]] = {
+    "seed": _NON_NEGATIVE,
+    "env.num_workers": _AT_LEAST_ONE, "env.batch_size": _AT_LEAST_ONE, "env.duration": _POSITIVE,
+    "env.simulation_frequency": _AT_LEAST_ONE, "env.spawn_probability": _PROBABILITY,
+    "env.initial_vehicle_count": _NON_NEGATIVE,
+    "algo.gamma": _PROBABILITY, "algo.lr": _POSITIVE, "algo.batch_size": _AT_LEAST_ONE,
+    "algo.buffer_size": _AT_LEAST_ONE, "algo.warmup_steps": _NON_NEGATIVE, "algo.updates_per_step": _AT_LEAST_ONE,
+    "algo.target_period": _AT_LEAST_ONE, "algo.tau": _RATE, "algo.grad_clip": _POSITIVE,
+    "algo.exploration.eps_init": _PROBABILITY, "algo.exploration.eps_end": _PROBABILITY,
+    "algo.exploration.steps": _AT_LEAST_ONE,
+    "transfer.beta0": _PROBABILITY, "transfer.steps": _AT_LEAST_ONE,
+    "train.eval_every": _NON_NEGATIVE, "train.eval_episodes": _AT_LEAST_ONE, "train.final_eval_episodes": _AT_LEAST_ONE,
+    "train.checkpoint_every": _AT_LEAST_ONE,
+    "experiment.scale": _POSITIVE,
+}
+
+
+@functools.cache
+def _schema() -> Any:
+    return OmegaConf.structured(Config)
+
+
+def _check_bounds(cfg: Any) -> None:
+    for key, (ok, bound) in BOUNDS.items():
+        value = OmegaConf.select(cfg, key)
+        if not ok(value):
+            default = OmegaConf.select(_schema(), key)
+            raise ConfigError(f"{key} must be {bound}, got {value}: e.g. {key}={default} (the default)")
+    cells = list(cfg.algo.num_cells)
+    if not cells or not all(c >= 1 for c in cells):
+        raise ConfigError(f"algo.num_cells must be one or more layer widths >= 1, got {cells}: e.g. "
+                          "algo.num_cells=[128,128]")
+    if cfg.algo.buffer_size < cfg.algo.batch_size:
+        raise ConfigError(f"algo.buffer_size ({cfg.algo.buffer_size}) must hold at least one batch of "
+                          f"algo.batch_size ({cfg.algo.batch_size}): raise algo.buffer_size or lower algo.batch_size")
+
+
+def _check_seeds(cfg: Any) -> None:
+    if cfg.train.seeds is None:
+        return
+    seeds = list(cfg.train.seeds)
+    if not seeds:
+        raise ConfigError("train.seeds is empty: list the seeds to train, e.g. train.seeds=[0,1,2], or drop it")
+    twice = sorted({s for s in seeds if seeds.count(s) > 1})
+    if twice:
+        raise ConfigError(f"train.seeds lists {', '.join(map(str, twice))} more than once: give each seed once")
+    if min(seeds) < 0:
+        raise ConfigError(f"train.seeds must be >= 0, got {min(seeds)}: e.g. train.seeds=[0,1,2]")
+    if cfg.env.backend == "highway":
+        raise ConfigError("train.seeds trains its seeds in one process on env.backend=batched: add "
+                          "env.backend=batched, or run one highway-env process per seed with a Hydra multirun "
+                          f"-m seed={','.join(map(str, seeds))}")
+
+
 def validate(cfg: Any) -> None:
     """Checks that the schema's types cannot express; raises ConfigError with the fix."""
     _one_of(cfg.task.name, tuple(TASKS), "task", "task")
@@ -180,17 +244,5 @@ def validate(cfg: Any) -> None:
             f"the training budget must be positive: set train.episodes=N (got {cfg.train.episodes}) "
             f"or train.frames=N (got {cfg.train.frames})"
         )
-    positive = {
-        "env.num_workers": cfg.env.num_workers, "env.batch_size": cfg.env.batch_size, "algo.batch_size": cfg.algo.batch_size,
-        "algo.buffer_size": cfg.algo.buffer_size, "algo.target_period": cfg.algo.target_period,
-        "algo.exploration.steps": cfg.algo.exploration.steps, "transfer.steps": cfg.transfer.steps,
-        "train.eval_episodes": cfg.train.eval_episodes, "train.final_eval_episodes": cfg.train.final_eval_episodes,
-        "train.checkpoint_every": cfg.train.checkpoint_every, "algo.updates_per_step": cfg.algo.updates_per_step,
-    }
-    for key, value in positive.items():
-        if value <= 0:
-            raise ConfigError(f"{key} must be positive, got {value}: set {key}=<a positive number>")
-    if cfg.experiment.scale <= 0:
-        raise ConfigError(f"experiment.scale must be positive, got {cfg.experiment.scale}: e.g. experiment.scale=0.1")
-    if not 0.0 <= cfg.transfer.beta0 <= 1.0:
-        raise ConfigError(f"transfer.beta0 must be in [0, 1], got {cfg.transfer.beta0}")
+    _check_bounds(cfg)
+    _check_seeds(cfg)

@@ -1,0 +1,130 @@
+"""The trainer's config in-process: Hydra composes it against the schema, `validate` rejects bad values in one line.
+
+The CLI's side (the line printed as `error: ...`, exit status 2) is tests/test_train.py::test_bad_input_is_one_clear_line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+import pytest
+from conftest import REPO
+from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException
+
+from trl_torchrl import config
+from trl_torchrl.config import ConfigError, validate
+
+config.register()
+
+
+def composed(*overrides: str):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def rejected(*overrides: str) -> str:
+    with pytest.raises(ConfigError) as err:
+        validate(composed(*overrides))
+    message = str(err.value)
+    assert "\n" not in message  # printed as one line by the CLI
+    return message
+
+
+@pytest.mark.parametrize("overrides", [
+    [], ["recipe=paper"], ["algo=dqn"], ["env.backend=batched", "env.batch_size=4", "train.eval_backend=batched"],
+    # the bounds themselves are allowed
+    ["algo.gamma=0"], ["algo.gamma=1"], ["algo.tau=1"], ["algo.warmup_steps=0"], ["train.eval_every=0"],
+    ["algo.exploration.eps_init=0", "algo.exploration.eps_end=1"], ["env.spawn_probability=0"],
+    ["env.spawn_probability=1"], ["env.initial_vehicle_count=0"], ["algo.buffer_size=64", "algo.batch_size=64"],
+    ["transfer.beta0=0"], ["train.frames=100", "train.episodes=0"],
+    ["env.backend=batched", "env.batch_size=4", "train.seeds=[0,1,2]"],
+])
+def test_good_configs_validate(overrides):
+    validate(composed(*overrides))
+
+
+@pytest.mark.parametrize("overrides,message", [
+    (["algo.lr=-1"], "algo.lr must be > 0, got -1.0: e.g. algo.lr=0.0005 (the default)"),
+    (["algo.lr=0"], "algo.lr must be > 0"),
+    (["algo.lr=nan"], "algo.lr must be > 0, got nan"),
+    (["algo.gamma=1.5"], "algo.gamma must be in [0, 1], got 1.5: e.g. algo.gamma="),
+    (["algo.gamma=-0.1"], "algo.gamma must be in [0, 1]"),
+    (["algo.batch_size=0"], "algo.batch_size must be >= 1, got 0"),
+    (["algo.buffer_size=0"], "algo.buffer_size must be >= 1"),
+    (["algo.buffer_size=32", "algo.batch_size=64"],
+     "algo.buffer_size (32) must hold at least one batch of algo.batch_size (64): raise algo.buffer_size"),
+    (["algo.warmup_steps=-1"], "algo.warmup_steps must be >= 0, got -1"),
+    (["algo.updates_per_step=0"], "algo.updates_per_step must be >= 1"),
+    (["algo.target_period=0"], "algo.target_period must be >= 1"),
+    (["algo.tau=0"], "algo.tau must be in (0, 1], got 0.0"),
+    (["algo.tau=1.5"], "algo.tau must be in (0, 1]"),
+    (["algo.grad_clip=0"], "algo.grad_clip must be > 0"),
+    (["algo.num_cells=[]"], "algo.num_cells must be one or more layer widths >= 1, got []"),
+    (["algo.num_cells=[64,0]"], "algo.num_cells must be one or more layer widths >= 1, got [64, 0]"),
+    (["algo.exploration.eps_init=1.5"], "algo.exploration.eps_init must be in [0, 1]"),
+    (["algo.exploration.eps_end=-0.1"], "algo.exploration.eps_end must be in [0, 1]"),
+    (["algo.exploration.steps=0"], "algo.exploration.steps must be >= 1"),
+    (["env.duration=0"], "env.duration must be > 0, got 0: e.g. env.duration="),
+    (["env.simulation_frequency=0"], "env.simulation_frequency must be >= 1"),
+    (["env.spawn_probability=1.2"], "env.spawn_probability must be in [0, 1], got 1.2"),
+    (["env.initial_vehicle_count=-1"], "env.initial_vehicle_count must be >= 0"),
+    (["env.num_workers=0"], "env.num_workers must be >= 1"),
+    (["env.backend=batched", "env.batch_size=0"], "env.batch_size must be >= 1"),
+    (["train.eval_every=-1"], "train.eval_every must be >= 0"),
+    (["train.eval_episodes=0"], "train.eval_episodes must be >= 1"),
+    (["train.final_eval_episodes=0"], "train.final_eval_episodes must be >= 1"),
+    (["train.checkpoint_every=0"], "train.checkpoint_every must be >= 1"),
+    (["transfer.beta0=2"], "transfer.beta0 must be in [0, 1], got 2.0"),
+    (["transfer.steps=0"], "transfer.steps must be >= 1"),
+    (["experiment.scale=0"], "experiment.scale must be > 0"),
+    (["seed=-1"], "seed must be >= 0, got -1: e.g. seed=0 (the default)"),
+    (["train.episodes=0"], "the training budget must be positive: set train.episodes=N"),
+    (["train.frames=-1"], "the training budget must be positive"),
+    (["train.seeds=[]"], "train.seeds is empty: list the seeds to train, e.g. train.seeds=[0,1,2], or drop it"),
+    (["env.backend=batched", "train.seeds=[0,1,1]"], "train.seeds lists 1 more than once"),
+    (["env.backend=batched", "train.seeds=[0,-1]"], "train.seeds must be >= 0, got -1"),
+    (["train.seeds=[0,1]"], "add env.backend=batched, or run one highway-env process per seed with a Hydra multirun "
+                            "-m seed=0,1"),
+    (["transfer.source=north"], "valid values are left, straight, right"),
+    (["env.collector=async"], "env.collector=async steps env.num_workers >= 2 highway-env processes"),
+    (["env.collector=eager"], "valid values are sync, async"),
+    (["env.backend=batched", "env.kernel=cuda"], "valid values are auto, numba, torch"),
+    (["env.kernel=numba"], "env.kernel picks the batched backend's frame loop: add env.backend=batched"),
+])
+def test_bad_values_are_one_line_naming_the_field(overrides, message):
+    assert message in rejected(*overrides)
+
+
+@pytest.mark.parametrize("overrides,message", [
+    (["task=uturn"], "Could not find 'task/uturn'"),
+    (["algo=ppo"], "Could not find 'algo/ppo'"),
+    (["logger=mlflow"], "Could not find 'logger/mlflow'"),
+    (["train.episodez=3"], "Key 'episodez' not in 'TrainConfig'"),
+    (["train.episodes=many"], "Value 'many' of type 'str' could not be converted to Integer"),
+])
+def test_unknown_groups_keys_and_wrong_types_fail_to_compose(overrides, message):
+    with pytest.raises(HydraException) as err:
+        composed(*overrides)
+    assert message in f"{err.value} {err.value.__cause__}"
+
+
+def _numeric_fields(node: type, prefix: str = "") -> list[str]:
+    """Dotted keys of the int and float fields of a schema dataclass, nested ones included."""
+    keys = []
+    hints = typing.get_type_hints(node)
+    for f in dataclasses.fields(node):
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            keys += _numeric_fields(kind, f"{prefix}{f.name}.")
+        elif kind in (int, float):
+            keys.append(prefix + f.name)
+    return keys
+
+
+def test_every_numeric_field_of_the_schema_has_a_bound():
+    # a field added to the schema without a bound fails here; the budget pair is checked together in `validate`
+    unchecked = set(_numeric_fields(config.Config)) - set(config.BOUNDS) - {"train.episodes", "train.frames"}
+    assert not unchecked, f"add these to config.BOUNDS: {sorted(unchecked)}"
+    assert "algo.lr" in config.BOUNDS and "env.duration" in config.BOUNDS

@@ -231,3 +231,39 @@ def test_write_report_on_partial_runs_says_what_is_missing(tiny_sweep, tmp_path)
     assert set(report["figures"]) == {"fig05_return", "fig06_distance", "fig07_speed"}
     summary = (tmp_path / "summary.md").read_text()
     assert summary.count("Not drawn: the runs hold no data for it.") == len(FIGURES) - 3
+
+
+def _written_run(run_dir: Path, seed: int, status: str = "finished") -> None:
+    """A run directory as the trainer leaves it, with made-up numbers: enough for the report, without training."""
+    run_dir.mkdir(parents=True)
+    meta = {"status": status, "task": "left", "algo": "dqn", "seed": seed, "transfer": {"source": None},
+            "config": {"train": {"episodes": 4}, "experiment": {"name": "paper_training"}}}
+    (run_dir / "run.json").write_text(json.dumps(meta))
+    pd.DataFrame({"episode": [1, 2, 3, 4], "return": [1.0, 2.0, 3.0, 4.0], "length": [5] * 4,
+                  "distance": [10.0] * 4, "speed": [5.0] * 4, "crashed": [1, 0, 0, 0], "arrived": [0, 1, 1, 1],
+                  "success": [0, 1, 1, 1], "td_loss": [float("nan"), 0.5, 0.4, 0.3]}
+                 ).to_csv(run_dir / "episodes.csv", index=False)
+    final = {"episodes": 2, "success_rate": 0.5, "collision_rate": 0.5, "no_collision_rate": 0.5, "arrival_rate": 0.5,
+             "return": 2.0, "length": 5.0, "distance": 10.0, "speed": 5.0}
+    (run_dir / "eval.json").write_text(json.dumps(final))
+
+
+def test_written_report_names_paths_relative_to_the_working_directory(tmp_path, monkeypatch):
+    sweep_dir = tmp_path / "runs" / "paper_training"
+    _written_run(sweep_dir / "left_dqn_scratch_seed0", 0)
+    _written_run(sweep_dir / "left_dqn_scratch_seed1", 1, status="running")
+    monkeypatch.chdir(tmp_path)
+    report = write_report(sweep_dir.absolute(), tmp_path / "report")
+    assert len(report["runs"]) == 1
+    summary = (tmp_path / "report" / "summary.md").read_text()
+    assert "# Report: `runs/paper_training`" in summary
+    assert "- runs/paper_training/left_dqn_scratch_seed1: not finished (running), skipped" in summary
+    for written in (tmp_path / "report").iterdir():
+        if written.suffix in (".md", ".csv"):
+            assert str(tmp_path) not in written.read_text(), written.name
+    # a directory outside the working directory is named as it was given
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    write_report(sweep_dir, tmp_path / "report2")
+    assert f"# Report: `{sweep_dir}`" in (tmp_path / "report2" / "summary.md").read_text()

@@ -16,7 +16,7 @@ import pandas as pd
 
 from trl_torchrl.report import figures
 from trl_torchrl.report.claims import MIN_SEEDS, Claim, check_claims
-from trl_torchrl.report.runs import Run, load_runs, select
+from trl_torchrl.report.runs import Run, load_runs, select, shown
 from trl_torchrl.report.tables import final_performance, transfer_metrics
 
 __all__ = ["FIGURES", "Run", "build_figures", "load_runs", "select", "write_report"]
@@ -74,7 +74,7 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
     # eval.json files written before train.eval_backend existed were all highway-env evaluations
     sims = sorted({r.eval.get("eval_backend", "highway") for r in runs})
     where = " and ".join({"highway": "in highway-env", "batched": "on the batched backend"}.get(b, b) for b in sims)
-    parts = [f"# Report: `{root}`", "",
+    parts = [f"# Report: `{shown(root)}`", "",
              (f"{len(runs)} finished runs; budgets: {', '.join(budgets) or 'none'}; seeds: "
              f"{', '.join(map(str, seeds)) or 'none'}. The paper trains 4000 episodes per run and reports single "
              "runs; here every number is a mean over seeds with a 95% percentile-bootstrap CI over seeds (no "

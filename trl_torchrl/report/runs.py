@@ -38,6 +38,15 @@ class Run:
         return f"tl-{self.source}" + ("-init" if self.init == "expert" else "")
 
 
+def shown(path: str | Path) -> str:
+    """`path` as a report writes it: relative to the working directory where it lies under it (a report names no
+    machine's absolute paths), else as given. Links are not followed: a linked run keeps the name it has here."""
+    try:
+        return str(Path(path).absolute().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
 def _budget(config: dict[str, Any]) -> str:
     train = config.get("train", {})
     return f"{train['frames']} steps" if train.get("frames") else f"{train.get('episodes')} episodes"
@@ -56,16 +65,16 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
         run_dir = meta_path.parent
         meta = read_run(run_dir)
         if meta is None:
-            notes.append(f"{run_dir}: unreadable run.json, skipped")
+            notes.append(f"{shown(run_dir)}: unreadable run.json, skipped")
             continue
         if meta.get("status") != "finished":
-            notes.append(f"{run_dir}: not finished ({meta.get('status')}), skipped")
+            notes.append(f"{shown(run_dir)}: not finished ({meta.get('status')}), skipped")
             continue
         try:
             episodes = pd.read_csv(run_dir / "episodes.csv")
             final = json.loads((run_dir / "eval.json").read_text())
         except (OSError, ValueError) as err:
-            notes.append(f"{run_dir}: {type(err).__name__} reading episodes.csv/eval.json, skipped")
+            notes.append(f"{shown(run_dir)}: {type(err).__name__} reading episodes.csv/eval.json, skipped")
             continue
         config = meta.get("config", {})
         runs.append(Run(path=run_dir, task=meta["task"], algo=meta["algo"], source=meta["transfer"].get("source"),
@@ -81,11 +90,11 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
         seen: set[int] = set()
         for r in group:
             if r.budget != best:
-                notes.append(f"{r.path}: budget {r.budget}, but the setting also has runs at {best}: left out")
+                notes.append(f"{shown(r.path)}: budget {r.budget}, but the setting also has runs at {best}: left out")
             elif r.seed in seen:
                 # The same seed of one setting twice (e.g. tl_vs_scratch's scratch arm beside paper_training's, at
                 # one budget) is one run repeated, not another sample: keep the first.
-                notes.append(f"{r.path}: seed {r.seed} of this setting already counted, left out")
+                notes.append(f"{shown(r.path)}: seed {r.seed} of this setting already counted, left out")
             else:
                 seen.add(r.seed)
                 kept.append(r)

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from trl_torchrl.transfer import read_run
+from trl_torchrl.runs import read_run
 
 
 def run_grid(jobs: list[list[str]], parallel: int) -> None:

@@ -25,7 +25,7 @@ from _common import run_grid, train_command, write_summary
 from trl_torchrl.envs import make_env
 from trl_torchrl.evaluate import run_episodes, summarize
 from trl_torchrl.report import stats
-from trl_torchrl.transfer import read_run
+from trl_torchrl.runs import read_run
 
 
 def always_accelerate(task: str, episodes: int) -> dict:

@@ -94,7 +94,7 @@ def test_evaluate_builds_the_matrix(expert_runs, tmp_path):
 
 
 def test_lookup_skips_transfer_trained_runs(expert_runs, tmp_path):
-    from trl_torchrl.transfer import find_expert
+    from trl_torchrl.runs import find_expert
 
     runs = tmp_path / "runs"
     shutil.copytree(expert_runs, runs)

@@ -19,9 +19,22 @@ from trl_torchrl import checkpoint
 from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
-from trl_torchrl.transfer import ExpertError, find_expert, load_expert, read_run, run_files
+from trl_torchrl.runs import ExpertError, find_expert, read_run, run_files
+from trl_torchrl.transfer import load_expert
 
 EVAL_SEED = 1_000_003  # evaluation stream; training streams use the run's seed (small integers)
+
+
+def episode_metrics(*, total_reward: Any, length: Any, mean_speed: Any, distance: Any, crashed: Any, arrived: Any,
+                    success: Any = None) -> dict[str, float]:
+    """One episode's record, as evaluations, training logs and the benchmarks keep it: its return, length
+    (decisions), mean ego speed (m/s), distance travelled (m) and how it ended. Values are scalars (Python, numpy or
+    one-element tensors) in whatever precision the caller summed them; `success` defaults to arrived without a
+    crash."""
+    if success is None:
+        success = bool(arrived) and not bool(crashed)
+    return {"return": float(total_reward), "length": int(length), "distance": float(distance),
+            "speed": float(mean_speed), "crashed": float(crashed), "arrived": float(arrived), "success": float(success)}
 
 
 def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int = EVAL_SEED
@@ -36,15 +49,10 @@ def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed
         for _ in range(episodes):
             td = env.rollout(10_000, policy, break_when_any_done=True)
             nxt = td["next"]
-            results.append({
-                "return": float(nxt["reward"].sum()),
-                "length": int(td.shape[0]),
-                "distance": float(nxt["distance"][-1]),
-                "speed": float(nxt["speed"].mean()),
-                "crashed": float(nxt["crashed"][-1]),
-                "arrived": float(nxt["arrived"][-1]),
-                "success": float(nxt["success"][-1]),
-            })
+            results.append(episode_metrics(
+                total_reward=nxt["reward"].sum(), length=td.shape[0], mean_speed=nxt["speed"].mean(),
+                distance=nxt["distance"][-1], crashed=nxt["crashed"][-1], arrived=nxt["arrived"][-1],
+                success=nxt["success"][-1]))
     return results
 
 
@@ -66,9 +74,8 @@ def _batched_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int)
     reward, speed = (nxt[k].reshape(episodes, -1).double() for k in ("reward", "speed"))
     returns, speeds = (reward * first).sum(1), (speed * first).sum(1) / (last + 1)
     ends = {k: at_end(k) for k in ("distance", "crashed", "arrived", "success")}
-    return [{"return": float(returns[b]), "length": int(last[b]) + 1, "distance": float(ends["distance"][b]),
-             "speed": float(speeds[b]), "crashed": float(ends["crashed"][b]), "arrived": float(ends["arrived"][b]),
-             "success": float(ends["success"][b])} for b in range(episodes)]
+    return [episode_metrics(total_reward=returns[b], length=last[b] + 1, mean_speed=speeds[b],
+                            **{k: v[b] for k, v in ends.items()}) for b in range(episodes)]
 
 
 def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:
@@ -135,52 +142,24 @@ def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:
 
 
 def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
-    """Fig. 10 style heat maps (source on x, target on y) and Figs. 8-9 style return bars, one PNG per mode."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Fig. 10 heat maps (target x source) and Figs. 8-9 return bars of the matrix's cells, one PNG each per mode,
+    drawn by the report's figure functions."""
     import pandas as pd
 
-    df = pd.DataFrame(cells)
-    tasks = list(TASKS)
+    from trl_torchrl.report import figures
+
     written = []
-    for mode, sub in df.groupby("mode"):
-        algos = sorted(sub["algo"].unique())
-        for metric in ("no_collision_rate", "success_rate"):
-            fig, axes = plt.subplots(1, len(algos), figsize=(4.2 * len(algos), 3.8), squeeze=False)
-            for ax, algo in zip(axes[0], algos):
-                grid = (sub[sub["algo"] == algo].groupby(["task", "source"])[metric].mean().unstack("source")
-                        .reindex(index=tasks, columns=tasks))
-                ax.imshow(grid.to_numpy(dtype=float), vmin=0, vmax=1, cmap="viridis", origin="lower")
-                for (i, j), v in np.ndenumerate(grid.to_numpy(dtype=float)):
-                    ax.text(j, i, "-" if np.isnan(v) else f"{100 * v:.0f}%", ha="center", va="center",
-                            color="white" if not np.isnan(v) and v < 0.6 else "black")
-                ax.set_xticks(range(3), tasks)
-                ax.set_yticks(range(3), tasks)
-                ax.set_xlabel("source task")
-                ax.set_ylabel("target task")
-                ax.set_title(f"{algo} + TL ({mode.replace('_', '-')})")
-            fig.suptitle(f"{metric.replace('_', ' ')} over {int(sub['episodes'].iloc[0])} evaluation episodes")
-            fig.tight_layout()
-            path = out / f"heatmap_{metric}_{mode}.png"
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
-            written.append(path)
-        sources = [s for s in tasks if s in set(sub["source"])]
-        fig, axes = plt.subplots(1, len(sources), figsize=(4.2 * len(sources), 3.4), squeeze=False)
-        for ax, source in zip(axes[0], sources):
-            part = sub[sub["source"] == source].groupby(["task", "algo"])["return"].mean().unstack("algo")
-            part.reindex(tasks).plot.bar(ax=ax, rot=0, color=[{"dqn": "tab:blue"}.get(a, "tab:orange")
-                                                              for a in part.columns])
-            ax.set_title(f"source: {source} ({mode.replace('_', '-')})")
-            ax.set_xlabel("target task")
-            ax.set_ylabel("mean return")
-        fig.tight_layout()
-        path = out / f"returns_{mode}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+    for mode, sub in pd.DataFrame(cells).groupby("mode"):
+        label, episodes = mode.replace("_", "-"), int(sub["episodes"].iloc[0])
+        drawn = {f"heatmap_{metric}_{mode}": figures.heatmaps(
+                     sub, metric, f"{metric.replace('_', ' ')} over {episodes} evaluation episodes", label)
+                 for metric in ("no_collision_rate", "success_rate")}
+        drawn[f"returns_{mode}"] = figures.return_bars(sub, f"greedy return over {episodes} evaluation episodes",
+                                                       mode=label)
+        for stem, fig in drawn.items():
+            if fig is not None:
+                written.append(out / f"{stem}.png")
+                fig.savefig(written[-1], dpi=110)
     return written
 
 

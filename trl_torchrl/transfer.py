@@ -1,4 +1,4 @@
-"""Finding, loading and checking an expert (a network trained on a source task).
+"""Loading and checking an expert (a network trained on a source task); `runs.find_expert` finds one.
 
 The lookup rule for `transfer.source=<task>`: among the runs under `runs_dir` whose `run.json` says
 `status: finished`, `task: <task>`, the same algo and no transfer of their own (trained from scratch), take the one
@@ -10,8 +10,6 @@ lookup.
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -21,56 +19,13 @@ from torchrl.envs import EnvBase
 
 from trl_torchrl import checkpoint
 from trl_torchrl.modules import make_greedy_policy, make_qnet
-
-
-class ExpertError(RuntimeError):
-    """No usable expert, reported in one line that names the fix."""
+from trl_torchrl.runs import ExpertError
 
 
 def env_specs(env: EnvBase, action: str) -> dict[str, Any]:
     """What an expert must share with a target env: observation shape, number of actions, action space."""
     obs_shape = env.observation_spec["observation"].shape[len(env.batch_size):]
     return {"observation_shape": list(obs_shape), "n_actions": int(env.action_spec.space.n), "action": action}
-
-
-def run_files(runs_dir: Path) -> list[Path]:
-    """Every `run.json` under `runs_dir`, sorted, following symbolic links to run directories (`Path.glob("**")`
-    does not before Python 3.13), so a comparison can link runs from several sweeps into one directory."""
-    found = []
-    for parent, _dirs, files in os.walk(runs_dir, followlinks=True):
-        if "run.json" in files:
-            found.append(Path(parent) / "run.json")
-    return sorted(found)
-
-
-def read_run(run_dir: Path) -> dict[str, Any] | None:
-    try:
-        return json.loads((run_dir / "run.json").read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None = None) -> Path:
-    """The best checkpoint of the finished from-scratch run of `source` with `algo` under `runs_dir`: the one with
-    `seed` if any, else the newest."""
-    runs_dir = Path(runs_dir)
-    candidates = []
-    for meta_path in run_files(runs_dir):
-        meta = read_run(meta_path.parent)
-        scratch = not (meta or {}).get("transfer", {}).get("source")
-        if meta and meta.get("status") == "finished" and meta.get("task") == source and meta.get("algo") == algo \
-                and scratch:
-            best = meta_path.parent / "checkpoints" / "best.pt"
-            if best.is_file():
-                candidates.append((meta.get("seed") == seed, meta.get("finished_at", ""), str(best)))
-    if not candidates:
-        raise ExpertError(
-            f"no finished {algo} run of task {source!r} under {runs_dir}/: train the expert there first "
-            f"(`python -m trl_torchrl.train task={source} algo={algo} runs_dir={runs_dir}`; for an experiment's "
-            "transfer runs, `-m +experiment=paper_training` at the same experiment.scale), "
-            "or name one with transfer.checkpoint=<path>"
-        )
-    return Path(max(candidates)[-1])
 
 
 def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.device

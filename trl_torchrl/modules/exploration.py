@@ -41,6 +41,8 @@ class TransferExploration(TensorDictModuleBase):
         expert: the expert's greedy policy (observation -> action), or None. It is frozen here.
         beta0: initial transfer belief; transfer_steps: T_tran (env steps).
         eps_init, eps_end, exploration_steps, schedule: the epsilon schedule over T_exp.
+        generator: draw the rules and random actions from this generator (one per member of a K-member run, so
+            members explore independently); None: torch's global RNG.
     The schedule position `t` is a buffer: it is saved and restored with the state dict.
     """
 
@@ -55,6 +57,7 @@ class TransferExploration(TensorDictModuleBase):
         eps_end: float = 0.05,
         exploration_steps: int = 10_000,
         schedule: str = "linear",
+        generator: torch.Generator | None = None,
     ) -> None:
         super().__init__()
         if not 0.0 <= beta0 <= 1.0:
@@ -71,6 +74,7 @@ class TransferExploration(TensorDictModuleBase):
         self.beta0, self.transfer_steps = float(beta0), max(int(transfer_steps), 1)
         self.eps_init, self.eps_end = float(eps_init), float(eps_end)
         self.exploration_steps, self.schedule = int(exploration_steps), schedule
+        self.generator = generator
         self.register_buffer("t", torch.zeros((), dtype=torch.int64))
 
     @property
@@ -93,10 +97,15 @@ class TransferExploration(TensorDictModuleBase):
             return tensordict.set("transfer_rule", torch.full_like(action, STUDENT))
         shape = tensordict.batch_size
         # Both uniforms are drawn on every call, so the RNG stream does not depend on which rule fired.
-        use_expert = torch.rand(shape, device=action.device) < self.p_expert
-        use_random = ~use_expert & (torch.rand(shape, device=action.device) < self.eps)
-        spec = self.spec if self.spec.shape == action.shape else self.spec.expand(action.shape)
-        action = torch.where(use_random, spec.rand().to(action.device), action)
+        g = self.generator
+        use_expert = torch.rand(shape, device=action.device, generator=g) < self.p_expert
+        use_random = ~use_expert & (torch.rand(shape, device=action.device, generator=g) < self.eps)
+        if g is None:
+            spec = self.spec if self.spec.shape == action.shape else self.spec.expand(action.shape)
+            random_action = spec.rand().to(action.device)
+        else:
+            random_action = torch.randint(int(self.spec.space.n), action.shape, generator=g).to(action)
+        action = torch.where(use_random, random_action, action)
         if use_expert.any():
             with torch.no_grad():
                 expert_action = self.expert(tensordict.select("observation")).get("action")

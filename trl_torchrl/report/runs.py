@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from trl_torchrl.transfer import read_run, run_files
+from trl_torchrl.runs import read_run, run_files
 
 
 @dataclass

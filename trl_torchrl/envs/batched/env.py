@@ -133,6 +133,18 @@ class BatchedIntersectionEnv(EnvBase):
         self._episodes[scenes] = 0
         self._ready[scenes] = False
 
+    def set_seeds(self, seeds: list[int]) -> None:
+        """Split the scenes into len(seeds) equal groups, group k seeded as a whole env of that size with seeds[k]:
+        scene b of group k then replays scene b of that env (the K members of one training process)."""
+        bsz, k = self.batch_size[0], len(seeds)
+        if k < 1 or bsz % k:
+            raise ValueError(f"{bsz} scenes do not split into {k} equal groups: use a batch size that is a multiple")
+        local = torch.arange(bsz // k, dtype=torch.int64, device=self.device)
+        keys = torch.tensor([_seed_key(s) for s in seeds], dtype=torch.int64, device=self.device)
+        self._stream = mix32(mix32(local + 0x51ED270B).repeat(k) ^ keys.repeat_interleave(bsz // k))
+        self._episodes = torch.zeros_like(self._episodes)
+        self._ready = torch.zeros_like(self._ready)
+
     @property
     def episodes_started(self) -> int:
         """Episodes begun since the last `set_seed`, over all scenes."""

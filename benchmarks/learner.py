@@ -1,0 +1,124 @@
+"""Learner speed: updates/s of today's single-run eager path against the stacked learner, side by side in one run.
+
+    python benchmarks/learner.py [--members 10] [--updates 200] [--threads 1] [--device cpu]
+
+The single-run path is the trainer's (TorchRL `ReplayBuffer.sample` -> `DQNLoss` -> backward -> clip -> Adam ->
+`HardUpdate`); the stacked learner is `trl_torchrl.learn` (`StackedReplay.sample` -> one vmapped update of K
+members), eager and compiled. All on the default recipe's network and batch size, with transitions collected on the
+batched backend. Compile time is excluded from the rates and printed apart. Last line:
+`updates_per_s_eager=... updates_per_s_compiled=... seed_updates_per_s_k10=... speedup_k10=...`, where
+`speedup_k10` is seed-updates/s of the K-member compiled learner over the single-run eager path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from pathlib import Path
+
+import torch
+from hydra import compose, initialize_config_dir
+
+from trl_torchrl.learn.members import build_stacked_learner
+from trl_torchrl.learn.replay import StackedReplay
+from trl_torchrl.train import build_buffer, build_env, build_loss, build_policy
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+warnings.filterwarnings("ignore")
+
+
+def transitions(cfg, frames: int):
+    env = build_env(cfg, 0, 64, "batched")
+    td = env.rollout(frames // 64, break_when_any_done=False).reshape(-1)
+    env.close()
+    return td
+
+
+def single_path(cfg, data, device, updates: int) -> float:
+    env = build_env(cfg, 0, 1, "batched")
+    qnet, greedy, exploration, policy = build_policy(cfg, env, None, None, device)
+    loss, updater = build_loss(cfg, greedy, env)
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg.algo.lr)
+    buffer = build_buffer(cfg, device)
+    buffer.extend(data.select("observation", "action", ("next", "observation"), ("next", "reward"),
+                              ("next", "done"), ("next", "terminated")).to(device))
+
+    def one():
+        sample = buffer.sample()
+        loss_td = loss(sample)
+        optim.zero_grad()
+        loss_td["loss"].backward()
+        torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.algo.grad_clip)
+        optim.step()
+        updater.step()
+        return loss_td["loss"].item()
+
+    for _ in range(10):
+        one()
+    t0 = time.perf_counter()
+    for _ in range(updates):
+        one()
+    return updates / (time.perf_counter() - t0)
+
+
+def stacked(cfg, data, device, members: int, compile: bool, updates: int) -> tuple[float, float | None]:
+    env = build_env(cfg, 0, 1, "batched")
+    learner = build_stacked_learner(cfg, env, list(range(members)), device, compile=compile)
+    gens = [torch.Generator().manual_seed(s) for s in range(members)]
+    replay = StackedReplay(members, cfg.algo.buffer_size, cfg.algo.batch_size, gens, device)
+    nxt = data["next"]
+    replay.extend({"observation": data["observation"].expand(members, *data["observation"].shape),
+                   "action": data["action"].expand(members, -1),
+                   "next_observation": nxt["observation"].expand(members, *nxt["observation"].shape),
+                   "reward": nxt["reward"].squeeze(-1).expand(members, -1),
+                   "terminated": nxt["terminated"].squeeze(-1).float().expand(members, -1)})
+    learner.update(replay.sample())  # compiles, when asked
+    for _ in range(10):
+        learner.update(replay.sample())
+    losses = []
+    t0 = time.perf_counter()
+    for _ in range(updates):
+        losses.append(learner.update(replay.sample())[0])
+    float(torch.stack(losses).sum())  # what the trainer reads back, once per batch of updates
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return updates / (time.perf_counter() - t0), learner.compile_seconds
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--members", type=int, default=10)
+    ap.add_argument("--curve", default="", help="extra member counts for the compiled curve, e.g. 1,10,100")
+    ap.add_argument("--updates", type=int, default=200)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--task", default="left")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched", f"device={args.device}"])
+    data = transitions(cfg, 4096)
+    print(f"recipe: {cfg.algo.name} {cfg.algo.encoder} {list(cfg.algo.num_cells)}, batch {cfg.algo.batch_size}, "
+          f"{args.threads} thread(s), {device}", flush=True)
+    eager = single_path(cfg, data, device, args.updates)
+    print(f"single-run eager path (DQNLoss):  {eager:8.1f} updates/s", flush=True)
+    k1, c1 = stacked(cfg, data, device, 1, True, args.updates)
+    print(f"stacked K=1 compiled:             {k1:8.1f} updates/s (compile {c1 or 0:.1f} s)", flush=True)
+    k10e, _ = stacked(cfg, data, device, args.members, False, max(args.updates // 4, 20))
+    print(f"stacked K={args.members} eager:               {k10e * args.members:8.1f} seed-updates/s", flush=True)
+    k10, c10 = stacked(cfg, data, device, args.members, True, args.updates)
+    print(f"stacked K={args.members} compiled:            {k10 * args.members:8.1f} seed-updates/s "
+          f"(compile {c10 or 0:.1f} s)", flush=True)
+    for k in [int(x) for x in args.curve.split(",") if x]:
+        rate, comp = stacked(cfg, data, device, k, True, args.updates)
+        print(f"curve K={k} compiled: {rate * k:.1f} seed-updates/s ({rate:.1f} updates/s, compile {comp or 0:.1f} s)",
+              flush=True)
+    print(f"updates_per_s_eager={eager:.1f} updates_per_s_compiled={k1:.1f} "
+          f"seed_updates_per_s_k{args.members}={k10 * args.members:.1f} "
+          f"speedup_k{args.members}={k10 * args.members / eager:.2f}")
+
+
+if __name__ == "__main__":
+    main()

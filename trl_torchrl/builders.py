@@ -1,0 +1,145 @@
+"""Builders: each turns one part of the config into a component of the training loop (env, expert, policy, loss,
+buffer, logger, collector), as in TorchRL's reference recipes. `train.py` composes them."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import TensorDictSequential
+from torchrl.collectors import Collector, MultiAsyncCollector
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
+from torchrl.record.loggers import Logger, get_logger
+
+from trl_torchrl.config import ConfigError, env_overrides_from
+from trl_torchrl.envs import make_env, worker_env_fns
+from trl_torchrl.modules import TransferExploration, make_greedy_policy, make_qnet
+from trl_torchrl.runs import ExpertError, find_expert
+from trl_torchrl.transfer import load_expert
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device=cuda but no CUDA device is visible: use device=auto or device=cpu")
+    return torch.device(name)
+
+
+def build_env(cfg: DictConfig, seed: int, num_workers: int, backend: str = "highway"):
+    overrides = env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True))
+    if backend == "batched":  # num_workers scenes in one torch simulator (env.batch_size)
+        return make_env(cfg.task.name, seed=seed, backend="batched", batch_size=num_workers, action=cfg.env.action,
+                        kernel=cfg.env.kernel, **overrides)
+    return make_env(cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **overrides)
+
+
+def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = None):
+    """The expert's frozen greedy policy and record, paired by `seed` (default: cfg.seed); (None, None) without
+    transfer."""
+    t = cfg.transfer
+    if t.source is None and t.checkpoint is None:
+        return None, None
+    path = Path(t.checkpoint) if t.checkpoint else find_expert(t.experts_dir or cfg.runs_dir, t.source,
+                                                               cfg.algo.name, cfg.seed if seed is None else seed)
+    return load_expert(path, env, cfg.env.action, device)
+
+
+def check_init(cfg: DictConfig, expert, expert_record) -> None:
+    """transfer.init=expert needs an expert with the student's network."""
+    if expert is None:
+        raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
+    net = (expert_record["algo"], expert_record["num_cells"], expert_record["encoder"])
+    if net != (cfg.algo.name, list(cfg.algo.num_cells), cfg.algo.encoder):
+        raise ExpertError(f"transfer.init=expert needs the same network: expert is {' '.join(map(str, net))}, "
+                          f"student is {cfg.algo.name} {list(cfg.algo.num_cells)} {cfg.algo.encoder}; "
+                          "use transfer.init=scratch or a matching algo")
+
+
+def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.device):
+    obs_shape = env.observation_spec["observation"].shape[len(env.batch_size):]
+    qnet = make_qnet(cfg.algo.name, obs_shape, int(env.action_spec.space.n), cfg.algo.num_cells,
+                     cfg.algo.encoder).to(device)
+    if cfg.transfer.init == "expert":
+        check_init(cfg, expert, expert_record)
+        qnet.load_state_dict(expert[0].state_dict())
+    action_spec = env.action_spec_unbatched.to(device)  # per scene: the policy sees batches of any size
+    greedy = make_greedy_policy(qnet, action_spec)
+    exploration = build_exploration(cfg, action_spec, expert, device)
+    return qnet, greedy, exploration, TensorDictSequential(greedy, exploration)
+
+
+def build_loss(cfg: DictConfig, greedy, env):
+    loss = DQNLoss(greedy, loss_function=cfg.algo.loss, delay_value=True, double_dqn=cfg.algo.double_dqn,
+                   action_space=env.action_spec_unbatched)
+    loss.make_value_estimator(gamma=cfg.algo.gamma)
+    if cfg.algo.target_update == "hard":
+        updater = HardUpdate(loss, value_network_update_interval=cfg.algo.target_period)
+    else:
+        updater = SoftUpdate(loss, tau=cfg.algo.tau)
+    return loss, updater
+
+
+def build_buffer(cfg: DictConfig, device: torch.device) -> ReplayBuffer:
+    return ReplayBuffer(storage=LazyTensorStorage(cfg.algo.buffer_size, device=device), batch_size=cfg.algo.batch_size)
+
+
+def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | None, state: dict | None,
+                 several: bool = False) -> Logger:
+    """The run's logger; `several`: one of the K members of a process (W&B then opens one run per member)."""
+    backend = cfg.logger.backend
+    kwargs: dict[str, Any] = {}
+    if backend == "wandb":
+        mode = cfg.logger.mode
+        if mode == "auto":
+            mode = "online" if os.environ.get("WANDB_API_KEY") else "offline"
+        tags = [f"task:{cfg.task.name}", f"algo:{cfg.algo.name}", f"seed:{cfg.seed}",
+                f"source:{source or 'none'}", *cfg.logger.tags]
+        setting = run_name.rsplit("_seed", 1)[0]  # the run without its seed: seeds of one setting group together
+        if cfg.experiment.name:
+            tags.append(f"experiment:{cfg.experiment.name}")
+        kwargs["wandb_kwargs"] = {"project": cfg.logger.project, "group": cfg.logger.group or cfg.experiment.name
+                                  or setting, "job_type": setting, "tags": tags, "mode": mode, "dir": str(run_dir),
+                                  "config": OmegaConf.to_container(cfg, resolve=True)}
+        if several:
+            kwargs["wandb_kwargs"]["reinit"] = "create_new"
+        if state is not None:
+            kwargs["wandb_kwargs"].update(id=state.get("local", {}).get("id"), resume="allow")
+            state = None
+    return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=run_name, state_dict=state,
+                      **kwargs)
+
+
+def build_exploration(cfg: DictConfig, action_spec, expert, device: torch.device,
+                      generator: torch.Generator | None = None) -> TransferExploration:
+    x = cfg.algo.exploration
+    return TransferExploration(
+        action_spec, expert, beta0=cfg.transfer.beta0 if expert is not None else 0.0,
+        transfer_steps=cfg.transfer.steps, eps_init=x.eps_init, eps_end=x.eps_end, exploration_steps=x.steps,
+        schedule=x.schedule, generator=generator,
+    ).to(device)
+
+
+def build_collector(cfg: DictConfig, env, policy, workers: int, seed: int, device: torch.device):
+    if cfg.env.collector == "async":
+        # each worker process steps its own scene and policy copy and hands over transitions one at a time, so no
+        # worker waits for a slower one; the order of the transitions is not reproducible
+        fns = worker_env_fns(cfg.task.name, seed=seed, num_workers=workers, action=cfg.env.action,
+                             **env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True)))
+        return MultiAsyncCollector(fns, policy, frames_per_batch=1, total_frames=-1, policy_device=device,
+                                   env_device="cpu", storing_device=device)
+    # the Q-policy keeps no recurrent state, so it needs none of the transforms (InitTracker) TorchRL would add
+    return Collector(env, policy, frames_per_batch=env.batch_size.numel() or 1, total_frames=-1,
+                     policy_device=device, env_device="cpu", storing_device=device,
+                     auto_register_policy_transforms=False, trust_policy=True)
+
+
+def logger_state(cfg: DictConfig, logger: Logger) -> dict[str, Any]:
+    """What a resumed run needs to continue its logs: the logger's state, or the W&B run id to reattach to."""
+    if cfg.logger.backend != "wandb":
+        return logger.state_dict()
+    return {"local": {"id": getattr(getattr(logger, "experiment", None), "id", None)}}

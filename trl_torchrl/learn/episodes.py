@@ -1,0 +1,83 @@
+"""Episode accounting: collector batches in, one episodes.csv row per finished episode out."""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+from tensordict import TensorDictBase
+from torchrl.record.loggers import Logger
+
+from trl_torchrl.modules import RULES
+
+
+class EpisodeTracker:
+    """Accumulates each trajectory's speed and rule counts over collector batches (by the collector's `traj_ids`),
+    and the TD loss / max-Q of the updates since an episode last ended; yields a row when an episode finishes."""
+
+    def __init__(self, wall_time: float = 0.0) -> None:
+        self._acc: dict[int, dict] = defaultdict(lambda: {"speed": 0.0, "rules": np.zeros(3)})
+        self._updates: dict[str, list[float]] = {"loss": [], "max_q": []}
+        self._t0, self._wall0 = time.perf_counter(), wall_time
+
+    def wall_time(self) -> float:
+        """Training wall time, including the time before a resume."""
+        return self._wall0 + time.perf_counter() - self._t0
+
+    def add_updates(self, losses: list[float], max_qs: list[float]) -> None:
+        self._updates["loss"] += losses
+        self._updates["max_q"] += max_qs
+
+    def finished(self, data: TensorDictBase, counters: dict[str, Any], exploration) -> Iterator[dict[str, Any]]:
+        """The rows of the episodes that end in `data` (a flat batch of transitions), numbering them from
+        `counters["episodes"]`, which it advances. The updates since the last finished episode are shared by the
+        episodes ending in this batch."""
+        nxt = data["next"]
+        done = nxt["done"].view(-1)
+        if done.any():
+            means = {k: float(np.mean(v)) if v else float("nan") for k, v in self._updates.items()}
+            self._updates = {"loss": [], "max_q": []}
+        for w, traj in enumerate(data["collector", "traj_ids"].view(-1).tolist()):
+            acc = self._acc[traj]
+            acc["speed"] += float(nxt["speed"][w])
+            acc["rules"][int(data["transfer_rule"][w])] += 1
+            if not done[w]:
+                continue
+            counters["episodes"] += 1
+            length = int(nxt["step_count"][w])
+            episode = self._acc.pop(traj)
+            rules = episode["rules"] / max(episode["rules"].sum(), 1)
+            yield {"episode": counters["episodes"], "frames": counters["frames"],
+                   "return": float(nxt["episode_reward"][w]), "length": length, "distance": float(nxt["distance"][w]),
+                   "speed": episode["speed"] / length, "crashed": int(nxt["crashed"][w]),
+                   "arrived": int(nxt["arrived"][w]), "success": int(nxt["success"][w]), "epsilon": exploration.eps,
+                   "p_expert": exploration.p_expert, **{f"frac_{RULES[k]}": float(rules[k]) for k in RULES},
+                   "td_loss": means["loss"], "max_q": means["max_q"], "wall_time": self.wall_time()}
+
+
+def log_episode(logger: Logger, row: dict[str, Any], step: int) -> None:
+    """train/<field> for every field of the row (frames is the step)."""
+    for k, v in row.items():
+        if k != "frames":
+            logger.log_scalar(f"train/{k}", v, step=step)
+
+
+class Speed:
+    """time/env_steps_per_s and time/updates_per_s since the run (or its resume) started."""
+
+    def __init__(self, frames: int, updates: int) -> None:
+        self._t0, self._frames0, self._updates0 = time.perf_counter(), frames, updates
+        self.update_seconds = 0.0
+
+    def env_steps_per_s(self, frames: int) -> float:
+        return (frames - self._frames0) / max(time.perf_counter() - self._t0, 1e-9)
+
+    def log(self, logger: Logger, frames: int, updates: int) -> float:
+        sps = self.env_steps_per_s(frames)
+        logger.log_scalar("time/env_steps_per_s", sps, step=frames)
+        if self.update_seconds > 0:
+            logger.log_scalar("time/updates_per_s", (updates - self._updates0) / self.update_seconds, step=frames)
+        return sps

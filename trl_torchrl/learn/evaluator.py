@@ -1,0 +1,58 @@
+"""Greedy evaluation during and after training, logged as eval/..., keeping the best network in best.pt."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase
+from torchrl.record.loggers import Logger
+
+from trl_torchrl import checkpoint
+from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
+from trl_torchrl.runs import RunDir
+
+
+class EvalEnvs:
+    """The evaluation envs of a run, built on first use: the highway-env one (or `highway`, given), or batched ones
+    of n scenes (all n episodes stepped together). Each evaluation reseeds its env, so members can share them."""
+
+    def __init__(self, backend: str, make: Callable[[int, str], EnvBase], highway: EnvBase | None = None) -> None:
+        self.backend, self._make, self.highway = backend, make, highway
+        self._batched: dict[int, EnvBase] = {}
+
+    def __call__(self, n: int) -> EnvBase:
+        if self.backend != "batched":
+            if self.highway is None:
+                self.highway = self._make(1, "highway")
+            return self.highway
+        if n not in self._batched:
+            self._batched[n] = self._make(n, "batched")
+        return self._batched[n]
+
+    def close(self) -> None:
+        for env in [*self._batched.values(), *([self.highway] if self.highway is not None else [])]:
+            env.close()
+
+
+class Evaluator:
+    """`evaluator(n, counters)` plays `n` greedy episodes of `policy` on the fixed evaluation scenes (`envs(n)`);
+    logs `eval/...` at `counters["frames"]`; and writes `best.pt` (`best_payload()` plus the metrics) when the
+    (success, return) pair is at least the best so far, which it tracks in `counters`."""
+
+    def __init__(self, policy: TensorDictModuleBase, logger: Logger, run: RunDir, best_payload: Callable[[], dict],
+                 envs: Callable[[int], EnvBase]) -> None:
+        self.policy, self.logger, self.run, self.best_payload, self.envs = policy, logger, run, best_payload, envs
+
+    def __call__(self, n: int, counters: dict[str, Any]) -> dict[str, Any]:
+        metrics = summarize(run_episodes(self.envs(n), self.policy, n))
+        for k, v in metrics.items():
+            self.logger.log_scalar(f"eval/{k}", v, step=counters["frames"])
+        if (metrics["success_rate"], metrics["return"]) >= (counters["best_success"], counters["best_return"]):
+            counters["best_success"], counters["best_return"] = metrics["success_rate"], metrics["return"]
+            checkpoint.save(self.run.best, {**self.best_payload(), "eval": metrics, "counters": dict(counters)})
+        return metrics
+
+
+__all__ = ["EVAL_SEED", "EvalEnvs", "Evaluator"]

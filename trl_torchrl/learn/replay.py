@@ -1,0 +1,60 @@
+"""Replay for K members stepped in lock step: one stacked ring buffer, each member sampling its own stream.
+
+Every collector batch brings each member the same number of transitions, so one write cursor serves all members;
+sampling draws each member's indices from its own `torch.Generator`, so a member's samples depend only on its seed
+and its own data. (TorchRL's buffers sample over the storage's dims jointly, which would couple the members.)
+"""
+
+from __future__ import annotations
+
+import torch
+
+from trl_torchrl.learn.stacked import BATCH_KEYS
+
+
+class StackedReplay:
+    def __init__(self, members: int, capacity: int, batch_size: int, generators: list[torch.Generator],
+                 device: torch.device | str = "cpu") -> None:
+        if len(generators) != members:
+            raise ValueError(f"one generator per member: {members} members, {len(generators)} generators")
+        self.members, self.capacity, self.batch_size = members, int(capacity), int(batch_size)
+        self.generators, self.device = generators, torch.device(device)
+        self.storage: dict[str, torch.Tensor] = {}
+        self.cursor, self.size = 0, 0
+
+    def extend(self, batch: dict[str, torch.Tensor]) -> None:
+        """Append [K, n, ...] transitions (keys BATCH_KEYS)."""
+        n = batch["action"].shape[1]
+        if not self.storage:
+            self.storage = {k: torch.zeros((self.members, self.capacity, *v.shape[2:]), dtype=v.dtype,
+                                           device=self.device) for k, v in batch.items()}
+        idx = (self.cursor + torch.arange(n)) % self.capacity
+        for k, v in batch.items():
+            self.storage[k][:, idx] = v.to(self.device)
+        self.cursor = (self.cursor + n) % self.capacity
+        self.size = min(self.size + n, self.capacity)
+
+    def sample(self) -> dict[str, torch.Tensor]:
+        """[K, batch_size, ...] transitions, uniformly with replacement from what each member has stored."""
+        idx = torch.stack([torch.randint(self.size, (self.batch_size,), generator=g) for g in self.generators])
+        idx = idx.to(self.device)
+        rows = torch.arange(self.members, device=self.device).unsqueeze(1)
+        return {k: v[rows, idx] for k, v in self.storage.items()}
+
+    def member_state_dict(self, k: int) -> dict:
+        return {"storage": {n: v[k, :self.size].clone() for n, v in self.storage.items()}, "cursor": self.cursor,
+                "size": self.size, "generator": self.generators[k].get_state()}
+
+    def load_member_state_dict(self, k: int, state: dict) -> None:
+        """Member k's stored transitions and sampler. The members of a run are checkpointed together, so they share
+        the write cursor; restoring members saved at different points is an error."""
+        stored = state["storage"]
+        if not self.storage:
+            self.storage = {n: torch.zeros((self.members, self.capacity, *v.shape[1:]), dtype=v.dtype,
+                                           device=self.device) for n, v in stored.items()}
+            self.cursor, self.size = state["cursor"], state["size"]
+        if (state["cursor"], state["size"]) != (self.cursor, self.size):
+            raise ValueError("the members' checkpoints were written at different points: resume them one by one")
+        for n, v in stored.items():
+            self.storage[n][k, :self.size] = v.to(self.device)
+        self.generators[k].set_state(state["generator"])

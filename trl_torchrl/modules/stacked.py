@@ -1,0 +1,84 @@
+"""K Q-networks of one architecture as stacked parameters, and a functional forward to vmap over them.
+
+`stack_qnets` stacks the parameters of K `make_qnet` networks (`torch.func.stack_module_state`): each tensor gains a
+leading member dimension. `functional_qnet(algo, encoder)` returns `f(params, observation) -> action_value` for ONE
+member's parameters (the same names as the module's), written in plain tensor ops so that `torch.vmap` maps it over
+members and `torch.compile` fuses it. It computes the function `make_qnet` computes; the ego attention is rewritten
+algebraically (one query, so the key and value projections fold into the query and the weighted sum), which cuts
+its cost without changing the result beyond float rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch.func import stack_module_state
+
+Params = dict[str, torch.Tensor]
+
+TRUNK, HEAD1, HEAD2 = "module.0.module.", "module.1.module.", "module.2.module."
+
+
+def stack_qnets(qnets: Sequence[torch.nn.Module]) -> Params:
+    """The members' parameters stacked along a new leading dimension (detached copies)."""
+    params, _buffers = stack_module_state(list(qnets))
+    return {k: v.detach().clone() for k, v in params.items()}
+
+
+def member_state(params: Params, k: int) -> Params:
+    """Member k's parameters, as `qnet.load_state_dict` takes them."""
+    return {name: p[k].detach().clone() for name, p in params.items()}
+
+
+def _linear(params: Params, prefix: str, x: torch.Tensor) -> torch.Tensor:
+    return F.linear(x, params[prefix + "weight"], params[prefix + "bias"])
+
+
+def _mlp_trunk(params: Params, obs: torch.Tensor) -> torch.Tensor:
+    x = obs.flatten(-2)
+    i = 0
+    while f"{TRUNK}1.{i}.weight" in params:  # Flatten, then MLP(Linear, ReLU, ...) with activate_last_layer
+        x = torch.relu(_linear(params, f"{TRUNK}1.{i}.", x))
+        i += 2
+    return x
+
+
+def _attention_trunk(params: Params, obs: torch.Tensor, heads: int) -> torch.Tensor:
+    # EgoAttention: e = embed(rows); the ego's embedding attends over the present rows (nn.MultiheadAttention);
+    # out(mixed + e_ego).
+    e = torch.relu(_linear(params, f"{TRUNK}embed.0.", obs))
+    e = torch.relu(_linear(params, f"{TRUNK}embed.2.", e))  # [..., n, E]
+    w, b = params[f"{TRUNK}attention.in_proj_weight"], params[f"{TRUNK}attention.in_proj_bias"]
+    dim = e.shape[-1]
+    d = dim // heads
+    wq, wk, wv = w[:dim], w[dim:2 * dim], w[2 * dim:]
+    bq, bv = b[:dim], b[2 * dim:]
+    q = F.linear(e[..., 0, :], wq, bq).unflatten(-1, (heads, d))  # [..., H, d]
+    # q . (Wk e_j + bk) = (Wk^T q) . e_j + q . bk, and the last term is the same for every j: softmax drops it
+    u = torch.einsum("...hd,hde->...he", q, wk.unflatten(0, (heads, d))) / math.sqrt(d)  # [..., H, E]
+    scores = torch.einsum("...he,...ne->...hn", u, e)
+    absent = obs[..., 0] < 0.5
+    absent = torch.cat([torch.zeros_like(absent[..., :1]), absent[..., 1:]], -1)  # the ego row is always there
+    scores = scores.masked_fill(absent.unsqueeze(-2), float("-inf"))
+    a = torch.softmax(scores, -1)
+    # sum_j a_j (Wv e_j + bv) = Wv (sum_j a_j e_j) + bv, as the weights sum to 1
+    m = torch.einsum("...hn,...ne->...he", a, e)
+    o = torch.einsum("...he,hde->...hd", m, wv.unflatten(0, (heads, d))).flatten(-2) + bv
+    mixed = _linear(params, f"{TRUNK}attention.out_proj.", o)
+    return torch.relu(_linear(params, f"{TRUNK}out.0.", mixed + e[..., 0, :]))
+
+
+def functional_qnet(algo: str, encoder: str, heads: int = 2) -> Callable[[Params, torch.Tensor], torch.Tensor]:
+    """`f(params, observation) -> action_value` of one member of `make_qnet(algo, ..., encoder=encoder)`."""
+
+    def f(params: Params, obs: torch.Tensor) -> torch.Tensor:
+        h = _mlp_trunk(params, obs) if encoder == "mlp" else _attention_trunk(params, obs, heads)
+        if algo == "dqn":
+            return _linear(params, HEAD1, h)
+        value, advantage = _linear(params, HEAD1, h), _linear(params, HEAD2, h)
+        return value + advantage - advantage.mean(-1, keepdim=True)
+
+    return f

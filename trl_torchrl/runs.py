@@ -1,0 +1,260 @@
+"""The run directory: its files, their formats, the skip / resume / refuse policy, and lookups over many runs.
+
+    <runs_dir>/<task>_<algo>_<scratch | tl-<source>[-init]>_seed<seed>/
+        run.json            status (running / finished), task, algo, seed, transfer record, the resolved config
+        config.yaml         the resolved config, for people
+        episodes.csv        one row per finished training episode (EPISODE_FIELDS)
+        eval.json           the final greedy evaluation
+        checkpoints/last.pt everything needed to resume;  checkpoints/best.pt  the best evaluated network
+
+Everything that reads or writes these files goes through this module: the trainer, the expert lookup, the report,
+evaluation and the benchmarks.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from trl_torchrl import checkpoint
+from trl_torchrl.config import ConfigError
+
+EPISODE_FIELDS = ["episode", "frames", "return", "length", "distance", "speed", "crashed", "arrived", "success",
+                  "epsilon", "p_expert", "frac_expert", "frac_random", "frac_student", "td_loss", "max_q",
+                  "wall_time"]
+
+
+class ExpertError(RuntimeError):
+    """No usable expert, reported in one line that names the fix."""
+
+
+# -- names ----------------------------------------------------------------------------------------------------
+def default_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
+                     seed: int) -> str:
+    if name:
+        return name
+    if source is None and checkpoint_path is None:
+        tag = "scratch"
+    else:
+        tag = f"tl-{source or 'checkpoint'}" + ("-init" if init == "expert" else "")
+    return f"{task}_{algo}_{tag}_seed{seed}"
+
+
+def member_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
+                    seed: int) -> str:
+    """Member `seed` of a K-member job: what a single run with that seed is called (`<run_name>_seed<seed>` when
+    run_name is set)."""
+    return f"{name}_seed{seed}" if name else default_run_name("", task, algo, source, checkpoint_path, init, seed)
+
+
+def job_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
+                 seed: int, seeds: Any = None) -> str:
+    """The Hydra job directory's name: a single run's, or for `train.seeds` the members' common stem +
+    `_seeds<first>-<last>` (the members' own directories are its siblings)."""
+    if not seeds:
+        return default_run_name(name, task, algo, source, checkpoint_path, init, seed)
+    stem = name or default_run_name("", task, algo, source, checkpoint_path, init, 0).rsplit("_seed", 1)[0]
+    seeds = list(seeds)
+    return f"{stem}_seeds{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"{stem}_seeds{seeds[0]}"
+
+
+def experiment_dir(name: str, scale: float) -> str:
+    """Where an experiment's sweep writes its runs: scaled-down sweeps get their own directory, so a quick look is
+    never mistaken for (or skipped as) the full-budget run."""
+    return name if scale == 1 else f"{name}_scale{scale:g}"
+
+
+def scaled(n: int, scale: float) -> int:
+    """An experiment's budget `n` times `experiment.scale`, at least 1."""
+    return max(1, round(n * scale))
+
+
+def register_resolvers() -> None:
+    OmegaConf.register_new_resolver("trl_run_name", job_run_name, replace=True)
+    OmegaConf.register_new_resolver("trl_scaled", scaled, replace=True)
+    OmegaConf.register_new_resolver("trl_experiment_dir", experiment_dir, replace=True)
+
+
+# -- files ----------------------------------------------------------------------------------------------------
+def write_json(path: Path, payload: dict) -> None:
+    """Atomically: a reader never sees half a file."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2, sort_keys=True))
+    tmp.replace(path)
+
+
+class EpisodeLog:
+    """episodes.csv: one row per finished training episode (kept in step with the checkpoint on resume)."""
+
+    def __init__(self, path: Path, keep_until: int | None) -> None:
+        self.path = path
+        rows = []
+        if keep_until is not None and path.exists():
+            with path.open() as f:
+                rows = [r for r in csv.DictReader(f) if int(r["episode"]) <= keep_until]
+        self._f = path.open("w", newline="")
+        self._w = csv.DictWriter(self._f, fieldnames=EPISODE_FIELDS)
+        self._w.writeheader()
+        self._w.writerows(rows)
+        self._f.flush()
+
+    def write(self, row: dict[str, Any]) -> None:
+        self._w.writerow(row)
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def read_run(run_dir: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads((Path(run_dir) / "run.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def read_eval(run_dir: Path) -> dict[str, Any]:
+    return json.loads((Path(run_dir) / "eval.json").read_text())
+
+
+def is_finished(run_dir: Path) -> bool:
+    return (read_run(run_dir) or {}).get("status") == "finished"
+
+
+class RunDir:
+    """One run's directory, as the trainer writes it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.last = self.path / "checkpoints" / "last.pt"
+        self.best = self.path / "checkpoints" / "best.pt"
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    def start(self, cfg, meta: dict[str, Any], keep_episodes: int | None) -> EpisodeLog:
+        """Write run.json (running) and config.yaml; open episodes.csv, keeping the rows up to `keep_episodes`."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        write_json(self.path / "run.json", {"status": "running", **meta})
+        (self.path / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+        return EpisodeLog(self.path / "episodes.csv", keep_episodes)
+
+    def finish(self, meta: dict[str, Any], final: dict[str, Any], counters: dict[str, Any]) -> None:
+        write_json(self.path / "eval.json", final)
+        write_json(self.path / "run.json", {**meta, "status": "finished",
+                                            "finished_at": datetime.now(timezone.utc).isoformat(),
+                                            "episodes": counters["episodes"], "frames": counters["frames"]})
+
+
+# -- the policy: skip, resume, refuse ---------------------------------------------------------------------------
+def differing_settings(saved: dict[str, Any], now: dict[str, Any], budget: bool = True) -> list[str]:
+    """The config groups in which `now` describes another run than the `saved` config of a run directory.
+
+    A run is its task, algo, env, seed, transfer and (unless resuming) budget; where it looked up its expert, how
+    often it logs or evaluates and which other seeds shared its process do not count. Keys the saved config lacks
+    (fields added to the schema since, at their defaults) do not count either, so runs stay valid across versions."""
+    keys = ["task", "algo", "env", "seed", "transfer"] + (["train"] if budget else [])
+    ignore = {"transfer": {"experts_dir"}, "train": set(now.get("train", {})) - {"episodes", "frames"},
+              "algo": {"compile"}}
+
+    def same(old: Any, new: Any, skip: set = frozenset()) -> bool:
+        if isinstance(old, dict) and isinstance(new, dict):
+            return all(k in skip or k not in new or same(v, new[k]) for k, v in old.items())
+        return old == new
+
+    return [k for k in keys if k in saved and not same(saved[k], now.get(k), ignore.get(k, set()))]
+
+
+@dataclass
+class Plan:
+    """What to do with a run directory: "skip" (finished: its eval), "resume" (from `ckpt`) or "start"."""
+    action: str
+    ckpt: dict[str, Any] | None = None
+    eval: dict[str, Any] | None = None
+
+
+def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_location: Any = "cpu") -> Plan:
+    """The policy for a run directory, given the resolved config `now`: a finished run with the same settings is
+    skipped; a stopped one resumes when asked (`resume`) or when part of a sweep; anything else already there is
+    never overwritten (ConfigError naming the fix)."""
+    if resume and not run.last.is_file():
+        raise ConfigError(f"train.resume=true but {run.last} does not exist: drop train.resume to start this run")
+    meta = read_run(run.path)
+    if meta and meta.get("status") == "finished" and not resume:
+        differ = differing_settings(meta["config"], now)
+        if differ:
+            raise ConfigError(f"{run.path} holds a finished run with other {', '.join(differ)} settings: use "
+                              "run_name=<new name> or another runs_dir for this one")
+        print(f"{run.path} already finished (see its eval.json): skipping; use run_name=<new name> for another run")
+        return Plan("skip", eval=read_eval(run.path))
+    resume = resume or (in_sweep and run.last.is_file())
+    if not resume and (run.last.exists() or (run.path / "episodes.csv").exists()):
+        if not in_sweep:
+            raise ConfigError(f"run directory {run.path} already holds a run: pass train.resume=true to continue it, "
+                              "or run_name=<new name> to start another")
+        print(f"{run.path} stopped before its first checkpoint: starting it again")
+    if not resume:
+        return Plan("start")
+    ckpt = checkpoint.load(run.last, map_location=map_location)
+    differ = differing_settings(ckpt["config"], now, budget=False)
+    if differ:
+        raise ConfigError(f"cannot resume {run.path}: its {', '.join(differ)} settings differ from the ones given "
+                          "now; resume with the original settings or start a new run_name")
+    print(f"{run.path} stopped at episode {ckpt['counters']['episodes']}: resuming it")
+    return Plan("resume", ckpt=ckpt)
+
+
+def resumed_stream_seed(seed: int, episodes: int) -> int:
+    """The scene stream of a resumed parallel run: fresh scenes, reproducible from the seed and the resume point."""
+    return int(np.random.SeedSequence([seed, episodes]).generate_state(1)[0])
+
+
+# -- lookups over many runs ---------------------------------------------------------------------------------------
+def run_files(runs_dir: Path) -> list[Path]:
+    """Every `run.json` under `runs_dir`, sorted, following symbolic links to run directories (`Path.glob("**")`
+    does not before Python 3.13), so a comparison can link runs from several sweeps into one directory."""
+    found = []
+    for parent, _dirs, files in os.walk(runs_dir, followlinks=True):
+        if "run.json" in files:
+            found.append(Path(parent) / "run.json")
+    return sorted(found)
+
+
+def finished_runs(runs_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
+    """(directory, run.json) of every finished run under `runs_dir`."""
+    out = []
+    for meta_path in run_files(Path(runs_dir)):
+        meta = read_run(meta_path.parent)
+        if meta and meta.get("status") == "finished":
+            out.append((meta_path.parent, meta))
+    return out
+
+
+def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None = None) -> Path:
+    """The best checkpoint of the finished from-scratch run of `source` with `algo` under `runs_dir`: the one with
+    `seed` if any (so a sweep over seeds pairs expert and student seeds), else the newest."""
+    runs_dir = Path(runs_dir)
+    candidates = []
+    for run_dir, meta in finished_runs(runs_dir):
+        scratch = not meta.get("transfer", {}).get("source")
+        if meta.get("task") == source and meta.get("algo") == algo and scratch:
+            best = run_dir / "checkpoints" / "best.pt"
+            if best.is_file():
+                candidates.append((meta.get("seed") == seed, meta.get("finished_at", ""), str(best)))
+    if not candidates:
+        raise ExpertError(
+            f"no finished {algo} run of task {source!r} under {runs_dir}/: train the expert there first "
+            f"(`python -m trl_torchrl.train task={source} algo={algo} runs_dir={runs_dir}`; for an experiment's "
+            "transfer runs, `-m +experiment=paper_training` at the same experiment.scale), "
+            "or name one with transfer.checkpoint=<path>"
+        )
+    return Path(max(candidates)[-1])

@@ -16,7 +16,8 @@ import pytest
 from conftest import REPO, TINY, cli, rows
 from nbclient import NotebookClient
 
-from trl_torchrl.report import FIGURES, load_runs, stats, write_report
+from trl_torchrl.report import FIGURES, build_figures, load_runs, stats, write_report
+from trl_torchrl.report.tables import transfer_matrix
 
 SCALE = ["experiment.scale=0.001"]  # budgets shrink to 1-4 episodes; TINY fixes them at 4
 
@@ -233,18 +234,19 @@ def test_write_report_on_partial_runs_says_what_is_missing(tiny_sweep, tmp_path)
     assert summary.count("Not drawn: the runs hold no data for it.") == len(FIGURES) - 3
 
 
-def _written_run(run_dir: Path, seed: int, status: str = "finished") -> None:
+def _written_run(run_dir: Path, seed: int, status: str = "finished", task: str = "left", algo: str = "dqn",
+                 source: str | None = None, success: float = 0.5, ret: float = 2.0) -> None:
     """A run directory as the trainer leaves it, with made-up numbers: enough for the report, without training."""
     run_dir.mkdir(parents=True)
-    meta = {"status": status, "task": "left", "algo": "dqn", "seed": seed, "transfer": {"source": None},
+    meta = {"status": status, "task": task, "algo": algo, "seed": seed, "transfer": {"source": source},
             "config": {"train": {"episodes": 4}, "experiment": {"name": "paper_training"}}}
     (run_dir / "run.json").write_text(json.dumps(meta))
     pd.DataFrame({"episode": [1, 2, 3, 4], "return": [1.0, 2.0, 3.0, 4.0], "length": [5] * 4,
                   "distance": [10.0] * 4, "speed": [5.0] * 4, "crashed": [1, 0, 0, 0], "arrived": [0, 1, 1, 1],
                   "success": [0, 1, 1, 1], "td_loss": [float("nan"), 0.5, 0.4, 0.3]}
                  ).to_csv(run_dir / "episodes.csv", index=False)
-    final = {"episodes": 2, "success_rate": 0.5, "collision_rate": 0.5, "no_collision_rate": 0.5, "arrival_rate": 0.5,
-             "return": 2.0, "length": 5.0, "distance": 10.0, "speed": 5.0}
+    final = {"episodes": 2, "success_rate": success, "collision_rate": 0.5, "no_collision_rate": 0.5,
+             "arrival_rate": 0.5, "return": ret, "length": 5.0, "distance": 10.0, "speed": 5.0}
     (run_dir / "eval.json").write_text(json.dumps(final))
 
 
@@ -267,3 +269,34 @@ def test_written_report_names_paths_relative_to_the_working_directory(tmp_path, 
     monkeypatch.chdir(elsewhere)
     write_report(sweep_dir, tmp_path / "report2")
     assert f"# Report: `{sweep_dir}`" in (tmp_path / "report2" / "summary.md").read_text()
+
+
+def test_transfer_figures_and_matrix_from_runs(tmp_path):
+    runs_dir = tmp_path / "runs"
+    for seed, success in ((0, 0.2), (1, 0.6)):
+        for algo in ("dqn", "dueling"):
+            _written_run(runs_dir / f"left_{algo}_tl-straight_seed{seed}", seed, algo=algo, source="straight",
+                         success=success, ret=seed + 1.0)
+            _written_run(runs_dir / f"left_{algo}_scratch_seed{seed}", seed, algo=algo)
+    runs, _ = load_runs(runs_dir)
+    matrix = transfer_matrix(runs, "dueling")
+    assert matrix.index.tolist() == ["left"] and matrix.columns.tolist() == ["straight"]
+    assert matrix.loc["left", "straight"] == pytest.approx(0.4)  # mean over the two seeds
+    assert transfer_matrix([r for r in runs if r.source is None], "dueling").empty
+    built = build_figures(runs, window=2)
+    assert {"fig08_09_transfer_return", "fig10_success_heatmap", "fig10_no_collision_heatmap"} <= set(built)
+    bars = built["fig08_09_transfer_return"].axes[0]
+    assert sorted(round(p.get_height(), 6) for p in bars.patches) == [1.5, 1.5]  # mean return of seeds 0 and 1
+    assert len(bars.collections) == 2 + 2  # a CI per bar (two seeds), a from-scratch tick per bar
+
+
+def test_bootstrap_draws_from_a_given_generator_in_turn():
+    x, y = np.arange(10.0), np.arange(5.0, 15.0)
+    rng = np.random.default_rng(7)
+    first, second = stats.bootstrap_ci(x, 200, seed=rng), stats.diff_ci(y, x, 200, seed=rng)
+    again = np.random.default_rng(7)
+    boot = x[again.integers(0, 10, (200, 10))].mean(1)
+    assert first[1:] == tuple(np.percentile(boot, [2.5, 97.5]))  # exactly the 2.5 and 97.5 percentiles
+    diff = y[again.integers(0, 10, (200, 10))].mean(1) - x[again.integers(0, 10, (200, 10))].mean(1)
+    assert second == (5.0, *np.percentile(diff, [2.5, 97.5]))
+    assert stats.bootstrap_ci(x, 200, seed=3) == stats.bootstrap_ci(x, 200, seed=3)  # an int: the same each call

@@ -7,11 +7,12 @@ functions serve scripts, headless CI and notebooks."""
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
 from trl_torchrl.report import stats
 from trl_torchrl.report.runs import Run, select
-from trl_torchrl.report.tables import transfer_matrix
+from trl_torchrl.report.tables import cell_matrix, transfer_cells
 
 TASKS = ("left", "straight", "right")
 ALGO_LABEL = {"dqn": "DQN", "dueling": "dueling DQN"}
@@ -50,11 +51,13 @@ def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100
     return fig
 
 
-def transfer_bars(runs: list[Run]) -> Figure | None:
-    """Figs. 8-9: final greedy return of transfer runs, one panel per source task, bars per target task and algo
-    (95% CI over seeds as error bars); the from-scratch mean of each target at the same budget is the black tick."""
-    tl = [r for r in runs if r.source is not None and r.init == "scratch"]
-    sources = [s for s in TASKS if select(tl, source=s)]
+def return_bars(cells: pd.DataFrame, title: str, scratch: dict[tuple, float] | None = None, mode: str = ""
+                ) -> Figure | None:
+    """Figs. 8-9: greedy `return` of `cells` (rows with source, algo, task: transfer runs, or the evaluations of
+    `python -m trl_torchrl.evaluate --matrix`), one panel per source task, bars per target task and algo: the mean
+    over a bar's rows with its 95% CI (over seeds, from 2 rows); `scratch[(source, algo, target)]` is drawn as a
+    black tick. `mode` labels the panels."""
+    sources = [s for s in TASKS if not cells.empty and (cells["source"] == s).any()]
     if not sources:
         return None
     fig = Figure(figsize=(max(6.0, 4.2 * len(sources)), 3.6))
@@ -63,33 +66,31 @@ def transfer_bars(runs: list[Run]) -> Figure | None:
     for ax, source in zip(axes[0], sources):
         for k, algo in enumerate(ALGO_LABEL):
             for i, target in enumerate(TASKS):
-                group = select(tl, source=source, algo=algo, task=target)
-                if not group:
+                group = cells[(cells["source"] == source) & (cells["algo"] == algo) & (cells["task"] == target)]
+                if group.empty:
                     continue
-                mean, lo, hi = stats.bootstrap_ci([r.eval["return"] for r in group])
+                mean, lo, hi = stats.bootstrap_ci(group["return"].to_numpy(dtype=float))
                 err = None if np.isnan(lo) else [[mean - lo], [hi - mean]]
                 x = i + (k - 0.5) * width
                 ax.bar(x, mean, width, color=ALGO_COLOR[algo], yerr=err, capsize=3, label=f"{ALGO_LABEL[algo]} + TL")
-                base = select(runs, source=None, algo=algo, task=target, budget=group[0].budget)
-                if base:
-                    ax.hlines(np.mean([r.eval["return"] for r in base]), x - width / 2, x + width / 2, color="k")
+                if (source, algo, target) in (scratch or {}):
+                    ax.hlines(scratch[(source, algo, target)], x - width / 2, x + width / 2, color="k")
         ax.set_xticks(range(len(TASKS)), [f"target: {t}" for t in TASKS])
         ax.set_xlim(-0.6, len(TASKS) - 0.4)
-        ax.set(title=f"source: {source}", ylabel="final greedy return")
+        ax.set(title=f"source: {source}" + (f" ({mode})" if mode else ""), ylabel="final greedy return")
         ax.grid(alpha=0.3, axis="y")
         handles, labels = ax.get_legend_handles_labels()
         uniq = dict(zip(labels, handles))  # one entry per algo, not per bar
         ax.legend(uniq.values(), uniq.keys(), fontsize=8)
-    fig.suptitle("Final greedy return after transfer\n(bars: mean over seeds, 95% CI; black tick: from scratch)",
-                 fontsize=10)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
 
 
-def transfer_heatmaps(runs: list[Run], metric: str = "success_rate") -> Figure | None:
-    """Fig. 10: final greedy `metric` of transfer runs, target task (rows) x source task (columns), DQN + TL and
-    dueling + TL side by side."""
-    frames = {a: transfer_matrix(runs, a, metric) for a in ALGO_LABEL}
+def heatmaps(cells: pd.DataFrame, metric: str, title: str, mode: str = "") -> Figure | None:
+    """Fig. 10: mean `metric` of `cells` (rows as for `return_bars`), target task (rows) x source task (columns),
+    DQN + TL and dueling + TL side by side. `mode` labels the panels."""
+    frames = {a: cell_matrix(cells[cells["algo"] == a], metric) for a in ALGO_LABEL if not cells.empty}
     frames = {a: f for a, f in frames.items() if not f.empty}
     if not frames:
         return None
@@ -99,16 +100,35 @@ def transfer_heatmaps(runs: list[Run], metric: str = "success_rate") -> Figure |
         im = ax.imshow(frame.to_numpy(), vmin=0, vmax=1, cmap="viridis")
         ax.set_xticks(range(frame.shape[1]), frame.columns)
         ax.set_yticks(range(frame.shape[0]), frame.index)
-        ax.set(xlabel="source task", ylabel="target task", title=f"{ALGO_LABEL[algo]} + TL")
+        ax.set(xlabel="source task", ylabel="target task",
+               title=f"{ALGO_LABEL[algo]} + TL" + (f" ({mode})" if mode else ""))
         for i in range(frame.shape[0]):
             for j in range(frame.shape[1]):
                 v = frame.iat[i, j]
                 if not np.isnan(v):
                     ax.text(j, i, f"{v:.2f}", ha="center", va="center", color="w" if v < 0.6 else "k")
         fig.colorbar(im, ax=ax, fraction=0.046)
-    fig.suptitle(f"{metric.replace('_', ' ')} after transfer (mean over seeds)", fontsize=10)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def transfer_bars(runs: list[Run]) -> Figure | None:
+    """Figs. 8-9 from runs: final greedy return of transfer runs (95% CI over seeds); the from-scratch mean of each
+    target at the same budget is the black tick."""
+    cells = transfer_cells(runs)
+    scratch = {}
+    for (source, algo, target), group in ([] if cells.empty else cells.groupby(["source", "algo", "task"])):
+        base = select(runs, source=None, algo=algo, task=target, budget=group["budget"].iloc[0])
+        if base:
+            scratch[(source, algo, target)] = float(np.mean([r.eval["return"] for r in base]))
+    return return_bars(cells, "Final greedy return after transfer\n(bars: mean over seeds, 95% CI; black tick: from "
+                              "scratch)", scratch)
+
+
+def transfer_heatmaps(runs: list[Run], metric: str = "success_rate") -> Figure | None:
+    """Fig. 10 from runs: final greedy `metric` of transfer runs (mean over seeds)."""
+    return heatmaps(transfer_cells(runs), metric, f"{metric.replace('_', ' ')} after transfer (mean over seeds)")
 
 
 def _arms(runs: list[Run], task: str, algo: str) -> dict[str, list[Run]]:

@@ -14,6 +14,15 @@ from scipy import stats as scipy_stats
 
 N_BOOT = 5000
 LEVEL = 0.95
+# `seed` of the intervals below: an int starts a fresh generator per interval (the same interval every call); a
+# numpy Generator is drawn from in turn, so many intervals in a row continue one stream.
+Seed = int | np.random.Generator
+
+
+def _bounds(boot: np.ndarray, level: float, axis: int | None = None) -> np.ndarray:
+    """The percentile interval of the bootstrap draws `boot`; 50 -+ 50 * level is exact at 0.95 (2.5, 97.5), where
+    50 * (1 -+ level) is not."""
+    return np.percentile(boot, [50 - 50 * level, 50 + 50 * level], axis=axis)
 
 
 def iqm(x: Sequence[float]) -> float:
@@ -22,7 +31,7 @@ def iqm(x: Sequence[float]) -> float:
     return float(scipy_stats.trim_mean(x, 0.25)) if x.size else float("nan")
 
 
-def bootstrap_ci(x: Sequence[float], n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0
+def bootstrap_ci(x: Sequence[float], n_boot: int = N_BOOT, level: float = LEVEL, seed: Seed = 0
                  ) -> tuple[float, float, float]:
     """(mean, low, high): the mean of `x` and its percentile-bootstrap interval (NaN bounds below 2 values)."""
     x = np.asarray(x, dtype=float)
@@ -32,11 +41,11 @@ def bootstrap_ci(x: Sequence[float], n_boot: int = N_BOOT, level: float = LEVEL,
         return float(x.mean()), float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     boot = x[rng.integers(0, x.size, (n_boot, x.size))].mean(1)
-    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+    lo, hi = _bounds(boot, level)
     return float(x.mean()), float(lo), float(hi)
 
 
-def diff_ci(a: Sequence[float], b: Sequence[float], n_boot: int = N_BOOT, level: float = LEVEL, seed: int = 0
+def diff_ci(a: Sequence[float], b: Sequence[float], n_boot: int = N_BOOT, level: float = LEVEL, seed: Seed = 0
             ) -> tuple[float, float, float]:
     """(mean(a) - mean(b), low, high), resampling the two groups independently (NaN bounds if either has < 2)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
@@ -47,12 +56,12 @@ def diff_ci(a: Sequence[float], b: Sequence[float], n_boot: int = N_BOOT, level:
         return estimate, float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     boot = a[rng.integers(0, a.size, (n_boot, a.size))].mean(1) - b[rng.integers(0, b.size, (n_boot, b.size))].mean(1)
-    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+    lo, hi = _bounds(boot, level)
     return estimate, float(lo), float(hi)
 
 
 def pooled_diff_ci(pairs: Sequence[tuple[Sequence[float], Sequence[float]]], n_boot: int = N_BOOT,
-                   level: float = LEVEL, seed: int = 0) -> tuple[float, float, float]:
+                   level: float = LEVEL, seed: Seed = 0) -> tuple[float, float, float]:
     """The mean over cells of mean(a) - mean(b), for (a, b) per cell, with seeds resampled within each cell (NaN
     bounds if any cell has an arm with < 2 values)."""
     pairs = [(np.asarray(a, dtype=float), np.asarray(b, dtype=float)) for a, b in pairs]
@@ -64,7 +73,7 @@ def pooled_diff_ci(pairs: Sequence[tuple[Sequence[float], Sequence[float]]], n_b
     rng = np.random.default_rng(seed)
     boot = np.mean([a[rng.integers(0, a.size, (n_boot, a.size))].mean(1)
                     - b[rng.integers(0, b.size, (n_boot, b.size))].mean(1) for a, b in pairs], axis=0)
-    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)])
+    lo, hi = _bounds(boot, level)
     return estimate, float(lo), float(hi)
 
 
@@ -78,7 +87,7 @@ def smooth(x: Sequence[float], window: int) -> np.ndarray:
     return (c[1:] - c[np.arange(1, x.size + 1) - n]) / n
 
 
-def curve_band(curves: Sequence[Sequence[float]], n_boot: int = 1000, level: float = LEVEL, seed: int = 0
+def curve_band(curves: Sequence[Sequence[float]], n_boot: int = 1000, level: float = LEVEL, seed: Seed = 0
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean across seeds of curves cut to the shortest, with a pointwise bootstrap band (NaN for one seed)."""
     n = min(len(c) for c in curves)
@@ -88,7 +97,7 @@ def curve_band(curves: Sequence[Sequence[float]], n_boot: int = 1000, level: flo
         return mean, np.full(n, np.nan), np.full(n, np.nan)
     rng = np.random.default_rng(seed)
     boot = y[rng.integers(0, len(y), (n_boot, len(y)))].mean(1)
-    lo, hi = np.percentile(boot, [50 * (1 - level), 50 * (1 + level)], axis=0)
+    lo, hi = _bounds(boot, level, axis=0)
     return mean, lo, hi
 
 

@@ -72,17 +72,28 @@ def transfer_metrics(runs: list[Run], threshold: float = 0.5, window: int = 100,
     return pd.DataFrame(rows)
 
 
-def transfer_matrix(runs: list[Run], algo: str, metric: str = "success_rate") -> pd.DataFrame:
-    """Mean final `metric` of the transfer runs of `algo`: rows target task, columns source task (weight reuse
-    runs excluded; the paper's matrix is the three-rule transfer)."""
-    cells = defaultdict(list)
-    for r in runs:
-        if r.algo == algo and r.source is not None and r.init == "scratch":
-            cells[(r.task, r.source)].append(r.eval[metric])
-    if not cells:
+def transfer_cells(runs: list[Run]) -> pd.DataFrame:
+    """One row per transfer run (weight reuse runs excluded; the paper's matrix is the three-rule transfer): its
+    task, source, algo, budget and final greedy metrics, the form `figures.return_bars` and `cell_matrix` read."""
+    return pd.DataFrame([{**r.eval, "task": r.task, "source": r.source, "algo": r.algo, "budget": r.budget}
+                         for r in runs if r.source is not None and r.init == "scratch"])
+
+
+def cell_matrix(cells: pd.DataFrame, metric: str = "success_rate") -> pd.DataFrame:
+    """Mean `metric` over the rows of `cells` (any rows with task, source and `metric`: transfer runs, or the
+    evaluations of `python -m trl_torchrl.evaluate --matrix`): rows target task, columns source task, those without
+    a value left out."""
+    if cells.empty:
         return pd.DataFrame()
     tasks = ["left", "straight", "right"]
     frame = pd.DataFrame(np.nan, index=pd.Index(tasks, name="target"), columns=pd.Index(tasks, name="source"))
-    for (target, source), values in cells.items():
-        frame.loc[target, source] = float(np.mean(values))
+    for (target, source), group in cells.groupby(["task", "source"]):
+        frame.loc[target, source] = float(np.mean(group[metric].to_numpy(dtype=float)))
     return frame.dropna(how="all").dropna(axis=1, how="all")
+
+
+def transfer_matrix(runs: list[Run], algo: str, metric: str = "success_rate") -> pd.DataFrame:
+    """Mean final `metric` of the transfer runs of `algo`: rows target task, columns source task (weight reuse
+    runs excluded; the paper's matrix is the three-rule transfer)."""
+    cells = transfer_cells(runs)
+    return cell_matrix(cells[cells["algo"] == algo] if not cells.empty else cells, metric)

@@ -76,7 +76,8 @@ def _member_step(qf: Callable, cfg: UpdateConfig):
             new_p[k] = x - (cfg.lr / bc1) * new_m[k] / denom
         updates = updates + 1
         if cfg.target_update == "hard":
-            copy = (updates % cfg.target_period) == 0
+            # as TorchRL's HardUpdate counts: the copy comes on every (period + 1)-th update
+            copy = (updates % (cfg.target_period + 1)) == 0
             new_t = {k: torch.where(copy, new_p[k], t) for k, t in target.items()}
         else:
             new_t = {k: t + cfg.tau * (new_p[k] - t) for k, t in target.items()}

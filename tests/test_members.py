@@ -1,0 +1,218 @@
+"""K members in one process (train.seeds): the stacked learner computes what the single-run learner computes, members
+are independent bit for bit, and each member's directory is an ordinary run."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import REPO
+from hydra import compose, initialize_config_dir
+from tensordict import TensorDict
+
+from trl_torchrl import checkpoint
+from trl_torchrl.builders import build_buffer, build_env, build_loss, build_policy
+from trl_torchrl.config import ConfigError
+from trl_torchrl.learn.replay import StackedReplay
+from trl_torchrl.learn.stacked import StackedDQN, UpdateConfig
+from trl_torchrl.modules import make_qnet
+from trl_torchrl.modules.stacked import functional_qnet, member_state, stack_qnets
+from trl_torchrl.train import train
+
+# 8 scenes per member, 5 s episodes: a few dozen episodes in seconds
+SMALL = ["env.backend=batched", "env.batch_size=8", "env.duration=5", "train.episodes=24", "algo.warmup_steps=16",
+         "train.eval_every=12", "train.eval_episodes=4", "train.final_eval_episodes=4", "train.checkpoint_every=8",
+         "train.eval_backend=batched", "train.progress=false", "algo.batch_size=16", "algo.target_period=16"]
+
+
+def composed(*overrides: str):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def run_members(runs: Path, seeds: list[int], *overrides: str) -> dict:
+    cfg = composed(f"runs_dir={runs}", f"train.seeds=[{','.join(map(str, seeds))}]", *SMALL, *overrides)
+    job = runs / "job"
+    return train(cfg, job)
+
+
+def rows(path: Path) -> list[dict]:
+    with path.open() as f:
+        return [{k: v for k, v in r.items() if k != "wall_time"} for r in csv.DictReader(f)]
+
+
+def same_tensors(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same_tensors(a[k], b[k]) for k in a)
+    if isinstance(a, torch.Tensor):
+        return torch.equal(a, b)
+    return True  # non-tensor entries (config, paths, times) are compared elsewhere
+
+
+@pytest.mark.parametrize("algo,encoder", [("dqn", "mlp"), ("dqn", "attention"), ("dueling", "mlp"),
+                                          ("dueling", "attention")])
+def test_functional_forward_is_the_modules_forward(algo, encoder):
+    torch.manual_seed(0)
+    qnets = [make_qnet(algo, (15, 6), 3, [32, 32], encoder) for _ in range(3)]
+    obs = torch.randn(3, 7, 15, 6)
+    obs[..., 0] = (torch.rand(3, 7, 15) > 0.4).float()
+    want = torch.stack([q(TensorDict(observation=obs[i], batch_size=[7]))["action_value"] for i, q in enumerate(qnets)])
+    got = torch.vmap(functional_qnet(algo, encoder))(stack_qnets(qnets), obs)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+
+
+def _batch_from(buffer_sample) -> dict:
+    nxt = buffer_sample["next"]
+    return {"observation": buffer_sample["observation"][None], "action": buffer_sample["action"][None],
+            "next_observation": nxt["observation"][None], "reward": nxt["reward"].squeeze(-1)[None],
+            "terminated": nxt["terminated"].squeeze(-1).float()[None]}
+
+
+@pytest.mark.parametrize("double_dqn", [False, True])
+def test_stacked_update_is_the_single_run_update(double_dqn):
+    """Three updates of the stacked learner (K=1) on the same batches as DQNLoss + clip + Adam + HardUpdate."""
+    cfg = composed("env.backend=batched", "algo.target_period=2", f"algo.double_dqn={str(double_dqn).lower()}",
+                   "algo.grad_clip=0.5", "algo.batch_size=16")
+    env = build_env(cfg, 0, 16, "batched")
+    data = env.rollout(6, break_when_any_done=False).reshape(-1)
+    torch.manual_seed(0)
+    qnet, greedy, _, _ = build_policy(cfg, env, None, None, torch.device("cpu"))
+    loss, updater = build_loss(cfg, greedy, env)
+    optim = torch.optim.Adam(loss.parameters(), lr=cfg.algo.lr)
+    a = cfg.algo
+    learner = StackedDQN(functional_qnet(a.name, a.encoder), stack_qnets([qnet]),
+                         UpdateConfig(gamma=a.gamma, lr=a.lr, loss=a.loss, double_dqn=a.double_dqn,
+                                      grad_clip=a.grad_clip, target_period=a.target_period))
+    buffer = build_buffer(cfg, torch.device("cpu"))
+    buffer.extend(data)
+    for _ in range(3):
+        sample = buffer.sample()
+        want = loss(sample)["loss"]
+        optim.zero_grad()
+        want.backward()
+        torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.algo.grad_clip)
+        optim.step()
+        updater.step()
+        got, _ = learner.update(_batch_from(sample))
+        torch.testing.assert_close(got[0], want.detach(), rtol=1e-4, atol=1e-5)
+    for name, p in qnet.state_dict().items():
+        torch.testing.assert_close(learner.params[name][0], p, rtol=1e-4, atol=1e-5)
+
+
+def test_compiled_update_agrees_with_eager():
+    torch.manual_seed(0)
+    qnets = [make_qnet("dqn", (15, 6), 3, [16], "mlp") for _ in range(2)]
+    ucfg = UpdateConfig(gamma=0.9, lr=1e-3, target_period=2)
+    eager = StackedDQN(functional_qnet("dqn", "mlp"), stack_qnets(qnets), ucfg)
+    compiled = StackedDQN(functional_qnet("dqn", "mlp"), stack_qnets(qnets), ucfg, compile=True)
+    gens = [torch.Generator().manual_seed(s) for s in range(2)]
+    replay = StackedReplay(2, 64, 8, gens)
+    replay.extend({"observation": torch.randn(2, 32, 15, 6), "action": torch.randint(3, (2, 32)),
+                   "next_observation": torch.randn(2, 32, 15, 6), "reward": torch.randn(2, 32),
+                   "terminated": (torch.rand(2, 32) < 0.2).float()})
+    for _ in range(3):
+        batch = replay.sample()
+        torch.testing.assert_close(compiled.update(batch)[0], eager.update(batch)[0], rtol=1e-5, atol=1e-6)
+    assert compiled.compile_seconds is not None  # it did compile (no fallback)
+    for name in eager.params:
+        torch.testing.assert_close(compiled.params[name], eager.params[name], rtol=1e-5, atol=1e-6)
+
+
+def test_compile_failure_falls_back_to_eager_with_one_warning(monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise RuntimeError("no compiler here\nsecond line")
+
+    monkeypatch.setattr(torch, "compile", broken)
+    qnets = [make_qnet("dqn", (15, 6), 3, [16], "mlp")]
+    learner = StackedDQN(functional_qnet("dqn", "mlp"), stack_qnets(qnets), UpdateConfig(gamma=0.9, lr=1e-3),
+                         compile=True)
+    batch = {"observation": torch.randn(1, 4, 15, 6), "action": torch.zeros(1, 4, dtype=torch.int64),
+             "next_observation": torch.randn(1, 4, 15, 6), "reward": torch.zeros(1, 4), "terminated": torch.zeros(1, 4)}
+    loss, _ = learner.update(batch)
+    assert torch.isfinite(loss).all() and learner.compile_seconds is None
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "algo.compile=false" in err[0] and "no compiler here" in err[0]
+
+
+def test_members_are_independent_bit_for_bit(tmp_path):
+    """Member seed 0 trains the same beside seed 1 as beside seed 2: its rows and checkpoints are identical."""
+    run_members(tmp_path / "a", [0, 1])
+    run_members(tmp_path / "b", [0, 2])
+    a, b = tmp_path / "a" / "left_dueling_scratch_seed0", tmp_path / "b" / "left_dueling_scratch_seed0"
+    assert rows(a / "episodes.csv") == rows(b / "episodes.csv") and len(rows(a / "episodes.csv")) >= 24
+    for name in ("last.pt", "best.pt"):
+        assert same_tensors(checkpoint.load(a / "checkpoints" / name), checkpoint.load(b / "checkpoints" / name)), name
+    # and the other member is another run
+    assert rows(tmp_path / "a" / "left_dueling_scratch_seed1" / "episodes.csv") != rows(b / "episodes.csv")
+
+
+def test_member_directories_are_ordinary_runs(tmp_path):
+    from trl_torchrl.evaluate import evaluate_checkpoint
+    from trl_torchrl.report.runs import load_runs
+    from trl_torchrl.runs import find_expert
+
+    finals = run_members(tmp_path, [3, 4])
+    assert sorted(finals) == [3, 4]
+    runs, _notes = load_runs(tmp_path)
+    assert sorted(r.seed for r in runs) == [3, 4]
+    for seed in (3, 4):
+        d = tmp_path / f"left_dueling_scratch_seed{seed}"
+        meta = json.loads((d / "run.json").read_text())
+        assert meta["status"] == "finished" and meta["seed"] == seed and meta["config"]["seed"] == seed
+        assert json.loads((d / "eval.json").read_text()) == finals[seed]
+        assert (d / "config.yaml").is_file()
+        assert find_expert(tmp_path, "left", "dueling", seed) == d / "checkpoints" / "best.pt"
+    m = evaluate_checkpoint(tmp_path / "left_dueling_scratch_seed3" / "checkpoints" / "best.pt", "left", 2)
+    assert m["episodes"] == 2 and m["trained_on"] == "left"
+    # a rerun of the finished job has nothing to do
+    assert run_members(tmp_path, [3, 4]) == {}
+
+
+def test_transfer_members_each_get_the_expert_of_their_seed(tmp_path):
+    experts = tmp_path / "experts"
+    run_members(experts, [0, 1], "task=straight")
+    run_members(tmp_path / "tl", [0, 1], "transfer.source=straight", f"transfer.experts_dir={experts}",
+                "transfer.init=expert")
+    for seed in (0, 1):
+        meta = json.loads((tmp_path / "tl" / f"left_dueling_tl-straight-init_seed{seed}" / "run.json").read_text())
+        assert meta["transfer"]["expert"]["path"] == str(
+            (experts / f"straight_dueling_scratch_seed{seed}" / "checkpoints" / "best.pt").resolve())
+
+
+def test_stopped_members_resume(tmp_path):
+    """A K-run stopped part-way continues from its members' last checkpoints (written together); what was written
+    before the stop is kept, and the members finish their budget."""
+    run_members(tmp_path / "whole", [0, 1], "train.episodes=40")
+    run_members(tmp_path / "parts", [0, 1], "train.episodes=16")
+    finals = run_members(tmp_path / "parts", [0, 1], "train.episodes=40", "train.resume=true")
+    assert sorted(finals) == [0, 1]
+    for seed in (0, 1):
+        whole = rows(tmp_path / "whole" / f"left_dueling_scratch_seed{seed}" / "episodes.csv")
+        parts = rows(tmp_path / "parts" / f"left_dueling_scratch_seed{seed}" / "episodes.csv")
+        assert len(parts) >= 40
+        ckpt = checkpoint.load(tmp_path / "parts" / f"left_dueling_scratch_seed{seed}" / "checkpoints" / "last.pt")
+        assert ckpt["counters"]["episodes"] == len(parts)
+        stop = next(i for i, r in enumerate(parts) if int(r["episode"]) >= 16)
+        assert parts[:stop] == whole[:stop]  # before the stop: the same run
+
+
+def test_bad_member_inputs(tmp_path):
+    with pytest.raises(ConfigError, match="env.backend=batched"):
+        train(composed(f"runs_dir={tmp_path}", "train.seeds=[0,1]"), tmp_path / "job")
+    with pytest.raises(ConfigError, match="more than once"):
+        train(composed(f"runs_dir={tmp_path}", "train.seeds=[0,0]", *SMALL), tmp_path / "job")
+    runs = tmp_path / "single_first"  # a single run where a member would go
+    train(composed(f"runs_dir={runs}", *SMALL), runs / "left_dueling_scratch_seed0")
+    with pytest.raises(ConfigError, match="single run"):
+        run_members(runs, [0, 1], "train.episodes=48", "train.resume=true")
+
+
+def test_member_state_round_trips():
+    qnets = [make_qnet("dqn", (15, 6), 3, [16], "mlp") for _ in range(2)]
+    stacked = stack_qnets(qnets)
+    fresh = make_qnet("dqn", (15, 6), 3, [16], "mlp")
+    fresh.load_state_dict(member_state(stacked, 1))
+    assert same_tensors(fresh.state_dict(), qnets[1].state_dict())

@@ -48,6 +48,7 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--eval-episodes", type=int, default=100, help="greedy highway-env episodes after training")
     p.add_argument("--eval-seed", type=int, default=10_000, help="episode k of the evaluation is reset with seed+k")
     p.add_argument("--log-every", type=int, default=10_000, help="decisions between progress lines")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (the simulator's kernel uses as many)")
     return p.parse_args()
 
 
@@ -116,6 +117,8 @@ if __name__ == "__main__":
     random.seed(args.seed)
     np.random.seed(args.seed)
     torch.manual_seed(args.seed)
+    # small networks and batches gain little from a second thread, and lose much when the cores are shared
+    torch.set_num_threads(args.threads)
     rng = np.random.default_rng(args.seed)
 
     # the batched simulator: args.num_envs scenes in one process, numpy in and out

@@ -41,9 +41,12 @@ from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
-from trl_torchrl.evaluate import checkpoint_episodes
+from trl_torchrl.evaluate import checkpoint_episodes, episode_metrics
+from trl_torchrl.report import stats
 
 POLICIES = ("brake", "accelerate", "random", "agent")
+METRICS = ("crashed", "arrived", "length", "speed")  # compared per cell, from each backend's episode records
+RESAMPLES = 2000  # bootstrap draws per interval
 
 
 def policy_actions(policy: str, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -110,23 +113,27 @@ def action_rng(stream: int) -> np.random.Generator:
     return np.random.default_rng((1, stream) if stream else 1)
 
 
+def columns(episodes: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """The compared metrics of episode records (`episode_metrics`), one array each."""
+    return {k: np.array([e[k] for e in episodes], dtype=float) for k in METRICS}
+
+
 def highway_episodes(task: str, policy: str, n: int, stream: int = 0) -> dict[str, np.ndarray]:
     env = TaskIntersectionEnv(config=highway_config(task))
     rng = action_rng(stream)
-    out = {k: [] for k in ("crashed", "arrived", "length", "speed")}
+    episodes = []
     for k in range(n):
         env.reset(seed=episode_seed(stream, k))
-        speeds = []
+        rewards, speeds = [], []
         for a in policy_actions(policy, 100, rng):
-            _, _, terminated, truncated, info = env.step(int(a))
+            _, reward, terminated, truncated, info = env.step(int(a))
+            rewards.append(reward)
             speeds.append(info["speed"])
             if terminated or truncated:
                 break
-        out["crashed"].append(float(info["crashed"]))
-        out["arrived"].append(float(info["arrived"]))
-        out["length"].append(len(speeds))
-        out["speed"].append(float(np.mean(speeds)))
-    return {k: np.asarray(v, dtype=float) for k, v in out.items()}
+        episodes.append(episode_metrics(total_reward=sum(rewards), length=len(speeds), mean_speed=np.mean(speeds),
+                                        distance=info["distance"], crashed=info["crashed"], arrived=info["arrived"]))
+    return columns(episodes)
 
 
 def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto", stream: int = 0) -> dict[str, np.ndarray]:
@@ -137,37 +144,31 @@ def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto", strea
     sim.reset(scenes, env.scene_keys(scenes))
     rng = action_rng(stream)
     done = torch.zeros(n, dtype=torch.bool)
-    res = {k: torch.zeros(n) for k in ("crashed", "arrived", "length", "speed")}
-    speed_sum = torch.zeros(n)
+    res = {k: torch.zeros(n) for k in ("return", "crashed", "arrived", "success", "distance", "length", "speed")}
+    speed_sum, reward_sum = torch.zeros(n), torch.zeros(n)
     for t in range(int(sim.cfg.duration)):
         out = sim.step(torch.as_tensor(policy_actions(policy, n, rng)))
         speed_sum += torch.where(done, 0.0, out["speed"].float())
+        reward_sum += torch.where(done, 0.0, out["reward"].float())
         ends = (out["terminated"] | out["truncated"]) & ~done
-        res["crashed"][ends] = out["crashed"][ends].float()
-        res["arrived"][ends] = out["arrived"][ends].float()
+        for key in ("crashed", "arrived", "success", "distance"):
+            res[key][ends] = out[key][ends].float()
+        res["return"][ends] = reward_sum[ends]
         res["length"][ends] = t + 1
         res["speed"][ends] = speed_sum[ends] / (t + 1)
         done |= ends
         if bool(done.all()):
             break
-    return {k: v.numpy().astype(float) for k, v in res.items()}
+    return columns([episode_metrics(total_reward=res["return"][b], length=res["length"][b],
+                                    mean_speed=res["speed"][b], distance=res["distance"][b],
+                                    crashed=res["crashed"][b], arrived=res["arrived"][b], success=res["success"][b])
+                    for b in range(n)])
 
 
 def agent_episodes(path: str, task: str, backend: str, n: int) -> dict[str, np.ndarray]:
     """Greedy episodes of the checkpoint's network on `backend`, with the env settings it was trained with."""
     eps, _ = checkpoint_episodes(path, task, n, backend)
-    return {k: np.array([e[k] for e in eps], dtype=float) for k in ("crashed", "arrived", "length", "speed")}
-
-
-def bootstrap_ci(x: np.ndarray, rng: np.random.Generator, resamples: int = 2000) -> tuple[float, float]:
-    means = x[rng.integers(0, len(x), size=(resamples, len(x)))].mean(1)
-    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
-
-
-def diff_ci(a: np.ndarray, b: np.ndarray, rng: np.random.Generator, resamples: int = 2000) -> tuple[float, float]:
-    da = a[rng.integers(0, len(a), size=(resamples, len(a)))].mean(1)
-    db = b[rng.integers(0, len(b), size=(resamples, len(b)))].mean(1)
-    return float(np.percentile(da - db, 2.5)), float(np.percentile(da - db, 97.5))
+    return columns(eps)
 
 
 def main() -> None:
@@ -229,10 +230,11 @@ def main() -> None:
             t_bt = time.perf_counter() - t0
             cell = {"highway_seconds": t_hw, "batched_seconds": t_bt}
             line = []
-            for metric in ("crashed", "arrived", "length", "speed"):
-                lo_h, hi_h = bootstrap_ci(hw[metric], rng)
-                lo_b, hi_b = bootstrap_ci(bt[metric], rng)
-                lo_d, hi_d = diff_ci(bt[metric], hw[metric], rng)
+            for metric in METRICS:
+                # one generator across all intervals, drawn in this order: the committed results' draws
+                _, lo_h, hi_h = stats.bootstrap_ci(hw[metric], RESAMPLES, seed=rng)
+                _, lo_b, hi_b = stats.bootstrap_ci(bt[metric], RESAMPLES, seed=rng)
+                _, lo_d, hi_d = stats.diff_ci(bt[metric], hw[metric], RESAMPLES, seed=rng)
                 d = float(bt[metric].mean() - hw[metric].mean())
                 agree = lo_d - 1e-6 <= 0 <= hi_d + 1e-6  # float32 vs float64 rounding on constant metrics
                 cell[metric] = {"highway": float(hw[metric].mean()), "highway_ci": [lo_h, hi_h],
@@ -265,13 +267,12 @@ def write_report(report: dict, out: Path) -> None:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    metrics = ("crashed", "arrived", "length", "speed")
     units = {"crashed": "crash rate", "arrived": "arrival rate", "length": "episode length (decisions)",
              "speed": "ego speed (m/s)"}
     names = list(cells)
     fig = Figure(figsize=(13, 0.45 * len(names) + 1.6), layout="constrained")
-    axes = fig.subplots(1, len(metrics), sharey=True)
-    for ax, metric in zip(axes, metrics):
+    axes = fig.subplots(1, len(METRICS), sharey=True)
+    for ax, metric in zip(axes, METRICS):
         for y, name in enumerate(names):
             m = cells[name][metric]
             lo, hi = m["difference_ci"]
@@ -313,7 +314,7 @@ def pooled(report: dict) -> dict:
     bootstrap interval (half-width / 1.96 as its standard error); cells with a zero-width interval (always brake:
     no variance) are left out. A small bias that no single cell resolves shows up here."""
     out = {}
-    for metric in ("crashed", "arrived", "length", "speed"):
+    for metric in METRICS:
         cells = [c[metric] for c in report["distribution"].values()
                  if c[metric]["difference_ci"][1] > c[metric]["difference_ci"][0]]
         if not cells:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from conftest import REPO
 
 from trl_torchrl.envs import make_env
 from trl_torchrl.evaluate import episode_metrics, plot_matrix, run_episodes
@@ -50,3 +51,16 @@ def test_matrix_figures_are_the_reports(tmp_path, monkeypatch):
                            for stem in ("heatmap_no_collision_rate", "heatmap_success_rate", "returns"))
     assert all(p.stat().st_size > 1000 for p in written)
     assert sorted(drawn) == ["heatmaps"] * 4 + ["return_bars"] * 2  # Figs. 8-10 drawn by report/figures.py
+
+
+def test_fidelity_benchmark_cells_are_episode_records(monkeypatch):
+    # benchmarks/ is scripts, not a package: imported as the script imports its own directory
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    import fidelity
+
+    highway = fidelity.highway_episodes("left", "accelerate", 2)
+    batched = fidelity.batched_episodes("left", "accelerate", 8)
+    for cell, n in ((highway, 2), (batched, 8)):
+        assert list(cell) == list(fidelity.METRICS) and all(len(v) == n for v in cell.values())
+        assert ((1 <= cell["length"]) & (cell["length"] <= 15)).all()
+        assert set(cell["crashed"]) <= {0.0, 1.0} and (cell["speed"] > 0).all()

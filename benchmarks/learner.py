@@ -22,7 +22,8 @@ from hydra import compose, initialize_config_dir
 
 from trl_torchrl.learn.members import build_stacked_learner
 from trl_torchrl.learn.replay import StackedReplay
-from trl_torchrl.train import build_buffer, build_env, build_loss, build_policy
+from trl_torchrl.learn.update import dqn_update
+from trl_torchrl.builders import build_buffer, build_env, build_loss, build_policy
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 warnings.filterwarnings("ignore")
@@ -45,14 +46,7 @@ def single_path(cfg, data, device, updates: int) -> float:
                               ("next", "done"), ("next", "terminated")).to(device))
 
     def one():
-        sample = buffer.sample()
-        loss_td = loss(sample)
-        optim.zero_grad()
-        loss_td["loss"].backward()
-        torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.algo.grad_clip)
-        optim.step()
-        updater.step()
-        return loss_td["loss"].item()
+        return dqn_update(buffer, loss, optim, updater, cfg.algo.grad_clip)[0].item()
 
     for _ in range(10):
         one()

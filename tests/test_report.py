@@ -20,10 +20,13 @@ from trl_torchrl.report import FIGURES, build_figures, load_runs, stats, write_r
 from trl_torchrl.report.tables import transfer_matrix
 
 SCALE = ["experiment.scale=0.001"]  # budgets shrink to 1-4 episodes; TINY fixes them at 4
+MEMBER_SCENES = ["env.batch_size=2"]  # the experiments train on the batched backend: 2 scenes per member
 
 
 def sweep(runs_dir: Path, *overrides: str):
-    return cli("trl_torchrl.train", "-m", f"runs_dir={runs_dir}", *TINY, *SCALE, *overrides)
+    experiment = any(o.startswith("+experiment=") for o in overrides)
+    return cli("trl_torchrl.train", "-m", f"runs_dir={runs_dir}", *TINY, *SCALE, *(MEMBER_SCENES if experiment else []),
+               *overrides)
 
 
 @pytest.fixture(scope="module")
@@ -31,13 +34,18 @@ def tiny_sweep(tmp_path_factory) -> Path:
     """paper_training on left and straight, paper_transfer into left, and tl_vs_scratch, each through the joblib
     launcher (two jobs at a time on this machine)."""
     runs = tmp_path_factory.mktemp("sweep")
-    for args in (["+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "seed=0"],
+    for args in (["+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "train.seeds=[0]"],
                  ["+experiment=paper_transfer", "transfer.source=left,straight", "task=left", "algo=dqn,dueling",
-                  "seed=0"],
-                 ["+experiment=tl_vs_scratch", "seed=0,1"]):
+                  "train.seeds=[0]"],
+                 ["+experiment=tl_vs_scratch", "train.seeds=[0,1]"]):
         out = sweep(runs, *args)
         assert out.returncode == 0, out.stderr[-3000:]
     return runs
+
+
+def _runs(sweep_dir: Path) -> set[str]:
+    """The run directories of a sweep (its jobs' own directories hold no run)."""
+    return {p.parent.name for p in sweep_dir.glob("*/run.json")}
 
 
 def _finished(run_dir: Path) -> dict:
@@ -48,7 +56,7 @@ def _finished(run_dir: Path) -> dict:
 
 def test_experiment_sweeps_write_their_grid(tiny_sweep):
     training = tiny_sweep / "paper_training_scale0.001"
-    names = {p.name for p in training.iterdir() if p.is_dir()}
+    names = _runs(training)
     assert names == {f"{t}_{a}_scratch_seed0" for t in ("left", "straight") for a in ("dqn", "dueling")}
     transfer = tiny_sweep / "paper_transfer_scale0.001"
     for algo in ("dqn", "dueling"):
@@ -56,16 +64,15 @@ def test_experiment_sweeps_write_their_grid(tiny_sweep):
         # The expert is the same algo's seed-0 run of the source task, from the paper_training directory.
         assert Path(meta["transfer"]["expert"]["path"]).parent.parent == training / f"straight_{algo}_scratch_seed0"
         assert meta["config"]["experiment"] == {"name": "paper_transfer", "scale": 0.001}
-    arms = {p.name for p in (tiny_sweep / "tl_vs_scratch_scale0.001").iterdir() if p.is_dir()}
+    arms = _runs(tiny_sweep / "tl_vs_scratch_scale0.001")
     assert arms == {f"left_dueling_{arm}_seed{s}" for arm in ("scratch", "tl-straight") for s in (0, 1)}
 
 
 def test_sweep_jobs_run_in_parallel(tiny_sweep):
     spans = []
-    for run in (tiny_sweep / "paper_training_scale0.001").iterdir():
-        if run.is_dir():
-            meta = _finished(run)
-            spans.append((datetime.fromisoformat(meta["started_at"]), datetime.fromisoformat(meta["finished_at"])))
+    for name in _runs(tiny_sweep / "paper_training_scale0.001"):  # one member per job: a job's span
+        meta = _finished(tiny_sweep / "paper_training_scale0.001" / name)
+        spans.append((datetime.fromisoformat(meta["started_at"]), datetime.fromisoformat(meta["finished_at"])))
     spans.sort()
     # With two jobs at a time, some run starts before the one started just before it has finished.
     assert any(later[0] < earlier[1] for earlier, later in itertools.pairwise(spans))
@@ -74,7 +81,7 @@ def test_sweep_jobs_run_in_parallel(tiny_sweep):
 def test_rerun_of_a_finished_sweep_starts_no_training(tiny_sweep):
     training = tiny_sweep / "paper_training_scale0.001"
     before = {p: p.stat().st_mtime_ns for p in training.glob("*/episodes.csv")}
-    out = sweep(tiny_sweep, "+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "seed=0")
+    out = sweep(tiny_sweep, "+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "train.seeds=[0]")
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.count("already finished") == 4
     assert before == {p: p.stat().st_mtime_ns for p in training.glob("*/episodes.csv")}
@@ -84,14 +91,15 @@ def test_stopped_sweep_job_resumes(tmp_path):
     # A job stopped after its checkpoint at episode 2 (its run.json still says running), as a kill leaves it.
     runs = tmp_path / "runs"
     job_dir = runs / "paper_training_scale0.001"
-    out = cli("trl_torchrl.train", f"runs_dir={job_dir}", *TINY, *SCALE, "+experiment=paper_training", "task=right",
-              "algo=dqn", "train.episodes=2")
+    out = cli("trl_torchrl.train", f"runs_dir={job_dir}", *TINY, *SCALE, *MEMBER_SCENES, "+experiment=paper_training",
+              "task=right",
+              "algo=dqn", "train.episodes=2", "train.seeds=[0]")
     assert out.returncode == 0, out.stderr[-2000:]
     run = job_dir / "right_dqn_scratch_seed0"
     meta = json.loads((run / "run.json").read_text())
     (run / "run.json").write_text(json.dumps({**meta, "status": "running"}))
     first_two = rows(run / "episodes.csv")
-    out = sweep(runs, "+experiment=paper_training", "task=right", "algo=dqn", "seed=0")
+    out = sweep(runs, "+experiment=paper_training", "task=right", "algo=dqn", "train.seeds=[0]")
     assert out.returncode == 0, out.stderr[-2000:]
     assert "stopped at episode 2: resuming it" in out.stdout
     episodes = rows(run / "episodes.csv")
@@ -110,7 +118,7 @@ def test_failed_job_does_not_stop_its_siblings(tmp_path):
 def test_finished_run_with_other_budget_is_not_skipped_silently(tiny_sweep, tmp_path):
     runs = tmp_path / "runs"
     shutil.copytree(tiny_sweep / "paper_training_scale0.001", runs / "paper_training_scale0.001")
-    out = sweep(runs, "+experiment=paper_training", "task=left", "algo=dqn", "seed=0", "train.episodes=6")
+    out = sweep(runs, "+experiment=paper_training", "task=left", "algo=dqn", "train.seeds=[0]", "train.episodes=6")
     assert out.returncode != 0
     assert "holds a finished run with other train settings" in out.stderr
 

@@ -38,6 +38,7 @@ from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
 from trl_torchrl.learn.evaluator import EVAL_SEED, EvalEnvs, Evaluator
 from trl_torchrl.learn.members import StackedPolicy, build_stacked_learner, member_qnet
 from trl_torchrl.learn.replay import StackedReplay
+from trl_torchrl.learn.update import dqn_update
 from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
@@ -180,19 +181,13 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         if c["frames"] >= cfg.algo.warmup_steps:
             t0 = time.perf_counter()
             for _ in range(cfg.algo.updates_per_step * data.numel()):
-                sample = buffer.sample()
-                loss_td = loss(sample)
-                optim.zero_grad()
-                loss_td["loss"].backward()
-                torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.algo.grad_clip)
-                optim.step()
-                updater.step()
+                td_loss, sample = dqn_update(buffer, loss, optim, updater, cfg.algo.grad_clip)
                 c["updates"] += 1
                 max_q = []
                 if c["updates"] % MAX_Q_EVERY == 0:  # a second forward pass: a sample of the updates is enough
                     with torch.no_grad():
                         max_q = [qnet(sample.select("observation"))["action_value"].max(-1)[0].mean().item()]
-                tracker.add_updates([loss_td["loss"].item()], max_q)
+                tracker.add_updates([td_loss.item()], max_q)
             speed.update_seconds += time.perf_counter() - t0
 
         for row in tracker.finished(data, c, exploration):

@@ -5,11 +5,15 @@
 #   python -m trl_torchrl.train -m +experiment=paper_training
 #   python -m trl_torchrl.train -m +experiment=paper_transfer
 # Each job takes the expert with its own seed (else the newest) from the paper_training directory.
-defaults:
-  - override /recipe: paper  # the paper's agent, as its Section IV ran it
 experiment:
   name: paper_transfer
+env:
+  backend: batched  # K x 64 scenes in one simulator (fidelity: results/fidelity/)
+  batch_size: 64
 train:
+  seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]  # one process trains the ten seeds of a grid cell (stacked learner)
+  eval_backend: batched  # the fixed evaluation scenes all at once; train.eval_backend=highway for the reference
+  final_eval_episodes: 200
   episodes: ${trl_scaled:4000,${experiment.scale}}
   eval_every: ${trl_scaled:250,${experiment.scale}}
 transfer:
@@ -22,4 +26,3 @@ hydra:
       transfer.source: left,straight,right
       task: left,straight,right
       algo: dqn,dueling
-      seed: 0,1,2

@@ -4,12 +4,17 @@
 #   python -m trl_torchrl.train -m +experiment=paper_training task=straight algo=dueling
 #   python -m trl_torchrl.train -m +experiment=tl_vs_scratch
 defaults:
-  - override /recipe: paper  # the paper's agent, as its Section IV ran it
   - override /task: left
   - override /algo: dueling
 experiment:
   name: tl_vs_scratch
+env:
+  backend: batched  # K x 64 scenes in one simulator (fidelity: results/fidelity/)
+  batch_size: 64
 train:
+  seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]  # one process trains the ten seeds of a grid cell (stacked learner)
+  eval_backend: batched  # the fixed evaluation scenes all at once; train.eval_backend=highway for the reference
+  final_eval_episodes: 200
   episodes: ${trl_scaled:1000,${experiment.scale}}
   eval_every: ${trl_scaled:100,${experiment.scale}}
 transfer:
@@ -20,4 +25,3 @@ hydra:
   sweeper:
     params:
       transfer.source: null,straight
-      seed: 0,1,2

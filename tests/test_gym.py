@@ -161,6 +161,24 @@ def test_per_sub_env_seeds_are_reproducible_and_independent_of_num_envs():
         e.close()
 
 
+def test_kernel_threads_change_neither_outputs_nor_the_callers_torch_threads():
+    import torch
+
+    outer = torch.get_num_threads()
+    actions = np.random.default_rng(2).integers(0, 3, (12, 6))
+    outs = []
+    for threads in (1, 2):
+        envs = vec(6, threads=threads)
+        first, _ = envs.reset(seed=5)
+        outs.append([first] + [o[0] for o in run(envs, actions)])
+        assert torch.get_num_threads() == outer
+        envs.close()
+    for x, y in zip(*outs):
+        np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="threads must be >= 1"):
+        vec(2, threads=0)
+
+
 def test_reset_mask_resets_only_the_masked_sub_envs():
     envs = vec(4)
     envs.reset(seed=0)

@@ -8,8 +8,9 @@
 default mode) is the batched simulator ("batched", the only value it takes), and `vectorization_mode="sync"` or
 `"async"` steps `num_envs` envs of `make` (highway-env by default) instead. Every env takes `task` ("left",
 "straight", "right"), `action` ("accel": the paper's {-5, 0, +5} m/s^2; "meta": SLOWER/IDLE/FASTER) and highway-env
-config overrides (e.g. `duration=20`), as `make_env` does; the batched ones also `kernel` and `device`. Every step's
-info has `crashed`, `arrived` (at the task's own exit), `success` (arrived, not crashed), `speed` and `distance`.
+config overrides (e.g. `duration=20`), as `make_env` does; the batched ones also `kernel`, `device` and `threads`
+(the numba kernel's). Every step's info has `crashed`, `arrived` (at the task's own exit), `success` (arrived, not
+crashed), `speed` and `distance`.
 """
 
 from __future__ import annotations
@@ -47,14 +48,14 @@ class HighwayIntersectionEnv(TaskIntersectionEnv):
 def make_gym_env(task: str = "left", backend: str = "highway", action: str = "accel",
                  render_mode: str | None = None, **kwargs: Any) -> gymnasium.Env:
     """`gymnasium.make`'s entry point: highway-env's intersection for `task`, or (`backend="batched"`) one scene of
-    the batched simulator (which takes `kernel`, `device` and `dtype` in `kwargs`)."""
+    the batched simulator (which takes `kernel`, `device`, `dtype` and `threads` in `kwargs`)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}: valid backends are {', '.join(BACKENDS)}")
     if backend == "batched":
         from trl_torchrl.envs.batched.gym import BatchedGymEnv
 
         return BatchedGymEnv(task, action=action, render_mode=render_mode, **kwargs)
-    for key in ("kernel", "device", "dtype"):
+    for key in ("kernel", "device", "dtype", "threads"):
         if key in kwargs:
             raise ValueError(f"{key}= is for backend='batched'")
     return HighwayIntersectionEnv(config=highway_config(task, action, **kwargs), render_mode=render_mode)

@@ -16,6 +16,7 @@ the next episode of its stream.
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 import gymnasium
@@ -40,13 +41,17 @@ def _spaces(env: BatchedIntersectionEnv) -> tuple[spaces.Box, spaces.Discrete]:
 
 class IntersectionVectorEnv(VectorEnv):
     """`num_envs` intersection scenes of `task` stepped at once by the batched simulator (see the module docstring;
-    `action`, `kernel`, `device`, `dtype` and the highway-env `overrides` as in `make_env(backend="batched")`)."""
+    `action`, `kernel`, `device`, `dtype` and the highway-env `overrides` as in `make_env(backend="batched")`).
+
+    With the numba kernel, `threads` sets its threads (None: `torch.get_num_threads()` at each call) and the torch
+    ops around it run on one thread: they are small, and with more threads each one waits for all of them, which
+    stalls whenever another process holds one of the cores."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 1, task: str = "left", action: str = "accel", kernel: str = "auto",
-                 device: str | torch.device = "cpu", dtype: torch.dtype | None = None, render_mode: str | None = None,
-                 **overrides: Any) -> None:
+                 device: str | torch.device = "cpu", dtype: torch.dtype | None = None, threads: int | None = None,
+                 render_mode: str | None = None, **overrides: Any) -> None:
         if render_mode is not None:
             raise ValueError("the batched simulator does not render: use gymnasium.make(..., backend='highway', "
                              f"render_mode={render_mode!r}) to watch an episode")
@@ -59,7 +64,22 @@ class IntersectionVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._autoreset = np.zeros(num_envs, dtype=bool)
-        self._all = torch.ones(num_envs, dtype=torch.bool)
+        if threads is not None and threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        self.threads = threads
+
+    @contextlib.contextmanager
+    def _threads(self):
+        sim, outer = self.env.sim, torch.get_num_threads()
+        if sim.kernel != "numba" or outer == 1 and self.threads in (None, 1):
+            yield
+            return
+        sim.kernel_threads = self.threads or outer
+        torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(outer)
 
     # -- Gymnasium VectorEnv API -----------------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None,
@@ -77,12 +97,17 @@ class IntersectionVectorEnv(VectorEnv):
             if isinstance(seed, (int, np.integer)):
                 self._np_random, self._np_random_seed = gymnasium.utils.seeding.np_random(int(seed))
             self.env.seed_scenes(scenes, [seeds[i] for i in scenes.tolist()])
-        td = self.env._reset(TensorDict({"_reset": torch.from_numpy(mask)}, batch_size=[n]))
+        with self._threads():
+            td = self.env._reset(TensorDict({"_reset": torch.from_numpy(mask)}, batch_size=[n]))
         self._autoreset[mask] = False
         return self._obs(td), self._infos(td)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         actions = torch.as_tensor(np.asarray(actions), dtype=torch.int64).reshape(self.num_envs)
+        with self._threads():
+            return self._step(actions)
+
+    def _step(self, actions: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         restart = self._autoreset
         if restart.any():
             # the scenes that ended at the last step are replaced by their next episode below, so this step's
@@ -123,10 +148,10 @@ class BatchedGymEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, task: str = "left", action: str = "accel", kernel: str = "auto",
-                 device: str | torch.device = "cpu", dtype: torch.dtype | None = None, render_mode: str | None = None,
-                 **overrides: Any) -> None:
+                 device: str | torch.device = "cpu", dtype: torch.dtype | None = None, threads: int | None = None,
+                 render_mode: str | None = None, **overrides: Any) -> None:
         self._vec = IntersectionVectorEnv(1, task=task, action=action, kernel=kernel, device=device, dtype=dtype,
-                                          render_mode=render_mode, **overrides)
+                                          threads=threads, render_mode=render_mode, **overrides)
         self.task = task
         self.render_mode = None
         self.observation_space = self._vec.single_observation_space
@@ -138,8 +163,8 @@ class BatchedGymEnv(gymnasium.Env):
         return obs[0], self._info(infos)
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
-        env = self._vec.env
-        td = env._step(TensorDict({"action": torch.as_tensor([int(action)])}, batch_size=[1]))
+        with self._vec._threads():
+            td = self._vec.env._step(TensorDict({"action": torch.as_tensor([int(action)])}, batch_size=[1]))
         obs, infos = self._vec._obs(td), self._vec._infos(td)
         return (obs[0], float(td.get("reward").reshape(())), bool(td.get("terminated").reshape(())),
                 bool(td.get("truncated").reshape(())), self._info(infos))

@@ -78,6 +78,8 @@ class Simulator:
         self.target_speeds = torch.tensor(cfg.target_speeds, device=self.device, dtype=dtype)
         self.state = State.empty(batch_size, cfg.max_vehicles, self.device, dtype)
         self.spawn_overflows = 0  # spawns skipped because a scene had no free slot
+        # threads of the numba kernel; None: torch.get_num_threads(), as the torch ops around it use
+        self.kernel_threads: int | None = None
 
     # -- spawning ---------------------------------------------------------------------------------------------------
     def spawn(self, st: State, attempt: torch.Tensor | int, longitudinal: float, position_deviation: float = 1.0,
@@ -157,7 +159,15 @@ class Simulator:
         """`n` simulation frames of every scene of `st`, in place."""
         c = self.cfg
         if self.kernel == "numba":
-            self._compiled.frames(self._tables, st, n, self.dt, c.action, ego_present, c.speed_range)
+            threads = torch.get_num_threads()
+            if self.kernel_threads is None or self.kernel_threads == threads:
+                self._compiled.frames(self._tables, st, n, self.dt, c.action, ego_present, c.speed_range)
+                return
+            torch.set_num_threads(self.kernel_threads)  # the kernel's thread count follows torch's
+            try:
+                self._compiled.frames(self._tables, st, n, self.dt, c.action, ego_present, c.speed_range)
+            finally:
+                torch.set_num_threads(threads)
             return
         # the pairwise work grows with the square of the slots: simulate only up to the highest occupied one
         sub, coords = st.slots(self.used_slots(st)), None

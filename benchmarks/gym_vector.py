@@ -6,9 +6,10 @@
 stepped with numpy actions (NEXT_STEP autoreset). `torchrl_batched`: `make_env(task, backend="batched",
 batch_size=N)` through `step_and_maybe_reset`, as TorchRL's collectors drive it (finished scenes reset in
 the same call). Both step uniformly random actions from an already reset batch (the first full reset, N scenes
-built at once, is not timed), on `--threads` threads; rounds alternate the two so that load from other processes
-hits them alike. Last line: gym_vector_decisions_per_s=<median> torchrl_batched_decisions_per_s=<median>
-num_envs=<N>.
+built at once, is not timed), on `--threads` threads: the numba kernel's in both, and the torch ops' in TorchRL's
+(the vector env runs those on one thread: see `IntersectionVectorEnv`). Rounds alternate the two so that load from
+other processes hits them alike. Last line: gym_vector_decisions_per_s=<median>
+torchrl_batched_decisions_per_s=<median> num_envs=<N>.
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=1024, help="sub-envs (scenes stepped at once)")
     parser.add_argument("--steps", type=int, default=20, help="vector steps per variant and round")
     parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="threads of the frame kernel")
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads(),
+                        help="threads of the frame kernel (and of TorchRL's torch ops)")
     parser.add_argument("--kernel", default="numba", help="frame kernel: numba, torch or auto")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)

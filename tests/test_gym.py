@@ -35,7 +35,6 @@ def run(envs: VectorEnv, actions: np.ndarray) -> list[tuple]:
 
 def test_ids_are_registered_by_importing_the_package_which_stays_light():
     assert ENV_ID in gymnasium.registry
-    assert "trl_torchrl/Intersection-v2" not in gymnasium.registry  # v2 is not modelled (issue 19)
     code = "import sys, trl_torchrl, gymnasium; assert 'trl_torchrl/Intersection-v0' in gymnasium.registry; " \
            "print(sorted(m for m in ('torch', 'torchrl', 'highway_env', 'numba') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -112,11 +112,11 @@ class IntersectionVectorEnv(VectorEnv):
         if restart.any():
             # the scenes that ended at the last step are replaced by their next episode below, so this step's
             # outcome there is dropped: emptied, they cost the frame kernel nothing (it steps live vehicles only)
-            self.env.sim.state.alive[torch.from_numpy(restart)] = False
+            self.env.sim.state.alive[torch.from_numpy(restart).to(self.env.device)] = False
         td = self.env._step(TensorDict({"action": actions}, batch_size=[self.num_envs]))
-        reward = td.get("reward").reshape(-1).numpy().astype(np.float64)
-        terminated = td.get("terminated").reshape(-1).numpy().copy()
-        truncated = td.get("truncated").reshape(-1).numpy().copy()
+        reward = td.get("reward").reshape(-1).cpu().numpy().astype(np.float64)
+        terminated = td.get("terminated").reshape(-1).cpu().numpy().copy()
+        truncated = td.get("truncated").reshape(-1).cpu().numpy().copy()
         if restart.any():
             td = self.env._reset(TensorDict({"_reset": torch.from_numpy(restart)}, batch_size=[self.num_envs]))
             reward[restart], terminated[restart], truncated[restart] = 0.0, False, False

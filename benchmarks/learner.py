@@ -24,8 +24,10 @@ from trl_torchrl.learn.members import build_stacked_learner
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.update import dqn_update
 from trl_torchrl.builders import build_buffer, build_env, build_loss, build_policy
+from trl_torchrl.config import register
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
+register()
 warnings.filterwarnings("ignore")
 
 

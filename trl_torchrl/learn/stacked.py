@@ -9,9 +9,9 @@ state so that `torch.vmap` maps them over members and `torch.compile` can fuse t
 
 from __future__ import annotations
 
+import math
 import sys
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -38,11 +38,31 @@ class UpdateConfig:
     eps: float = 1e-8
 
 
-def _member_step(qf: Callable, cfg: UpdateConfig):
-    """One member's update as a pure function: (params, target, exp_avg, exp_avg_sq, step, updates, batch) ->
-    (params, target, exp_avg, exp_avg_sq, step, updates, td_loss, max_q)."""
+class FlatLayout:
+    """Where each named parameter lies in a member's flat parameter vector: Adam and the target update then run as
+    a few long vectorised loops over [K, P] instead of one short loop per tensor."""
 
-    def loss_fn(p: Params, target: Params, batch: dict[str, torch.Tensor]):
+    def __init__(self, params: Params) -> None:
+        self.names = list(params)
+        self.shapes = [tuple(params[n].shape[1:]) for n in self.names]
+        self.sizes = [math.prod(shape) for shape in self.shapes]
+
+    def flatten(self, params: Params) -> torch.Tensor:
+        """[K, ...] tensors -> [K, P]."""
+        return torch.cat([params[n].reshape(params[n].shape[0], -1) for n in self.names], 1)
+
+    def unflatten(self, flat: torch.Tensor) -> Params:
+        """[..., P] -> views [..., *shape] by name."""
+        lead = flat.shape[:-1]
+        return {n: t.view(*lead, *shape) for n, t, shape in zip(self.names, flat.split(self.sizes, -1), self.shapes)}
+
+
+def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
+    """One member's update as a pure function of flat vectors: (params, target, exp_avg, exp_avg_sq, step, updates,
+    batch) -> (params, target, exp_avg, exp_avg_sq, step, updates, td_loss, max_q)."""
+
+    def loss_fn(flat: torch.Tensor, target_flat: torch.Tensor, batch: dict[str, torch.Tensor]):
+        p, target = layout.unflatten(flat), layout.unflatten(target_flat)
         q = qf(p, batch["observation"])
         q_taken = q.gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1)
         with torch.no_grad():
@@ -63,25 +83,19 @@ def _member_step(qf: Callable, cfg: UpdateConfig):
 
     def step_fn(p, target, m, v, step, updates, batch):
         g, (loss, max_q) = grad(loss_fn, has_aux=True)(p, target, batch)
-        norm = torch.sqrt(sum((x * x).sum() for x in g.values()))
-        clip = torch.clamp(cfg.grad_clip / (norm + 1e-6), max=1.0)  # as torch.nn.utils.clip_grad_norm_
+        g = g * torch.clamp(cfg.grad_clip / (g.norm() + 1e-6), max=1.0)  # as torch.nn.utils.clip_grad_norm_
         step = step + 1
         bc1, bc2 = 1 - b1 ** step, 1 - b2 ** step
-        new_p, new_m, new_v = {}, {}, {}
-        for k, x in p.items():  # Adam, as torch.optim.Adam computes it
-            gk = g[k] * clip
-            new_m[k] = m[k] * b1 + gk * (1 - b1)
-            new_v[k] = v[k] * b2 + gk * gk * (1 - b2)
-            denom = torch.sqrt(new_v[k]) / torch.sqrt(bc2) + cfg.eps
-            new_p[k] = x - (cfg.lr / bc1) * new_m[k] / denom
+        m = m * b1 + g * (1 - b1)  # Adam, as torch.optim.Adam computes it
+        v = v * b2 + g * g * (1 - b2)
+        p = p - (cfg.lr / bc1) * m / (torch.sqrt(v) / torch.sqrt(bc2) + cfg.eps)
         updates = updates + 1
         if cfg.target_update == "hard":
             # as TorchRL's HardUpdate counts: the copy comes on every (period + 1)-th update
-            copy = (updates % (cfg.target_period + 1)) == 0
-            new_t = {k: torch.where(copy, new_p[k], t) for k, t in target.items()}
+            target = torch.where((updates % (cfg.target_period + 1)) == 0, p, target)
         else:
-            new_t = {k: t + cfg.tau * (new_p[k] - t) for k, t in target.items()}
-        return new_p, new_t, new_m, new_v, step, updates, loss, max_q
+            target = target + cfg.tau * (p - target)
+        return p, target, m, v, step, updates, loss, max_q
 
     return step_fn
 
@@ -89,21 +103,22 @@ def _member_step(qf: Callable, cfg: UpdateConfig):
 class StackedDQN:
     """The learner state of K members and their update.
 
-    `params`, `target`, `exp_avg`, `exp_avg_sq`: stacked parameter dicts ([K, ...] each); `step` and `updates`:
-    [K] counters (Adam's step, updates done). `update(batch)` takes a dict of [K, batch, ...] tensors and returns the
-    members' TD losses and mean max-Q ([K] each)."""
+    `flat`, `target`, `exp_avg`, `exp_avg_sq`: [K, P] (each member's parameters as one vector, `layout` names
+    them; `params` gives them by name); `step` and `updates`: [K] counters (Adam's step, updates done).
+    `update(batch)` takes a dict of [K, batch, ...] tensors and returns the members' TD losses and mean max-Q
+    ([K] each)."""
 
     def __init__(self, qf: Callable, params: Params, cfg: UpdateConfig, compile: bool = False) -> None:
         self.cfg, self.qf = cfg, qf
-        self.params = {k: v.detach().clone() for k, v in params.items()}
-        self.target = {k: v.detach().clone() for k, v in params.items()}
-        self.exp_avg = {k: torch.zeros_like(v) for k, v in params.items()}
-        self.exp_avg_sq = {k: torch.zeros_like(v) for k, v in params.items()}
-        k0 = next(iter(params.values())).shape[0]
-        device = next(iter(params.values())).device
+        self.layout = FlatLayout(params)
+        self.flat = self.layout.flatten(params).detach().clone()
+        self.target = self.flat.clone()
+        self.exp_avg = torch.zeros_like(self.flat)
+        self.exp_avg_sq = torch.zeros_like(self.flat)
+        k0, device = self.flat.shape[0], self.flat.device
         self.step = torch.zeros(k0, device=device)
         self.updates = torch.zeros(k0, dtype=torch.int64, device=device)
-        self._eager = vmap(_member_step(qf, cfg))
+        self._eager = vmap(_member_step(qf, cfg, self.layout))
         self._fn = self._eager
         self.compile_seconds: float | None = None
         self._compile_pending = compile
@@ -112,13 +127,21 @@ class StackedDQN:
     def members(self) -> int:
         return self.step.shape[0]
 
+    @property
+    def params(self) -> Params:
+        """The members' parameters by name, [K, ...] views of `flat`."""
+        return self.layout.unflatten(self.flat)
+
+    def _state(self):
+        return self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates
+
     def _compiled(self, batch: dict[str, torch.Tensor]):
         """Compile on the first call (timed); on any failure, go on eagerly with one warning line."""
         self._compile_pending = False
         t0 = time.perf_counter()
         try:
             fn = torch.compile(self._eager, dynamic=False)
-            out = fn(self.params, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates, batch)
+            out = fn(*self._state(), batch)
         except Exception as err:  # noqa: BLE001 - any compiler failure falls back to the same function, eager
             first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
             print(f"warning: algo.compile=true failed ({type(err).__name__}: {first}); training eagerly: "
@@ -131,25 +154,20 @@ class StackedDQN:
     def update(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         out = self._compiled(batch) if self._compile_pending else None
         if out is None:
-            out = self._fn(self.params, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates, batch)
-        self.params, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates, loss, max_q = out
+            out = self._fn(*self._state(), batch)
+        self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates, loss, max_q = out
         return loss, max_q
 
     # -- one member's state, for its own checkpoint -----------------------------------------------------------
     def member_state_dict(self, k: int) -> dict:
-        def take(d: Params) -> Params:
-            return {n: t[k].detach().clone() for n, t in d.items()}
-
-        return {"params": take(self.params), "target": take(self.target), "exp_avg": take(self.exp_avg),
-                "exp_avg_sq": take(self.exp_avg_sq), "step": float(self.step[k]), "updates": int(self.updates[k])}
+        return {"params": self.flat[k].clone(), "target": self.target[k].clone(), "exp_avg": self.exp_avg[k].clone(),
+                "exp_avg_sq": self.exp_avg_sq[k].clone(), "step": float(self.step[k]),
+                "updates": int(self.updates[k]), "names": self.layout.names}
 
     def load_member_state_dict(self, k: int, state: dict) -> None:
-        for name in ("params", "target", "exp_avg", "exp_avg_sq"):
-            d = getattr(self, name)
-            for n, t in state[name].items():
-                d[n][k] = t.to(d[n].device)
+        if state["names"] != self.layout.names or state["params"].shape != self.flat[k].shape:
+            raise ValueError("the checkpoint's network differs from this run's: resume with the same algo settings")
+        for name in ("flat", "target", "exp_avg", "exp_avg_sq"):
+            getattr(self, name)[k] = state["params" if name == "flat" else name].to(self.flat.device)
         self.step[k] = state["step"]
         self.updates[k] = state["updates"]
-
-
-warnings.filterwarnings("ignore", message=r".*There is a performance drop because we have not yet implemented")

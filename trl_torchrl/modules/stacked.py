@@ -57,15 +57,19 @@ def _attention_trunk(params: Params, obs: torch.Tensor, heads: int) -> torch.Ten
     wq, wk, wv = w[:dim], w[dim:2 * dim], w[2 * dim:]
     bq, bv = b[:dim], b[2 * dim:]
     q = F.linear(e[..., 0, :], wq, bq).unflatten(-1, (heads, d))  # [..., H, d]
-    # q . (Wk e_j + bk) = (Wk^T q) . e_j + q . bk, and the last term is the same for every j: softmax drops it
+    # q . (Wk e_j + bk) = (Wk^T q) . e_j + q . bk, and the last term is the same for every j: softmax drops it.
+    # One head at a time, as products and sums over the rows: these fuse, where a batched matmul would run one
+    # tiny product per sample.
     u = torch.einsum("...hd,hde->...he", q, wk.unflatten(0, (heads, d))) / math.sqrt(d)  # [..., H, E]
-    scores = torch.einsum("...he,...ne->...hn", u, e)
     absent = obs[..., 0] < 0.5
     absent = torch.cat([torch.zeros_like(absent[..., :1]), absent[..., 1:]], -1)  # the ego row is always there
-    scores = scores.masked_fill(absent.unsqueeze(-2), float("-inf"))
-    a = torch.softmax(scores, -1)
-    # sum_j a_j (Wv e_j + bv) = Wv (sum_j a_j e_j) + bv, as the weights sum to 1
-    m = torch.einsum("...hn,...ne->...he", a, e)
+    mixed_rows = []
+    for h in range(heads):
+        scores = (e * u[..., h:h + 1, :]).sum(-1).masked_fill(absent, float("-inf"))  # [..., n]
+        weights = torch.softmax(scores, -1)
+        # sum_j a_j (Wv e_j + bv) = Wv (sum_j a_j e_j) + bv, as the weights sum to 1
+        mixed_rows.append((weights.unsqueeze(-1) * e).sum(-2))
+    m = torch.stack(mixed_rows, -2)  # [..., H, E]
     o = torch.einsum("...he,hde->...hd", m, wv.unflatten(0, (heads, d))).flatten(-2) + bv
     mixed = _linear(params, f"{TRUNK}attention.out_proj.", o)
     return torch.relu(_linear(params, f"{TRUNK}out.0.", mixed + e[..., 0, :]))

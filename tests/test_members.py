@@ -25,7 +25,8 @@ from trl_torchrl.train import train
 # 8 scenes per member, 5 s episodes: a few dozen episodes in seconds
 SMALL = ["env.backend=batched", "env.batch_size=8", "env.duration=5", "train.episodes=24", "algo.warmup_steps=16",
          "train.eval_every=12", "train.eval_episodes=4", "train.final_eval_episodes=4", "train.checkpoint_every=8",
-         "train.eval_backend=batched", "train.progress=false", "algo.batch_size=16", "algo.target_period=16"]
+         "train.eval_backend=batched", "train.progress=false", "algo.batch_size=16", "algo.target_period=16",
+         "algo.compile=false"]  # compiling takes longer than these runs; tested on its own below
 
 
 def composed(*overrides: str):
@@ -216,3 +217,4 @@ def test_member_state_round_trips():
     fresh = make_qnet("dqn", (15, 6), 3, [16], "mlp")
     fresh.load_state_dict(member_state(stacked, 1))
     assert same_tensors(fresh.state_dict(), qnets[1].state_dict())
+

@@ -20,7 +20,8 @@ from trl_torchrl.report import FIGURES, build_figures, load_runs, stats, write_r
 from trl_torchrl.report.tables import transfer_matrix
 
 SCALE = ["experiment.scale=0.001"]  # budgets shrink to 1-4 episodes; TINY fixes them at 4
-MEMBER_SCENES = ["env.batch_size=2"]  # the experiments train on the batched backend: 2 scenes per member
+# the experiments train on the batched backend: 2 scenes per member, eager (compiling outlasts these runs)
+MEMBER_SCENES = ["env.batch_size=2", "algo.compile=false"]
 
 
 def sweep(runs_dir: Path, *overrides: str):

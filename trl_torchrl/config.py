@@ -70,7 +70,7 @@ class AlgoConfig:
     bootstrap_timeouts: bool = True  # bootstrap the TD target at the time limit (false: a time-out ends the return)
     loss: str = "l2"  # TD loss: l2 (paper eq. 8) or smooth_l1
     grad_clip: float = 10.0  # max gradient norm
-    compile: bool = False  # train.seeds runs: torch.compile the stacked update (eager with a warning if it fails)
+    compile: bool = True  # train.seeds runs: torch.compile the stacked update (eager, with a warning, if it fails)
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
 
 

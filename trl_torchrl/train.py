@@ -111,6 +111,29 @@ def finish_line(run: RunDir, c: dict[str, Any], final: dict[str, Any]) -> str:
             f"{final['episodes']} episodes -> {run.path}")
 
 
+def single_plan(cfg: DictConfig, run: RunDir, in_sweep: bool, device: torch.device):
+    """The run directory's plan for a single run (a member's directory resumes only as a member)."""
+    todo = plan(run, OmegaConf.to_container(cfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
+    if todo.ckpt is not None and "learner" in todo.ckpt:
+        raise ConfigError(f"{run.path} was trained as a member of train.seeds={todo.ckpt['config']['train']['seeds']}"
+                          ": resume it with those train.seeds")
+    return todo
+
+
+def restore_single(cfg: DictConfig, ckpt: dict, ckpts: Checkpointer, updater, env, c: dict, workers: int) -> int:
+    """Load a single run's state from its last checkpoint; returns the seed of the scene stream to go on with."""
+    ckpts.restore(ckpt)
+    if isinstance(updater, HardUpdate):
+        updater.counter = ckpt["updater_counter"]
+    c.update(ckpt["counters"])
+    stream_seed = resumed_stream_seed(cfg.seed, c["episodes"])
+    if workers == 1:  # exact: the next training episode replays the scene it would have had
+        env.base_env.episodes_started = c["episodes"]
+    elif cfg.env.collector != "async":  # approximate: fresh scene streams, episodes in flight are dropped
+        env.set_seed(stream_seed)
+    return stream_seed
+
+
 # -- the loop -----------------------------------------------------------------------------------------------------
 def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, Any]:
     """Train one run into `run_dir` (or, with `train.seeds`, K runs beside it). In a sweep (`in_sweep`), a run
@@ -120,13 +143,10 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         return train_members(cfg, run_dir, in_sweep)
     device = resolve_device(cfg.device)
     run = RunDir(run_dir)
-    todo = plan(run, OmegaConf.to_container(cfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
+    todo = single_plan(cfg, run, in_sweep, device)
     if todo.action == "skip":
         return todo.eval
     ckpt = todo.ckpt
-    if ckpt is not None and "learner" in ckpt:
-        raise ConfigError(f"{run.path} was trained as a member of train.seeds={ckpt['config']['train']['seeds']}: "
-                          "resume it with those train.seeds")
     seed_everything(cfg.seed, device)
     # scenes stepped per collector batch: highway-env processes, or the batched backend's batch; the expert's spec
     # check runs in highway-env, the reference
@@ -144,17 +164,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     meta = run_meta(cfg, source, expert_record, ckpt)
     ckpts = Checkpointer(run.last, {"loss": loss, "optimizer": optim, "buffer": buffer, "exploration": exploration},
                          config=meta["config"], specs=specs, expert=expert_record, started_at=meta["started_at"])
-    stream_seed = cfg.seed
-    if ckpt is not None:
-        ckpts.restore(ckpt)
-        if isinstance(updater, HardUpdate):
-            updater.counter = ckpt["updater_counter"]
-        c.update(ckpt["counters"])
-        stream_seed = resumed_stream_seed(cfg.seed, c["episodes"])
-        if workers == 1:  # exact: the next training episode replays the scene it would have had
-            env.base_env.episodes_started = c["episodes"]
-        elif not asynchronous:  # approximate: fresh scene streams, episodes in flight at the checkpoint are dropped
-            env.set_seed(stream_seed)
+    stream_seed = cfg.seed if ckpt is None else restore_single(cfg, ckpt, ckpts, updater, env, c, workers)
     episode_log = run.start(cfg, meta, c["episodes"] if ckpt is not None else None)
     logger = build_logger(cfg, run.path, run.name, source, (ckpt or {}).get("logger"))
     collector = build_collector(cfg, env, policy, workers, stream_seed, device)
@@ -277,11 +287,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
     env = build_env(cfg, 0, K * B, "batched")
     specs = env_specs(env, cfg.env.action)
     gens = [member_generators(m.seed, device) for m in members]
-    experts = [build_expert(m.cfg, env, device, seed=m.seed) for m in members]
-    if cfg.transfer.init == "expert":
-        for expert, record in experts:
-            check_init(cfg, expert, record)
-    init = [expert[0].state_dict() if cfg.transfer.init == "expert" else None for expert, _ in experts]
+    experts, init = member_experts(cfg, members, env, device)
     learner = build_stacked_learner(cfg, env, [m.seed for m in members], device, cfg.algo.compile, init)
     replay = StackedReplay(K, cfg.algo.buffer_size, cfg.algo.batch_size, [g[1] for g in gens], device)
     action_spec = env.action_spec_unbatched.to(device)
@@ -290,19 +296,14 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
     eval_qnet = member_qnet(cfg, specs["observation_shape"], specs["n_actions"], 0, device)
     greedy = make_greedy_policy(eval_qnet, action_spec)
     envs = EvalEnvs(cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend))
-    for m, (expert, record) in zip(members, experts):
-        m.source = cfg.transfer.source or (record or {}).get("task")
-        m.meta = run_meta(m.cfg, m.source, record, m.ckpt)
+    for m, (_, record) in zip(members, experts):
         if m.ckpt is not None:
             learner.load_member_state_dict(m.k, m.ckpt["learner"])
             replay.load_member_state_dict(m.k, m.ckpt["replay"])
             explore[m.k].load_state_dict(m.ckpt["exploration"])
             gens[m.k][0].set_state(m.ckpt["explore_rng"])
-            m.c.update(m.ckpt["counters"])
-        m.log = m.run.start(m.cfg, m.meta, m.c["episodes"] if m.ckpt is not None else None)
-        m.logger = build_logger(m.cfg, m.run.path, m.run.name, m.source, (m.ckpt or {}).get("logger"), several=True)
+        start_member(cfg, m, record)
         m.evaluator = Evaluator(greedy, m.logger, m.run, partial(member_payload, m, learner, specs, record), envs)
-        m.tracker, m.speed = EpisodeTracker(m.c["wall_time"]), Speed(m.c["frames"], m.c["updates"])
     env.base_env.set_seeds([m.seed if m.ckpt is None else resumed_stream_seed(m.seed, m.c["episodes"])
                             for m in members])
     collector = build_collector(cfg, env, StackedPolicy(learner, explore), K * B, 0, device)
@@ -368,6 +369,27 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
     collector.shutdown()
     envs.close()
     return {m.seed: m.final for m in members}
+
+
+def member_experts(cfg: DictConfig, members: list[Member], env, device: torch.device):
+    """Each member's expert, paired by seed, and (transfer.init=expert) the weights its network starts from."""
+    experts = [build_expert(m.cfg, env, device, seed=m.seed) for m in members]
+    if cfg.transfer.init != "expert":
+        return experts, None
+    for expert, record in experts:
+        check_init(cfg, expert, record)
+    return experts, [expert[0].state_dict() for expert, _ in experts]
+
+
+def start_member(cfg: DictConfig, m: Member, record: dict | None) -> None:
+    """A member's counters, run directory, episode log, logger and timers, as a single run starts them."""
+    m.source = cfg.transfer.source or (record or {}).get("task")
+    m.meta = run_meta(m.cfg, m.source, record, m.ckpt)
+    if m.ckpt is not None:
+        m.c.update(m.ckpt["counters"])
+    m.log = m.run.start(m.cfg, m.meta, m.c["episodes"] if m.ckpt is not None else None)
+    m.logger = build_logger(m.cfg, m.run.path, m.run.name, m.source, (m.ckpt or {}).get("logger"), several=True)
+    m.tracker, m.speed = EpisodeTracker(m.c["wall_time"]), Speed(m.c["frames"], m.c["updates"])
 
 
 def member_generators(seed: int, device: torch.device) -> tuple[torch.Generator, torch.Generator]:

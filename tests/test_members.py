@@ -218,3 +218,12 @@ def test_member_state_round_trips():
     fresh.load_state_dict(member_state(stacked, 1))
     assert same_tensors(fresh.state_dict(), qnets[1].state_dict())
 
+
+
+def test_each_member_is_its_own_wandb_run(tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    run_members(tmp_path, [0, 1], "logger=wandb", "train.episodes=8")
+    for seed in (0, 1):
+        runs = list((tmp_path / f"left_dueling_scratch_seed{seed}" / "wandb").glob("offline-run-*"))
+        assert len(runs) == 1, f"seed {seed}: {runs}"

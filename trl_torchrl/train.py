@@ -333,11 +333,12 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
             losses, max_qs = torch.stack(losses).T.tolist(), torch.stack(max_qs).T.tolist()  # [K][updates]
             if learner.compile_seconds is not None and live[0].c["updates"] == 0:
                 print(f"compiled the stacked update of {K} members in {learner.compile_seconds:.1f} s")
+            seconds = time.perf_counter() - t0
             for m in live:
                 m.c["updates"] += len(losses[m.k])
                 m.tracker.add_updates(losses[m.k], max_qs[m.k])
-                m.speed.update_seconds += time.perf_counter() - t0
-        checkpoint_now = False
+                m.speed.update_seconds += seconds
+        block = min(m.c["episodes"] for m in live) // cfg.train.checkpoint_every
         for m in live:
             for row in m.tracker.finished(data[m.k], m.c, explore[m.k]):
                 m.log.write(row)
@@ -347,9 +348,6 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                     bar.episode(row)
                 if cfg.train.eval_every and m.c["episodes"] % cfg.train.eval_every == 0:
                     bar.write(f"seed {m.seed} " + eval_line(m.c["episodes"], evaluate(m, cfg.train.eval_episodes)))
-                if m.c["episodes"] % cfg.train.checkpoint_every == 0:
-                    m.c["wall_time"] = row["wall_time"]
-                    checkpoint_now = True
             if budget_reached(m.cfg, m.c):
                 final = final_eval(m.cfg, lambda n, _c, m=m: evaluate(m, n), m.c, m.source)
                 save_last(m)
@@ -357,10 +355,11 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                 m.run.finish(m.meta, final, m.c)
                 m.finished, m.final = True, final
                 print(finish_line(m.run, m.c, final))
-        if checkpoint_now:  # all members at once, so that they resume from one point
-            for m in members:
-                if not m.finished:
-                    save_last(m)
+        going = [m for m in members if not m.finished]
+        if going and min(m.c["episodes"] for m in going) // cfg.train.checkpoint_every > block:
+            for m in going:  # all at once, when the slowest passes a multiple: they resume from one point
+                m.c["wall_time"] = m.tracker.wall_time()
+                save_last(m)
         bar.batch(B, live[0].speed.env_steps_per_s(live[0].c["frames"]) * K, explore[live[0].k].eps,
                   bool(data["next", "done"].any()))
         if all(m.finished for m in members):

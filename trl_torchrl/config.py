@@ -14,7 +14,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
-from trl_torchrl.envs.highway import PAPER_CONFIG
+from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS
 from trl_torchrl.modules import ALGOS, ENCODERS, SCHEDULES
 
 
@@ -35,10 +35,11 @@ class EnvConfig:
     batch_size: int = 1  # scenes the batched backend steps at once (its collector batch); highway: use num_workers
     kernel: str = "auto"  # batched backend's frame loop: numba (compiled, CPU), torch (tensor ops, any device), auto
     collector: str = "sync"  # num_workers > 1: sync (lock step, reproducible) or async (no barrier, faster; not exact)
-    duration: int = 15  # [s] episode time limit (paper: 15)
-    simulation_frequency: int = 20  # [Hz] simulation steps per second (paper: 20); one decision per second
-    spawn_probability: float = 0.6  # chance per second that a new surrounding vehicle enters
-    initial_vehicle_count: int = 10  # surrounding vehicles placed at reset
+    # the paper's settings (`envs/paper.py`, `SCHEMA_KEYS`), exposed here so that a sweep can set them by name
+    duration: int = PAPER_CONFIG["duration"]  # [s] episode time limit
+    simulation_frequency: int = PAPER_CONFIG["simulation_frequency"]  # [Hz] simulation steps per second; 1 decision/s
+    spawn_probability: float = PAPER_CONFIG["spawn_probability"]  # chance per second that a new vehicle enters
+    initial_vehicle_count: int = PAPER_CONFIG["initial_vehicle_count"]  # surrounding vehicles placed at reset
     relative: bool = False  # observe other vehicles' x, y, vx, vy relative to the ego (ego row stays absolute)
     time_feature: bool = False  # observe the fraction of the episode left (a 6th feature; recipe=attention sets it)
     extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {vehicles_count: 10}
@@ -130,8 +131,7 @@ class Config:
 
 def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
     """The highway-env overrides of an `env` config node (a plain dict, as saved in checkpoints)."""
-    keys = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count")
-    overrides = {k: env_cfg[k] for k in keys}
+    overrides = {k: env_cfg[k] for k in SCHEMA_KEYS}
     if env_cfg.get("relative"):
         overrides["observation"] = {**PAPER_CONFIG["observation"], "absolute": False}
     if env_cfg.get("time_feature"):
@@ -216,7 +216,7 @@ def validate(cfg: Any) -> None:
     _one_of(cfg.task.name, tuple(TASKS), "task", "task")
     _one_of(cfg.algo.name, ALGOS, "algo", "algo")
     _one_of(cfg.env.action, ACTIONS, "action space", "env.action")
-    _one_of(cfg.env.backend, BACKENDS, "backend", "env.backend")
+    _one_of(cfg.env.backend, tuple(BACKENDS), "backend", "env.backend")
     if cfg.env.backend == "batched" and cfg.env.num_workers != 1:
         raise ConfigError("env.backend=batched steps env.batch_size scenes in one process: drop env.num_workers")
     if cfg.env.backend == "highway" and cfg.env.batch_size != 1:
@@ -228,7 +228,7 @@ def validate(cfg: Any) -> None:
     if cfg.env.collector == "async" and (cfg.env.backend != "highway" or cfg.env.num_workers < 2):
         raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "
                           "env.num_workers=2 (or more) on env.backend=highway, or drop env.collector")
-    _one_of(cfg.train.eval_backend, BACKENDS, "evaluation backend", "train.eval_backend")
+    _one_of(cfg.train.eval_backend, tuple(BACKENDS), "evaluation backend", "train.eval_backend")
     _one_of(cfg.algo.encoder, ENCODERS, "encoder", "algo.encoder")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
     _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")

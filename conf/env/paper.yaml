@@ -1,15 +1,13 @@
-# The intersection of Section III: 20 Hz simulation, one decision per second, 15 s episodes, 10 initial
-# surrounding vehicles and a new one with probability 0.6 each second (highway-env's values; the paper gives
-# N = 15 observed vehicles). Any other highway-env key goes under extra, e.g. env.extra={vehicles_count: 10}.
+# The intersection of Section III. The paper's settings (20 Hz simulation, one decision per second, 15 s episodes,
+# 10 initial surrounding vehicles, a new one with probability 0.6 each second, N = 15 observed vehicles) are stated
+# once, in trl_torchrl/envs/paper.py; the schema (trl_torchrl/config.py) takes env.duration,
+# env.simulation_frequency, env.spawn_probability and env.initial_vehicle_count from there. Any other highway-env key
+# goes under extra, e.g. env.extra={vehicles_count: 10}.
 action: accel
 num_workers: 1
 backend: highway  # or batched: env.batch_size scenes in one simulator (trl_torchrl/envs/batched)
 batch_size: 1
 kernel: auto  # batched only: numba (compiled frames, CPU), torch (tensor ops, any device); auto: numba on CPU
 collector: sync  # or async: num_workers highway-env processes step without waiting for each other (MultiAsyncCollector)
-duration: 15
-simulation_frequency: 20
-spawn_probability: 0.6
-initial_vehicle_count: 10
 relative: false
 extra: {}

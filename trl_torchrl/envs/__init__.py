@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import functools
+import importlib
 import sys
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -14,11 +16,10 @@ from trl_torchrl.envs.highway import ACTIONS, TASKS
 from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_seed, highway_config
 from trl_torchrl.envs.transforms import TimeLeft
 
-BACKENDS: tuple[str, ...] = ("highway", "batched")
 KERNELS: tuple[str, ...] = ("auto", "numba", "torch")  # the batched backend's frame loops (`batched/sim.py`)
 
-__all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "KERNELS", "TASKS", "IntersectionEnv", "episode_seed", "highway_config", "make_env",
-           "worker_env_fns"]
+__all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "KERNELS", "TASKS", "Backend", "IntersectionEnv", "episode_seed",
+           "get_backend", "highway_config", "make_env", "worker_env_fns"]
 
 
 def _worker_env(task: str, action: str, seed: int | None, overrides: dict) -> IntersectionEnv:
@@ -92,16 +93,13 @@ def make_env(
     `[batch_size]`, finished scenes reset on their own; `kernel=` "numba", "torch" or "auto", the default: numba on
     CPU); `backend="highway"` (default) is the reference.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}: valid backends are {', '.join(BACKENDS)}")
-    if backend == "batched":
-        if num_workers != 1 or render_mode is not None:
-            raise ValueError("backend='batched' takes batch_size=B instead of num_workers, and does not render")
-        from trl_torchrl.envs.batched import BatchedIntersectionEnv  # torch-only; imported when asked for
+    base = get_backend(backend).env(task, seed=seed, num_workers=num_workers, device=device, action=action,
+                                    render_mode=render_mode, batch_size=batch_size, kernel=kernel, **overrides)
+    return TransformedEnv(base, _transforms(task, action, time_feature, overrides))
 
-        batched = BatchedIntersectionEnv(task, action=action, batch_size=batch_size, seed=seed, device=device,
-                                         kernel=kernel, **overrides)
-        return TransformedEnv(batched, _transforms(task, action, time_feature, overrides))
+
+def _highway_env(task: str, *, seed: int | None, num_workers: int, device: str | torch.device, action: str,
+                 render_mode: str | None, batch_size: int, kernel: str, **overrides: Any) -> EnvBase:
     if batch_size != 1:
         raise ValueError("batch_size is for backend='batched'; the highway backend batches with num_workers")
     if kernel != "auto":
@@ -110,24 +108,64 @@ def make_env(
     if num_workers < 1:
         raise ValueError(f"num_workers must be >= 1, got {num_workers}")
     if num_workers == 1:
-        base: EnvBase = IntersectionEnv(task, action=action, seed=seed, render_mode=render_mode, device=device,
-                                        **overrides)
-    else:
-        if render_mode is not None:
-            raise ValueError("render_mode needs num_workers=1 (frames come from one scene)")
-        seeds = worker_seeds(seed, num_workers)
-        base = IntersectionParallelEnv(
-            num_workers,
-            [functools.partial(_worker_env, task, action, s, overrides) for s in seeds],
-            device=device,
-            num_threads=1,
-            mp_start_method="fork",
-            # Without buffers the parent blocks on the pipes; with them it spin-polls shared memory, which takes a
-            # whole core away from the workers on a small machine (results/README.md, Speed).
-            use_buffers=False,
-        )
-        base._task, base._worker_seeds = task, seeds
-    return TransformedEnv(base, _transforms(task, action, time_feature, overrides))
+        return IntersectionEnv(task, action=action, seed=seed, render_mode=render_mode, device=device, **overrides)
+    if render_mode is not None:
+        raise ValueError("render_mode needs num_workers=1 (frames come from one scene)")
+    seeds = worker_seeds(seed, num_workers)
+    base = IntersectionParallelEnv(
+        num_workers,
+        [functools.partial(_worker_env, task, action, s, overrides) for s in seeds],
+        device=device,
+        num_threads=1,
+        mp_start_method="fork",
+        # Without buffers the parent blocks on the pipes; with them it spin-polls shared memory, which takes a
+        # whole core away from the workers on a small machine (results/README.md, Speed).
+        use_buffers=False,
+    )
+    base._task, base._worker_seeds = task, seeds
+    return base
+
+
+def _batched_env(task: str, *, seed: int | None, num_workers: int, device: str | torch.device, action: str,
+                 render_mode: str | None, batch_size: int, kernel: str, **overrides: Any) -> EnvBase:
+    if num_workers != 1 or render_mode is not None:
+        raise ValueError("backend='batched' takes batch_size=B instead of num_workers, and does not render")
+    from trl_torchrl.envs.batched import BatchedIntersectionEnv  # torch-only; imported when asked for
+
+    return BatchedIntersectionEnv(task, action=action, batch_size=batch_size, seed=seed, device=device,
+                                  kernel=kernel, **overrides)
+
+
+def _lazy(module: str, name: str) -> Callable[..., Any]:
+    """`module.name`, imported on the first call: the Gymnasium layers import this package themselves."""
+
+    def build(*args: Any, **kwargs: Any) -> Any:
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+    return build
+
+
+@dataclass(frozen=True)
+class Backend:
+    """One simulator behind the env contract (`contract.py`), as each entry point builds it."""
+
+    env: Callable[..., EnvBase]  # make_env's env, before the shared transforms
+    gym: Callable[..., Any]  # gymnasium.make's env: (task, action=, render_mode=, **kwargs)
+    vector: Callable[..., Any] | None = None  # gymnasium.make_vec's native VectorEnv, where the backend has one
+
+
+# The backends by name: every entry point (make_env, the Gymnasium ones, the config's checks) dispatches through here.
+BACKENDS: dict[str, Backend] = {
+    "highway": Backend(env=_highway_env, gym=_lazy("trl_torchrl.envs.gym", "highway_gym_env")),
+    "batched": Backend(env=_batched_env, gym=_lazy("trl_torchrl.envs.batched.gym", "BatchedGymEnv"),
+                       vector=_lazy("trl_torchrl.envs.batched.gym", "IntersectionVectorEnv")),
+}
+
+
+def get_backend(name: str) -> Backend:
+    if name not in BACKENDS:
+        raise ValueError(f"unknown backend {name!r}: valid backends are {', '.join(BACKENDS)}")
+    return BACKENDS[name]
 
 
 def worker_env_fns(task: str, *, seed: int | None = None, num_workers: int = 2, action: str = "accel",

@@ -20,7 +20,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from trl_torchrl.envs import BACKENDS
+from trl_torchrl.envs import BACKENDS, get_backend
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
 
@@ -45,28 +45,28 @@ class HighwayIntersectionEnv(TaskIntersectionEnv):
         return info
 
 
-def make_gym_env(task: str = "left", backend: str = "highway", action: str = "accel",
-                 render_mode: str | None = None, **kwargs: Any) -> gymnasium.Env:
-    """`gymnasium.make`'s entry point: highway-env's intersection for `task`, or (`backend="batched"`) one scene of
-    the batched simulator (which takes `kernel`, `device`, `dtype` and `threads` in `kwargs`)."""
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}: valid backends are {', '.join(BACKENDS)}")
-    if backend == "batched":
-        from trl_torchrl.envs.batched.gym import BatchedGymEnv
-
-        return BatchedGymEnv(task, action=action, render_mode=render_mode, **kwargs)
+def highway_gym_env(task: str, action: str = "accel", render_mode: str | None = None,
+                    **kwargs: Any) -> HighwayIntersectionEnv:
+    """The highway backend's Gymnasium env (its entry in `BACKENDS`)."""
     for key in ("kernel", "device", "dtype", "threads"):
         if key in kwargs:
             raise ValueError(f"{key}= is for backend='batched'")
     return HighwayIntersectionEnv(config=highway_config(task, action, **kwargs), render_mode=render_mode)
 
 
+def make_gym_env(task: str = "left", backend: str = "highway", action: str = "accel",
+                 render_mode: str | None = None, **kwargs: Any) -> gymnasium.Env:
+    """`gymnasium.make`'s entry point: highway-env's intersection for `task`, or (`backend="batched"`) one scene of
+    the batched simulator (which takes `kernel`, `device`, `dtype` and `threads` in `kwargs`)."""
+    return get_backend(backend).gym(task, action=action, render_mode=render_mode, **kwargs)
+
+
 def make_vector_env(num_envs: int = 1, task: str = "left", backend: str = "batched", action: str = "accel",
                     **kwargs: Any) -> gymnasium.vector.VectorEnv:
     """`gymnasium.make_vec`'s vector entry point: `num_envs` scenes of the batched simulator in one VectorEnv."""
-    if backend != "batched":
-        raise ValueError(f"make_vec's vector entry point is the batched simulator, not backend={backend!r}: pass "
+    vector = get_backend(backend).vector
+    if vector is None:
+        native = ", ".join(name for name, b in BACKENDS.items() if b.vector is not None)
+        raise ValueError(f"make_vec's vector entry point is the {native} simulator, not backend={backend!r}: pass "
                          "vectorization_mode='sync' or 'async' for highway-env sub-envs")
-    from trl_torchrl.envs.batched.gym import IntersectionVectorEnv
-
-    return IntersectionVectorEnv(num_envs, task=task, action=action, **kwargs)
+    return vector(num_envs, task=task, action=action, **kwargs)

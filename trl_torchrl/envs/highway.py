@@ -1,14 +1,12 @@
 """highway-env's intersection, configured as in the paper (Section III), with the paper's action space.
 
-Everything that knows highway-env lives here: the task table, the paper's config, the acceleration action
-type (eqs. 21-27) and the gymnasium env subclass that adds a per-task arrival test and an odometer.
+Everything that knows highway-env lives here: the task table, the acceleration action type (eqs. 21-27) and the
+gymnasium env subclass that applies the paper's config (`paper.py`) and adds a per-task arrival test and an odometer.
 """
 
 from __future__ import annotations
 
 import functools
-from typing import Any
-
 import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.action import ActionType, DiscreteMetaAction
@@ -17,32 +15,12 @@ from highway_env.envs.intersection_env import IntersectionEnv
 from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
+from trl_torchrl.envs.paper import ACTION_CONFIGS, ACTIONS, PAPER_CONFIG  # noqa: F401 (ACTIONS: re-exported)
+
+_SPEED_RANGE = tuple(PAPER_CONFIG["speed_range"])
+
 # The ego always enters from the south arm (o0); exits: o1 west (left), o2 north (straight), o3 east (right).
 TASKS: dict[str, str] = {"left": "o1", "straight": "o2", "right": "o3"}
-ACTIONS: tuple[str, ...] = ("accel", "meta")
-
-# Section III.A / III.C of the paper; values highway-env already has at the paper's setting are left implicit.
-PAPER_CONFIG: dict[str, Any] = {
-    "simulation_frequency": 20,  # [Hz] paper: 20 Hz (highway-env default 15)
-    "policy_frequency": 1,  # one decision per second
-    "duration": 15,  # [s] paper: 15 s (highway-env default 13)
-    "observation": {
-        "type": "Kinematics",
-        "vehicles_count": 15,  # ego + 14 nearest, paper's N = 15
-        "features": ["presence", "x", "y", "vx", "vy"],  # paper's {s_x, s_y, v_x, v_y} (+ presence mask)
-        "features_range": {"x": [-100, 100], "y": [-100, 100], "vx": [-20, 20], "vy": [-20, 20]},
-        "absolute": True,
-        "normalize": True,
-        "flatten": False,
-        "observe_intentions": False,
-    },
-    "collision_reward": -5,  # eq. 28
-    "high_speed_reward": 1,
-    "arrived_reward": 1,
-    "reward_speed_range": [7.0, 9.0],  # "highest speed" as highway-env grades it: 0 below 7 m/s, 1 above 9
-    "accelerations": [-5.0, 0.0, 5.0],  # [m/s^2] eq. 21, used by action="accel"
-    "speed_range": [0.0, 10.0],  # [m/s] ego speed limits under action="accel" (the lanes' limit is 10 m/s)
-}
 
 
 class OdometerMixin:
@@ -59,7 +37,7 @@ class AccelVehicle(OdometerMixin, ControlledVehicle):
     """The ego of eqs. 21-27: a held longitudinal acceleration, with highway-env's lateral controller (eqs. 14-18)
     steering along the planned route on every simulation frame."""
 
-    def __init__(self, *args, speed_range: tuple[float, float] = (0.0, 10.0), **kwargs) -> None:
+    def __init__(self, *args, speed_range: tuple[float, float] = _SPEED_RANGE, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.speed_range = tuple(float(s) for s in speed_range)
         self.commanded_acceleration = 0.0
@@ -87,7 +65,8 @@ class OdometerMDPVehicle(OdometerMixin, MDPVehicle):
 class AccelAction(ActionType):
     """Discrete longitudinal accelerations, held for the whole decision period."""
 
-    def __init__(self, env, accelerations=(-5.0, 0.0, 5.0), speed_range=(0.0, 10.0), **kwargs) -> None:
+    def __init__(self, env, accelerations=tuple(PAPER_CONFIG["accelerations"]), speed_range=_SPEED_RANGE,
+                 **kwargs) -> None:
         super().__init__(env)
         self.accelerations = np.asarray(accelerations, dtype=float)
         self.speed_range = tuple(speed_range)
@@ -127,7 +106,7 @@ class TaskIntersectionEnv(IntersectionEnv):
     def default_config(cls) -> dict:
         config = super().default_config()
         config.update(PAPER_CONFIG)
-        config["action"] = {"type": "Accel"}
+        config["action"] = dict(ACTION_CONFIGS["accel"])
         return config
 
     def define_spaces(self) -> None:

@@ -9,18 +9,10 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
 
-from trl_torchrl.envs.highway import ACTIONS, TASKS, TaskIntersectionEnv
-
-# Keys written under "next" besides observation / reward / done flags (the paper's Figs. 5-7 and 10).
-INFO_KEYS = ("crashed", "arrived", "success", "speed", "distance")
-
-_ACTION_CONFIGS = {
-    "accel": {"type": "Accel"},
-    "meta": {"type": "DiscreteMetaAction", "longitudinal": True, "lateral": False, "target_speeds": [0, 4.5, 9]},
-}
+from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract  # noqa: F401 (INFO_KEYS: re-exported)
+from trl_torchrl.envs.highway import TASKS, TaskIntersectionEnv
+from trl_torchrl.envs.paper import ACTION_CONFIGS, ACTIONS
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -46,7 +38,7 @@ def highway_config(task: str, action: str = "accel", **overrides: Any) -> dict:
             raise ValueError(f"config key {key!r} is set by make_env: pass task=... / action=... instead")
     config.update(copy.deepcopy(overrides))
     config["destination"] = TASKS[task]
-    config["action"] = dict(_ACTION_CONFIGS[action])
+    config["action"] = dict(ACTION_CONFIGS[action])
     return config
 
 
@@ -96,14 +88,12 @@ class ScenePrefetcher:
         self._finished.wait()
 
 
-class IntersectionEnv(EnvBase):
+class IntersectionEnv(IntersectionContract):
     """One highway-env intersection scene per env, stepped once per decision (1 s).
 
     Seeding: `set_seed(s)` starts the episode stream `s`; the k-th reset after it replays the scene
     `episode_seed(s, k)`. `episodes_started` is the position in that stream (part of a trainer checkpoint).
     """
-
-    batch_locked = True
 
     def __init__(
         self,
@@ -119,22 +109,7 @@ class IntersectionEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([]))
         self.task, self.action_space_name = task, action
         self.gym_env = TaskIntersectionEnv(config=config, render_mode=render_mode)  # its __init__ builds the spaces
-        n_obs = self.gym_env.observation_space.shape
-        scalar = (1,)
-        self.observation_spec = Composite(
-            observation=Unbounded(n_obs, dtype=torch.float32, device=self.device),
-            crashed=Categorical(2, scalar, dtype=torch.bool, device=self.device),
-            arrived=Categorical(2, scalar, dtype=torch.bool, device=self.device),
-            success=Categorical(2, scalar, dtype=torch.bool, device=self.device),
-            speed=Unbounded(scalar, dtype=torch.float32, device=self.device),
-            distance=Unbounded(scalar, dtype=torch.float32, device=self.device),
-        )
-        self.action_spec = Categorical(self.gym_env.action_space.n, dtype=torch.int64, device=self.device)
-        self.reward_spec = Unbounded(scalar, dtype=torch.float32, device=self.device)
-        self.done_spec = Composite(
-            {k: Categorical(2, scalar, dtype=torch.bool, device=self.device)
-             for k in ("done", "terminated", "truncated")}
-        )
+        self._set_specs(self.gym_env.observation_space.shape, int(self.gym_env.action_space.n))
         self._seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
         self.episodes_started = 0
         self._scene_seed: int | None = None
@@ -185,29 +160,14 @@ class IntersectionEnv(EnvBase):
                 f"(stream seed {self._seed}, episode {self.episodes_started - 1}): {type(err).__name__}: {err}"
             ) from err
         self._t += 1
-        td = self._to_td(obs, info, done=terminated or truncated, terminated=terminated, truncated=truncated)
-        td.set("reward", torch.tensor([reward], dtype=torch.float32, device=self.device))
-        return td
+        return self._to_td(obs, info, done=terminated or truncated, terminated=terminated, truncated=truncated,
+                           reward=reward)
 
-    def _to_td(self, obs, info: dict, *, done: bool, terminated: bool, truncated: bool) -> TensorDict:
-        crashed = bool(info["crashed"])
-        arrived = bool(info["arrived"])
-        dev = self.device
-        return TensorDict(
-            {
-                "observation": torch.as_tensor(obs, dtype=torch.float32, device=dev),
-                "crashed": torch.tensor([crashed], device=dev),
-                "arrived": torch.tensor([arrived], device=dev),
-                "success": torch.tensor([arrived and not crashed], device=dev),
-                "speed": torch.tensor([info["speed"]], dtype=torch.float32, device=dev),
-                "distance": torch.tensor([info["distance"]], dtype=torch.float32, device=dev),
-                "done": torch.tensor([done], device=dev),
-                "terminated": torch.tensor([terminated], device=dev),
-                "truncated": torch.tensor([truncated], device=dev),
-            },
-            batch_size=(),
-            device=dev,
-        )
+    def _to_td(self, obs, info: dict, **flags) -> TensorDict:
+        crashed, arrived = bool(info["crashed"]), bool(info["arrived"])
+        scene = {"crashed": crashed, "arrived": arrived, "success": arrived and not crashed, "speed": info["speed"],
+                 "distance": info["distance"]}
+        return self._output(obs, scene, **flags)
 
     def render(self) -> np.ndarray | None:
         """The current frame (an RGB array with `render_mode="rgb_array"`)."""

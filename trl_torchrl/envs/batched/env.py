@@ -12,13 +12,13 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+from tensordict import TensorDictBase
 
 from trl_torchrl.envs.batched.dynamics import State, mix32
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
+from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract
 from trl_torchrl.envs.intersection import highway_config
+from trl_torchrl.envs.paper import features_range
 
 # highway-env config keys the batched backend follows; every other key must keep the paper's value.
 SUPPORTED = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count", "collision_reward",
@@ -43,15 +43,14 @@ def sim_config(task: str, action: str, **overrides: Any) -> SimConfig:
                          "and observation.vehicles_count)")
     if config["policy_frequency"] != 1:
         raise ValueError("the batched backend makes one decision per second (policy_frequency 1)")
-    fr = config["observation"]["features_range"]
     return SimConfig(
         task=task, action=action, duration=float(config["duration"]),
         simulation_frequency=int(config["simulation_frequency"]),
         spawn_probability=float(config["spawn_probability"]),
         initial_vehicle_count=int(config["initial_vehicle_count"]), vehicles_count=int(vehicles_count),
-        absolute=bool(absolute), features_range=tuple(tuple(fr[k]) for k in ("x", "y", "vx", "vy")),
+        absolute=bool(absolute), features_range=features_range(config["observation"]["features_range"]),
         accelerations=tuple(config["accelerations"]), speed_range=tuple(config["speed_range"]),
-        target_speeds=tuple(config["action"].get("target_speeds", (0.0, 4.5, 9.0))),
+        target_speeds=tuple(config["action"].get("target_speeds", SimConfig.target_speeds)),
         collision_reward=float(config["collision_reward"]), high_speed_reward=float(config["high_speed_reward"]),
         arrived_reward=float(config["arrived_reward"]), reward_speed_range=tuple(config["reward_speed_range"]),
     )
@@ -67,12 +66,10 @@ def _stream_key(scenes: torch.Tensor, seed_key) -> torch.Tensor:
     return mix32(mix32(scenes + 0x51ED270B) ^ seed_key)
 
 
-class BatchedIntersectionEnv(EnvBase):
+class BatchedIntersectionEnv(IntersectionContract):
     """B intersection scenes stepped at once (see `trl_torchrl.envs.batched`); `kernel` picks the frame loop and
     `dtype` the simulator state's precision (None: float64 with numba, float32 with torch; see `Simulator`).
     Observations, rewards and the extra keys are float32 either way."""
-
-    batch_locked = True
 
     def __init__(self, task: str, action: str = "accel", batch_size: int = 1, seed: int | None = None,
                  device: str | torch.device = "cpu", dtype: torch.dtype | None = None, max_vehicles: int = 32,
@@ -84,25 +81,9 @@ class BatchedIntersectionEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([batch_size]))
         self.task, self.action_space_name, self.cfg = task, action, cfg
         self.sim = Simulator(cfg, batch_size, device=self.device, dtype=dtype, kernel=kernel)
-        b, dev = (batch_size,), self.device
-        scalar = (batch_size, 1)
-        obs_shape = (batch_size, cfg.vehicles_count, 5)
-        self.observation_spec = Composite(
-            observation=Unbounded(obs_shape, dtype=torch.float32, device=dev),
-            crashed=Categorical(2, scalar, dtype=torch.bool, device=dev),
-            arrived=Categorical(2, scalar, dtype=torch.bool, device=dev),
-            success=Categorical(2, scalar, dtype=torch.bool, device=dev),
-            speed=Unbounded(scalar, dtype=torch.float32, device=dev),
-            distance=Unbounded(scalar, dtype=torch.float32, device=dev),
-            shape=b,
-        )
         n_actions = len(cfg.accelerations) if action == "accel" else len(cfg.target_speeds)
-        self.action_spec = Categorical(n_actions, shape=b, dtype=torch.int64, device=dev)
-        self.reward_spec = Unbounded(scalar, dtype=torch.float32, device=dev)
-        self.done_spec = Composite(
-            {k: Categorical(2, scalar, dtype=torch.bool, device=dev) for k in ("done", "terminated", "truncated")},
-            shape=b,
-        )
+        self._set_specs((cfg.vehicles_count, 5), n_actions)
+        dev = self.device
         self._stream = torch.zeros(batch_size, dtype=torch.int64, device=dev)
         self._episodes = torch.zeros(batch_size, dtype=torch.int64, device=dev)
         self._last: dict[str, torch.Tensor] | None = None
@@ -192,30 +173,12 @@ class BatchedIntersectionEnv(EnvBase):
         self._last = {k: v.clone() for k, v in (self._last or self.sim.observe()).items()}
         for k, v in fresh.items():
             self._last[k][scenes] = v
-        false = torch.zeros(bsz, 1, dtype=torch.bool, device=self.device)
-        return self._to_td(self._last, done=false, terminated=false, truncated=false)
+        false = torch.zeros(bsz, dtype=torch.bool, device=self.device)
+        return self._output(self._last["observation"], self._last, done=false, terminated=false, truncated=false)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         out = self.sim.step(tensordict.get("action").reshape(-1))
-        self._last = {k: out[k] for k in ("observation", "reward", "crashed", "arrived", "success", "speed",
-                                          "distance")}
-        term, trunc = out["terminated"].unsqueeze(-1), out["truncated"].unsqueeze(-1)
-        td = self._to_td(out, done=term | trunc, terminated=term, truncated=trunc)
-        td.set("reward", out["reward"].to(torch.float32).unsqueeze(-1))
-        return td
-
-    def _to_td(self, out: dict, *, done, terminated, truncated) -> TensorDict:
-        f32 = torch.float32
-        return TensorDict(
-            {
-                "observation": out["observation"].to(f32),
-                "crashed": out["crashed"].unsqueeze(-1),
-                "arrived": out["arrived"].unsqueeze(-1),
-                "success": out["success"].unsqueeze(-1),
-                "speed": out["speed"].to(f32).unsqueeze(-1),
-                "distance": out["distance"].to(f32).unsqueeze(-1),
-                "done": done, "terminated": terminated, "truncated": truncated,
-            },
-            batch_size=self.batch_size, device=self.device,
-        )
-
+        self._last = {k: out[k] for k in ("observation", "reward", *INFO_KEYS)}
+        term, trunc = out["terminated"], out["truncated"]
+        return self._output(out["observation"], out, done=term | trunc, terminated=term, truncated=trunc,
+                            reward=out["reward"])

@@ -28,8 +28,7 @@ from gymnasium.vector.utils import batch_space
 from tensordict import TensorDict
 
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
-
-INFO_KEYS = ("crashed", "arrived", "success", "speed", "distance")
+from trl_torchrl.envs.contract import INFO_KEYS
 
 
 def _spaces(env: BatchedIntersectionEnv) -> tuple[spaces.Box, spaces.Discrete]:

@@ -17,26 +17,33 @@ from trl_torchrl.envs import KERNELS
 from trl_torchrl.envs.batched import dynamics as dyn
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
+from trl_torchrl.envs.paper import ACTION_CONFIGS, PAPER_CONFIG, features_range
+
+
+_PAPER, _OBS = PAPER_CONFIG, PAPER_CONFIG["observation"]
 
 
 @dataclass
 class SimConfig:
+    """The simulator's settings; the defaults are the paper's (`envs/paper.py`), as `sim_config` builds them from a
+    highway-env config."""
+
     task: str = "left"
     action: str = "accel"
-    duration: float = 15.0
-    simulation_frequency: int = 20
-    spawn_probability: float = 0.6
-    initial_vehicle_count: int = 10
-    vehicles_count: int = 15  # observed rows: the ego + the 14 nearest
-    absolute: bool = True
-    features_range: tuple = ((-100.0, 100.0), (-100.0, 100.0), (-20.0, 20.0), (-20.0, 20.0))  # x, y, vx, vy
-    accelerations: tuple = (-5.0, 0.0, 5.0)
-    speed_range: tuple = (0.0, 10.0)
-    target_speeds: tuple = (0.0, 4.5, 9.0)
-    collision_reward: float = -5.0
-    high_speed_reward: float = 1.0
-    arrived_reward: float = 1.0
-    reward_speed_range: tuple = (7.0, 9.0)
+    duration: float = float(_PAPER["duration"])
+    simulation_frequency: int = _PAPER["simulation_frequency"]
+    spawn_probability: float = _PAPER["spawn_probability"]
+    initial_vehicle_count: int = _PAPER["initial_vehicle_count"]
+    vehicles_count: int = _OBS["vehicles_count"]  # observed rows: the ego + the nearest others
+    absolute: bool = _OBS["absolute"]
+    features_range: tuple = features_range(_OBS["features_range"])  # x, y, vx, vy
+    accelerations: tuple = tuple(_PAPER["accelerations"])
+    speed_range: tuple = tuple(_PAPER["speed_range"])
+    target_speeds: tuple = tuple(float(s) for s in ACTION_CONFIGS["meta"]["target_speeds"])
+    collision_reward: float = float(_PAPER["collision_reward"])
+    high_speed_reward: float = float(_PAPER["high_speed_reward"])
+    arrived_reward: float = float(_PAPER["arrived_reward"])
+    reward_speed_range: tuple = tuple(_PAPER["reward_speed_range"])
     max_vehicles: int = 32  # slots per scene, the ego included; a spawn into a full scene is skipped
 
 

@@ -1,0 +1,54 @@
+"""The env contract: both backends declare the same specs and keys; the paper's settings are stated once."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from trl_torchrl.config import EnvConfig
+from trl_torchrl.envs import BACKENDS, make_env
+from trl_torchrl.envs.batched.sim import SimConfig
+from trl_torchrl.envs.contract import DONE_KEYS, INFO_KEYS
+from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS, features_range
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _per_scene(env) -> dict:
+    """(dtype, shape without the batch dims) of every leaf spec of `env`."""
+    nb = len(env.batch_size)
+    specs = (env.observation_spec, env.full_done_spec, env.full_reward_spec, env.full_action_spec)
+    return {k: (spec[k].dtype, tuple(spec[k].shape[nb:])) for spec in specs for k in spec.keys(True, True)}
+
+
+@pytest.mark.parametrize("action", ["accel", "meta"])
+def test_backends_declare_the_same_specs_per_scene(action):
+    one = make_env("left", seed=0, action=action).base_env
+    many = make_env("left", seed=0, action=action, backend="batched", batch_size=3).base_env
+    assert set(one.observation_spec.keys()) == {"observation", *INFO_KEYS}
+    assert set(one.done_spec.keys()) == set(DONE_KEYS)
+    assert _per_scene(one) == _per_scene(many)
+    assert one.action_spec.space.n == many.action_spec.space.n
+    one.close()
+
+
+def test_backend_registry():
+    assert tuple(BACKENDS) == ("highway", "batched")
+    assert all(callable(b.env) and callable(b.gym) for b in BACKENDS.values())
+    with pytest.raises(ValueError, match="unknown backend 'gpu': valid backends are highway, batched"):
+        make_env("left", backend="gpu")
+
+
+def test_paper_settings_are_stated_once():
+    # the schema's env defaults and the simulator's come from envs/paper.py; the Hydra group does not restate them
+    env = EnvConfig()
+    assert {k: getattr(env, k) for k in SCHEMA_KEYS} == {k: PAPER_CONFIG[k] for k in SCHEMA_KEYS}
+    assert not set(SCHEMA_KEYS) & set(yaml.safe_load((ROOT / "conf/env/paper.yaml").read_text()))
+    sim, obs = SimConfig(), PAPER_CONFIG["observation"]
+    assert (sim.duration, sim.simulation_frequency, sim.spawn_probability, sim.initial_vehicle_count) == \
+        tuple(PAPER_CONFIG[k] for k in SCHEMA_KEYS)
+    assert (sim.vehicles_count, sim.absolute, sim.features_range) == \
+        (obs["vehicles_count"], obs["absolute"], features_range(obs["features_range"]))
+    assert list(sim.accelerations) == PAPER_CONFIG["accelerations"]

@@ -41,7 +41,7 @@ from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
-from trl_torchrl.evaluate import checkpoint_episodes, episode_metrics
+from trl_torchrl.evaluation import checkpoint_episodes, episode_metrics
 from trl_torchrl.report import stats
 
 POLICIES = ("brake", "accelerate", "random", "agent")

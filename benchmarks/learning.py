@@ -23,7 +23,7 @@ import torch
 from _common import run_grid, train_command, write_summary
 
 from trl_torchrl.envs import make_env
-from trl_torchrl.evaluate import run_episodes, summarize
+from trl_torchrl.evaluation import run_episodes, summarize
 from trl_torchrl.report import stats
 from trl_torchrl.runs import read_run
 

@@ -9,7 +9,7 @@ return) and plans again at the next decision. The copies replay the scene's futu
 the same spawns, the same drivers), which no agent can know, so this is an upper reference, not a fair baseline;
 and the plan family is small, so a cleverer planner could do better still.
 
-The scenes are the batched evaluation's (`evaluate.py`, seed EVAL_SEED, one scene per episode). Writes
+The scenes are the batched evaluation's (`evaluation.py`, seed EVAL_SEED, one scene per episode). Writes
 <out>/summary.json and summary.csv: per task, success / collision / time-out rates of the planner and of
 always-accelerate on the same scenes.
 """
@@ -25,7 +25,7 @@ from _common import write_summary
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.batched.sim import Simulator
-from trl_torchrl.evaluate import EVAL_SEED
+from trl_torchrl.evaluation import EVAL_SEED
 
 BRAKE, IDLE, ACCELERATE = 0, 1, 2
 

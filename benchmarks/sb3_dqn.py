@@ -21,7 +21,7 @@ import torch
 
 from trl_torchrl.envs import make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
-from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
+from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 
 try:
     from stable_baselines3 import DQN

@@ -358,7 +358,7 @@ def test_auto_reset_keeps_each_episodes_last_transition():
 
 
 def test_batched_evaluation_plays_one_episode_per_scene():
-    from trl_torchrl.evaluate import run_episodes, summarize
+    from trl_torchrl.evaluation import run_episodes, summarize
 
     env = make_env("left", backend="batched", batch_size=32)
     top = int(env.action_spec.space.n) - 1

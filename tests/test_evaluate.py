@@ -7,7 +7,8 @@ import torch
 from conftest import REPO
 
 from trl_torchrl.envs import make_env
-from trl_torchrl.evaluate import episode_metrics, plot_matrix, run_episodes
+from trl_torchrl.apps.evaluate import plot_matrix
+from trl_torchrl.evaluation import episode_metrics, run_episodes
 
 KEYS = ["return", "length", "distance", "speed", "crashed", "arrived", "success"]
 

@@ -151,7 +151,7 @@ def test_members_are_independent_bit_for_bit(tmp_path):
 
 
 def test_member_directories_are_ordinary_runs(tmp_path):
-    from trl_torchrl.evaluate import evaluate_checkpoint
+    from trl_torchrl.evaluation import evaluate_checkpoint
     from trl_torchrl.report.runs import load_runs
     from trl_torchrl.runs import find_expert
 

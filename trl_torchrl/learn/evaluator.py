@@ -10,7 +10,7 @@ from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
 from trl_torchrl import checkpoint
-from trl_torchrl.evaluate import EVAL_SEED, run_episodes, summarize
+from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.runs import RunDir
 
 

@@ -1,0 +1,80 @@
+"""`python -m trl_torchrl.evaluate`: greedy evaluation of checkpoints on driving tasks, or the source x target
+transfer matrix (CSV / JSON and the Figs. 8-10 PNGs)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from trl_torchrl.checkpoint import CheckpointError
+from trl_torchrl.envs import TASKS
+from trl_torchrl.evaluation import build_matrix, evaluate_checkpoint
+from trl_torchrl.runs import ExpertError
+
+
+def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
+    """Fig. 10 heat maps (target x source) and Figs. 8-9 return bars of the matrix's cells, one PNG each per mode,
+    drawn by the report's figure functions."""
+    import pandas as pd
+
+    from trl_torchrl.report import figures
+
+    written = []
+    for mode, sub in pd.DataFrame(cells).groupby("mode"):
+        label, episodes = mode.replace("_", "-"), int(sub["episodes"].iloc[0])
+        drawn = {f"heatmap_{metric}_{mode}": figures.heatmaps(
+                     sub, metric, f"{metric.replace('_', ' ')} over {episodes} evaluation episodes", label)
+                 for metric in ("no_collision_rate", "success_rate")}
+        drawn[f"returns_{mode}"] = figures.return_bars(sub, f"greedy return over {episodes} evaluation episodes",
+                                                       mode=label)
+        for stem, fig in drawn.items():
+            if fig is not None:
+                written.append(out / f"{stem}.png")
+                fig.savefig(written[-1], dpi=110)
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m trl_torchrl.evaluate",
+        description="Greedy evaluation of checkpoints on driving tasks, or the source x target transfer matrix.")
+    parser.add_argument("--checkpoint", nargs="*", default=[], help="checkpoints (.pt) to evaluate")
+    parser.add_argument("--tasks", nargs="*", default=list(TASKS), help="target tasks (default: all three)")
+    parser.add_argument("--matrix", metavar="RUNS_DIR", help="build the transfer matrix from the runs in RUNS_DIR")
+    parser.add_argument("--episodes", type=int, default=50,
+                        help="evaluation episodes per cell, fixed scenes (paper: 10; default 50)")
+    parser.add_argument("--out", default="results/evaluation", help="output directory")
+    args = parser.parse_args(argv)
+
+    bad = [t for t in args.tasks if t not in TASKS]
+    if bad or args.episodes <= 0 or not (args.checkpoint or args.matrix):
+        parser.error(f"unknown task(s) {bad}: valid tasks are {', '.join(TASKS)}" if bad else
+                     "--episodes must be positive" if args.episodes <= 0 else "give --checkpoint PATH... or --matrix RUNS_DIR")
+    try:
+        if args.matrix:
+            cells = build_matrix(args.matrix, args.episodes)
+            if not cells:
+                parser.error(f"no finished runs under {args.matrix}: train some with python -m trl_torchrl.train")
+        else:
+            cells = [evaluate_checkpoint(p, t, args.episodes) for p in args.checkpoint for t in args.tasks]
+    except (CheckpointError, ExpertError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    name = "matrix" if args.matrix else "evaluation"
+    (out / f"{name}.json").write_text(json.dumps(cells, indent=2))
+    with (out / f"{name}.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(cells[0]))
+        w.writeheader()
+        w.writerows(cells)
+    figures = plot_matrix(cells, out) if args.matrix else []
+    for c in cells:
+        print(f"{c.get('mode', 'eval'):>9} {c['algo']:>7} {c.get('source', c['trained_on']):>8} -> {c['task']:<8} "
+              f"success {c['success_rate']:.2f}  no-collision {c['no_collision_rate']:.2f}  return {c['return']:.2f}"
+              f"  ({c['episodes']} episodes)")
+    print(f"wrote {out / (name + '.csv')}, {out / (name + '.json')}" + "".join(f", {p}" for p in figures))

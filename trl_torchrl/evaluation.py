@@ -1,0 +1,141 @@
+"""Greedy evaluation on fixed scenes: per-episode metrics, their summary, checkpoints on tasks, the transfer matrix.
+(The command line is `python -m trl_torchrl.evaluate`, in `apps/evaluate.py`.)
+
+Evaluation scenes are episodes 0..N-1 of the stream `EVAL_SEED` (see `trl_torchrl.envs.episode_seed`), the same
+for every run and disjoint from training streams, so numbers from different runs compare scene for scene.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from trl_torchrl import checkpoint
+from trl_torchrl.config import env_overrides_from
+from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.runs import ExpertError, find_expert, read_run, run_files
+from trl_torchrl.transfer import load_expert
+
+EVAL_SEED = 1_000_003  # evaluation stream; training streams use the run's seed (small integers)
+
+
+def episode_metrics(*, total_reward: Any, length: Any, mean_speed: Any, distance: Any, crashed: Any, arrived: Any,
+                    success: Any = None) -> dict[str, float]:
+    """One episode's record, as evaluations, training logs and the benchmarks keep it: its return, length
+    (decisions), mean ego speed (m/s), distance travelled (m) and how it ended. Values are scalars (Python, numpy or
+    one-element tensors) in whatever precision the caller summed them; `success` defaults to arrived without a
+    crash."""
+    if success is None:
+        success = bool(arrived) and not bool(crashed)
+    return {"return": float(total_reward), "length": int(length), "distance": float(distance),
+            "speed": float(mean_speed), "crashed": float(crashed), "arrived": float(arrived), "success": float(success)}
+
+
+def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int = EVAL_SEED
+                 ) -> list[dict[str, float]]:
+    """Run `episodes` greedy episodes on `env` and return their metrics. An unbatched env plays them one after
+    another; a batched-backend env (batch size [episodes]) plays them all at once, scene b's first episode each."""
+    env.set_seed(seed)
+    if env.batch_size:
+        return _batched_episodes(env, policy, episodes)
+    results = []
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(episodes):
+            td = env.rollout(10_000, policy, break_when_any_done=True)
+            nxt = td["next"]
+            results.append(episode_metrics(
+                total_reward=nxt["reward"].sum(), length=td.shape[0], mean_speed=nxt["speed"].mean(),
+                distance=nxt["distance"][-1], crashed=nxt["crashed"][-1], arrived=nxt["arrived"][-1],
+                success=nxt["success"][-1]))
+    return results
+
+
+def _batched_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int) -> list[dict[str, float]]:
+    if env.batch_size.numel() != episodes:
+        raise ValueError(f"a batched evaluation env plays one episode per scene: batch size {tuple(env.batch_size)} "
+                         f"for {episodes} episodes; build it with batch_size={episodes}")
+    # every scene's first episode ends by the time limit; the scenes reset after it are not counted
+    horizon = int(getattr(env, "base_env", env).cfg.duration)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        nxt = env.rollout(horizon, policy, break_when_any_done=False)["next"]
+    done = nxt["done"].reshape(episodes, -1)
+    last = done.long().argmax(1)  # index of each scene's first done step
+    first = torch.arange(done.shape[1]).unsqueeze(0) <= last.unsqueeze(1)
+
+    def at_end(key):
+        return nxt[key].reshape(episodes, -1).gather(1, last.unsqueeze(1)).squeeze(1).double()
+
+    reward, speed = (nxt[k].reshape(episodes, -1).double() for k in ("reward", "speed"))
+    returns, speeds = (reward * first).sum(1), (speed * first).sum(1) / (last + 1)
+    ends = {k: at_end(k) for k in ("distance", "crashed", "arrived", "success")}
+    return [episode_metrics(total_reward=returns[b], length=last[b] + 1, mean_speed=speeds[b],
+                            **{k: v[b] for k, v in ends.items()}) for b in range(episodes)]
+
+
+def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:
+    """success_rate: arrived at the task's exit without collision; no_collision_rate: the paper's Fig. 10 count."""
+    arr = {k: np.array([e[k] for e in episodes], dtype=float) for k in episodes[0]}
+    return {
+        "episodes": len(episodes),
+        "success_rate": float(arr["success"].mean()),
+        "no_collision_rate": float(1.0 - arr["crashed"].mean()),
+        "collision_rate": float(arr["crashed"].mean()),
+        "arrival_rate": float(arr["arrived"].mean()),
+        "return": float(arr["return"].mean()),
+        "length": float(arr["length"].mean()),
+        "distance": float(arr["distance"].mean()),
+        "speed": float(arr["speed"].mean()),
+    }
+
+
+# -- checkpoints on tasks, and the source x target matrix ------------------------------------------------------
+def checkpoint_episodes(path: str | Path, task: str, episodes: int, backend: str = "highway"
+                        ) -> tuple[list[dict[str, float]], dict[str, Any]]:
+    """Greedy episodes of the network in checkpoint `path` on `task`, in the env settings it was trained with, on
+    `backend` (the batched one plays them all at once), and the network's record."""
+    env_cfg = checkpoint.load(path)["config"]["env"]
+    size = {"batch_size": episodes} if backend == "batched" else {}
+    env = make_env(task, seed=EVAL_SEED, action=env_cfg["action"], backend=backend, **size,
+                   **env_overrides_from(env_cfg))
+    policy, record = load_expert(path, env, env_cfg["action"], torch.device("cpu"))
+    results = run_episodes(env, policy, episodes)
+    env.close()
+    return results, record
+
+
+def evaluate_checkpoint(path: str | Path, task: str, episodes: int) -> dict[str, Any]:
+    """Greedy metrics of the network in checkpoint `path` on `task` (same env settings it was trained with)."""
+    results, record = checkpoint_episodes(path, task, episodes)
+    return {"checkpoint": str(path), "trained_on": record["task"], "algo": record["algo"], "task": task,
+            **summarize(results)}
+
+
+def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:
+    """Zero-shot (each source's expert on every target) and transfer-trained (each transfer run on its target)
+    cells, for every algo that has runs under `runs_dir`."""
+
+    runs_dir = Path(runs_dir)
+    cells = []
+    metas = [(p.parent, read_run(p.parent)) for p in run_files(runs_dir)]
+    metas = [(d, m) for d, m in metas if m and m.get("status") == "finished"]
+    for algo in sorted({m["algo"] for _, m in metas}):
+        for source in TASKS:
+            try:
+                expert = find_expert(runs_dir, source, algo)
+            except ExpertError:
+                continue
+            for target in TASKS:
+                cells.append({"mode": "zero_shot", "source": source,
+                              **evaluate_checkpoint(expert, target, episodes)})
+        for run_dir, meta in metas:
+            source = (meta.get("transfer") or {}).get("source")
+            if meta["algo"] == algo and source:
+                cells.append({"mode": "transfer", "source": source,
+                              **evaluate_checkpoint(run_dir / "checkpoints" / "best.pt", meta["task"], episodes)})
+    return cells

@@ -227,3 +227,10 @@ def test_each_member_is_its_own_wandb_run(tmp_path, monkeypatch):
     for seed in (0, 1):
         runs = list((tmp_path / f"left_dueling_scratch_seed{seed}" / "wandb").glob("offline-run-*"))
         assert len(runs) == 1, f"seed {seed}: {runs}"
+
+
+def test_members_of_the_papers_mlp_dqn(tmp_path):
+    finals = run_members(tmp_path, [0, 1], "recipe=paper", "algo=dqn", "train.episodes=8")
+    assert sorted(finals) == [0, 1]
+    best = checkpoint.load(tmp_path / "left_dqn_scratch_seed1" / "checkpoints" / "best.pt")
+    assert best["config"]["algo"]["encoder"] == "mlp" and best["config"]["algo"]["name"] == "dqn"

@@ -1,9 +1,9 @@
 """Learner speed: updates/s of today's single-run eager path against the stacked learner, side by side in one run.
 
-    python benchmarks/learner.py [--members 10] [--updates 200] [--threads 1] [--device cpu]
+    python benchmarks/learner.py [--members 10] [--updates 200] [--rounds 3] [--threads 1] [--device cpu] [--curve 1,10,100]
 
-The single-run path is the trainer's (TorchRL `ReplayBuffer.sample` -> `DQNLoss` -> backward -> clip -> Adam ->
-`HardUpdate`); the stacked learner is `trl_torchrl.learn` (`StackedReplay.sample` -> one vmapped update of K
+Rounds interleave the arms; the rates are medians over rounds. The single-run path is the trainer's (TorchRL
+`ReplayBuffer.sample` -> `DQNLoss` -> backward -> clip -> Adam -> `HardUpdate`); the stacked learner is `trl_torchrl.learn` (`StackedReplay.sample` -> one vmapped update of K
 members), eager and compiled. All on the default recipe's network and batch size, with transitions collected on the
 batched backend. Compile time is excluded from the rates and printed apart. Last line:
 `updates_per_s_eager=... updates_per_s_compiled=... seed_updates_per_s_k10=... speedup_k10=...`, where
@@ -13,6 +13,7 @@ batched backend. Compile time is excluded from the rates and printed apart. Last
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 import warnings
 from pathlib import Path
@@ -38,7 +39,8 @@ def transitions(cfg, frames: int):
     return td
 
 
-def single_path(cfg, data, device, updates: int) -> float:
+def single_path(cfg, data, device):
+    """Today's single-run update, as a function doing n updates."""
     env = build_env(cfg, 0, 1, "batched")
     qnet, greedy, exploration, policy = build_policy(cfg, env, None, None, device)
     loss, updater = build_loss(cfg, greedy, env)
@@ -47,18 +49,15 @@ def single_path(cfg, data, device, updates: int) -> float:
     buffer.extend(data.select("observation", "action", ("next", "observation"), ("next", "reward"),
                               ("next", "done"), ("next", "terminated")).to(device))
 
-    def one():
-        return dqn_update(buffer, loss, optim, updater, cfg.algo.grad_clip)[0].item()
+    def run(n: int) -> None:
+        for _ in range(n):
+            dqn_update(buffer, loss, optim, updater, cfg.algo.grad_clip)[0].item()
 
-    for _ in range(10):
-        one()
-    t0 = time.perf_counter()
-    for _ in range(updates):
-        one()
-    return updates / (time.perf_counter() - t0)
+    return run, None
 
 
-def stacked(cfg, data, device, members: int, compile: bool, updates: int) -> tuple[float, float | None]:
+def stacked(cfg, data, device, members: int, compile: bool):
+    """The stacked learner of `members` seeds, as a function doing n updates (compiled on the first call here)."""
     env = build_env(cfg, 0, 1, "batched")
     learner = build_stacked_learner(cfg, env, list(range(members)), device, compile=compile)
     gens = [torch.Generator().manual_seed(s) for s in range(members)]
@@ -70,16 +69,20 @@ def stacked(cfg, data, device, members: int, compile: bool, updates: int) -> tup
                    "reward": nxt["reward"].squeeze(-1).expand(members, -1),
                    "terminated": nxt["terminated"].squeeze(-1).float().expand(members, -1)})
     learner.update(replay.sample())  # compiles, when asked
-    for _ in range(10):
-        learner.update(replay.sample())
-    losses = []
+
+    def run(n: int) -> None:
+        losses = [learner.update(replay.sample())[0] for _ in range(n)]
+        float(torch.stack(losses).sum())  # what the trainer reads back, once per batch of updates
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+
+    return run, learner.compile_seconds
+
+
+def rate(run, n: int) -> float:
     t0 = time.perf_counter()
-    for _ in range(updates):
-        losses.append(learner.update(replay.sample())[0])
-    float(torch.stack(losses).sum())  # what the trainer reads back, once per batch of updates
-    if device.type == "cuda":
-        torch.cuda.synchronize()
-    return updates / (time.perf_counter() - t0), learner.compile_seconds
+    run(n)
+    return n / (time.perf_counter() - t0)
 
 
 def main() -> None:
@@ -87,6 +90,7 @@ def main() -> None:
     ap.add_argument("--members", type=int, default=10)
     ap.add_argument("--curve", default="", help="extra member counts for the compiled curve, e.g. 1,10,100")
     ap.add_argument("--updates", type=int, default=200)
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--task", default="left")
@@ -97,23 +101,30 @@ def main() -> None:
         cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched", f"device={args.device}"])
     data = transitions(cfg, 4096)
     print(f"recipe: {cfg.algo.name} {cfg.algo.encoder} {list(cfg.algo.num_cells)}, batch {cfg.algo.batch_size}, "
-          f"{args.threads} thread(s), {device}", flush=True)
-    eager = single_path(cfg, data, device, args.updates)
-    print(f"single-run eager path (DQNLoss):  {eager:8.1f} updates/s", flush=True)
-    k1, c1 = stacked(cfg, data, device, 1, True, args.updates)
-    print(f"stacked K=1 compiled:             {k1:8.1f} updates/s (compile {c1 or 0:.1f} s)", flush=True)
-    k10e, _ = stacked(cfg, data, device, args.members, False, max(args.updates // 4, 20))
-    print(f"stacked K={args.members} eager:               {k10e * args.members:8.1f} seed-updates/s", flush=True)
-    k10, c10 = stacked(cfg, data, device, args.members, True, args.updates)
-    print(f"stacked K={args.members} compiled:            {k10 * args.members:8.1f} seed-updates/s "
-          f"(compile {c10 or 0:.1f} s)", flush=True)
-    for k in [int(x) for x in args.curve.split(",") if x]:
-        rate, comp = stacked(cfg, data, device, k, True, args.updates)
-        print(f"curve K={k} compiled: {rate * k:.1f} seed-updates/s ({rate:.1f} updates/s, compile {comp or 0:.1f} s)",
-              flush=True)
-    print(f"updates_per_s_eager={eager:.1f} updates_per_s_compiled={k1:.1f} "
-          f"seed_updates_per_s_k{args.members}={k10 * args.members:.1f} "
-          f"speedup_k{args.members}={k10 * args.members / eager:.2f}")
+          f"{args.threads} thread(s), {device}; {args.rounds} rounds, medians", flush=True)
+    k = args.members
+    arms = {"single-run eager path (DQNLoss)": (single_path(cfg, data, device), 1, args.updates),
+            "stacked K=1 compiled": (stacked(cfg, data, device, 1, True), 1, args.updates),
+            f"stacked K={k} eager": (stacked(cfg, data, device, k, False), k, max(args.updates // 4, 20)),
+            f"stacked K={k} compiled": (stacked(cfg, data, device, k, True), k, args.updates)}
+    for extra in [int(x) for x in args.curve.split(",") if x]:
+        arms[f"curve K={extra} compiled"] = (stacked(cfg, data, device, extra, True), extra, args.updates)
+    for (run, _), _, n in arms.values():
+        run(10)  # warm up
+    rates: dict[str, list[float]] = {name: [] for name in arms}
+    for _ in range(args.rounds):  # interleaved, so that a slow spell of the machine hits every arm alike
+        for name, ((run, _), _, n) in arms.items():
+            rates[name].append(rate(run, n))
+    seed_rates = {}
+    for name, ((_, compile_s), members, _) in arms.items():
+        seed_rates[name] = statistics.median(rates[name]) * members
+        extra = f" (compile {compile_s:.1f} s)" if compile_s is not None else ""
+        print(f"{name:34s} {seed_rates[name]:8.1f} seed-updates/s{extra}; rounds: "
+              + ", ".join(f"{r * members:.0f}" for r in rates[name]), flush=True)
+    eager, k1 = seed_rates["single-run eager path (DQNLoss)"], seed_rates["stacked K=1 compiled"]
+    k10 = seed_rates[f"stacked K={k} compiled"]
+    print(f"updates_per_s_eager={eager:.1f} updates_per_s_compiled={k1:.1f} seed_updates_per_s_k{k}={k10:.1f} "
+          f"speedup_k{k}={k10 / eager:.2f}")
 
 
 if __name__ == "__main__":

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 REPO = Path(__file__).resolve().parents[1]
 # A few short episodes: 5 s scenes, updates from the 8th step, evaluation on 2 scenes.
@@ -23,8 +26,40 @@ def cli(module: str, *args: str, cwd: Path | None = None) -> subprocess.Complete
                           env=env, timeout=600)
 
 
-def train(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.CompletedProcess:
+def train_cli(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.CompletedProcess:
+    """The trainer as a user runs it: a process (for what the command line itself does)."""
     return cli("trl_torchrl.train", f"runs_dir={runs_dir}", *(TINY if tiny else []), *overrides)
+
+
+def train(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.CompletedProcess:
+    """The trainer in this process, as `python -m trl_torchrl.train <overrides>` runs it: the config composed by
+    Hydra, the run directory its `hydra.run.dir`, the one-line errors as exit status 2 (no process start per run)."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    from trl_torchrl import checkpoint
+    from trl_torchrl.config import ConfigError
+    from trl_torchrl.runs import ExpertError
+    from trl_torchrl.train import CONFIG_PATH
+    from trl_torchrl.train import train as run_training
+
+    args = [f"runs_dir={runs_dir}", *(TINY if tiny else []), *overrides]
+    out, err, code = io.StringIO(), io.StringIO(), 0
+    threads = torch.get_num_threads()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+                cfg = compose("config", overrides=args, return_hydra_config=True)
+            run_dir = Path(cfg.hydra.run.dir)
+            with open_dict(cfg):
+                del cfg["hydra"]
+            run_training(cfg, run_dir)
+        except (ConfigError, ExpertError, checkpoint.CheckpointError) as error:
+            print(f"error: {error}", file=sys.stderr)
+            code = 2
+        finally:
+            torch.set_num_threads(threads)  # the trainer pins one thread for its process
+    return subprocess.CompletedProcess(["trl_torchrl.train", *args], code, out.getvalue(), err.getvalue())
 
 
 def rows(path: Path, drop=("wall_time",)) -> list[dict]:

@@ -5,14 +5,14 @@ from __future__ import annotations
 import json
 
 import torch
-from conftest import cli, rows, train
+from conftest import cli, rows, train, train_cli
 
 FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",
          ".hydra/config.yaml", "logs"]
 
 
 def test_tiny_run_writes_every_documented_file(tmp_path):
-    out = train(tmp_path, "task=left", "algo=dueling")
+    out = train_cli(tmp_path, "task=left", "algo=dueling")  # the command line, with Hydra's own files
     assert out.returncode == 0, out.stderr
     run = tmp_path / "left_dueling_scratch_seed0"
     for name in FILES:
@@ -68,7 +68,7 @@ def test_wandb_offline_and_tensorboard(tmp_path):
 
 def test_bad_input_is_one_clear_line(tmp_path):
     # The config's errors themselves are checked in-process (tests/test_config.py); this is how the CLI shows one.
-    out = train(tmp_path, "algo.lr=-1")
+    out = train_cli(tmp_path, "algo.lr=-1")
     assert out.returncode == 2, out.stderr[-2000:]
     assert "Traceback" not in out.stderr
     errors = [line for line in out.stderr.splitlines() if line.startswith("error:")]

@@ -52,3 +52,10 @@ def test_paper_settings_are_stated_once():
     assert (sim.vehicles_count, sim.absolute, sim.features_range) == \
         (obs["vehicles_count"], obs["absolute"], features_range(obs["features_range"]))
     assert list(sim.accelerations) == PAPER_CONFIG["accelerations"]
+
+
+def test_a_replaced_observation_dict_is_named_not_a_key_error():
+    from trl_torchrl.envs.batched.env import sim_config
+
+    with pytest.raises(ValueError, match="does not model observation.features"):
+        sim_config("left", "accel", observation={"type": "Kinematics"})

@@ -31,10 +31,9 @@ def sim_config(task: str, action: str, **overrides: Any) -> SimConfig:
     config = highway_config(task, action, **overrides)
     default = highway_config(task, action)
     obs, obs0 = dict(config["observation"]), dict(default["observation"])
-    absolute = obs.pop("absolute")
-    obs0.pop("absolute")
-    vehicles_count = obs.pop("vehicles_count")
-    obs0.pop("vehicles_count")
+    # an override may replace the whole observation dict: what it leaves out is the paper's
+    absolute = obs.pop("absolute", obs0.pop("absolute"))
+    vehicles_count = obs.pop("vehicles_count", obs0.pop("vehicles_count"))
     unsupported = [k for k in config if k not in (*SUPPORTED, "observation") and config[k] != default[k]]
     unsupported += [f"observation.{k}" for k in set(obs) | set(obs0) if obs.get(k) != obs0.get(k)]
     if unsupported:

@@ -35,7 +35,8 @@ from trl_torchrl.builders import (build_buffer, build_collector, build_env, buil
 from trl_torchrl.config import ConfigError, register, validate
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
-from trl_torchrl.learn.evaluator import EVAL_SEED, EvalEnvs, Evaluator
+from trl_torchrl.evaluation import EVAL_SEED
+from trl_torchrl.learn.evaluator import EvalEnvs, Evaluator
 from trl_torchrl.learn.members import StackedPolicy, build_stacked_learner, member_qnet
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.update import dqn_update

@@ -10,7 +10,7 @@ from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
 from trl_torchrl import checkpoint
-from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
+from trl_torchrl.evaluation import run_episodes, summarize
 from trl_torchrl.runs import RunDir
 
 
@@ -53,6 +53,3 @@ class Evaluator:
             counters["best_success"], counters["best_return"] = metrics["success_rate"], metrics["return"]
             checkpoint.save(self.run.best, {**self.best_payload(), "eval": metrics, "counters": dict(counters)})
         return metrics
-
-
-__all__ = ["EVAL_SEED", "EvalEnvs", "Evaluator"]

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import torch
 
-from trl_torchrl.learn.stacked import BATCH_KEYS
-
 
 class StackedReplay:
     def __init__(self, members: int, capacity: int, batch_size: int, generators: list[torch.Generator],
@@ -23,7 +21,7 @@ class StackedReplay:
         self.cursor, self.size = 0, 0
 
     def extend(self, batch: dict[str, torch.Tensor]) -> None:
-        """Append [K, n, ...] transitions (keys BATCH_KEYS)."""
+        """Append [K, n, ...] transitions (observation, action, next_observation, reward, terminated)."""
         n = batch["action"].shape[1]
         if not self.storage:
             self.storage = {k: torch.zeros((self.members, self.capacity, *v.shape[2:]), dtype=v.dtype,

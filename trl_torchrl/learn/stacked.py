@@ -21,9 +21,6 @@ from torch.func import grad, vmap
 
 from trl_torchrl.modules.stacked import Params
 
-BATCH_KEYS = ("observation", "action", "next_observation", "reward", "terminated")
-
-
 @dataclass
 class UpdateConfig:
     gamma: float

@@ -70,7 +70,7 @@ def test_good_configs_validate(overrides):
     (["env.simulation_frequency=0"], "env.simulation_frequency must be >= 1"),
     (["env.spawn_probability=1.2"], "env.spawn_probability must be in [0, 1], got 1.2"),
     (["env.initial_vehicle_count=-1"], "env.initial_vehicle_count must be >= 0"),
-    (["env.num_workers=0"], "env.num_workers must be >= 1"),
+    (["env.backend=highway", "env.num_workers=0"], "env.num_workers must be >= 1"),
     (["env.backend=batched", "env.batch_size=0"], "env.batch_size must be >= 1"),
     (["train.eval_every=-1"], "train.eval_every must be >= 0"),
     (["train.eval_episodes=0"], "train.eval_episodes must be >= 1"),
@@ -85,13 +85,13 @@ def test_good_configs_validate(overrides):
     (["train.seeds=[]"], "train.seeds is empty: list the seeds to train, e.g. train.seeds=[0,1,2], or drop it"),
     (["env.backend=batched", "train.seeds=[0,1,1]"], "train.seeds lists 1 more than once"),
     (["env.backend=batched", "train.seeds=[0,-1]"], "train.seeds must be >= 0, got -1"),
-    (["train.seeds=[0,1]"], "add env.backend=batched, or run one highway-env process per seed with a Hydra multirun "
+    (["env.backend=highway", "train.seeds=[0,1]"], "add env.backend=batched, or run one highway-env process per seed with a Hydra multirun "
                             "-m seed=0,1"),
     (["transfer.source=north"], "valid values are left, straight, right"),
-    (["env.collector=async"], "env.collector=async steps env.num_workers >= 2 highway-env processes"),
+    (["env.backend=highway", "env.collector=async"], "env.collector=async steps env.num_workers >= 2 highway-env processes"),
     (["env.collector=eager"], "valid values are sync, async"),
     (["env.backend=batched", "env.kernel=cuda"], "valid values are auto, numba, torch"),
-    (["env.kernel=numba"], "env.kernel picks the batched backend's frame loop: add env.backend=batched"),
+    (["env.backend=highway", "env.kernel=numba"], "env.kernel picks the batched backend's frame loop: add env.backend=batched"),
 ])
 def test_bad_values_are_one_line_naming_the_field(overrides, message):
     assert message in rejected(*overrides)

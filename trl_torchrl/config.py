@@ -31,8 +31,8 @@ class TaskConfig:
 class EnvConfig:
     action: str = "accel"  # action space: accel (paper eq. 21, {-5, 0, +5} m/s^2) or meta (SLOWER/IDLE/FASTER)
     num_workers: int = 1  # env processes stepped in parallel by the collector (1: exact stop-and-resume)
-    backend: str = "highway"  # simulator: highway (highway-env, the reference) or batched (torch, many scenes at once)
-    batch_size: int = 1  # scenes the batched backend steps at once (its collector batch); highway: use num_workers
+    backend: str = "batched"  # simulator: batched (many scenes at once, fidelity-proven) or highway (the reference)
+    batch_size: Optional[int] = None  # scenes the batched backend steps at once (null: 64); highway: use num_workers
     kernel: str = "auto"  # batched backend's frame loop: numba (compiled, CPU), torch (tensor ops, any device), auto
     collector: str = "sync"  # num_workers > 1: sync (lock step, reproducible) or async (no barrier, faster; not exact)
     # the paper's settings (`envs/paper.py`, `SCHEMA_KEYS`), exposed here so that a sweep can set them by name
@@ -101,7 +101,8 @@ class TrainConfig:
     eval_every: int = 250  # greedy evaluation every this many training episodes (0: only at the end)
     eval_episodes: int = 50  # evaluation episodes during training
     final_eval_episodes: int = 100  # evaluation episodes at the end (eval.json)
-    eval_backend: str = "highway"  # simulator of the greedy evaluations: highway (the reference) or batched (all at once)
+    eval_backend: str = "highway"  # simulator of the final evaluation: highway (the reference) or batched (all at once);
+    # the evaluations during training run on env.backend
     checkpoint_every: int = 100  # write checkpoints/last.pt every this many episodes
     resume: bool = False  # continue the run in run_dir from checkpoints/last.pt
     progress: bool = True  # show a progress bar
@@ -182,7 +183,7 @@ def _schema() -> Any:
 def _check_bounds(cfg: Any) -> None:
     for key, (ok, bound) in BOUNDS.items():
         value = OmegaConf.select(cfg, key)
-        if not ok(value):
+        if value is not None and not ok(value):  # None: an optional field left unset
             default = OmegaConf.select(_schema(), key)
             raise ConfigError(f"{key} must be {bound}, got {value}: e.g. {key}={default} (the default)")
     cells = list(cfg.algo.num_cells)
@@ -211,6 +212,14 @@ def _check_seeds(cfg: Any) -> None:
                           f"-m seed={','.join(map(str, seeds))}")
 
 
+BATCHED_SCENES = 64  # the batched backend's default batch: enough scenes to keep its kernel busy
+
+
+def scenes(env: Any) -> int:
+    """Scenes per collector batch on the batched backend: `env.batch_size`, or BATCHED_SCENES when unset."""
+    return BATCHED_SCENES if env.batch_size is None else env.batch_size
+
+
 def validate(cfg: Any) -> None:
     """Checks that the schema's types cannot express; raises ConfigError with the fix."""
     _one_of(cfg.task.name, tuple(TASKS), "task", "task")
@@ -219,7 +228,7 @@ def validate(cfg: Any) -> None:
     _one_of(cfg.env.backend, tuple(BACKENDS), "backend", "env.backend")
     if cfg.env.backend == "batched" and cfg.env.num_workers != 1:
         raise ConfigError("env.backend=batched steps env.batch_size scenes in one process: drop env.num_workers")
-    if cfg.env.backend == "highway" and cfg.env.batch_size != 1:
+    if cfg.env.backend == "highway" and cfg.env.batch_size not in (None, 1):
         raise ConfigError("env.batch_size is for env.backend=batched; highway-env scales with env.num_workers=N")
     _one_of(cfg.env.kernel, KERNELS, "kernel", "env.kernel")
     if cfg.env.backend == "highway" and cfg.env.kernel != "auto":

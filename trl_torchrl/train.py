@@ -32,7 +32,7 @@ from torchrl.objectives import HardUpdate
 from trl_torchrl import checkpoint
 from trl_torchrl.builders import (build_buffer, build_collector, build_env, build_expert, build_exploration,
                                   build_logger, build_loss, build_policy, check_init, logger_state, resolve_device)
-from trl_torchrl.config import ConfigError, register, validate
+from trl_torchrl.config import ConfigError, register, scenes, validate
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
 from trl_torchrl.evaluation import EVAL_SEED
@@ -100,7 +100,7 @@ def eval_line(episodes: int, m: dict[str, Any]) -> str:
 
 
 def final_eval(cfg: DictConfig, evaluator: Evaluator, c: dict[str, Any], source: str | None) -> dict[str, Any]:
-    final = evaluator(cfg.train.final_eval_episodes, c)
+    final = evaluator(cfg.train.final_eval_episodes, c, final=True)
     final.update(task=cfg.task.name, algo=cfg.algo.name, seed=cfg.seed, source=source, train_episodes=c["episodes"],
                  train_frames=c["frames"], eval_seed=EVAL_SEED, eval_backend=cfg.train.eval_backend)
     return final
@@ -151,7 +151,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     seed_everything(cfg.seed, device)
     # scenes stepped per collector batch: highway-env processes, or the batched backend's batch; the expert's spec
     # check runs in highway-env, the reference
-    workers = cfg.env.batch_size if cfg.env.backend == "batched" else cfg.env.num_workers
+    workers = scenes(cfg.env) if cfg.env.backend == "batched" else cfg.env.num_workers
     asynchronous = cfg.env.collector == "async"
     eval_env = build_env(cfg, EVAL_SEED, 1)
     env = eval_env if asynchronous else build_env(cfg, cfg.seed, workers, cfg.env.backend)  # async: specs only
@@ -176,7 +176,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         ckpts.save(qnet=qnet.state_dict(), updater_counter=getattr(updater, "counter", 0), counters=dict(c),
                    rng=rng_state(), logger=logger_state(cfg, logger))
 
-    envs = EvalEnvs(cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend), eval_env)
+    envs = EvalEnvs(cfg.env.backend, cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend),
+                    eval_env)
     evaluator = Evaluator(greedy, logger, run, lambda: {"config": meta["config"], "specs": specs,
                                                         "qnet": qnet.state_dict(), "expert": expert_record}, envs)
     tracker, speed, bar = EpisodeTracker(c["wall_time"]), Speed(c["frames"], c["updates"]), progress_bar(cfg, c)
@@ -284,7 +285,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
     if not members:
         return {}
     seed_everything(cfg.train.seeds[0], device)  # members draw from their own generators; this fixes the rest
-    K, B = len(members), cfg.env.batch_size
+    K, B = len(members), scenes(cfg.env)
     env = build_env(cfg, 0, K * B, "batched")
     specs = env_specs(env, cfg.env.action)
     gens = [member_generators(m.seed, device) for m in members]
@@ -296,7 +297,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                zip(members, experts, gens)]
     eval_qnet = member_qnet(cfg, specs["observation_shape"], specs["n_actions"], 0, device)
     greedy = make_greedy_policy(eval_qnet, action_spec)
-    envs = EvalEnvs(cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend))
+    envs = EvalEnvs("batched", cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend))
     for m, (_, record) in zip(members, experts):
         if m.ckpt is not None:
             learner.load_member_state_dict(m.k, m.ckpt["learner"])
@@ -309,9 +310,9 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                             for m in members])
     collector = build_collector(cfg, env, StackedPolicy(learner, explore), K * B, 0, device)
 
-    def evaluate(m: Member, n: int) -> dict[str, Any]:
+    def evaluate(m: Member, n: int, final: bool = False) -> dict[str, Any]:
         eval_qnet.load_state_dict(member_state(learner.params, m.k))
-        return m.evaluator(n, m.c)
+        return m.evaluator(n, m.c, final)
 
     def save_last(m: Member) -> None:
         checkpoint.save(m.run.last, {**member_payload(m, learner, specs, m.meta["transfer"]["expert"]),
@@ -350,7 +351,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                 if cfg.train.eval_every and m.c["episodes"] % cfg.train.eval_every == 0:
                     bar.write(f"seed {m.seed} " + eval_line(m.c["episodes"], evaluate(m, cfg.train.eval_episodes)))
             if budget_reached(m.cfg, m.c):
-                final = final_eval(m.cfg, lambda n, _c, m=m: evaluate(m, n), m.c, m.source)
+                final = final_eval(m.cfg, lambda n, _c, final, m=m: evaluate(m, n, final), m.c, m.source)
                 save_last(m)
                 m.log.close()
                 m.run.finish(m.meta, final, m.c)

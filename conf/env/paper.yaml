@@ -5,8 +5,8 @@
 # goes under extra, e.g. env.extra={vehicles_count: 10}.
 action: accel
 num_workers: 1
-backend: highway  # or batched: env.batch_size scenes in one simulator (trl_torchrl/envs/batched)
-batch_size: 1
+backend: batched  # env.batch_size scenes in one simulator (trl_torchrl/envs/batched); or highway, the reference
+batch_size: null  # null: 64 scenes on the batched backend; highway-env batches with num_workers
 kernel: auto  # batched only: numba (compiled frames, CPU), torch (tensor ops, any device); auto: numba on CPU
 collector: sync  # or async: num_workers highway-env processes step without waiting for each other (MultiAsyncCollector)
 relative: false

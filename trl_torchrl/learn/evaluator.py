@@ -15,15 +15,17 @@ from trl_torchrl.runs import RunDir
 
 
 class EvalEnvs:
-    """The evaluation envs of a run, built on first use: the highway-env one (or `highway`, given), or batched ones
-    of n scenes (all n episodes stepped together). Each evaluation reseeds its env, so members can share them."""
+    """The evaluation envs of a run, built on first use: those of the evaluations during training on `during`, the
+    final one's on `final` (each "highway": the highway-env env, `highway` if given; "batched": one env of n scenes,
+    all n episodes stepped together). Each evaluation reseeds its env, so members can share them."""
 
-    def __init__(self, backend: str, make: Callable[[int, str], EnvBase], highway: EnvBase | None = None) -> None:
-        self.backend, self._make, self.highway = backend, make, highway
+    def __init__(self, during: str, final: str, make: Callable[[int, str], EnvBase],
+                 highway: EnvBase | None = None) -> None:
+        self.during, self.final, self._make, self.highway = during, final, make, highway
         self._batched: dict[int, EnvBase] = {}
 
-    def __call__(self, n: int) -> EnvBase:
-        if self.backend != "batched":
+    def __call__(self, n: int, final: bool = False) -> EnvBase:
+        if (self.final if final else self.during) != "batched":
             if self.highway is None:
                 self.highway = self._make(1, "highway")
             return self.highway
@@ -37,7 +39,8 @@ class EvalEnvs:
 
 
 class Evaluator:
-    """`evaluator(n, counters)` plays `n` greedy episodes of `policy` on the fixed evaluation scenes (`envs(n)`);
+    """`evaluator(n, counters)` plays `n` greedy episodes of `policy` on the fixed evaluation scenes (`envs(n)`;
+    `final=True`: the final evaluation's, `envs(n, final=True)`);
     logs `eval/...` at `counters["frames"]`; and writes `best.pt` (`best_payload()` plus the metrics) when the
     (success, return) pair is at least the best so far, which it tracks in `counters`."""
 
@@ -45,8 +48,8 @@ class Evaluator:
                  envs: Callable[[int], EnvBase]) -> None:
         self.policy, self.logger, self.run, self.best_payload, self.envs = policy, logger, run, best_payload, envs
 
-    def __call__(self, n: int, counters: dict[str, Any]) -> dict[str, Any]:
-        metrics = summarize(run_episodes(self.envs(n), self.policy, n))
+    def __call__(self, n: int, counters: dict[str, Any], final: bool = False) -> dict[str, Any]:
+        metrics = summarize(run_episodes(self.envs(n, final), self.policy, n))
         for k, v in metrics.items():
             self.logger.log_scalar(f"eval/{k}", v, step=counters["frames"])
         if (metrics["success_rate"], metrics["return"]) >= (counters["best_success"], counters["best_return"]):

@@ -125,6 +125,25 @@ def read_eval(run_dir: Path) -> dict[str, Any]:
     return json.loads((Path(run_dir) / "eval.json").read_text())
 
 
+# A run's final network evaluated again in highway-env (the reference), beside a batched-backend eval.json: the
+# same metrics and fields as eval.json, with eval_backend "highway".
+CROSSEVAL_FILE = "eval_highway.json"
+
+
+def read_crosseval(run_dir: Path) -> dict[str, Any] | None:
+    """The run's highway-env cross-evaluation (CROSSEVAL_FILE), or None where it has none."""
+    try:
+        return json.loads((Path(run_dir) / CROSSEVAL_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def write_crosseval(run_dir: Path, metrics: dict[str, Any]) -> Path:
+    path = Path(run_dir) / CROSSEVAL_FILE
+    write_json(path, metrics)
+    return path
+
+
 def is_finished(run_dir: Path) -> bool:
     return (read_run(run_dir) or {}).get("status") == "finished"
 

@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 from conftest import REPO, TINY, cli, rows
 from nbclient import NotebookClient
+from scipy import stats as scipy_stats
 
 from trl_torchrl.report import FIGURES, build_figures, load_runs, stats, write_report
 from trl_torchrl.report.tables import transfer_matrix
@@ -309,3 +310,57 @@ def test_bootstrap_draws_from_a_given_generator_in_turn():
     diff = y[again.integers(0, 10, (200, 10))].mean(1) - x[again.integers(0, 10, (200, 10))].mean(1)
     assert second == (5.0, *np.percentile(diff, [2.5, 97.5]))
     assert stats.bootstrap_ci(x, 200, seed=3) == stats.bootstrap_ci(x, 200, seed=3)  # an int: the same each call
+
+
+# -- rliable's aggregates, stratified bootstrap and power on known inputs ----------------------------------------
+def test_probability_of_improvement_known_values():
+    assert stats.probability_of_improvement([([2, 3, 4], [0, 1, 1.5])]) == (1.0, 1.0, 1.0)  # separated
+    assert stats.probability_of_improvement([([0, 1, 1.5], [2, 3, 4])])[0] == 0.0
+    assert stats.probability_of_improvement([([1, 2, 3], [1, 2, 3])])[0] == pytest.approx(0.5)  # identical
+    assert stats.probability_of_improvement([([1, 2], [1, 1])])[0] == pytest.approx(0.75)  # ties count 1/2
+    # averaged over tasks, each task weighing the same whatever its seeds
+    assert stats.probability_of_improvement([([2, 3], [0, 1]), ([0, 1, 0], [5, 6])])[0] == pytest.approx(0.5)
+
+
+def test_probability_of_improvement_is_the_mann_whitney_probability_with_a_ci():
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(0.5, 1, 10), rng.normal(0, 1, 12)
+    est, lo, hi = stats.probability_of_improvement([(a, b)], n_boot=2000)
+    u = scipy_stats.mannwhitneyu(a, b).statistic
+    assert est == pytest.approx(u / (a.size * b.size))
+    assert 0 <= lo < est < hi <= 1
+
+
+def test_iqm_ci_resamples_within_tasks():
+    # Within each task every seed scores the same, so a stratified resample always draws the same scores; a
+    # bootstrap pooling the tasks' runs would mix them and give an interval.
+    est, lo, hi = stats.iqm_ci([[0.0] * 4, [1.0] * 4])
+    assert est == lo == hi == 0.5
+    per_task = [[0.1, 0.4, 0.5, 0.9], [0.3, 0.6, 0.7, 0.8, 1.0]]
+    est, lo, hi = stats.iqm_ci(per_task, n_boot=2000)
+    assert est == pytest.approx(scipy_stats.trim_mean(np.concatenate(per_task), 0.25)) and lo < est < hi
+    assert np.isnan(stats.iqm_ci([[0.5, 0.6], [0.7]])[1])  # a task with one seed: no interval
+
+
+def test_performance_profile_counts_runs_above_tau_per_task():
+    taus = np.array([0.0, 0.3, 0.5, 1.0])
+    est, lo, hi = stats.performance_profile([[0.2, 0.4, 0.6, 0.8], [0.9, 0.9]], taus, n_boot=500)
+    assert est.tolist() == pytest.approx([1.0, (0.75 + 1) / 2, (0.5 + 1) / 2, 0.0])
+    assert (lo <= est).all() and (est <= hi).all() and (np.diff(est) <= 0).all()
+    assert (lo[[0, 3]] == est[[0, 3]]).all()  # every resample has every run above 0 and none above 1
+
+
+def test_min_detectable_difference_has_its_power():
+    a, b = [0.0, 1.0] * 5, [0.5, 1.5] * 5
+    sd = np.std(a, ddof=1)
+    z = scipy_stats.norm.ppf(0.975) + scipy_stats.norm.ppf(0.8)
+    assert stats.min_detectable_difference([(a, b)]) == pytest.approx(z * sd * np.sqrt(0.2))
+    # two tasks of the same spread: the mean over tasks halves the variance
+    assert stats.min_detectable_difference([(a, b), (a, b)]) == pytest.approx(z * sd * np.sqrt(0.1))
+    assert np.isnan(stats.min_detectable_difference([([0.1], [0.2, 0.3])]))
+    # at a true difference of the MDD, a two-sided test at 0.05 rejects in about 80% of studies of 10 vs 10 seeds
+    rng = np.random.default_rng(0)
+    mdd = z * np.sqrt(0.2)  # the MDD at sd 1
+    x, y = rng.normal(mdd, 1, (4000, 10)), rng.normal(0, 1, (4000, 10))
+    rejected = scipy_stats.ttest_ind(x, y, axis=1).pvalue < 0.05
+    assert 0.74 <= rejected.mean() <= 0.84

@@ -1,8 +1,13 @@
-"""Statistics for claims over seeds: bootstrap intervals, the interquartile mean, bands around learning curves and
-the transfer metrics of Taylor & Stone (2009): jumpstart, asymptotic performance, area ratio, time to threshold.
+"""Statistics for claims over seeds: bootstrap intervals, the interquartile mean, bands around learning curves, the
+transfer metrics of Taylor & Stone (2009): jumpstart, asymptotic performance, area ratio, time to threshold, and the
+aggregates rliable recommends (Agarwal et al. 2021): IQM over tasks, probability of improvement and performance
+profiles, each with a stratified bootstrap CI, and the minimum detectable difference of a comparison.
 
 Every interval is a percentile bootstrap over seeds (runs), the unit that is actually independent; with one seed
-there is no interval (NaN), and claims built on it are reported as inconclusive.
+there is no interval (NaN), and claims built on it are reported as inconclusive. Aggregates over tasks use the
+stratified bootstrap: seeds are resampled within each task (each arm of each task independently), as rliable does.
+They are computed with `scipy.stats.bootstrap` (one sample per task and arm, `method="percentile"`), not rliable:
+rliable 1.2.0 imports only with `arch<8` and `pandas<3`, and the pinned stack has pandas 3.
 """
 
 from __future__ import annotations
@@ -129,3 +134,85 @@ def area(x: Sequence[float]) -> float:
     """Area under a per-episode curve, per episode (the mean), so runs of different lengths compare."""
     x = np.asarray(x, dtype=float)
     return float(x.mean()) if x.size else float("nan")
+
+
+def _rng(seed: Seed) -> np.random.Generator:
+    return np.random.default_rng(seed)  # an int seeds a fresh generator; a Generator is used as it is
+
+
+def stratified_ci(samples: Sequence[Sequence[float]], statistic, n_boot: int = N_BOOT, level: float = LEVEL,
+                  seed: Seed = 0) -> tuple[np.ndarray | float, np.ndarray | float, np.ndarray | float]:
+    """(statistic(*samples), low, high): `statistic` takes the samples as arrays with the seeds on the last axis
+    (and resamples before it) and returns a scalar, or a vector on its first axis, per resample; each sample is resampled on its own
+    (the stratified bootstrap). NaN bounds when a sample has fewer than 2 values."""
+    samples = [np.asarray(x, dtype=float) for x in samples]
+    estimate = statistic(*samples)
+    if any(x.size < 2 for x in samples):
+        nan = np.full_like(np.asarray(estimate, dtype=float), np.nan)
+        return estimate, nan[()], nan[()]
+    res = scipy_stats.bootstrap(samples, lambda *xs, axis=-1: statistic(*xs), n_resamples=n_boot,
+                                confidence_level=level, method="percentile", axis=-1, rng=_rng(seed))
+    return estimate, res.confidence_interval.low, res.confidence_interval.high
+
+
+def _iqm_last_axis(*per_task: np.ndarray) -> np.ndarray:
+    return scipy_stats.trim_mean(np.concatenate(per_task, axis=-1), 0.25, axis=-1)
+
+
+def iqm_ci(per_task: Sequence[Sequence[float]], n_boot: int = N_BOOT, level: float = LEVEL, seed: Seed = 0
+           ) -> tuple[float, float, float]:
+    """(IQM, low, high) of the scores of all runs of all tasks pooled (rliable's aggregate IQM), seeds resampled
+    within each task; one task gives the IQM over its seeds."""
+    if not per_task or any(len(x) == 0 for x in per_task):
+        return float("nan"), float("nan"), float("nan")
+    est, lo, hi = stratified_ci(per_task, _iqm_last_axis, n_boot, level, seed)
+    return float(est), float(lo), float(hi)
+
+
+def _improvement(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """P(X > Y) + P(X = Y) / 2 for X drawn from `a`, Y from `b` (seeds on the last axis)."""
+    x, y = a[..., :, None], b[..., None, :]
+    return (x > y).mean(axis=(-2, -1)) + 0.5 * (x == y).mean(axis=(-2, -1))
+
+
+def probability_of_improvement(pairs: Sequence[tuple[Sequence[float], Sequence[float]]], n_boot: int = N_BOOT,
+                               level: float = LEVEL, seed: Seed = 0) -> tuple[float, float, float]:
+    """(P(A > B), low, high) for one (a, b) of scores per task: rliable's probability of improvement, the
+    Mann-Whitney probability that a run of A scores above a run of B (ties count 1/2) on a task, averaged over the
+    tasks; both arms' seeds are resampled within each task."""
+    if not pairs or any(len(a) == 0 or len(b) == 0 for a, b in pairs):
+        return float("nan"), float("nan"), float("nan")
+
+    def statistic(*xs):
+        return np.mean([_improvement(xs[2 * k], xs[2 * k + 1]) for k in range(len(xs) // 2)], axis=0)
+
+    est, lo, hi = stratified_ci([x for pair in pairs for x in pair], statistic, n_boot, level, seed)
+    return float(est), float(lo), float(hi)
+
+
+def performance_profile(per_task: Sequence[Sequence[float]], taus: Sequence[float], n_boot: int = 2000,
+                        level: float = LEVEL, seed: Seed = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The score distribution of rliable's performance profiles: for each tau, the fraction of runs scoring above
+    tau, per task and then averaged over tasks (every task weighs the same whatever its seeds), with a stratified
+    bootstrap band (NaN with one seed in a task)."""
+    taus = np.asarray(taus, dtype=float)
+
+    def statistic(*xs):  # tau on the first axis: scipy takes a vector statistic's resamples on the last
+        return np.mean([(x > taus.reshape(-1, *[1] * x.ndim)).mean(-1) for x in xs], axis=0)
+
+    est, lo, hi = stratified_ci(per_task, statistic, n_boot, level, seed)
+    return np.asarray(est), np.asarray(lo), np.asarray(hi)
+
+
+def min_detectable_difference(pairs: Sequence[tuple[Sequence[float], Sequence[float]]], alpha: float = 0.05,
+                              power: float = 0.8) -> float:
+    """The smallest true difference of the mean over tasks of mean(a) - mean(b) that a two-sided test at level
+    `alpha` detects with probability `power`, at these seeds: (z_{1-alpha/2} + z_power) times the standard error
+    from each task's pooled seed SD, sqrt(sum_t sd_t^2 (1/n_a + 1/n_b)) / T. NaN below 2 seeds in an arm."""
+    pairs = [(np.asarray(a, dtype=float), np.asarray(b, dtype=float)) for a, b in pairs]
+    if not pairs or any(a.size < 2 or b.size < 2 for a, b in pairs):
+        return float("nan")
+    var = sum(((a.size - 1) * a.var(ddof=1) + (b.size - 1) * b.var(ddof=1)) / (a.size + b.size - 2)
+              * (1 / a.size + 1 / b.size) for a, b in pairs)
+    z = scipy_stats.norm.ppf(1 - alpha / 2) + scipy_stats.norm.ppf(power)
+    return float(z * np.sqrt(var) / len(pairs))

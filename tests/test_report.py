@@ -33,13 +33,13 @@ def sweep(runs_dir: Path, *overrides: str):
 
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory) -> Path:
-    """paper_training on left and straight, paper_transfer into left, and tl_vs_scratch, each through the joblib
+    """paper_training on left and straight, paper_transfer into left, and tl_vs_scratch's scratch arm, each through the joblib
     launcher (two jobs at a time on this machine)."""
     runs = tmp_path_factory.mktemp("sweep")
     for args in (["+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "train.seeds=[0]"],
                  ["+experiment=paper_transfer", "transfer.source=left,straight", "task=left", "algo=dqn,dueling",
-                  "train.seeds=[0]"],
-                 ["+experiment=tl_vs_scratch", "train.seeds=[0,1]"]):
+                  "train.seeds=[0,1]"],
+                 ["+experiment=tl_vs_scratch", "task=left", "algo=dueling", "train.seeds=[0,1]"]):
         out = sweep(runs, *args)
         assert out.returncode == 0, out.stderr[-3000:]
     return runs
@@ -67,7 +67,7 @@ def test_experiment_sweeps_write_their_grid(tiny_sweep):
         assert Path(meta["transfer"]["expert"]["path"]).parent.parent == training / f"straight_{algo}_scratch_seed0"
         assert meta["config"]["experiment"] == {"name": "paper_transfer", "scale": 0.001}
     arms = _runs(tiny_sweep / "tl_vs_scratch_scale0.001")
-    assert arms == {f"left_dueling_{arm}_seed{s}" for arm in ("scratch", "tl-straight") for s in (0, 1)}
+    assert arms == {f"left_dueling_scratch_seed{s}" for s in (0, 1)}  # the transfer arms are paper_transfer's
 
 
 def test_sweep_jobs_run_in_parallel(tiny_sweep):

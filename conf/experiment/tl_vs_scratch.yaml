@@ -1,11 +1,11 @@
 # @package _global_
-# Section IV.C (Figs. 11-12): dueling DQN on the left turn for 1000 episodes, from scratch and guided by the
-# straight-crossing expert of paper_training (same scale). transfer.source=null is the from-scratch arm.
-#   python -m trl_torchrl.train -m +experiment=paper_training task=straight algo=dueling
-#   python -m trl_torchrl.train -m +experiment=tl_vs_scratch
-defaults:
-  - override /task: left
-  - override /algo: dueling
+# Section IV.C (Figs. 11-12): transfer against learning from scratch at the paper's transfer budget, 1000 episodes.
+# This experiment is the from-scratch arm, on every target and both algos (the paper shows dueling DQN on the left
+# turn); the transfer arms are paper_transfer's runs at the same budget, and the report pairs them:
+#   python -m trl_torchrl.train -m +experiment=paper_training      # the experts
+#   python -m trl_torchrl.train -m +experiment=paper_transfer      # the transfer arms
+#   python -m trl_torchrl.train -m +experiment=tl_vs_scratch       # the from-scratch arms
+# (python -m trl_torchrl.reproduce runs all of Section IV and the report.)
 experiment:
   name: tl_vs_scratch
 env:
@@ -17,11 +17,10 @@ train:
   final_eval_episodes: 200
   episodes: ${trl_scaled:1000,${experiment.scale}}
   eval_every: ${trl_scaled:100,${experiment.scale}}
-transfer:
-  experts_dir: ${runs_dir}/${trl_experiment_dir:paper_training,${experiment.scale}}
 hydra:
   sweep:
     dir: ${runs_dir}/${trl_experiment_dir:${experiment.name},${experiment.scale}}
   sweeper:
     params:
-      transfer.source: null,straight
+      task: left,straight,right
+      algo: dqn,dueling

@@ -33,8 +33,8 @@ def sweep(runs_dir: Path, *overrides: str):
 
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory) -> Path:
-    """paper_training on left and straight, paper_transfer into left, and tl_vs_scratch's scratch arm, each through the joblib
-    launcher (two jobs at a time on this machine)."""
+    """paper_training on left and straight, paper_transfer into left, and tl_vs_scratch's scratch arm, each through
+    the joblib launcher (two jobs at a time on this machine)."""
     runs = tmp_path_factory.mktemp("sweep")
     for args in (["+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "train.seeds=[0]"],
                  ["+experiment=paper_transfer", "transfer.source=left,straight", "task=left", "algo=dqn,dueling",

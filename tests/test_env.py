@@ -217,18 +217,6 @@ def test_parallel_worker_failure_is_clear_and_leaves_no_worker():
     assert mp.active_children() == []
 
 
-def test_render_and_gif(tmp_path):
-    import imageio.v2 as imageio
-
-    from trl_torchrl.envs.video import record_episode
-
-    out = record_episode("right", tmp_path / "right.gif", seed=0, duration=3)
-    frames = imageio.mimread(tmp_path / "right.gif")
-    assert out["frames"] == 61  # 3 decisions x 20 frames + the first
-    assert len(frames) > 20 and frames[0].shape == (600, 600, 3)  # GIF merges only identical frames
-    assert len(np.unique(frames[0].reshape(-1, 3), axis=0)) > 3  # road, lines, vehicles: not a blank canvas
-
-
 def test_relative_observation_is_the_absolute_one_minus_the_ego():
     from trl_torchrl.envs.highway import PAPER_CONFIG
 

@@ -4,6 +4,7 @@ buffer, logger, collector), as in TorchRL's reference recipes. `train.py` compos
 from __future__ import annotations
 
 import os
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from torchrl.record.loggers import Logger, get_logger
 
 from trl_torchrl.config import ConfigError, env_overrides_from
 from trl_torchrl.envs import make_env, worker_env_fns
+from trl_torchrl.learn.video import EvalVideo, video_env
 from trl_torchrl.modules import TransferExploration, make_greedy_policy, make_qnet
 from trl_torchrl.runs import ExpertError, find_expert
 from trl_torchrl.transfer import load_expert
@@ -112,6 +114,15 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
             state = None
     return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=run_name, state_dict=state,
                       **kwargs)
+
+
+def build_video(cfg: DictConfig, seed: int) -> EvalVideo | None:
+    """The evaluator's video: one greedy episode in highway-env, on the scene stream `seed`, in the run's env;
+    None when train.video_every is 0."""
+    if not cfg.train.video_every:
+        return None
+    overrides = env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True))
+    return EvalVideo(cfg.train.video_every, partial(video_env, cfg.task.name, seed, cfg.env.action, **overrides))
 
 
 def build_exploration(cfg: DictConfig, action_spec, expert, device: torch.device,

@@ -100,6 +100,7 @@ class TrainConfig:
     frames: int = 0  # training budget in env steps (0: use episodes)
     eval_every: int = 250  # greedy evaluation every this many training episodes (0: only at the end)
     eval_episodes: int = 50  # evaluation episodes during training
+    video_every: int = 0  # a video of one greedy highway-env episode every this many evaluations and the last (0: off)
     final_eval_episodes: int = 100  # evaluation episodes at the end (eval.json)
     eval_backend: str = "highway"  # simulator of the final evaluation: highway (the reference) or batched (all at once);
     # the evaluations during training run on env.backend
@@ -170,6 +171,7 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "algo.exploration.steps": _AT_LEAST_ONE,
     "transfer.beta0": _PROBABILITY, "transfer.steps": _AT_LEAST_ONE,
     "train.eval_every": _NON_NEGATIVE, "train.eval_episodes": _AT_LEAST_ONE, "train.final_eval_episodes": _AT_LEAST_ONE,
+    "train.video_every": _NON_NEGATIVE,
     "train.checkpoint_every": _AT_LEAST_ONE,
     "experiment.scale": _POSITIVE,
 }

@@ -31,7 +31,8 @@ from torchrl.objectives import HardUpdate
 
 from trl_torchrl import checkpoint
 from trl_torchrl.builders import (build_buffer, build_collector, build_env, build_expert, build_exploration,
-                                  build_logger, build_loss, build_policy, check_init, logger_state, resolve_device)
+                                  build_logger, build_loss, build_policy, build_video, check_init, logger_state,
+                                  resolve_device)
 from trl_torchrl.config import ConfigError, register, scenes, validate
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
@@ -179,7 +180,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     envs = EvalEnvs(cfg.env.backend, cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend),
                     eval_env)
     evaluator = Evaluator(greedy, logger, run, lambda: {"config": meta["config"], "specs": specs,
-                                                        "qnet": qnet.state_dict(), "expert": expert_record}, envs)
+                                                        "qnet": qnet.state_dict(), "expert": expert_record}, envs,
+                          build_video(cfg, EVAL_SEED))
     tracker, speed, bar = EpisodeTracker(c["wall_time"]), Speed(c["frames"], c["updates"]), progress_bar(cfg, c)
     sps = 0.0
     for data in collector:
@@ -305,7 +307,8 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
             explore[m.k].load_state_dict(m.ckpt["exploration"])
             gens[m.k][0].set_state(m.ckpt["explore_rng"])
         start_member(cfg, m, record)
-        m.evaluator = Evaluator(greedy, m.logger, m.run, partial(member_payload, m, learner, specs, record), envs)
+        m.evaluator = Evaluator(greedy, m.logger, m.run, partial(member_payload, m, learner, specs, record), envs,
+                                build_video(m.cfg, EVAL_SEED))
     env.base_env.set_seeds([m.seed if m.ckpt is None else resumed_stream_seed(m.seed, m.c["episodes"])
                             for m in members])
     collector = build_collector(cfg, env, StackedPolicy(learner, explore), K * B, 0, device)

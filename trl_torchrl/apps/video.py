@@ -14,7 +14,7 @@ import torch
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import make_env
-from trl_torchrl.envs.video import record_episode
+from trl_torchrl.learn.video import record_episode
 from trl_torchrl.transfer import load_expert
 
 

@@ -1,4 +1,5 @@
-"""Greedy evaluation during and after training, logged as eval/..., keeping the best network in best.pt."""
+"""Greedy evaluation during and after training, logged as eval/... (with a video of one episode where asked),
+keeping the best network in best.pt."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from torchrl.record.loggers import Logger
 
 from trl_torchrl import checkpoint
 from trl_torchrl.evaluation import run_episodes, summarize
+from trl_torchrl.learn.video import EvalVideo
 from trl_torchrl.runs import RunDir
 
 
@@ -42,16 +44,25 @@ class Evaluator:
     """`evaluator(n, counters)` plays `n` greedy episodes of `policy` on the fixed evaluation scenes (`envs(n)`;
     `final=True`: the final evaluation's, `envs(n, final=True)`);
     logs `eval/...` at `counters["frames"]`; and writes `best.pt` (`best_payload()` plus the metrics) when the
-    (success, return) pair is at least the best so far, which it tracks in `counters`."""
+    (success, return) pair is at least the best so far, which it tracks in `counters`. With a `video`, every
+    `video.every`-th evaluation during training (counted from this evaluator's start) and the final one also log
+    a video of one greedy episode, once per network (frame count)."""
 
     def __init__(self, policy: TensorDictModuleBase, logger: Logger, run: RunDir, best_payload: Callable[[], dict],
-                 envs: Callable[[int], EnvBase]) -> None:
+                 envs: Callable[[int], EnvBase], video: EvalVideo | None = None) -> None:
         self.policy, self.logger, self.run, self.best_payload, self.envs = policy, logger, run, best_payload, envs
+        self.video, self.evaluations, self.video_frames = video, 0, None
 
     def __call__(self, n: int, counters: dict[str, Any], final: bool = False) -> dict[str, Any]:
         metrics = summarize(run_episodes(self.envs(n, final), self.policy, n))
         for k, v in metrics.items():
             self.logger.log_scalar(f"eval/{k}", v, step=counters["frames"])
+        if not final:
+            self.evaluations += 1
+        due = self.video is not None and (final or self.evaluations % self.video.every == 0)
+        if due and counters["frames"] != self.video_frames:  # a final right after an evaluation would repeat it
+            self.video(self.policy, self.logger, counters["frames"])
+            self.video_frames = counters["frames"]
         if (metrics["success_rate"], metrics["return"]) >= (counters["best_success"], counters["best_return"]):
             counters["best_success"], counters["best_return"] = metrics["success_rate"], metrics["return"]
             checkpoint.save(self.run.best, {**self.best_payload(), "eval": metrics, "counters": dict(counters)})

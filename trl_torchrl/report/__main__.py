@@ -7,6 +7,8 @@ import os
 import sys
 from pathlib import Path
 
+import pandas as pd
+
 from trl_torchrl.report import write_report
 
 
@@ -22,11 +24,10 @@ def log_to_wandb(report: dict, project: str, group: str | None, mode: str) -> st
     run = wandb.init(project=project, group=group, job_type="report", mode=mode, dir=str(report["out"]),
                      name=f"report-{group or report['out'].parent.name}", reinit="finish_previous")
     run.log({f"report/{stem}": wandb.Image(str(path)) for stem, path in report["figures"].items()})
-    for name in ("final", "transfer_metrics"):
+    for name in ("final", "transfer_metrics", "iqm", "probability_of_improvement", "crosseval"):
         if not report[name].empty:
             run.log({f"report/{name}": wandb.Table(dataframe=report[name])})
-    run.log({"report/claims": wandb.Table(columns=["claim", "figure", "verdict", "evidence"],
-                                          data=[[c.claim, c.figure, c.verdict, c.evidence] for c in report["claims"]])})
+    run.log({"report/claims": wandb.Table(dataframe=pd.DataFrame([c.row() for c in report["claims"]]))})
     run_dir = run.dir
     run.finish()
     return run_dir
@@ -55,9 +56,10 @@ def main(argv: list[str] | None = None) -> None:
     for note in report["notes"]:
         print(f"note: {note}")
     print(f"{len(report['runs'])} runs -> {report['out']}: {len(report['figures'])} figures, "
-          f"final_performance.csv, transfer_metrics.csv, claims.csv, summary.md")
+          "final_performance.csv, transfer_metrics.csv, iqm.csv, probability_of_improvement.csv, crosseval.csv, "
+          "claims.csv, summary.md")
     for c in report["claims"]:
-        print(f"  [{c.verdict}] {c.claim}")
+        print(f"  [{c.verdict}] {c.claim} ({c.recipe})")
     if args.wandb:
         print(f"W&B: {log_to_wandb(report, args.project, args.group, args.mode)}")
 

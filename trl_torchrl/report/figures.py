@@ -6,12 +6,14 @@ functions serve scripts, headless CI and notebooks."""
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
 from trl_torchrl.report import stats
-from trl_torchrl.report.runs import Run, select
+from trl_torchrl.report.runs import Run, longest, main_recipe, select
 from trl_torchrl.report.tables import cell_matrix, transfer_cells
 
 TASKS = ("left", "straight", "right")
@@ -20,28 +22,39 @@ ALGO_COLOR = {"dqn": "tab:blue", "dueling": "tab:orange"}
 ARM_COLORS = ["tab:green", "tab:purple", "tab:red", "tab:brown", "tab:pink"]
 
 
-def _band(ax, curves: list, label: str, color: str, x0: int = 1) -> None:
+def _band(ax, curves: list, label: str, color: str, x0: int = 1, ls: str = "-") -> None:
     mean, lo, hi = stats.curve_band(curves)
     x = np.arange(x0, x0 + mean.size)
-    ax.plot(x, mean, color=color, label=f"{label} (n={len(curves)})", lw=1.4)
+    ax.plot(x, mean, color=color, label=f"{label} (n={len(curves)})", lw=1.4, ls=ls)
     if not np.isnan(lo).all():
         ax.fill_between(x, lo, hi, color=color, alpha=0.2, lw=0)
 
 
+def _recipes(runs: list[Run]) -> list[str]:
+    """The recipes of `runs`, the main one first (drawn solid; the others dashed)."""
+    main = main_recipe(runs)
+    return [main, *sorted({r.recipe for r in runs} - {main})]
+
+
 def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100) -> Figure | None:
     """Figs. 5-7: `column` of episodes.csv (return, distance, speed) vs training episode, per task, DQN vs dueling,
-    from-scratch runs."""
+    from-scratch runs at the task's largest budget; a second recipe (the paper's agent) dashed."""
     scratch = [r for r in runs if r.source is None]
     tasks = [t for t in TASKS if select(scratch, task=t)]
     if not tasks:
         return None
+    recipes = _recipes(scratch)
     fig = Figure(figsize=(max(6.0, 4.2 * len(tasks)), 3.4))
     axes = fig.subplots(1, len(tasks), squeeze=False)
     for ax, task in zip(axes[0], tasks):
-        for algo, label in ALGO_LABEL.items():
-            group = select(scratch, task=task, algo=algo)
-            if group:
-                _band(ax, [stats.smooth(r.episodes[column], window) for r in group], label, ALGO_COLOR[algo])
+        longest_runs = longest(select(scratch, task=task))
+        for k, recipe in enumerate(recipes):
+            for algo, label in ALGO_LABEL.items():
+                group = select(longest_runs, algo=algo, recipe=recipe)
+                if group:
+                    _band(ax, [stats.smooth(r.episodes[column], window) for r in group],
+                          label + (f" ({recipe})" if len(recipes) > 1 else ""), ALGO_COLOR[algo],
+                          ls="-" if k == 0 else "--")
         ax.set(title=f"{task}", xlabel="training episode", ylabel=ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
@@ -131,16 +144,22 @@ def transfer_heatmaps(runs: list[Run], metric: str = "success_rate") -> Figure |
     return heatmaps(transfer_cells(runs), metric, f"{metric.replace('_', ' ')} after transfer (mean over seeds)")
 
 
+def _transfer_budget(runs: list[Run], **where) -> str | None:
+    """The most common budget of the transfer runs matching `where` (None without any): the budget their
+    from-scratch baselines are drawn at."""
+    budgets = Counter(r.budget for r in select(runs, **where) if r.source is not None)
+    return budgets.most_common(1)[0][0] if budgets else None
+
+
 def _arms(runs: list[Run], task: str, algo: str) -> dict[str, list[Run]]:
-    """From-scratch and transfer runs of `task` and `algo` by arm, at the from-scratch runs' budget."""
-    scratch = select(runs, task=task, algo=algo, source=None)
-    if not scratch:
+    """From-scratch and transfer runs of `task` and `algo` by arm, at the transfer runs' budget."""
+    budget = _transfer_budget(runs, task=task, algo=algo)
+    if budget is None or not select(runs, task=task, algo=algo, source=None, budget=budget):
         return {}
     arms: dict[str, list[Run]] = {}
-    for r in sorted(select(runs, task=task, algo=algo, budget=scratch[0].budget),
-                    key=lambda r: (r.source is not None, r.arm)):
+    for r in sorted(select(runs, task=task, algo=algo, budget=budget), key=lambda r: (r.source is not None, r.arm)):
         arms.setdefault(r.arm, []).append(r)
-    return arms if len(arms) > 1 else {}
+    return arms
 
 
 def _with_without(runs: list[Run], task: str, algo: str, curves, **axes_kw) -> Figure | None:
@@ -182,3 +201,73 @@ def td_error(runs: list[Run], task: str = "left", algo: str = "dueling", window:
 
     return _with_without(runs, task, algo, curves, ylabel="TD loss", yscale="log",
                          title=f"{task}: TD error ({window}-ep avg)")
+
+
+TAUS = np.linspace(0.0, 1.0, 101)
+
+
+def _profile(ax, per_task: list[list[float]], label: str, color: str, ls: str = "-") -> None:
+    mean, lo, hi = stats.performance_profile(per_task, TAUS)
+    ax.plot(TAUS, mean, color=color, ls=ls, lw=1.4, label=f"{label} (n={sum(map(len, per_task))})")
+    if not np.isnan(lo).all():
+        ax.fill_between(TAUS, lo, hi, color=color, alpha=0.2, lw=0)
+
+
+def _profile_axes(ax, title: str) -> None:
+    ax.set(title=title, xlabel="final success rate tau", ylabel="fraction of runs with success > tau",
+           xlim=(0, 1), ylim=(0, 1.02))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def profiles_iva(runs: list[Run]) -> Figure | None:
+    """Performance profiles of Section IV.A: per recipe, DQN and dueling DQN trained from scratch (each task's
+    largest budget), the fraction of runs with final success above tau averaged over the tasks, with a stratified
+    bootstrap 95% band."""
+    scratch = [r for r in runs if r.source is None]
+    if not scratch:
+        return None
+    recipes = _recipes(scratch)
+    fig = Figure(figsize=(max(5.0, 4.4 * len(recipes)), 3.6))
+    for ax, recipe in zip(fig.subplots(1, len(recipes), squeeze=False)[0], recipes):
+        tasks = [t for t in TASKS if select(scratch, task=t, recipe=recipe)]
+        for algo, label in ALGO_LABEL.items():
+            per_task = [[r.eval["success_rate"] for r in select(longest(select(scratch, task=t, recipe=recipe)),
+                                                                  algo=algo)] for t in tasks]
+            if all(per_task):
+                _profile(ax, per_task, label, ALGO_COLOR[algo])
+        _profile_axes(ax, f"from scratch, recipe {recipe}\n(tasks: {', '.join(tasks)})")
+    fig.tight_layout()
+    return fig
+
+
+def profiles_transfer(runs: list[Run]) -> Figure | None:
+    """Performance profiles of transfer: per algo, from scratch and each transfer source, over the targets the
+    source was transferred to, at the transfer runs' budget (three-rule transfer only), with stratified bootstrap
+    95% bands."""
+    transfer = [r for r in runs if r.source is not None and r.init == "scratch"]
+    algos = [a for a in ALGO_LABEL if select(transfer, algo=a)]
+    if not algos:
+        return None
+    fig = Figure(figsize=(max(5.0, 4.4 * len(algos)), 3.6))
+    drawn = False
+    for ax, algo in zip(fig.subplots(1, len(algos), squeeze=False)[0], algos):
+        budget = _transfer_budget(transfer, algo=algo)
+        targets = [t for t in TASKS if select(transfer, algo=algo, task=t, budget=budget)
+                   and select(runs, algo=algo, task=t, source=None, budget=budget)]
+        arms = {"scratch": [select(runs, algo=algo, task=t, source=None, budget=budget) for t in targets]}
+        for source in TASKS:
+            groups = [select(transfer, algo=algo, task=t, source=source, budget=budget) for t in targets]
+            if all(groups) and groups:
+                arms[f"tl-{source}"] = groups
+        if len(arms) < 2:
+            continue
+        for k, (arm, groups) in enumerate(arms.items()):
+            color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
+            _profile(ax, [[r.eval["success_rate"] for r in g] for g in groups], arm, color)
+        _profile_axes(ax, f"{ALGO_LABEL[algo]}, {budget}\n(targets: {', '.join(targets)})")
+        drawn = True
+    if not drawn:
+        return None
+    fig.tight_layout()
+    return fig

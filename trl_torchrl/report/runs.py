@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from trl_torchrl.runs import read_run, run_files
+from trl_torchrl.runs import read_crosseval, read_run, run_files
 
 
 @dataclass
@@ -25,10 +25,12 @@ class Run:
     experiment: str
     episodes: pd.DataFrame  # episodes.csv
     eval: dict[str, Any]  # eval.json: final greedy evaluation
+    recipe: str = "attention"  # recipe_of(config): runs of two recipes are never pooled
+    crosseval: dict[str, Any] | None = None  # eval_highway.json: the final network evaluated again in highway-env
 
     @property
-    def setting(self) -> tuple[str, str, str | None, str]:
-        return self.task, self.algo, self.source, self.init
+    def setting(self) -> tuple[str, str, str | None, str, str]:
+        return self.task, self.algo, self.source, self.init, self.recipe
 
     @property
     def arm(self) -> str:
@@ -47,6 +49,17 @@ def shown(path: str | Path) -> str:
         return str(path)
 
 
+DEFAULT_RECIPE = "attention"
+
+
+def recipe_of(config: dict[str, Any]) -> str:
+    """The recipe (conf/recipe/) a run's config matches: "attention" (the default: attention encoder, the clock
+    observed, no bootstrap at time-outs), "paper" (the paper's MLP agent as stated), else "custom"."""
+    key = (config.get("algo", {}).get("encoder"), config.get("env", {}).get("time_feature"),
+           config.get("algo", {}).get("bootstrap_timeouts"))
+    return {("attention", True, False): "attention", ("mlp", False, True): "paper"}.get(key, "custom")
+
+
 def _budget(config: dict[str, Any]) -> str:
     train = config.get("train", {})
     return f"{train['frames']} steps" if train.get("frames") else f"{train.get('episodes')} episodes"
@@ -55,8 +68,10 @@ def _budget(config: dict[str, Any]) -> str:
 def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
     """Finished runs under `root` (any depth), and notes on what was left out and why.
 
-    Where one setting (task, algo, transfer source, init) has runs at several budgets, only the largest budget's runs
-    are kept, so a scaled-down sweep never pools with a full one; a seed is counted once per setting."""
+    Where one setting (task, algo, transfer source, init, recipe) of one experiment has runs at several budgets, only
+    the largest budget's runs are kept, so a scaled-down sweep never pools with a full one; experiments that train a
+    setting at budgets of their own (tl_vs_scratch's 1000-episode baselines beside paper_training's 4000) keep
+    theirs, and every table and claim compares runs at one budget. A seed is counted once per setting and budget."""
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"{root} is not a directory: point the report at a sweep or runs directory")
@@ -79,28 +94,43 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
         config = meta.get("config", {})
         runs.append(Run(path=run_dir, task=meta["task"], algo=meta["algo"], source=meta["transfer"].get("source"),
                         init=meta["transfer"].get("init", "scratch"), seed=int(meta["seed"]), budget=_budget(config),
-                        experiment=config.get("experiment", {}).get("name", ""), episodes=episodes, eval=final))
-    by_setting: dict[tuple, list[Run]] = defaultdict(list)
+                        experiment=config.get("experiment", {}).get("name", ""), episodes=episodes, eval=final,
+                        recipe=recipe_of(config), crosseval=read_crosseval(run_dir)))
+    by_experiment: dict[tuple, list[Run]] = defaultdict(list)
     for run in runs:
-        by_setting[run.setting].append(run)
-    kept = []
-    for group in by_setting.values():
+        by_experiment[(run.setting, run.experiment)].append(run)
+    kept, seen = [], set()
+    for group in by_experiment.values():
         budgets = Counter(r.budget for r in group)
         best = max(budgets, key=lambda b: (int(b.split()[0]), budgets[b]))
-        seen: set[int] = set()
         for r in group:
             if r.budget != best:
                 notes.append(f"{shown(r.path)}: budget {r.budget}, but the setting also has runs at {best}: left out")
-            elif r.seed in seen:
-                # The same seed of one setting twice (e.g. tl_vs_scratch's scratch arm beside paper_training's, at
-                # one budget) is one run repeated, not another sample: keep the first.
+            elif (r.setting, r.budget, r.seed) in seen:
+                # The same seed of one setting at one budget twice (e.g. tl_vs_scratch's scratch arm beside
+                # paper_training's) is one run repeated, not another sample: keep the first.
                 notes.append(f"{shown(r.path)}: seed {r.seed} of this setting already counted, left out")
             else:
-                seen.add(r.seed)
+                seen.add((r.setting, r.budget, r.seed))
                 kept.append(r)
-    return sorted(kept, key=lambda r: (r.task, r.algo, r.arm, r.seed)), notes
+    return sorted(kept, key=lambda r: (r.recipe, r.task, r.algo, r.arm, r.seed)), notes
 
 
 def select(runs: list[Run], **where: Any) -> list[Run]:
     """The runs whose attributes equal all of `where` (e.g. task="left", source=None)."""
     return [r for r in runs if all(getattr(r, k) == v for k, v in where.items())]
+
+
+def longest(runs: list[Run]) -> list[Run]:
+    """The runs at the largest budget among `runs` (Section IV.A's full-length training, not a shorter baseline)."""
+    if not runs:
+        return []
+    top = max(int(r.budget.split()[0]) for r in runs)
+    return [r for r in runs if int(r.budget.split()[0]) == top]
+
+
+def main_recipe(runs: list[Run]) -> str:
+    """The recipe the claims and the transfer figures use: the default where any run has it, else the most common
+    (runs from before the recipes, or of a custom agent, still get a report)."""
+    recipes = Counter(r.recipe for r in runs)
+    return DEFAULT_RECIPE if DEFAULT_RECIPE in recipes or not recipes else recipes.most_common(1)[0][0]

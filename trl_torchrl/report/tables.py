@@ -14,21 +14,39 @@ FINAL_METRICS = ("success_rate", "collision_rate", "no_collision_rate", "return"
 
 
 def final_performance(runs: list[Run]) -> pd.DataFrame:
-    """One row per setting: each final-eval metric's mean over seeds with a 95% bootstrap CI, and the IQM of the
-    success rate where there are at least 4 seeds (below that it is just a noisier mean)."""
+    """One row per setting and budget (recipes apart): each final-eval metric's mean over seeds with a 95% bootstrap CI, and
+    the IQM of the success rate with its CI where there are at least 4 seeds (below that it is just a noisier
+    mean)."""
     groups: dict[tuple, list[Run]] = defaultdict(list)
     for r in runs:
-        groups[r.setting].append(r)
+        groups[(*r.setting, r.budget)].append(r)
     rows = []
-    for (task, algo, source, init), group in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
-        row = {"task": task, "algo": algo, "arm": group[0].arm, "source": source, "init": init,
+    for (task, algo, source, init, recipe, _), group in sorted(groups.items(), key=lambda kv: tuple(map(str, kv[0]))):
+        row = {"recipe": recipe, "task": task, "algo": algo, "arm": group[0].arm, "source": source, "init": init,
                "seeds": " ".join(str(r.seed) for r in group), "n_seeds": len(group), "budget": group[0].budget,
                "eval_episodes": int(np.mean([r.eval["episodes"] for r in group]))}
         for m in FINAL_METRICS:
             row[m], row[f"{m}_lo"], row[f"{m}_hi"] = stats.bootstrap_ci([r.eval[m] for r in group])
         succ = [r.eval["success_rate"] for r in group]
-        row["success_rate_iqm"] = stats.iqm(succ) if len(succ) >= 4 else float("nan")
+        iqm = stats.iqm_ci([succ]) if len(succ) >= 4 else (float("nan"),) * 3
+        row["success_rate_iqm"], row["success_rate_iqm_lo"], row["success_rate_iqm_hi"] = iqm
         rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def aggregate_iqm(runs: list[Run]) -> pd.DataFrame:
+    """IQM of final success aggregated over tasks, with a stratified bootstrap 95% CI (seeds resampled within each
+    task): one row per recipe, algo, arm and budget, over the tasks it was run on."""
+    groups: dict[tuple, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in runs:
+        groups[(r.recipe, r.algo, r.arm, r.budget)][r.task].append(r.eval["success_rate"])
+    rows = []
+    for (recipe, algo, arm, budget), per_task in sorted(groups.items()):
+        tasks = sorted(per_task)
+        est, lo, hi = stats.iqm_ci([per_task[t] for t in tasks])
+        rows.append({"recipe": recipe, "algo": algo, "arm": arm, "budget": budget, "tasks": " ".join(tasks),
+                     "n_runs": sum(len(v) for v in per_task.values()), "success_rate_iqm": est,
+                     "success_rate_iqm_lo": lo, "success_rate_iqm_hi": hi})
     return pd.DataFrame(rows)
 
 
@@ -40,13 +58,13 @@ def transfer_metrics(runs: list[Run], threshold: float = 0.5, window: int = 100,
     / scratch) and time to threshold (first episode at which the `window`-episode training success reaches
     `threshold`), with the transfer - scratch differences' 95% CIs over seeds."""
     rows = []
-    transferred = sorted({(r.algo, r.source, r.init, r.task) for r in runs if r.source is not None})
-    for algo, source, init, target in transferred:
-        tl = select(runs, algo=algo, source=source, init=init, task=target)
-        base = select(runs, algo=algo, source=None, task=target, budget=tl[0].budget)
-        if not base:  # the metrics compare learners at one budget
+    transferred = sorted({(r.recipe, r.algo, r.source, r.init, r.task) for r in runs if r.source is not None})
+    for recipe, algo, source, init, target in transferred:
+        tl = select(runs, recipe=recipe, algo=algo, source=source, init=init, task=target)
+        base = select(runs, recipe=recipe, algo=algo, source=None, task=target, budget=tl[0].budget)
+        if not base:  # the metrics compare learners of one recipe at one budget
             continue
-        row = {"algo": algo, "source": source, "init": init, "target": target, "n_tl": len(tl),
+        row = {"recipe": recipe, "algo": algo, "source": source, "init": init, "target": target, "n_tl": len(tl),
                "n_scratch": len(base)}
         per_run = {
             "jumpstart_return": lambda r: stats.jumpstart(r.episodes["return"], first),
@@ -97,3 +115,44 @@ def transfer_matrix(runs: list[Run], algo: str, metric: str = "success_rate") ->
     runs excluded; the paper's matrix is the three-rule transfer)."""
     cells = transfer_cells(runs)
     return cell_matrix(cells[cells["algo"] == algo] if not cells.empty else cells, metric)
+
+
+CROSSEVAL_TOLERANCE = 0.03  # the most highway-env success may differ from the batched backend's (issue 17)
+
+
+def crosseval(runs: list[Run]) -> pd.DataFrame:
+    """The batched backend against highway-env, per IV.A cell (from-scratch runs of one recipe, task, algo and
+    budget) over
+    the seeds evaluated in both (eval.json on the batched backend, eval_highway.json): mean success of each, the
+    paired difference highway - batched with a 95% bootstrap CI over seeds, and whether that CI lies within
+    +-CROSSEVAL_TOLERANCE; then one row "all": the mean difference over every such seed, resampled within cells."""
+    cells: dict[tuple, list[Run]] = defaultdict(list)
+    for r in runs:
+        if r.source is None and r.crosseval is not None and r.eval.get("eval_backend") == "batched":
+            cells[(r.recipe, r.task, r.algo, r.budget)].append(r)
+    rows, diffs = [], []
+    for (recipe, task, algo, budget), group in sorted(cells.items()):
+        batched = np.array([r.eval["success_rate"] for r in group])
+        highway = np.array([r.crosseval["success_rate"] for r in group])
+        diffs.append(highway - batched)
+        rows.append({"recipe": recipe, "task": task, "algo": algo, "budget": budget,
+                     "seeds": " ".join(str(r.seed) for r in group),
+                     "n_seeds": len(group), "batched_success": float(batched.mean()),
+                     "highway_success": float(highway.mean()),
+                     "batched_episodes": int(np.mean([r.eval["episodes"] for r in group])),
+                     "highway_episodes": int(np.mean([r.crosseval["episodes"] for r in group])),
+                     **dict(zip(("diff", "diff_lo", "diff_hi"), stats.bootstrap_ci(highway - batched)))})
+    if rows:
+        est, lo, hi = stats.stratified_ci(diffs, lambda *d: np.concatenate(d, axis=-1).mean(-1))
+        rows.append({"recipe": " ".join(sorted({r["recipe"] for r in rows})), "task": "all", "algo": "all",
+                     "budget": "", "seeds": "", "n_seeds": sum(r["n_seeds"] for r in rows),
+                     "batched_success": float(np.mean([r.eval["success_rate"] for g in cells.values() for r in g])),
+                     "highway_success": float(np.mean([r.crosseval["success_rate"] for g in cells.values()
+                                                       for r in g])),
+                     "batched_episodes": float("nan"), "highway_episodes": float("nan"),
+                     "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi)})
+    frame = pd.DataFrame(rows)
+    if not frame.empty:
+        frame["within_tolerance"] = ((frame["diff_lo"] >= -CROSSEVAL_TOLERANCE)
+                                     & (frame["diff_hi"] <= CROSSEVAL_TOLERANCE))
+    return frame

@@ -1,0 +1,61 @@
+"""Videos of greedy episodes rendered in highway-env: the GIF of the command line, and the one logged at evaluations
+to each logger (CSV: a file in the run directory; TensorBoard: an image summary; W&B offline: a media file)."""
+
+from __future__ import annotations
+
+import imageio.v2 as imageio
+import numpy as np
+from tensorboard.backend.event_processing.event_accumulator import IMAGES, EventAccumulator
+
+from conftest import rows, train
+from trl_torchrl.learn.video import VIDEO_SIZE, record_episode
+
+# highway-env's loop, one scene: evaluations land on distinct frame counts, so the schedule is exact
+VIDEO = ["env.backend=highway", "train.eval_backend=highway", "train.video_every=1"]
+
+
+def test_render_and_gif(tmp_path):
+    out = record_episode("right", tmp_path / "right.gif", seed=0, duration=3)
+    frames = imageio.mimread(tmp_path / "right.gif")
+    assert out["frames"] == 61  # 3 decisions x 20 frames + the first
+    assert len(frames) > 20 and frames[0].shape == (600, 600, 3)  # GIF merges only identical frames
+    assert len(np.unique(frames[0].reshape(-1, 3), axis=0)) > 3  # road, lines, vehicles: not a blank canvas
+
+
+def test_csv_videos_at_every_second_evaluation_and_the_end(tmp_path):
+    # TINY: 4 episodes, evaluations after episodes 2 and 4, then the final one
+    out = train(tmp_path, *VIDEO, "train.video_every=2", "run_name=v")
+    assert out.returncode == 0, out.stderr[-2000:]
+    videos = sorted((tmp_path / "v" / "logs" / "v" / "videos" / "eval").glob("video_*.gif"))
+    frames_at = [int(r["frames"]) for r in rows(tmp_path / "v" / "episodes.csv")]
+    steps = sorted(int(p.stem.removeprefix("video_")) for p in videos)
+    assert steps[0] == frames_at[3]  # the second evaluation's, not the first's
+    assert len(steps) in (1, 2)  # the final one too, unless it came at the same frame count
+    gif = imageio.mimread(videos[0])
+    assert gif[0].shape == (VIDEO_SIZE, VIDEO_SIZE, 3) and len(gif) > 20  # every simulation frame, not each decision
+
+
+def test_tensorboard_event_file_holds_the_video(tmp_path):
+    out = train(tmp_path, *VIDEO, "logger=tensorboard", "train.eval_every=0", "run_name=tb")
+    assert out.returncode == 0, out.stderr[-2000:]
+    (events,) = (tmp_path / "tb" / "logs").rglob("events.out.tfevents.*")
+    acc = EventAccumulator(str(events.parent), size_guidance={IMAGES: 0})
+    acc.Reload()
+    assert "eval/video" in acc.Tags()[IMAGES]
+    (image,) = acc.Images("eval/video")
+    assert image.encoded_image_string.startswith(b"GIF8") and image.height == VIDEO_SIZE
+
+
+def test_wandb_offline_writes_the_video_media_file(tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    out = train(tmp_path, *VIDEO, "logger=wandb", "train.eval_every=0", "run_name=wb")
+    assert out.returncode == 0, out.stderr[-2000:]
+    (run,) = (tmp_path / "wb" / "wandb").glob("offline-run-*")
+    media = list((run / "files" / "media" / "videos").rglob("*.gif"))
+    assert len(media) == 1 and media[0].stat().st_size > 0
+
+
+def test_video_every_is_not_negative(tmp_path):
+    out = train(tmp_path, "train.video_every=-1")
+    assert out.returncode == 2 and "train.video_every must be >= 0" in out.stderr

@@ -18,7 +18,9 @@ from nbclient import NotebookClient
 from scipy import stats as scipy_stats
 
 from trl_torchrl.report import FIGURES, build_figures, load_runs, stats, write_report
-from trl_torchrl.report.tables import transfer_matrix
+from trl_torchrl.report.claims import check_all
+from trl_torchrl.report.runs import recipe_of
+from trl_torchrl.report.tables import aggregate_iqm, crosseval, final_performance, transfer_matrix
 
 SCALE = ["experiment.scale=0.001"]  # budgets shrink to 1-4 episodes; TINY fixes them at 4
 # the experiments train on the batched backend: 2 scenes per member, eager (compiling outlasts these runs)
@@ -140,7 +142,7 @@ def test_report_writes_every_figure_and_table(tiny_sweep, tmp_path):
     assert len(pair) == 1 and pair.n_tl.item() == 2
     summary = (report / "summary.md").read_text()
     claims = pd.read_csv(report / "claims.csv")
-    assert len(claims) == 7 and set(claims.verdict) <= {"supported", "not supported", "inconclusive"}
+    assert len(claims) == 10 and set(claims.verdict) <= {"supported", "not supported", "inconclusive"}
     for claim in claims.claim:
         assert claim in summary
     assert "Not drawn" not in summary
@@ -153,7 +155,7 @@ def test_report_logs_to_wandb_offline(tiny_sweep, tmp_path):
     run_dirs = list((tmp_path / "wandb").glob("offline-run-*"))
     assert len(run_dirs) == 1
     images = list(run_dirs[0].glob("files/media/images/report/*.png"))
-    assert len(images) == 3  # Figs. 5-7: the only ones a from-scratch sweep can draw
+    assert len(images) == 4  # Figs. 5-7 and the profiles: the only ones a from-scratch sweep can draw
     assert list(run_dirs[0].glob("files/media/table/report/*.table.json"))
 
 
@@ -239,24 +241,39 @@ def test_load_runs_follows_linked_run_directories(tiny_sweep, tmp_path):
 
 def test_write_report_on_partial_runs_says_what_is_missing(tiny_sweep, tmp_path):
     report = write_report(tiny_sweep / "paper_training_scale0.001", tmp_path)
-    assert set(report["figures"]) == {"fig05_return", "fig06_distance", "fig07_speed"}
+    assert set(report["figures"]) == {"fig05_return", "fig06_distance", "fig07_speed", "fig_profiles_iva"}
     summary = (tmp_path / "summary.md").read_text()
-    assert summary.count("Not drawn: the runs hold no data for it.") == len(FIGURES) - 3
+    assert summary.count("Not drawn: the runs hold no data for it.") == len(FIGURES) - 4
+
+
+RECIPES = {"attention": {"algo": {"encoder": "attention", "bootstrap_timeouts": False}, "env": {"time_feature": True}},
+           "paper": {"algo": {"encoder": "mlp", "bootstrap_timeouts": True}, "env": {"time_feature": False}}}
 
 
 def _written_run(run_dir: Path, seed: int, status: str = "finished", task: str = "left", algo: str = "dqn",
-                 source: str | None = None, success: float = 0.5, ret: float = 2.0) -> None:
-    """A run directory as the trainer leaves it, with made-up numbers: enough for the report, without training."""
+                 source: str | None = None, success: float = 0.5, ret: float = 2.0, recipe: str | None = None,
+                 episodes: int = 4, experiment: str = "paper_training", highway: float | None = None) -> None:
+    """A run directory as the trainer leaves it, with made-up numbers: enough for the report, without training.
+    `recipe` sets the config keys the recipe is read from; `highway` writes a highway-env cross-evaluation with
+    that success (eval.json is then a batched-backend evaluation)."""
     run_dir.mkdir(parents=True)
+    config = {"train": {"episodes": episodes}, "experiment": {"name": experiment}}
+    for group, keys in RECIPES.get(recipe, {}).items():
+        config[group] = dict(keys)
     meta = {"status": status, "task": task, "algo": algo, "seed": seed, "transfer": {"source": source},
-            "config": {"train": {"episodes": 4}, "experiment": {"name": "paper_training"}}}
+            "config": config}
     (run_dir / "run.json").write_text(json.dumps(meta))
-    pd.DataFrame({"episode": [1, 2, 3, 4], "return": [1.0, 2.0, 3.0, 4.0], "length": [5] * 4,
-                  "distance": [10.0] * 4, "speed": [5.0] * 4, "crashed": [1, 0, 0, 0], "arrived": [0, 1, 1, 1],
-                  "success": [0, 1, 1, 1], "td_loss": [float("nan"), 0.5, 0.4, 0.3]}
+    n = np.arange(1, episodes + 1, dtype=float)
+    pd.DataFrame({"episode": n.astype(int), "return": ret * n / episodes, "length": 5, "distance": 10.0,
+                  "speed": 5.0, "crashed": (n == 1).astype(int), "arrived": (n > 1).astype(int),
+                  "success": (n > 1).astype(int), "td_loss": np.where(n == 1, np.nan, 1 / n)}
                  ).to_csv(run_dir / "episodes.csv", index=False)
     final = {"episodes": 2, "success_rate": success, "collision_rate": 0.5, "no_collision_rate": 0.5,
              "arrival_rate": 0.5, "return": ret, "length": 5.0, "distance": 10.0, "speed": 5.0}
+    if highway is not None:
+        final["eval_backend"] = "batched"
+        (run_dir / "eval_highway.json").write_text(json.dumps({**final, "success_rate": highway,
+                                                               "eval_backend": "highway"}))
     (run_dir / "eval.json").write_text(json.dumps(final))
 
 
@@ -364,3 +381,100 @@ def test_min_detectable_difference_has_its_power():
     x, y = rng.normal(mdd, 1, (4000, 10)), rng.normal(0, 1, (4000, 10))
     rejected = scipy_stats.ttest_ind(x, y, axis=1).pvalue < 0.05
     assert 0.74 <= rejected.mean() <= 0.84
+
+
+def test_recipe_is_read_from_the_config():
+    assert recipe_of(RECIPES["attention"]) == "attention" and recipe_of(RECIPES["paper"]) == "paper"
+    assert recipe_of({"algo": {"encoder": "attention", "bootstrap_timeouts": True}, "env": {"time_feature": True}}
+                     ) == "custom"
+    assert recipe_of({}) == "custom"
+
+
+def _study(root: Path, seeds: int = 4, gap: float = 0.2, paper_gap: float = -0.2, offset: float = 0.0) -> None:
+    """IV.A runs of both recipes (dueling ahead of DQN by `gap` in the default recipe, by `paper_gap` in the
+    paper's) with highway cross-evaluations `offset` above the batched success, and IV.C's left-turn arms at a
+    budget of their own."""
+    for recipe, exp, up in (("attention", "paper_training", gap), ("paper", "paper_training_mlp", paper_gap)):
+        for task in ("left", "straight", "right"):
+            for algo in ("dqn", "dueling"):
+                for seed in range(seeds):
+                    success = 0.5 + 0.01 * seed + (up if algo == "dueling" and task != "right" else 0)
+                    _written_run(root / exp / f"{task}_{algo}_scratch_seed{seed}", seed, task=task, algo=algo,
+                                 success=success, recipe=recipe, episodes=8, experiment=exp,
+                                 highway=success + offset + 0.001 * seed)
+    for arm, source in (("scratch", None), ("tl-straight", "straight")):
+        for seed in range(seeds):
+            _written_run(root / "tl_vs_scratch" / f"left_dueling_{arm}_seed{seed}", seed, task="left", algo="dueling",
+                         source=source, ret=3.0 if source else 1.0, recipe="attention", episodes=4,
+                         experiment="tl_vs_scratch")
+
+
+def test_recipes_and_budgets_never_pool(tmp_path):
+    _study(tmp_path)
+    runs, notes = load_runs(tmp_path)
+    assert not notes and len(runs) == 2 * 3 * 2 * 4 + 2 * 4
+    final = final_performance(runs)
+    left = final[(final.task == "left") & (final.algo == "dueling") & (final.arm == "scratch")]
+    # one row per recipe at the IV.A budget, one for tl_vs_scratch's shorter baseline
+    assert sorted(zip(left.recipe, left.budget, left.n_seeds)) == [
+        ("attention", "4 episodes", 4), ("attention", "8 episodes", 4), ("paper", "8 episodes", 4)]
+    assert (left.success_rate_iqm_lo <= left.success_rate_iqm).all()
+    iqm = aggregate_iqm(runs)
+    row = iqm[(iqm.recipe == "attention") & (iqm.algo == "dueling") & (iqm.budget == "8 episodes")]
+    assert row.tasks.item() == "left right straight" and row.n_runs.item() == 12
+
+
+def test_claims_compare_within_a_recipe_with_p_of_improvement(tmp_path):
+    _study(tmp_path, gap=0.2, paper_gap=-0.2)
+    claims, comparisons = check_all(load_runs(tmp_path)[0])
+    beats = {c.recipe: c for c in claims if c.claim.startswith("Dueling DQN beats DQN")}
+    # separated samples: P(A > B) = 1 for the default recipe, 0 for the paper's, whose runs get their own row
+    assert beats["attention"].verdict == "supported" and beats["attention"].p_improvement.startswith("1.00 [1.00")
+    assert beats["paper"].verdict == "not supported" and beats["paper"].p_improvement.startswith("0.00")
+    alike = [c for c in claims if c.claim.startswith("Dueling DQN and DQN do alike")]
+    assert [c.verdict for c in alike] == ["supported", "supported"]  # identical samples
+    assert len([c for c in claims if c.recipe == "paper"]) == 2  # the IV.A claims its runs bear on
+    row = comparisons[(comparisons.recipe == "attention") & (comparisons.strata == "left, straight")]
+    assert row.p_improvement.item() == 1.0 and row["diff"].item() == pytest.approx(0.2)
+    assert row.mdd.item() > 0 and "detectable" in beats["attention"].evidence
+    # IV.C's arms at their own budget: the jumpstart compares with the 4-episode baseline, not IV.A's runs
+    jump = next(c for c in claims if c.claim.startswith("Transfer raises early reward"))
+    # mean return of the first episodes, 0.625 x 3.0 with transfer against 0.625 x 1.0 (IV.A runs: 0.5625 x 2.0)
+    assert jump.verdict == "supported" and "seeds 4/4" in jump.evidence and "+1.25" in jump.evidence
+
+
+def test_claims_are_inconclusive_on_ties_and_few_seeds(tmp_path):
+    _study(tmp_path / "tie", gap=0.0)
+    claims, _ = check_all(load_runs(tmp_path / "tie")[0])
+    assert next(c for c in claims if c.claim.startswith("Dueling DQN beats")).verdict == "inconclusive"
+    _study(tmp_path / "few", seeds=2)
+    claims, comparisons = check_all(load_runs(tmp_path / "few")[0])
+    assert next(c for c in claims if c.claim.startswith("Dueling DQN beats")).verdict == "inconclusive"
+    assert comparisons.p_improvement_lo.isna().all()
+
+
+def test_crosseval_pairs_each_seed_across_backends(tmp_path):
+    _study(tmp_path / "close", offset=0.01)
+    cross = crosseval(load_runs(tmp_path / "close")[0])
+    assert len(cross) == 2 * 3 * 2 + 1 and cross.iloc[-1].task == "all" and cross.iloc[-1].n_seeds == 48
+    # highway - batched is 0.01 + 0.001 * seed on every cell
+    assert cross["diff"].to_numpy() == pytest.approx(0.0115) and cross.within_tolerance.all()
+    _study(tmp_path / "far", offset=0.05)
+    cross = crosseval(load_runs(tmp_path / "far")[0])
+    assert not cross.within_tolerance.any()
+
+
+def test_summary_has_a_section_per_part_of_the_study(tmp_path, monkeypatch):
+    _study(tmp_path / "runs", offset=0.05)
+    monkeypatch.chdir(tmp_path)
+    write_report(Path("runs"), tmp_path / "report", window=2)
+    summary = (tmp_path / "report" / "summary.md").read_text()
+    headings = [line for line in summary.splitlines() if line.startswith("## ")]
+    assert headings == ["## The paper's claims", "## IV.A: training from scratch",
+                        "## IV.B: evaluation of transferred knowledge", "## IV.C: estimation of TL effectiveness",
+                        "## Cross-evaluation: the batched backend against highway-env"]
+    assert "| P(A > B) |" in summary and "does not stay within +-0.03" in summary
+    assert str(tmp_path) not in summary
+    for name in ("iqm", "probability_of_improvement", "crosseval", "claims"):
+        assert not pd.read_csv(tmp_path / "report" / f"{name}.csv").empty, name
+    assert (tmp_path / "report" / "fig_profiles_iva.png").stat().st_size > 1000

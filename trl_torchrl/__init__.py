@@ -8,9 +8,12 @@ def _register_gymnasium_envs() -> None:
     # strings, so torch, TorchRL and highway-env load only when an env is made.
     import gymnasium
 
-    if "trl_torchrl/Intersection-v0" not in gymnasium.registry:
-        gymnasium.register("trl_torchrl/Intersection-v0", entry_point="trl_torchrl.envs.gym:make_gym_env",
-                           vector_entry_point="trl_torchrl.envs.gym:make_vector_env")
+    # the versions mirror highway-env's intersection-v0 (the paper's) and -v2 (`trl_torchrl/envs/gym.py`)
+    for version in ("v0", "v2"):
+        if f"trl_torchrl/Intersection-{version}" not in gymnasium.registry:
+            gymnasium.register(f"trl_torchrl/Intersection-{version}",
+                               entry_point=f"trl_torchrl.envs.gym:gym_env_{version}",
+                               vector_entry_point=f"trl_torchrl.envs.gym:vector_env_{version}")
 
 
 _register_gymnasium_envs()

@@ -14,7 +14,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
-from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS
+from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS, VERSIONS
 from trl_torchrl.modules import ALGOS, ENCODERS, SCHEDULES
 
 
@@ -30,6 +30,7 @@ class TaskConfig:
 @dataclass
 class EnvConfig:
     action: str = "accel"  # action space: accel (paper eq. 21, {-5, 0, +5} m/s^2) or meta (SLOWER/IDLE/FASTER)
+    version: str = "v0"  # highway-env's intersection: v0 (the paper's) or v2 (front vehicles on connected lanes too)
     num_workers: int = 1  # env processes stepped in parallel by the collector (1: exact stop-and-resume)
     backend: str = "batched"  # simulator: batched (many scenes at once, fidelity-proven) or highway (the reference)
     batch_size: Optional[int] = None  # scenes the batched backend steps at once (null: 64); highway: use num_workers
@@ -134,6 +135,7 @@ class Config:
 def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
     """The highway-env overrides of an `env` config node (a plain dict, as saved in checkpoints)."""
     overrides = {k: env_cfg[k] for k in SCHEMA_KEYS}
+    overrides["version"] = env_cfg.get("version", "v0")  # a make_env switch; runs saved before it are v0
     if env_cfg.get("relative"):
         overrides["observation"] = {**PAPER_CONFIG["observation"], "absolute": False}
     if env_cfg.get("time_feature"):
@@ -227,6 +229,7 @@ def validate(cfg: Any) -> None:
     _one_of(cfg.task.name, tuple(TASKS), "task", "task")
     _one_of(cfg.algo.name, ALGOS, "algo", "algo")
     _one_of(cfg.env.action, ACTIONS, "action space", "env.action")
+    _one_of(cfg.env.version, tuple(VERSIONS), "intersection version", "env.version")
     _one_of(cfg.env.backend, tuple(BACKENDS), "backend", "env.backend")
     if cfg.env.backend == "batched" and cfg.env.num_workers != 1:
         raise ConfigError("env.backend=batched steps env.batch_size scenes in one process: drop env.num_workers")

@@ -4,6 +4,7 @@
 # env.simulation_frequency, env.spawn_probability and env.initial_vehicle_count from there. Any other highway-env key
 # goes under extra, e.g. env.extra={vehicles_count: 10}.
 action: accel
+version: v0  # highway-env's intersection-v0, the paper's; v2: other vehicles also find front vehicles on connected lanes
 num_workers: 1
 backend: batched  # env.batch_size scenes in one simulator (trl_torchrl/envs/batched); or highway, the reference
 batch_size: null  # null: 64 scenes on the batched backend; highway-env batches with num_workers

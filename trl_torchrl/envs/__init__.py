@@ -79,12 +79,15 @@ def make_env(
     batch_size: int = 1,
     kernel: str = "auto",
     time_feature: bool = False,
+    version: str = "v0",
     **overrides: Any,
 ) -> EnvBase:
     """The intersection for `task` ("left", "straight", "right") as a TorchRL env.
 
     `action` picks the action space ("accel": the paper's {-5, 0, +5} m/s^2, "meta": highway-env's
     SLOWER/IDLE/FASTER); `overrides` go to the highway-env config (e.g. `spawn_probability=0.3`, `duration=20`).
+    `version` is highway-env's intersection: "v0" (the paper's) or "v2" (other vehicles also look for their front
+    vehicle on connected lanes; `paper.VERSIONS`), on either backend.
     `num_workers > 1` steps that many scenes in as many processes (batch size `[num_workers]`). The env carries
     `episode_reward` (RewardSum) and `step_count` (StepCounter). `time_feature=True` adds the fraction of the
     episode left as one more observation feature (`TimeLeft`; not in the paper).
@@ -94,7 +97,8 @@ def make_env(
     CPU); `backend="highway"` (default) is the reference.
     """
     base = get_backend(backend).env(task, seed=seed, num_workers=num_workers, device=device, action=action,
-                                    render_mode=render_mode, batch_size=batch_size, kernel=kernel, **overrides)
+                                    render_mode=render_mode, batch_size=batch_size, kernel=kernel, version=version,
+                                    **overrides)
     return TransformedEnv(base, _transforms(task, action, time_feature, overrides))
 
 

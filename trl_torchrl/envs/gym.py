@@ -1,8 +1,13 @@
-"""Gymnasium entry points of `trl_torchrl/Intersection-v0` (registered by `import trl_torchrl`).
+"""Gymnasium entry points of `trl_torchrl/Intersection-v0` and `-v2` (registered by `import trl_torchrl`).
 
     gymnasium.make("trl_torchrl/Intersection-v0", task="left")                      # highway-env, the reference
     gymnasium.make("trl_torchrl/Intersection-v0", task="left", backend="batched")   # one batched-simulator scene
     gymnasium.make_vec("trl_torchrl/Intersection-v0", num_envs=1024, task="left")   # the batched simulator
+    gymnasium.make("trl_torchrl/Intersection-v2", task="left")                      # highway-env's intersection-v2
+
+The versions mirror highway-env's: v0 is `intersection-v0`, the paper's; v2 is `intersection-v2`, where other
+vehicles also find their front vehicle on connected lanes (`paper.VERSIONS`). The id names the version, in both
+backends.
 
 `backend=` is a keyword of the env: `make` defaults to "highway"; `make_vec` with the vector entry point (its
 default mode) is the batched simulator ("batched", the only value it takes), and `vectorization_mode="sync"` or
@@ -15,7 +20,7 @@ crashed), `speed` and `distance`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import gymnasium
 import numpy as np
@@ -25,6 +30,7 @@ from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
 
 ENV_ID = "trl_torchrl/Intersection-v0"
+ENV_IDS: dict[str, str] = {"v0": ENV_ID, "v2": "trl_torchrl/Intersection-v2"}  # by `paper.VERSIONS` name
 
 
 class HighwayIntersectionEnv(TaskIntersectionEnv):
@@ -55,18 +61,37 @@ def highway_gym_env(task: str, action: str = "accel", render_mode: str | None = 
 
 
 def make_gym_env(task: str = "left", backend: str = "highway", action: str = "accel",
-                 render_mode: str | None = None, **kwargs: Any) -> gymnasium.Env:
-    """`gymnasium.make`'s entry point: highway-env's intersection for `task`, or (`backend="batched"`) one scene of
-    the batched simulator (which takes `kernel`, `device`, `dtype` and `threads` in `kwargs`)."""
-    return get_backend(backend).gym(task, action=action, render_mode=render_mode, **kwargs)
+                 render_mode: str | None = None, version: str = "v0", **kwargs: Any) -> gymnasium.Env:
+    """`gymnasium.make`'s env: highway-env's intersection `version` for `task`, or (`backend="batched"`) one scene
+    of the batched simulator (which takes `kernel`, `device`, `dtype` and `threads` in `kwargs`)."""
+    return get_backend(backend).gym(task, action=action, render_mode=render_mode, version=version, **kwargs)
 
 
 def make_vector_env(num_envs: int = 1, task: str = "left", backend: str = "batched", action: str = "accel",
-                    **kwargs: Any) -> gymnasium.vector.VectorEnv:
-    """`gymnasium.make_vec`'s vector entry point: `num_envs` scenes of the batched simulator in one VectorEnv."""
+                    version: str = "v0", **kwargs: Any) -> gymnasium.vector.VectorEnv:
+    """`gymnasium.make_vec`'s vector env: `num_envs` scenes of the batched simulator's intersection `version` in
+    one VectorEnv."""
     vector = get_backend(backend).vector
     if vector is None:
         native = ", ".join(name for name, b in BACKENDS.items() if b.vector is not None)
         raise ValueError(f"make_vec's vector entry point is the {native} simulator, not backend={backend!r}: pass "
                          "vectorization_mode='sync' or 'async' for highway-env sub-envs")
-    return vector(num_envs, task=task, action=action, **kwargs)
+    return vector(num_envs, task=task, action=action, version=version, **kwargs)
+
+
+def _of_version(make: Callable[..., Any], version: str) -> Callable[..., Any]:
+    """`make` as the entry point of the id of `version`: the id fixes the version."""
+
+    def entry(*args: Any, **kwargs: Any) -> Any:
+        if "version" in kwargs:
+            others = " or ".join(ENV_IDS[v] for v in ENV_IDS if v != version)
+            raise ValueError(f"{ENV_IDS[version]} is intersection-{version}; make {others} for another version "
+                             "instead of passing version=")
+        return make(*args, version=version, **kwargs)
+
+    return entry
+
+
+# the registered entry points (`trl_torchrl/__init__.py`), one pair per id
+gym_env_v0, vector_env_v0 = _of_version(make_gym_env, "v0"), _of_version(make_vector_env, "v0")
+gym_env_v2, vector_env_v2 = _of_version(make_gym_env, "v2"), _of_version(make_vector_env, "v2")

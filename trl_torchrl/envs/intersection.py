@@ -12,7 +12,7 @@ from tensordict import TensorDict, TensorDictBase
 
 from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract  # noqa: F401 (INFO_KEYS: re-exported)
 from trl_torchrl.envs.highway import TASKS, TaskIntersectionEnv
-from trl_torchrl.envs.paper import ACTION_CONFIGS, ACTIONS
+from trl_torchrl.envs.paper import ACTION_CONFIGS, ACTIONS, VERSIONS
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -21,12 +21,15 @@ def episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
 
-def highway_config(task: str, action: str = "accel", **overrides: Any) -> dict:
-    """The full highway-env config for `task` and `action`, with `overrides` applied; bad names fail here."""
+def highway_config(task: str, action: str = "accel", version: str = "v0", **overrides: Any) -> dict:
+    """The full highway-env config for `task`, `action` and highway-env's intersection `version` ("v0", the
+    paper's, or "v2": `paper.VERSIONS`), with `overrides` applied; bad names fail here."""
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}: valid tasks are {', '.join(TASKS)}")
     if action not in ACTIONS:
         raise ValueError(f"unknown action space {action!r}: valid action spaces are {', '.join(ACTIONS)}")
+    if version not in VERSIONS:
+        raise ValueError(f"unknown intersection version {version!r}: valid versions are {', '.join(VERSIONS)}")
     config = copy.deepcopy(TaskIntersectionEnv.default_config())
     unknown = sorted(set(overrides) - set(config))
     if unknown:
@@ -36,7 +39,12 @@ def highway_config(task: str, action: str = "accel", **overrides: Any) -> dict:
     for key in ("destination", "action"):
         if key in overrides:
             raise ValueError(f"config key {key!r} is set by make_env: pass task=... / action=... instead")
+    clash = sorted(set(overrides) & set(VERSIONS[version]))
+    if clash:
+        raise ValueError(f"config key {clash[0]!r} is set by the intersection version: pass version='v2' (or 'v0') "
+                         "instead")
     config.update(copy.deepcopy(overrides))
+    config.update(VERSIONS[version])
     config["destination"] = TASKS[task]
     config["action"] = dict(ACTION_CONFIGS[action])
     return config

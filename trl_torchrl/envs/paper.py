@@ -41,6 +41,14 @@ ACTION_CONFIGS: dict[str, dict[str, Any]] = {
 }
 ACTIONS: tuple[str, ...] = tuple(ACTION_CONFIGS)
 
+# highway-env's versions of the intersection, as the config they differ by. v2 (`ConnectedLaneIntersectionEnv`)
+# lets other vehicles find their front vehicle on the lanes connected to theirs, not only on their own lane segment
+# (HighwayEnv PR 667); v0 is the paper's.
+VERSIONS: dict[str, dict[str, Any]] = {
+    "v0": {"neighbour_vehicles_connected_lanes": False},
+    "v2": {"neighbour_vehicles_connected_lanes": True},
+}
+
 # The settings the trainer's config exposes as env.<key> (the rest go through env.extra).
 SCHEMA_KEYS: tuple[str, ...] = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count")
 

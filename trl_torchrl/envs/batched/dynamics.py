@@ -146,24 +146,37 @@ def steering_control(lanes: Lanes, lane_ids: torch.Tensor, s: torch.Tensor, r: t
 
 
 def _front_vehicle(lanes: Lanes, st: State, coords: geo.Coords, lane_ids: torch.Tensor, rows: tuple | None = None,
-                   pair: tuple | None = None):
+                   pair: tuple | None = None, search: geo.SearchLanes | None = None):
     """`Road.neighbour_vehicles(v, lane)`'s front vehicle: the nearest other vehicle at or ahead of v's projection
-    on `lane`, among those on it within a 1 m margin. `rows` (b, i) restricts the search to some vehicles
-    (`lane_ids` then has one lane per row)."""
+    on `lane`, among those on a search lane of `lane` (`search`; None: the lane alone, as in intersection-v0)
+    within a 1 m margin, their coordinate shifted into `lane`'s. `rows` (b, i) restricts the search to some
+    vehicles (`lane_ids` then has one lane per row); `pair`: the coordinates of all vehicles in `lane_ids`, if
+    known."""
     n = st.x.shape[1]
     if rows is None:
         s_i, _ = coords.at(lane_ids)
-        s_j, r_j = coords.pairwise(lane_ids) if pair is None else pair  # [B, N, N]
         other = st.alive.unsqueeze(1) & ~torch.eye(n, dtype=torch.bool, device=st.x.device)
     else:
         b, i = rows
         s_i = coords.s[b, i, coords.col[lane_ids]]
-        s_j, r_j = coords.column(lane_ids, rows)  # [P, N]
         other = st.alive[b] & (torch.arange(n, device=st.x.device) != i.unsqueeze(-1))
-    length = lanes.length[lane_ids].unsqueeze(-1)
-    on = (r_j.abs() <= geo.LANE_WIDTH / 2 + 1.0) & (s_j >= -geo.VEHICLE_LENGTH) & (s_j < length + geo.VEHICLE_LENGTH)
-    ahead = other & on & (s_j >= s_i.unsqueeze(-1))
-    _, j_front = torch.where(ahead, s_j, torch.full_like(s_j, math.inf)).min(-1)
+    s_v = matched = None
+    for e in range(1 if search is None else search.ids.shape[1]):
+        ids = lane_ids if e == 0 else search.ids[lane_ids, e]
+        if e == 0 and pair is not None:
+            s_j, r_j = pair
+        else:
+            s_j, r_j = coords.pairwise(ids) if rows is None else coords.column(ids, rows)  # [B, N, N] / [P, N]
+        length = lanes.length[ids].unsqueeze(-1)
+        on = (r_j.abs() <= geo.LANE_WIDTH / 2 + 1.0) & (s_j >= -geo.VEHICLE_LENGTH) & (s_j < length + geo.VEHICLE_LENGTH)
+        if e == 0:
+            s_v, matched = s_j, on
+            continue
+        on = on & search.valid[lane_ids, e].unsqueeze(-1) & ~matched  # each vehicle on its first search lane
+        s_v = torch.where(on, s_j + search.offset[lane_ids, e].unsqueeze(-1), s_v)
+        matched = matched | on
+    ahead = other & matched & (s_v >= s_i.unsqueeze(-1))
+    _, j_front = torch.where(ahead, s_v, torch.full_like(s_v, math.inf)).min(-1)
     return j_front, ahead.any(-1)
 
 
@@ -182,17 +195,19 @@ def _idm(st: State, s_own: torch.Tensor, s_own_pair: torch.Tensor, j_front: torc
     return acc - torch.where(has_front, gap_term, torch.zeros_like(acc))
 
 
-def idm_acceleration(lanes: Lanes, st: State, coords: geo.Coords, target_lane: torch.Tensor) -> torch.Tensor:
+def idm_acceleration(lanes: Lanes, st: State, coords: geo.Coords, target_lane: torch.Tensor,
+                     search: geo.SearchLanes | None = None) -> torch.Tensor:
     """IDMVehicle.act's longitudinal command: IDM behind the front vehicle of the closest lane and, while the
-    target lane differs (the last 2.5 m of a lane), the min with IDM behind the target lane's front vehicle."""
+    target lane differs (the last 2.5 m of a lane), the min with IDM behind the target lane's front vehicle
+    (front vehicles found on `search`'s lanes; the gap always along the closest lane)."""
     s_own, _ = coords.at(st.lane)
     s_own_pair, r_own_pair = coords.pairwise(st.lane)
-    j_front, has_front = _front_vehicle(lanes, st, coords, st.lane, pair=(s_own_pair, r_own_pair))
+    j_front, has_front = _front_vehicle(lanes, st, coords, st.lane, pair=(s_own_pair, r_own_pair), search=search)
     acc = _idm(st, s_own, s_own_pair, j_front, has_front)
     switching = st.alive & (target_lane != st.lane)
     if bool(switching.any()):
         rows = switching.nonzero(as_tuple=True)
-        j_t, has_t = _front_vehicle(lanes, st, coords, target_lane[rows], rows)
+        j_t, has_t = _front_vehicle(lanes, st, coords, target_lane[rows], rows, search=search)
         j2, has2 = j_front.clone(), torch.zeros_like(has_front)
         j2[rows], has2[rows] = j_t, has_t
         acc = torch.where(switching, torch.minimum(acc, _idm(st, s_own, s_own_pair, j2, has2)), acc)
@@ -322,10 +337,12 @@ def regulate(lanes: Lanes, st: State, coords: geo.Coords) -> None:
 
 # -- one simulation frame ------------------------------------------------------------------------------------------
 def frame(lanes: Lanes, st: State, dt: float, ego_mode: str, ego_present: bool = True,
-          speed_range: tuple[float, float] = (0.0, 10.0), coords: geo.Coords | None = None) -> geo.Coords:
+          speed_range: tuple[float, float] = (0.0, 10.0), coords: geo.Coords | None = None,
+          search: geo.SearchLanes | None = None) -> geo.Coords:
     """One `road.act()` + `road.step(dt)` in place. `ego_mode`: "accel" (AccelVehicle: held acceleration clipped to
     `speed_range`) or "meta" (MDPVehicle: P-control to its target speed). `coords`: the all-lane coordinates of the
-    current positions, if known (the return value of the previous frame)."""
+    current positions, if known (the return value of the previous frame). `search`: where IDM looks for front
+    vehicles (`geometry.search_lanes`; None: the own lane only, intersection-v0)."""
     coords = geo.all_lanes(lanes, st.x, st.y) if coords is None else coords
     # act: follow_road (switch to the next route lane 2.5 m before the end), then steering and acceleration
     n = st.x.shape[1]
@@ -339,7 +356,7 @@ def frame(lanes: Lanes, st: State, dt: float, ego_mode: str, ego_present: bool =
     target_id = st.route.gather(-1, st.stage.unsqueeze(-1)).squeeze(-1)
     s_t, r_t = coords.at(target_id)
     steering = steering_control(lanes, target_id, s_t, r_t, st.heading, st.speed)
-    acc = idm_acceleration(lanes, st, coords, target_id)
+    acc = idm_acceleration(lanes, st, coords, target_id, search)
     if ego_present:
         if ego_mode == "accel":
             ego_acc = st.ego_accel

@@ -18,7 +18,7 @@ from trl_torchrl.envs.batched.dynamics import State, mix32
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract
 from trl_torchrl.envs.intersection import highway_config
-from trl_torchrl.envs.paper import features_range
+from trl_torchrl.envs.paper import VERSIONS, features_range
 
 # highway-env config keys the batched backend follows; every other key must keep the paper's value.
 SUPPORTED = ("duration", "simulation_frequency", "spawn_probability", "initial_vehicle_count", "collision_reward",
@@ -34,7 +34,8 @@ def sim_config(task: str, action: str, **overrides: Any) -> SimConfig:
     # an override may replace the whole observation dict: what it leaves out is the paper's
     absolute = obs.pop("absolute", obs0.pop("absolute"))
     vehicles_count = obs.pop("vehicles_count", obs0.pop("vehicles_count"))
-    unsupported = [k for k in config if k not in (*SUPPORTED, "observation") and config[k] != default[k]]
+    versioned = {k for keys in VERSIONS.values() for k in keys}  # set by `version`, which the simulator follows
+    unsupported = [k for k in config if k not in (*SUPPORTED, *versioned, "observation") and config[k] != default[k]]
     unsupported += [f"observation.{k}" for k in set(obs) | set(obs0) if obs.get(k) != obs0.get(k)]
     if unsupported:
         raise ValueError(f"the batched backend does not model {', '.join(sorted(unsupported))}: use "
@@ -42,8 +43,9 @@ def sim_config(task: str, action: str, **overrides: Any) -> SimConfig:
                          "and observation.vehicles_count)")
     if config["policy_frequency"] != 1:
         raise ValueError("the batched backend makes one decision per second (policy_frequency 1)")
+    version = next(v for v, keys in VERSIONS.items() if all(config[k] == x for k, x in keys.items()))
     return SimConfig(
-        task=task, action=action, duration=float(config["duration"]),
+        task=task, action=action, version=version, duration=float(config["duration"]),
         simulation_frequency=int(config["simulation_frequency"]),
         spawn_probability=float(config["spawn_probability"]),
         initial_vehicle_count=int(config["initial_vehicle_count"]), vehicles_count=int(vehicles_count),

@@ -42,6 +42,49 @@ def route_lanes(origin, turn):
     return 5 * origin + IN, 5 * origin + turn, 5 * ((dest + 1) % 4) + EXIT
 
 
+def lane_nodes(lane_id: int) -> tuple[str, str]:
+    """The (from, to) nodes of a lane id in highway-env's road network (`o{c}`, `ir{c}`, `il{c}`)."""
+    c, k = divmod(lane_id, 5)
+    if k == IN:
+        return f"o{c}", f"ir{c}"
+    if k == EXIT:
+        return f"il{(c - 1) % 4}", f"o{(c - 1) % 4}"
+    return f"ir{c}", f"il{destination_corner(c, k)}"
+
+
+@dataclass
+class SearchLanes:
+    """The lanes `Road.neighbour_vehicles` searches for the front vehicle on lane i, in its order: row i of `ids`
+    (`valid` marks the entries; padding repeats the lane), with the offset `offset` that maps a search lane's
+    longitudinal coordinate into lane i's. highway-env 1.12 (`intersection-v0`) searches lane i alone; with
+    `neighbour_vehicles_connected_lanes` (`intersection-v2`) also the lanes lane i's end leads to (offset: lane i's
+    length) and then those that lead to its start (offset: minus their length); each vehicle counts on the first
+    search lane it is on."""
+
+    ids: torch.Tensor  # [20, E] int64
+    offset: torch.Tensor  # [20, E]
+    valid: torch.Tensor  # [20, E] bool
+
+
+def search_lanes(lanes: Lanes, connected: bool) -> SearchLanes:
+    """The search lanes of every lane, as `Road.neighbour_vehicles` orders them (lane ids follow the network's
+    iteration order, so 'in the graph's order' is 'by id')."""
+    nodes = [lane_nodes(i) for i in range(N_LANES)]
+    rows = []
+    for i, (start, end) in enumerate(nodes):
+        row = [(i, 0.0)]
+        if connected:
+            row += [(j, float(lanes.length[i])) for j in range(N_LANES) if nodes[j][0] == end]
+            row += [(j, -float(lanes.length[j])) for j in range(N_LANES) if nodes[j][1] == start]
+        rows.append(row)
+    width = max(len(r) for r in rows)
+    ids = torch.tensor([[j for j, _ in r] + [i] * (width - len(r)) for i, r in enumerate(rows)])
+    offset = torch.tensor([[o for _, o in r] + [0.0] * (width - len(r)) for r in rows], dtype=torch.float64)
+    valid = torch.tensor([[True] * len(r) + [False] * (width - len(r)) for r in rows])
+    dev = lanes.length.device
+    return SearchLanes(ids.to(dev), offset.to(device=dev, dtype=lanes.length.dtype), valid.to(dev))
+
+
 _VECTORS = ("start", "direction", "center")
 
 

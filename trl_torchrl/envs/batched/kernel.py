@@ -42,16 +42,20 @@ CORNERS_X, CORNERS_Y = dyn._CORNERS_X.numpy().copy(), dyn._CORNERS_Y.numpy().cop
 CIRCULAR, SX, SY, UX, UY, LEN, HEAD, CX, CY, RADIUS, PHASE, SENSE = range(12)
 
 
-def lane_table(lanes: geo.Lanes) -> tuple[np.ndarray, ...]:
+def lane_table(lanes: geo.Lanes, search: geo.SearchLanes) -> tuple[np.ndarray, ...]:
     """The lane table as float64 [20, 12] (columns above), priorities [20], the closest-lane visiting order
-    (`Coords.ids`: straight lanes, then arcs, as `geometry.closest_lane` breaks ties) and each lane's rank in it."""
+    (`Coords.ids`: straight lanes, then arcs, as `geometry.closest_lane` breaks ties), each lane's rank in it, and
+    the front-vehicle search lanes (`search`) as ids [20, E] (-1 past a lane's last) and float64 offsets."""
     c = lanes.to(device="cpu", dtype=None)
     cols = [c.circular, c.start[:, 0], c.start[:, 1], c.direction[:, 0], c.direction[:, 1], c.length, c.heading,
             c.center[:, 0], c.center[:, 1], c.radius, c.start_phase, c.sense]
     table = np.stack([t.double().numpy() for t in cols], 1)  # a float32 table's values: that dtype's road
     visit = np.concatenate([np.flatnonzero(~c.circular.numpy()), np.flatnonzero(c.circular.numpy())])
+    valid = search.valid.cpu().numpy()
+    ids = np.where(valid, search.ids.cpu().numpy(), -1).astype(np.int64)
     return (np.ascontiguousarray(table), c.priority.numpy().astype(np.int64), visit.astype(np.int64),
-            np.argsort(visit).astype(np.int64))
+            np.argsort(visit).astype(np.int64), np.ascontiguousarray(ids),
+            np.ascontiguousarray(search.offset.cpu().double().numpy()))
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -169,17 +173,26 @@ def _slip(L, k, s, r, heading, speed):
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _front_vehicle(L, C, x, y, i, k):
-    """`dynamics._front_vehicle`: the nearest other vehicle on lane k (1 m margin) at or ahead of i's projection
-    on it; -1 if none."""
-    s_i, length = _lon(L, C, x, y, i, k), L[k, LEN]
+def _front_vehicle(L, SI, SO, C, x, y, i, k):
+    """`dynamics._front_vehicle`: the nearest other vehicle on a search lane of lane k (row k of `SI`, offsets
+    `SO`; 1 m margin; each vehicle on its first search lane) at or ahead of i's projection on k; -1 if none."""
+    s_i = _lon(L, C, x, y, i, k)
     best, front = math.inf, -1
     for j in range(x.shape[0]):
-        if j == i or abs(C[j, k, 1]) > LANE_WIDTH / 2 + 1.0:
+        if j == i:
             continue
-        s_j = _lon(L, C, x, y, j, k)
-        if s_j >= -VEHICLE_LENGTH and s_j < length + VEHICLE_LENGTH and s_j >= s_i and s_j < best:
-            best, front = s_j, j
+        for e in range(SI.shape[1]):
+            q = SI[k, e]
+            if q < 0:
+                break
+            if abs(C[j, q, 1]) > LANE_WIDTH / 2 + 1.0:
+                continue
+            s_j = _lon(L, C, x, y, j, q)
+            if s_j >= -VEHICLE_LENGTH and s_j < L[q, LEN] + VEHICLE_LENGTH:
+                s_j += SO[k, e]
+                if s_j >= s_i and s_j < best:
+                    best, front = s_j, j
+                break
     return front
 
 
@@ -330,8 +343,8 @@ def _collide(x, y, cos_h, sin_h, speed, crashed, impact_x, impact_y, has_impact,
 
 
 @nb.njit(cache=True, error_model="numpy", parallel=True)
-def run_frames(L, prio, visit, rank, x, y, heading, speed, alive, crashed, lane, route, stage, target_speed, yielding,
-               delta, impact_x, impact_y, has_impact, ego_accel, odometer, road_steps, order,
+def run_frames(L, prio, visit, rank, SI, SO, x, y, heading, speed, alive, crashed, lane, route, stage, target_speed,
+               yielding, delta, impact_x, impact_y, has_impact, ego_accel, odometer, road_steps, order,
                frames, dt, meta, ego_present, v_lo, v_hi):
     """`frames` x `dynamics.frame` on every scene of the state arrays ([B, N] / [B]), in place. Each scene's
     vehicles are gathered into dense float64 arrays (in slot order, so ties break as in torch), stepped, and
@@ -362,9 +375,10 @@ def run_frames(L, prio, visit, rank, x, y, heading, speed, alive, crashed, lane,
                     k = Rt[i, Sg[i]]
                 cos_beta[i], sin_beta[i] = _slip(L, k, _lon(L, C, X, Y, i, k), C[i, k, 1], Hd[i], V[i])
                 own = Ln[i]
-                a = _idm(L, C, X, Y, cos_h, sin_h, V, TS, D, own, i, _front_vehicle(L, C, X, Y, i, own))
+                a = _idm(L, C, X, Y, cos_h, sin_h, V, TS, D, own, i, _front_vehicle(L, SI, SO, C, X, Y, i, own))
                 if k != own:  # the last 2.5 m of a lane: also mind the target lane's front vehicle
-                    a = min(a, _idm(L, C, X, Y, cos_h, sin_h, V, TS, D, own, i, _front_vehicle(L, C, X, Y, i, k)))
+                    a = min(a, _idm(L, C, X, Y, cos_h, sin_h, V, TS, D, own, i,
+                                    _front_vehicle(L, SI, SO, C, X, Y, i, k)))
                 acc[i] = _clip(a, -ACC_MAX, ACC_MAX)
             if ego_present and ego >= 0:
                 if meta:
@@ -404,7 +418,7 @@ _FIELDS = ("x", "y", "heading", "speed", "alive", "crashed", "lane", "route", "s
 def frames(tables: tuple, st: dyn.State, n_frames: int, dt: float, ego_mode: str, ego_present: bool,
            speed_range: tuple[float, float]) -> None:
     """`n_frames` x `dynamics.frame(..., ego_mode, ego_present, speed_range)` on a CPU state, in place. `tables`:
-    `lane_table(lanes)`. Runs on `torch.get_num_threads()` threads (one knob for both paths)."""
+    `lane_table(lanes, search)`. Runs on `torch.get_num_threads()` threads (one knob for both paths)."""
     arrays = []
     for name in _FIELDS:
         t = getattr(st, name)

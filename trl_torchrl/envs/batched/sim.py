@@ -17,7 +17,7 @@ from trl_torchrl.envs import KERNELS
 from trl_torchrl.envs.batched import dynamics as dyn
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
-from trl_torchrl.envs.paper import ACTION_CONFIGS, PAPER_CONFIG, features_range
+from trl_torchrl.envs.paper import ACTION_CONFIGS, PAPER_CONFIG, VERSIONS, features_range
 
 
 _PAPER, _OBS = PAPER_CONFIG, PAPER_CONFIG["observation"]
@@ -30,6 +30,7 @@ class SimConfig:
 
     task: str = "left"
     action: str = "accel"
+    version: str = "v0"  # highway-env's intersection-v0 (the paper's) or -v2 (`paper.VERSIONS`)
     duration: float = float(_PAPER["duration"])
     simulation_frequency: int = _PAPER["simulation_frequency"]
     spawn_probability: float = _PAPER["spawn_probability"]
@@ -71,11 +72,17 @@ class Simulator:
             raise ValueError(f"the numba kernel runs on CPU: use kernel='torch' (or 'auto') on {self.device}")
         self.kernel = kernel
         self.dtype = dtype = dtype or (torch.float64 if kernel == "numba" else torch.float32)
+        if cfg.version not in VERSIONS:
+            raise ValueError(f"unknown intersection version {cfg.version!r}: valid versions are {', '.join(VERSIONS)}")
         self.lanes = geo.build_lanes(self.device, dtype)
+        connected = VERSIONS[cfg.version]["neighbour_vehicles_connected_lanes"]
+        # where IDM looks for front vehicles; None (v0): the own lane, the torch frame's cheaper path
+        self.search = geo.search_lanes(self.lanes, True) if connected else None
         if kernel == "numba":
             from trl_torchrl.envs.batched import kernel as compiled  # numba: compiled on first use, then cached
 
-            self._compiled, self._tables = compiled, compiled.lane_table(self.lanes)
+            self._compiled = compiled
+            self._tables = compiled.lane_table(self.lanes, geo.search_lanes(self.lanes, connected))
         self.dt = 1.0 / cfg.simulation_frequency
         self.frames = int(cfg.simulation_frequency)  # one decision per second (policy_frequency 1)
         self.turn = geo.TURN_OF_TASK[cfg.task]
@@ -180,7 +187,7 @@ class Simulator:
         sub, coords = st.slots(self.used_slots(st)), None
         for _ in range(n):
             coords = dyn.frame(self.lanes, sub, self.dt, c.action, ego_present=ego_present,
-                               speed_range=c.speed_range, coords=coords)
+                               speed_range=c.speed_range, coords=coords, search=self.search)
         st.put_slots(sub)
 
     @staticmethod

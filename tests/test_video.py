@@ -10,8 +10,8 @@ from tensorboard.backend.event_processing.event_accumulator import IMAGES, Event
 from conftest import rows, train
 from trl_torchrl.learn.video import VIDEO_SIZE, record_episode
 
-# highway-env's loop, one scene: evaluations land on distinct frame counts, so the schedule is exact
-VIDEO = ["env.backend=highway", "train.eval_backend=highway", "train.video_every=1"]
+# highway-env's loop, one scene: evaluations land on distinct frame counts, so the schedule is exact; 2 s episodes
+VIDEO = ["env.backend=highway", "train.eval_backend=highway", "train.video_every=1", "env.duration=2"]
 
 
 def test_render_and_gif(tmp_path):
@@ -23,16 +23,15 @@ def test_render_and_gif(tmp_path):
 
 
 def test_csv_videos_at_every_second_evaluation_and_the_end(tmp_path):
-    # TINY: 4 episodes, evaluations after episodes 2 and 4, then the final one
-    out = train(tmp_path, *VIDEO, "train.video_every=2", "run_name=v")
+    # 5 episodes: evaluations after episodes 2 and 4, then the final one after episode 5
+    out = train(tmp_path, *VIDEO, "train.video_every=2", "train.episodes=5", "run_name=v")
     assert out.returncode == 0, out.stderr[-2000:]
     videos = sorted((tmp_path / "v" / "logs" / "v" / "videos" / "eval").glob("video_*.gif"))
     frames_at = [int(r["frames"]) for r in rows(tmp_path / "v" / "episodes.csv")]
-    steps = sorted(int(p.stem.removeprefix("video_")) for p in videos)
-    assert steps[0] == frames_at[3]  # the second evaluation's, not the first's
-    assert len(steps) in (1, 2)  # the final one too, unless it came at the same frame count
+    assert sorted(int(p.stem.removeprefix("video_")) for p in videos) == [frames_at[3], frames_at[4]]
     gif = imageio.mimread(videos[0])
-    assert gif[0].shape == (VIDEO_SIZE, VIDEO_SIZE, 3) and len(gif) > 20  # every simulation frame, not each decision
+    assert gif[0].shape == (VIDEO_SIZE, VIDEO_SIZE, 3)
+    assert len(gif) > 10  # every simulation frame: one per decision would be at most 3 in a 2 s episode
 
 
 def test_tensorboard_event_file_holds_the_video(tmp_path):
@@ -59,3 +58,12 @@ def test_wandb_offline_writes_the_video_media_file(tmp_path, monkeypatch):
 def test_video_every_is_not_negative(tmp_path):
     out = train(tmp_path, "train.video_every=-1")
     assert out.returncode == 2 and "train.video_every must be >= 0" in out.stderr
+
+
+def test_each_member_of_a_k_run_logs_its_own_video(tmp_path):
+    out = train(tmp_path, "train.seeds=[0,1]", "env.batch_size=4", "algo.compile=false", "train.eval_every=0",
+                "train.video_every=1", "env.duration=2")
+    assert out.returncode == 0, out.stderr[-2000:]
+    for seed in (0, 1):
+        run = f"left_dueling_scratch_seed{seed}"
+        assert len(list((tmp_path / run / "logs" / run / "videos" / "eval").glob("video_*.gif"))) == 1, seed

@@ -20,7 +20,8 @@ from trl_torchrl.config import ConfigError, env_overrides_from
 from trl_torchrl.envs import make_env, worker_env_fns
 from trl_torchrl.learn.video import EvalVideo, video_env
 from trl_torchrl.modules import TransferExploration, make_greedy_policy, make_qnet
-from trl_torchrl.runs import ExpertError, find_expert
+from trl_torchrl import zoo
+from trl_torchrl.runs import ExpertError, find_expert, recipe_of
 from trl_torchrl.transfer import load_expert
 
 
@@ -46,9 +47,33 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
     t = cfg.transfer
     if t.source is None and t.checkpoint is None:
         return None, None
-    path = Path(t.checkpoint) if t.checkpoint else find_expert(t.experts_dir or cfg.runs_dir, t.source,
-                                                               cfg.algo.name, cfg.seed if seed is None else seed)
+    if t.checkpoint:
+        return load_expert(Path(t.checkpoint), env, cfg.env.action, device)
+    try:
+        path = find_expert(t.experts_dir or cfg.runs_dir, t.source, cfg.algo.name, cfg.seed if seed is None else seed)
+    except ExpertError:
+        if t.experts_dir:  # a named experts directory never falls back
+            raise
+        path = zoo_expert(cfg)
     return load_expert(path, env, cfg.env.action, device)
+
+
+_announced: set[Path] = set()
+
+
+def zoo_expert(cfg: DictConfig) -> Path:
+    """The shipped agent of transfer.source with the student's algo and recipe, said in one line (once per process);
+    find_expert's error where the zoo has none."""
+    recipe = recipe_of(OmegaConf.to_container(cfg, resolve=True))
+    found = zoo.lookup(cfg.transfer.source, cfg.algo.name, recipe)
+    if found is None:
+        find_expert(cfg.runs_dir, cfg.transfer.source, cfg.algo.name)  # raises its error, which names the fix
+    path, entry = found
+    if path not in _announced:
+        _announced.add(path)
+        print(f"no finished {cfg.algo.name} run of task {cfg.transfer.source!r} under {cfg.runs_dir}/: the expert "
+              f"is the zoo's {zoo.describe(entry)}")
+    return path
 
 
 def check_init(cfg: DictConfig, expert, expert_record) -> None:

@@ -84,7 +84,7 @@ def register_resolvers() -> None:
 
 
 # -- files ----------------------------------------------------------------------------------------------------
-def write_json(path: Path, payload: dict) -> None:
+def write_json(path: Path, payload: dict | list) -> None:
     """Atomically: a reader never sees half a file."""
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(payload, indent=2, sort_keys=True))
@@ -112,6 +112,17 @@ class EpisodeLog:
 
     def close(self) -> None:
         self._f.close()
+
+
+# conf/recipe/: the settings that tell the recipes apart (encoder, the clock, time-outs in the TD target)
+RECIPES = {"attention": ("attention", True, False), "paper": ("mlp", False, True)}
+
+
+def recipe_of(config: dict[str, Any]) -> str:
+    """The recipe (conf/recipe/) a run's resolved config was made with, or "custom" where it matches none."""
+    algo, env = config.get("algo", {}), config.get("env", {})
+    key = (algo.get("encoder", "mlp"), bool(env.get("time_feature", False)), bool(algo.get("bootstrap_timeouts", True)))
+    return next((name for name, settings in RECIPES.items() if settings == key), "custom")
 
 
 def read_run(run_dir: Path) -> dict[str, Any] | None:

@@ -1,5 +1,5 @@
-"""`python -m trl_torchrl.evaluate`: greedy evaluation of checkpoints on driving tasks, or the source x target
-transfer matrix (CSV / JSON and the Figs. 8-10 PNGs)."""
+"""`python -m trl_torchrl.evaluate`: greedy evaluation of checkpoints on driving tasks, of the zoo's shipped agents,
+or the source x target transfer matrix (CSV / JSON and the Figs. 8-10 PNGs)."""
 
 from __future__ import annotations
 
@@ -10,10 +10,22 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from trl_torchrl import zoo
 from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.envs import TASKS
-from trl_torchrl.evaluation import build_matrix, evaluate_checkpoint
+from trl_torchrl.evaluation import build_matrix, checkpoint_episodes, evaluate_checkpoint, summarize
 from trl_torchrl.runs import ExpertError
+
+
+def evaluate_zoo(episodes: int, backend: str) -> list[dict[str, Any]]:
+    """Each shipped agent on its own task, beside the evaluation the zoo's index lists for it."""
+    cells = []
+    for entry in zoo.entries():
+        results, _ = checkpoint_episodes(zoo.ZOO_DIR / entry["file"], entry["task"], episodes, backend)
+        cells.append({"mode": "zoo", "checkpoint": entry["file"], "trained_on": entry["task"], "algo": entry["algo"],
+                      "recipe": entry["recipe"], "task": entry["task"], "backend": backend, **summarize(results),
+                      "listed_success_rate": entry["eval"]["success_rate"]})
+    return cells
 
 
 def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
@@ -45,17 +57,26 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--checkpoint", nargs="*", default=[], help="checkpoints (.pt) to evaluate")
     parser.add_argument("--tasks", nargs="*", default=list(TASKS), help="target tasks (default: all three)")
     parser.add_argument("--matrix", metavar="RUNS_DIR", help="build the transfer matrix from the runs in RUNS_DIR")
+    parser.add_argument("--zoo", action="store_true", help="list the shipped agents and evaluate each on its task")
+    parser.add_argument("--backend", choices=("highway", "batched"), default="highway",
+                        help="simulator of --zoo's evaluation (highway: the reference; batched: all scenes at once)")
     parser.add_argument("--episodes", type=int, default=50,
                         help="evaluation episodes per cell, fixed scenes (paper: 10; default 50)")
     parser.add_argument("--out", default="results/evaluation", help="output directory")
     args = parser.parse_args(argv)
 
     bad = [t for t in args.tasks if t not in TASKS]
-    if bad or args.episodes <= 0 or not (args.checkpoint or args.matrix):
+    if bad or args.episodes <= 0 or not (args.checkpoint or args.matrix or args.zoo):
         parser.error(f"unknown task(s) {bad}: valid tasks are {', '.join(TASKS)}" if bad else
-                     "--episodes must be positive" if args.episodes <= 0 else "give --checkpoint PATH... or --matrix RUNS_DIR")
+                     "--episodes must be positive" if args.episodes <= 0 else
+                     "give --checkpoint PATH..., --matrix RUNS_DIR or --zoo")
+    if args.zoo and not zoo.entries():
+        parser.error(f"the zoo at {zoo.ZOO_DIR} lists no agents: publish some with "
+                     "python -m trl_torchrl.reproduce --publish-zoo")
     try:
-        if args.matrix:
+        if args.zoo:
+            cells = evaluate_zoo(args.episodes, args.backend)
+        elif args.matrix:
             cells = build_matrix(args.matrix, args.episodes)
             if not cells:
                 parser.error(f"no finished runs under {args.matrix}: train some with python -m trl_torchrl.train")
@@ -66,7 +87,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    name = "matrix" if args.matrix else "evaluation"
+    name = "zoo" if args.zoo else "matrix" if args.matrix else "evaluation"
     (out / f"{name}.json").write_text(json.dumps(cells, indent=2))
     with (out / f"{name}.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(cells[0]))

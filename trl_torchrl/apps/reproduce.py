@@ -1,0 +1,160 @@
+"""`python -m trl_torchrl.reproduce`: the whole of Section IV, from nothing to `results/paper/`.
+
+    python -m trl_torchrl.reproduce                      # 10 seeds, the paper's budgets -> results/paper/
+    python -m trl_torchrl.reproduce --scale 0.05         # a quick look, written apart -> results/paper_scale0.05/
+    python -m trl_torchrl.reproduce --stages report      # redraw from the runs already there
+
+Stages, in order (each a Hydra multirun of the trainer, or a step over its runs):
+  iva        IV.A: both algos from scratch on the three tasks, the default recipe (4000 episodes)
+  iva_paper  IV.A again with recipe=paper, the paper's agent as stated (its own directory, paper_training_mlp)
+  ivb        IV.B: every source's expert guiding every target, both algos (1000 episodes)
+  ivc        IV.C: the from-scratch arms at the transfer budget, every target and algo
+  crosseval  the final networks of seeds 0-2 of every IV.A cell, evaluated again in highway-env (the reference)
+  report     the report over all of it, and the runs' summaries (no checkpoints) copied beside it
+Running it again continues where it stopped: finished runs are skipped, stopped ones resume, cross-evaluations
+already written are kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from trl_torchrl import zoo
+from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
+from trl_torchrl.runs import CROSSEVAL_FILE, experiment_dir, finished_runs, read_crosseval, read_eval, write_crosseval
+
+STAGES = ("iva", "iva_paper", "ivb", "ivc", "crosseval", "report")
+# stage -> the experiment and its extra overrides
+SWEEPS = {
+    "iva": ("paper_training", []),
+    "iva_paper": ("paper_training", ["recipe=paper", "experiment.name=paper_training_mlp"]),
+    "ivb": ("paper_transfer", []),
+    "ivc": ("tl_vs_scratch", []),
+}
+IVA_DIRS = ("paper_training", "paper_training_mlp")
+# what the committed study keeps of a run: enough to rebuild every table and figure
+SUMMARY_FILES = ("run.json", "eval.json", CROSSEVAL_FILE)
+
+
+def study_dirs(runs_dir: Path, out: Path | None, scale: float) -> tuple[Path, Path]:
+    """The study's runs root and report directory; a scaled study is written apart from the full one."""
+    suffix = "" if scale == 1 else f"_scale{scale:g}"
+    return Path(runs_dir) / f"paper{suffix}", Path(out) if out else Path("results") / f"paper{suffix}"
+
+
+def sweep_command(stage: str, root: Path, scale: float, seeds: list[int], jobs: int) -> list[str]:
+    experiment, extra = SWEEPS[stage]
+    return [sys.executable, "-m", "trl_torchrl.train", "-m", f"+experiment={experiment}", f"runs_dir={root}",
+            f"experiment.scale={scale:g}", f"train.seeds=[{','.join(map(str, seeds))}]", "train.progress=false",
+            f"hydra.launcher.n_jobs={jobs}", *extra]
+
+
+def iva_runs(root: Path, scale: float) -> list[tuple[Path, dict]]:
+    """The finished IV.A runs (both recipes) of the study under `root`."""
+    dirs = [root / experiment_dir(name, scale) for name in IVA_DIRS]
+    return [run for d in dirs if d.is_dir() for run in finished_runs(d)]
+
+
+def crosseval(root: Path, scale: float, seeds: list[int], episodes: int) -> list[Path]:
+    """Evaluate the final network (last.pt) of the given seeds of every IV.A run under `root` in highway-env on
+    `episodes` fixed scenes, into each run's CROSSEVAL_FILE; runs that have one are skipped."""
+    written = []
+    todo = [(d, m) for d, m in iva_runs(root, scale) if m["seed"] in seeds and read_crosseval(d) is None]
+    for i, (run_dir, meta) in enumerate(todo, 1):
+        t0 = time.perf_counter()
+        episodes_run, _ = checkpoint_episodes(run_dir / "checkpoints" / "last.pt", meta["task"], episodes, "highway")
+        metrics = {**summarize(episodes_run), "task": meta["task"], "algo": meta["algo"], "seed": meta["seed"],
+                   "eval_seed": EVAL_SEED, "eval_backend": "highway"}
+        written.append(write_crosseval(run_dir, metrics))
+        print(f"crosseval {i}/{len(todo)} {run_dir.name}: highway success {metrics['success_rate']:.2f}, batched "
+              f"{read_eval(run_dir)['success_rate']:.2f} ({episodes} scenes, {time.perf_counter() - t0:.0f} s)",
+              flush=True)
+    return written
+
+
+def copy_summaries(root: Path, dest: Path) -> int:
+    """Copy each finished run's SUMMARY_FILES and its episodes.csv (gzipped) under `dest`, keeping the layout
+    `<experiment>/<run>/`; returns how many runs."""
+    n = 0
+    for run_dir, _ in finished_runs(root):
+        target = dest / run_dir.relative_to(root)
+        target.mkdir(parents=True, exist_ok=True)
+        for name in SUMMARY_FILES:
+            if (run_dir / name).is_file():
+                shutil.copy2(run_dir / name, target / name)
+        with (run_dir / "episodes.csv").open("rb") as src, gzip.open(target / "episodes.csv.gz", "wb", 9) as gz:
+            shutil.copyfileobj(src, gz)
+        n += 1
+    return n
+
+
+def publish_zoo(root: Path, scale: float, episodes: int) -> None:
+    """Ship the seed-0 best network of every IV.A cell (both recipes) as the package's zoo, each evaluated on
+    `episodes` fixed scenes of the batched backend."""
+    for run_dir, meta in iva_runs(root, scale):
+        if meta["seed"] == 0:
+            results, _ = checkpoint_episodes(run_dir / "checkpoints" / "best.pt", meta["task"], episodes, "batched")
+            entry = zoo.publish(run_dir, {**summarize(results), "eval_backend": "batched"})
+            print(f"zoo: {zoo.describe(entry)}")
+
+
+def seed_list(text: str) -> list[int]:
+    """'0-9' or '0,1,2' -> a list of seeds."""
+    if "-" in text:
+        lo, hi = map(int, text.split("-"))
+        return list(range(lo, hi + 1))
+    return [int(s) for s in text.split(",")]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m trl_torchrl.reproduce", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scale", type=float, default=1.0, help="budget factor (1: the paper's; <1: a quick look)")
+    parser.add_argument("--seeds", type=seed_list, default=list(range(10)), help="seeds per cell (default 0-9)")
+    parser.add_argument("--stages", nargs="+", choices=STAGES, default=list(STAGES), help="stages to run")
+    parser.add_argument("--jobs", type=int, default=2, help="grid cells trained at once (one process each)")
+    parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="where the study's runs go")
+    parser.add_argument("--out", type=Path, default=None, help="report directory (default results/paper[_scaleS])")
+    parser.add_argument("--crosseval-seeds", type=seed_list, default=[0, 1, 2], help="IV.A seeds cross-evaluated")
+    parser.add_argument("--crosseval-episodes", type=int, default=200, help="highway-env scenes per cross-evaluation")
+    parser.add_argument("--publish-zoo", action="store_true",
+                        help="after the stages, ship the IV.A seed-0 networks as the package's zoo")
+    parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    args = parser.parse_args(argv)
+    if args.scale <= 0 or args.jobs < 1 or args.crosseval_episodes < 1:
+        parser.error("--scale, --jobs and --crosseval-episodes must be positive")
+    root, out = study_dirs(args.runs_dir, args.out, args.scale)
+    started = time.perf_counter()
+    for stage in [s for s in STAGES if s in args.stages]:
+        t0 = time.perf_counter()
+        print(f"== {stage} ({root})", flush=True)
+        if stage in SWEEPS:
+            command = sweep_command(stage, root, args.scale, args.seeds, args.jobs)
+            print(" ".join(command[1:]), flush=True)
+            if not args.dry_run and subprocess.run(command).returncode != 0:
+                sys.exit(f"error: stage {stage} failed (see above); fix it and run the same command again to go on")
+        elif stage == "crosseval" and not args.dry_run:
+            torch.set_num_threads(1)
+            crosseval(root, args.scale, args.crosseval_seeds, args.crosseval_episodes)
+        elif stage == "report" and not args.dry_run:
+            from trl_torchrl.report import write_report
+
+            n = copy_summaries(root, out / "runs")
+            report = write_report(out / "runs", out)
+            print(f"{n} runs' summaries -> {out / 'runs'}; {len(report['figures'])} figures, summary.md -> {out}")
+        print(f"== {stage} done in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
+    if args.publish_zoo and not args.dry_run:
+        publish_zoo(root, args.scale, 200)
+    print(f"study: {(time.perf_counter() - started) / 60:.1f} min")
+
+
+if __name__ == "__main__":
+    main()

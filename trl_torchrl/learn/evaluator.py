@@ -46,7 +46,7 @@ class Evaluator:
     logs `eval/...` at `counters["frames"]`; and writes `best.pt` (`best_payload()` plus the metrics) when the
     (success, return) pair is at least the best so far, which it tracks in `counters`. With a `video`, every
     `video.every`-th evaluation during training (counted from this evaluator's start) and the final one also log
-    a video of one greedy episode, once per network (frame count)."""
+    a video of one greedy episode, never twice at one frame count."""
 
     def __init__(self, policy: TensorDictModuleBase, logger: Logger, run: RunDir, best_payload: Callable[[], dict],
                  envs: Callable[[int], EnvBase], video: EvalVideo | None = None) -> None:

@@ -124,12 +124,12 @@ class EvalVideo:
     scene, so successive videos show the same scene as the agent learns. `every`: the evaluator records at every
     `every`-th evaluation during training, and at the final one."""
 
-    def __init__(self, every: int, make_env: Callable[[], EnvBase], max_steps: int = 1000) -> None:
-        self.every, self.make_env, self.max_steps = every, make_env, max_steps
+    def __init__(self, every: int, make_env: Callable[[], EnvBase]) -> None:
+        self.every, self.make_env = every, make_env
 
     def __call__(self, policy: TensorDictModuleBase, logger: Logger, step: int) -> None:
         env = self.make_env()  # built per video: a pygame surface held between evaluations would only take memory
-        frames, _ = render_episode(env, policy, self.max_steps)
+        frames, _ = render_episode(env, policy)
         fps = fps_of(env)
         env.close()
         log_video(logger, "eval/video", encode_gif(frames, fps), frames[0].shape[:2], step)

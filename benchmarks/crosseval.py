@@ -1,7 +1,7 @@
 """Cross-evaluation: agents trained on the batched backend against agents trained the same way in highway-env.
 
-    python benchmarks/crosseval.py --batched results/learning_attention/summary.csv \
-        --highway results/crosseval_attention/summary.csv --task left --algo dueling [--margin 0.05]
+    python benchmarks/crosseval.py --batched results/fidelity/crosseval_attention/batched_summary.csv \
+        --highway results/fidelity/crosseval_attention/summary.csv --task left --algo dueling [--margin 0.05]
 
 Both summaries come from `benchmarks/learning.py` (greedy success in highway-env on the same evaluation scenes);
 only the training backend differs. Prints each arm's per-seed success, the difference (batched - highway) with a

@@ -1,7 +1,7 @@
 """Fidelity of the batched backend to highway-env, at two levels.
 
     python benchmarks/fidelity.py [--scenes 20] [--highway-episodes 200] [--batched-episodes 1000] [--out f.json]
-        [--kernel auto|numba|torch]
+        [--kernel auto|numba|torch] [--version v0|v2]
         [--policies brake,accelerate,random,agent --agent 'runs/G/{task}_dueling_scratch_seed0/checkpoints/last.pt']
     python benchmarks/fidelity.py --merge a.json b.json ... --out all.json    # cells run as separate jobs
 
@@ -20,6 +20,8 @@ distributions compare.
 The `agent` policy is a trained network acting greedily (`--agent`, a checkpoint path with `{task}` in it), run
 through `make_env` with its checkpoint's env settings on the evaluation stream of both backends. `pooled` is each
 metric's difference averaged over the cells, for small biases that no single cell resolves.
+`--version` picks highway-env's intersection for both backends (v0, the paper's, by default; v2: front vehicles
+also on connected lanes); the agent is played in its checkpoint's own version.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
+from trl_torchrl.envs.paper import VERSIONS
 from trl_torchrl.evaluation import checkpoint_episodes, episode_metrics
 from trl_torchrl.report import stats
 
@@ -68,14 +71,14 @@ def errors(st, vehicles, on_road) -> tuple[float, float, float]:
     return pos, spd, hed
 
 
-def step_level(task: str, scenes: int, dtype: torch.dtype, kernel: str = "auto") -> dict:
+def step_level(task: str, scenes: int, dtype: torch.dtype, kernel: str = "auto", version: str = "v0") -> dict:
     """Errors after 1 s and over the episode (until highway-env's episode ends), and the share of scenes whose
     episode ends the same way (crashed, arrived, length) on both backends."""
     one, whole, same = [], [], []
     for seed in range(scenes):
-        env = TaskIntersectionEnv(config=highway_config(task, spawn_probability=0.0))
+        env = TaskIntersectionEnv(config=highway_config(task, spawn_probability=0.0, version=version))
         env.reset(seed=episode_seed(0, seed))
-        sim = Simulator(SimConfig(task=task, spawn_probability=0.0), 1, dtype=dtype, kernel=kernel)
+        sim = Simulator(SimConfig(task=task, spawn_probability=0.0, version=version), 1, dtype=dtype, kernel=kernel)
         st, vehicles = state_from_highway(env, dtype=dtype)
         sim.state = st
         actions = np.random.default_rng(seed).integers(0, 3, size=15)
@@ -118,8 +121,8 @@ def columns(episodes: list[dict[str, float]]) -> dict[str, np.ndarray]:
     return {k: np.array([e[k] for e in episodes], dtype=float) for k in METRICS}
 
 
-def highway_episodes(task: str, policy: str, n: int, stream: int = 0) -> dict[str, np.ndarray]:
-    env = TaskIntersectionEnv(config=highway_config(task))
+def highway_episodes(task: str, policy: str, n: int, stream: int = 0, version: str = "v0") -> dict[str, np.ndarray]:
+    env = TaskIntersectionEnv(config=highway_config(task, version=version))
     rng = action_rng(stream)
     episodes = []
     for k in range(n):
@@ -136,9 +139,10 @@ def highway_episodes(task: str, policy: str, n: int, stream: int = 0) -> dict[st
     return columns(episodes)
 
 
-def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto", stream: int = 0) -> dict[str, np.ndarray]:
+def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto", stream: int = 0,
+                     version: str = "v0") -> dict[str, np.ndarray]:
     """The first episode of each of n scenes (no length bias from a fixed time window)."""
-    env = BatchedIntersectionEnv(task, batch_size=n, seed=stream, kernel=kernel)
+    env = BatchedIntersectionEnv(task, batch_size=n, seed=stream, kernel=kernel, version=version)
     sim = env.sim
     scenes = torch.arange(n)
     sim.reset(scenes, env.scene_keys(scenes))
@@ -182,6 +186,8 @@ def main() -> None:
     parser.add_argument("--stream", type=int, default=0,
                         help="seed stream of the fixed-policy episodes (another stream: an independent replication)")
     parser.add_argument("--kernel", default="auto", help="the batched backend's frame kernel: auto, numba or torch")
+    parser.add_argument("--version", default="v0", choices=tuple(VERSIONS),
+                        help="highway-env's intersection, in both backends (the agent plays its checkpoint's)")
     parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
     parser.add_argument("--merge", nargs="+", default=[], help="combine these reports (of separate jobs) into --out")
     parser.add_argument("--out", default="", help="write the numbers as JSON here (an existing file is kept)")
@@ -208,7 +214,7 @@ def main() -> None:
 
     for task in tasks if args.scenes else []:
         for name, dtype in (("float64", torch.float64), ("float32", torch.float32)):
-            r = step_level(task, args.scenes, dtype, args.kernel)
+            r = step_level(task, args.scenes, dtype, args.kernel, args.version)
             report["step_level"][f"{task}/{name}"] = r
             print(f"step {task:8s} {name}: 1 s max pos {r['1s_position_m_max']:.2e} m, speed "
                   f"{r['1s_speed_mps_max']:.2e} m/s, heading {r['1s_heading_rad_max']:.2e} rad | episode max pos "
@@ -222,11 +228,12 @@ def main() -> None:
             agent = args.agent.format(task=task)
             t0 = time.perf_counter()
             hw = (agent_episodes(agent, task, "highway", args.highway_episodes) if policy == "agent"
-                  else highway_episodes(task, policy, args.highway_episodes, args.stream))
+                  else highway_episodes(task, policy, args.highway_episodes, args.stream, args.version))
             t_hw = time.perf_counter() - t0
             t0 = time.perf_counter()
             bt = (agent_episodes(agent, task, "batched", args.batched_episodes) if policy == "agent"
-                  else batched_episodes(task, policy, args.batched_episodes, args.kernel, args.stream))
+                  else batched_episodes(task, policy, args.batched_episodes, args.kernel, args.stream,
+                                        args.version))
             t_bt = time.perf_counter() - t0
             cell = {"highway_seconds": t_hw, "batched_seconds": t_bt}
             line = []

@@ -5,7 +5,10 @@
         config.yaml         the resolved config, for people
         episodes.csv        one row per finished training episode (EPISODE_FIELDS)
         eval.json           the final greedy evaluation
+        eval_highway.json   optional: the final network evaluated again in highway-env (CROSSEVAL_FILE)
         checkpoints/last.pt everything needed to resume;  checkpoints/best.pt  the best evaluated network
+
+A run's summary (what a committed study keeps: no checkpoints) holds run.json, the eval files and episodes.csv.gz.
 
 Everything that reads or writes these files goes through this module: the trainer, the expert lookup, the report,
 evaluation and the benchmarks.
@@ -130,6 +133,15 @@ def read_run(run_dir: Path) -> dict[str, Any] | None:
         return json.loads((Path(run_dir) / "run.json").read_text())
     except (OSError, ValueError):
         return None
+
+
+def read_episodes(run_dir: Path):
+    """episodes.csv as a DataFrame, or a summary's episodes.csv.gz where the run directory is a summary."""
+    import pandas as pd
+
+    path = Path(run_dir) / "episodes.csv"
+    return pd.read_csv(path if path.is_file() or not path.with_suffix(".csv.gz").is_file() else
+                       path.with_suffix(".csv.gz"))
 
 
 def read_eval(run_dir: Path) -> dict[str, Any]:

@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from trl_torchrl.runs import read_crosseval, read_run, run_files
+from trl_torchrl.runs import read_crosseval, read_episodes, read_run, run_files
 
 
 @dataclass
@@ -86,7 +86,7 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
             notes.append(f"{shown(run_dir)}: not finished ({meta.get('status')}), skipped")
             continue
         try:
-            episodes = pd.read_csv(run_dir / "episodes.csv")
+            episodes = read_episodes(run_dir)
             final = json.loads((run_dir / "eval.json").read_text())
         except (OSError, ValueError) as err:
             notes.append(f"{shown(run_dir)}: {type(err).__name__} reading episodes.csv/eval.json, skipped")

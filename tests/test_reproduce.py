@@ -1,0 +1,53 @@
+"""`python -m trl_torchrl.reproduce`'s steps over runs: the highway-env cross-evaluation and the study's summaries."""
+
+from __future__ import annotations
+
+import shutil
+
+import pandas as pd
+
+from trl_torchrl.apps import reproduce
+from trl_torchrl.report import load_runs
+from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval
+
+
+def study(expert_runs, tmp_path):
+    """The tiny expert runs laid out as a study's IV.A directory."""
+    root = tmp_path / "paper"
+    shutil.copytree(expert_runs, root / "paper_training")
+    return root
+
+
+def test_crosseval_writes_highway_evals_once(expert_runs, tmp_path, capsys):
+    root = study(expert_runs, tmp_path)
+    written = reproduce.crosseval(root, 1.0, seeds=[0], episodes=2)
+    assert len(written) == 2  # the dueling and the dqn run, seed 0
+    for run_dir, _ in finished_runs(root):
+        ev = read_crosseval(run_dir)
+        assert ev["eval_backend"] == "highway" and ev["episodes"] == 2 and 0 <= ev["success_rate"] <= 1
+    assert "highway success" in capsys.readouterr().out
+    assert reproduce.crosseval(root, 1.0, seeds=[0], episodes=2) == []  # already there: kept
+    assert reproduce.crosseval(root, 1.0, seeds=[1], episodes=2) == []  # no run of seed 1
+
+
+def test_summaries_rebuild_the_report_without_checkpoints(expert_runs, tmp_path):
+    root = study(expert_runs, tmp_path)
+    (next(iter(finished_runs(root)))[0] / CROSSEVAL_FILE).write_text('{"success_rate": 1.0}')
+    assert reproduce.copy_summaries(root, tmp_path / "summaries") == 2
+    assert not list((tmp_path / "summaries").rglob("*.pt"))
+    assert len(list((tmp_path / "summaries").rglob(CROSSEVAL_FILE))) == 1
+    full, _ = load_runs(root)
+    summary, _ = load_runs(tmp_path / "summaries")
+    assert [r.setting for r in summary] == [r.setting for r in full]
+    for a, b in zip(full, summary):
+        pd.testing.assert_frame_equal(a.episodes, b.episodes)
+        assert a.eval == b.eval
+
+
+def test_stages_are_hydra_multiruns_written_apart_when_scaled(capsys):
+    reproduce.main(["--dry-run", "--scale", "0.05", "--seeds", "0-2", "--stages", "iva", "ivb", "--jobs", "1"])
+    out = capsys.readouterr().out
+    assert "+experiment=paper_training runs_dir=runs/paper_scale0.05 experiment.scale=0.05 train.seeds=[0,1,2]" in out
+    assert "+experiment=paper_transfer" in out and "tl_vs_scratch" not in out
+    assert reproduce.study_dirs(reproduce.Path("runs"), None, 1.0) == (reproduce.Path("runs/paper"),
+                                                                      reproduce.Path("results/paper"))

@@ -98,9 +98,12 @@ def test_route_geometry_matches_the_ego_route(task):
 
 
 # -- dynamics -----------------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("kernel", ["numba", "torch"])
-@pytest.mark.parametrize("task,action,dtype", [("left", "accel", F64), ("straight", "accel", F64),
-                                               ("right", "meta", F64), ("right", "accel", torch.float32)])
+# Each kernel at the precision the env gives it (test_state_precision_follows_the_kernel): numba float64 on the three
+# tasks and both action types, torch float32. The torch frames in float64 equal the numba ones frame by frame
+# (test_compiled_frames_match_the_torch_frames), so they match highway-env through them.
+@pytest.mark.parametrize("task,action,dtype,kernel", [
+    ("left", "accel", F64, "numba"), ("straight", "accel", F64, "numba"), ("right", "meta", F64, "numba"),
+    ("right", "accel", torch.float32, "torch")])
 def test_each_decision_matches_highway_from_injected_scenes(task, action, dtype, kernel):
     """Every decision of whole episodes: copy the highway-env scenes in (one batch), step both with the same
     actions, compare every vehicle, the observation, reward and flags. highway-env spawns; its new vehicles are
@@ -393,8 +396,7 @@ def test_bad_settings_fail_by_name():
 
 
 def test_tiny_training_on_the_batched_backend(tmp_path):
-    out = train(tmp_path, "env.backend=batched", "env.batch_size=4", "run_name=batched", "train.eval_backend=batched",
-                "train.final_eval_episodes=6")
+    out = train(tmp_path, "run_name=batched", "train.eval_backend=batched", "train.final_eval_episodes=6")
     assert out.returncode == 0, out.stderr[-3000:]
     episodes = rows(tmp_path / "batched" / "episodes.csv")
     assert len(episodes) >= 4

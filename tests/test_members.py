@@ -202,7 +202,7 @@ def test_stopped_members_resume(tmp_path):
 
 def test_bad_member_inputs(tmp_path):
     with pytest.raises(ConfigError, match="env.backend=batched"):
-        train(composed(f"runs_dir={tmp_path}", "train.seeds=[0,1]"), tmp_path / "job")
+        train(composed(f"runs_dir={tmp_path}", "env.backend=highway", "train.seeds=[0,1]"), tmp_path / "job")
     with pytest.raises(ConfigError, match="more than once"):
         train(composed(f"runs_dir={tmp_path}", "train.seeds=[0,0]", *SMALL), tmp_path / "job")
     runs = tmp_path / "single_first"  # a single run where a member would go

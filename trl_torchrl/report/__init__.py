@@ -127,6 +127,7 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
     # eval.json files written before train.eval_backend existed were all highway-env evaluations
     sims = sorted({r.eval.get("eval_backend", "highway") for r in runs})
     where = " and ".join({"highway": "in highway-env", "batched": "on the batched backend"}.get(b, b) for b in sims)
+    scenes = ", ".join(str(n) for n in sorted({int(r.eval["episodes"]) for r in runs}))
     main = main_recipe(runs)
     parts = [f"# Report: `{shown(root)}`", "",
              (f"{len(runs)} finished runs; experiments: {', '.join(experiments) or 'none named'}; recipes: "
@@ -137,8 +138,8 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
               "rliable (Agarwal et al. 2021): the interquartile mean (IQM), the probability of improvement and "
               "performance profiles, with stratified bootstrap CIs (seeds resampled within each task; computed "
               "with scipy.stats.bootstrap). Final metrics are greedy evaluations on the runs' fixed evaluation "
-              f"scenes, {where or 'in highway-env'} (eval.json); success = reached the task's exit without a "
-              "collision."), ""]
+              f"scenes ({scenes or 'none'} per run), {where or 'in highway-env'} (eval.json); success = reached the "
+              "task's exit without a collision."), ""]
     if notes:
         parts += ["Left out:", *[f"- {n}" for n in notes], ""]
     parts += ["## The paper's claims", "",

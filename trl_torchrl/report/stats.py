@@ -143,8 +143,8 @@ def _rng(seed: Seed) -> np.random.Generator:
 def stratified_ci(samples: Sequence[Sequence[float]], statistic, n_boot: int = N_BOOT, level: float = LEVEL,
                   seed: Seed = 0) -> tuple[np.ndarray | float, np.ndarray | float, np.ndarray | float]:
     """(statistic(*samples), low, high): `statistic` takes the samples as arrays with the seeds on the last axis
-    (and resamples before it) and returns a scalar, or a vector on its first axis, per resample; each sample is resampled on its own
-    (the stratified bootstrap). NaN bounds when a sample has fewer than 2 values."""
+    (and resamples before it) and returns a scalar, or a vector on its first axis, per resample; each sample is
+    resampled on its own (the stratified bootstrap). NaN bounds when a sample has fewer than 2 values."""
     samples = [np.asarray(x, dtype=float) for x in samples]
     estimate = statistic(*samples)
     if any(x.size < 2 for x in samples):

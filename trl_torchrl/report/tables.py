@@ -14,9 +14,9 @@ FINAL_METRICS = ("success_rate", "collision_rate", "no_collision_rate", "return"
 
 
 def final_performance(runs: list[Run]) -> pd.DataFrame:
-    """One row per setting and budget (recipes apart): each final-eval metric's mean over seeds with a 95% bootstrap CI, and
-    the IQM of the success rate with its CI where there are at least 4 seeds (below that it is just a noisier
-    mean)."""
+    """One row per setting and budget (recipes apart): each final-eval metric's mean over seeds with a 95%
+    bootstrap CI, and the IQM of the success rate with its CI where there are at least 4 seeds (below that it is
+    just a noisier mean)."""
     groups: dict[tuple, list[Run]] = defaultdict(list)
     for r in runs:
         groups[(*r.setting, r.budget)].append(r)

@@ -112,9 +112,12 @@ def _claim(claim: str, figure: str, recipe: str, comparisons: list[Comparison], 
     if not comparisons:
         return Claim(claim, figure, INCONCLUSIVE, missing, recipe)
     evidence = "; ".join(f"{c.comparison}, {c.metric}, {c.text()}" for c in comparisons) + extra
+
+    def named(c: Comparison, text: str) -> str:  # which comparison a number is, where there are several
+        return f"{c.comparison}: {text}" if len(comparisons) > 1 else text
     return Claim(claim, figure, _combine([c.verdict for c in comparisons]), evidence, recipe,
-                 "; ".join(c.p_text() for c in comparisons),
-                 "; ".join("n/a" if np.isnan(c.mdd) else f"{c.mdd:.2f}" for c in comparisons), comparisons)
+                 "; ".join(named(c, c.p_text()) for c in comparisons),
+                 "; ".join(named(c, "n/a" if np.isnan(c.mdd) else f"{c.mdd:.2f}") for c in comparisons), comparisons)
 
 
 def _success(group: list[Run]) -> list[float]:
@@ -213,9 +216,9 @@ def _ivc(runs: list[Run], recipe: str) -> tuple[list[Claim], list[Comparison]]:
         return out
 
     left_sources = sorted({r.source for r in _transfer(runs, task="left", algo="dueling") if r.source != "left"})
-    left = {m: [compare("IV.C", recipe, "TL vs scratch", m, st) for s in left_sources
+    left = {m: [compare("IV.C", recipe, f"TL from {s} vs scratch", m, st) for s in left_sources
                 if (st := strata("dueling", s, ("left",), fn))] for m, fn in METRICS.items()}
-    td = [compare("IV.C", recipe, "TL vs scratch", "minus mean TD loss", st) for s in left_sources
+    td = [compare("IV.C", recipe, f"TL from {s} vs scratch", "minus mean TD loss", st) for s in left_sources
           if (st := strata("dueling", s, ("left",), _neg_td))]
     every = {m: [] for m in METRICS}
     for algo in ("dueling", "dqn"):
@@ -223,7 +226,7 @@ def _ivc(runs: list[Run], recipe: str) -> tuple[list[Claim], list[Comparison]]:
             targets = sorted({r.task for r in _transfer(runs, algo=algo, source=source)})
             for m, fn in METRICS.items():
                 if st := strata(algo, source, targets, fn):
-                    every[m].append(compare("IV.C", recipe, f"{algo} + TL vs {algo} scratch", m, st))
+                    every[m].append(compare("IV.C", recipe, f"{algo} + TL from {source} vs scratch", m, st))
     need_left = "needs dueling runs on the left turn from scratch and with transfer from another task"
     need_every = "needs transfer runs and from-scratch runs of their targets at the same budget"
     claims = [

@@ -17,6 +17,13 @@ REPO = Path(__file__).resolve().parents[1]
 # A few short episodes: 5 s scenes, updates from the 8th step, evaluation on 2 scenes.
 TINY = ["train.episodes=4", "env.duration=5", "algo.warmup_steps=8", "train.eval_every=2", "train.eval_episodes=2",
         "train.final_eval_episodes=2", "train.checkpoint_every=2", "train.progress=false", "algo.batch_size=16"]
+# The batched backend (the default) with 4 scenes: a few episodes per collector batch, not 64.
+SCENES = "env.batch_size=4"
+
+
+def tiny_args(overrides: tuple[str, ...]) -> list[str]:
+    """TINY for a run with these overrides: 4 scenes, unless it runs highway-env (which batches by env.num_workers)."""
+    return [*TINY, *([] if "env.backend=highway" in overrides else [SCENES])]
 
 
 def cli(module: str, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
@@ -28,7 +35,7 @@ def cli(module: str, *args: str, cwd: Path | None = None) -> subprocess.Complete
 
 def train_cli(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.CompletedProcess:
     """The trainer as a user runs it: a process (for what the command line itself does)."""
-    return cli("trl_torchrl.train", f"runs_dir={runs_dir}", *(TINY if tiny else []), *overrides)
+    return cli("trl_torchrl.train", f"runs_dir={runs_dir}", *(tiny_args(overrides) if tiny else []), *overrides)
 
 
 def train(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.CompletedProcess:
@@ -43,7 +50,7 @@ def train(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.Comp
     from trl_torchrl.train import CONFIG_PATH
     from trl_torchrl.train import train as run_training
 
-    args = [f"runs_dir={runs_dir}", *(TINY if tiny else []), *overrides]
+    args = [f"runs_dir={runs_dir}", *(tiny_args(overrides) if tiny else []), *overrides]
     out, err, code = io.StringIO(), io.StringIO(), 0
     threads = torch.get_num_threads()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

@@ -13,13 +13,41 @@ from trl_torchrl.evaluation import episode_metrics, run_episodes
 KEYS = ["return", "length", "distance", "speed", "crashed", "arrived", "success"]
 
 
-def test_episode_metrics_is_one_record_of_plain_floats():
+def test_episode_metrics_is_one_record_of_plain_numbers():
     ep = episode_metrics(total_reward=torch.tensor([1.5]), length=torch.tensor(3), mean_speed=torch.tensor(7.25),
                          distance=12.0, crashed=torch.tensor([False]), arrived=torch.tensor([True]))
     assert list(ep) == KEYS
-    assert ep == {"return": 1.5, "length": 3, "distance": 12.0, "speed": 7.25, "crashed": 0.0, "arrived": 1.0,
-                  "success": 1.0}  # success: arrived without a crash
-    assert episode_metrics(total_reward=0, length=1, mean_speed=0, distance=0, crashed=1, arrived=1)["success"] == 0.0
+    assert ep == {"return": 1.5, "length": 3, "distance": 12.0, "speed": 7.25, "crashed": 0, "arrived": 1,
+                  "success": 1}  # success: arrived without a crash
+    # floats and 0/1 ints, as episodes.csv writes them ("1", not "1.0")
+    assert [type(v) for v in ep.values()] == [float, int, float, float, int, int, int]
+    assert episode_metrics(total_reward=0, length=1, mean_speed=0, distance=0, crashed=1, arrived=1)["success"] == 0
+
+
+def test_training_rows_carry_the_episode_record():
+    from tensordict import TensorDict
+
+    from trl_torchrl.learn.episodes import EpisodeTracker
+
+    class Schedule:
+        eps, p_expert = 0.5, 0.0
+
+    def batch(done, reward, speed):  # two scenes, one transition each
+        nxt = {"done": torch.tensor([[done], [False]]), "episode_reward": torch.tensor([[reward], [0.0]]),
+               "step_count": torch.tensor([[2], [1]]), "speed": torch.tensor([[speed], [1.0]]),
+               "distance": torch.tensor([[20.0], [5.0]]), "crashed": torch.tensor([[True], [False]]),
+               "arrived": torch.tensor([[False], [False]]), "success": torch.tensor([[False], [False]])}
+        return TensorDict({"next": nxt, "collector": {"traj_ids": torch.tensor([0, 1])},
+                           "transfer_rule": torch.tensor([1, 2])}, [2])
+
+    tracker, counters = EpisodeTracker(), {"episodes": 0, "frames": 4}
+    assert list(tracker.finished(batch(False, -1.0, 6.0), counters, Schedule())) == []
+    tracker.add_updates([0.25, 0.75], [2.0])
+    (row,) = tracker.finished(batch(True, -4.5, 8.0), counters, Schedule())
+    want = episode_metrics(total_reward=-4.5, length=2, mean_speed=7.0, distance=20.0, crashed=True, arrived=False,
+                           success=False)
+    assert {k: row[k] for k in KEYS} == want and list(row)[2:2 + len(KEYS)] == KEYS
+    assert row["episode"] == counters["episodes"] == 1 and row["td_loss"] == 0.5 and row["max_q"] == 2.0
 
 
 @pytest.mark.parametrize("backend", ["highway", "batched"])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import torch
-from conftest import cli, rows, train, train_cli
+from conftest import SCENES, TINY, cli, rows, train, train_cli
 
 FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",
          ".hydra/config.yaml", "logs"]
@@ -20,9 +20,10 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
     meta = json.loads((run / "run.json").read_text())
     assert meta["status"] == "finished" and meta["task"] == "left" and meta["algo"] == "dueling"
     ev = json.loads((run / "eval.json").read_text())
-    assert ev["episodes"] == 2 and 0.0 <= ev["success_rate"] <= 1.0 and ev["train_episodes"] == 4
-    episodes = rows(run / "episodes.csv")
-    assert [int(r["episode"]) for r in episodes] == [1, 2, 3, 4]
+    episodes = rows(run / "episodes.csv")  # 4 scenes: the batch that reaches the budget may finish more than 4
+    assert [int(r["episode"]) for r in episodes] == list(range(1, len(episodes) + 1)) and len(episodes) >= 4
+    assert ev["episodes"] == 2 and 0.0 <= ev["success_rate"] <= 1.0 and ev["train_episodes"] == len(episodes)
+    assert ev["eval_backend"] == "highway"  # the final evaluation, in the reference simulator
     assert {"return", "length", "distance", "speed", "crashed", "arrived", "success", "epsilon", "td_loss",
             "frac_expert", "frac_random", "frac_student"} <= set(episodes[0])
     assert any(float(r["td_loss"]) > 0 for r in episodes[1:])  # updates ran and were logged
@@ -32,7 +33,7 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
 
 
 def test_run_with_two_env_workers_finishes_cleanly(tmp_path):
-    out = train(tmp_path, "task=right", "env.num_workers=2")
+    out = train(tmp_path, "task=right", "env.backend=highway", "env.num_workers=2")
     assert out.returncode == 0, out.stderr[-2000:]
     run = tmp_path / "right_dueling_scratch_seed0"
     assert json.loads((run / "run.json").read_text())["status"] == "finished"
@@ -49,7 +50,8 @@ def test_two_seeded_runs_are_identical_and_seeds_differ(tmp_path):
 
 
 def test_stop_and_resume_equals_an_uninterrupted_run(tmp_path):
-    six = ["train.episodes=6", "train.checkpoint_every=3", "train.eval_every=0"]
+    # one scene: the resumed run replays the scenes it would have had (with more, episodes in flight are dropped)
+    six = ["train.episodes=6", "env.batch_size=1", "train.checkpoint_every=3", "train.eval_every=0"]
     assert train(tmp_path, "run_name=full", *six).returncode == 0
     assert train(tmp_path, "run_name=split", *six[1:], "train.episodes=3").returncode == 0
     out = train(tmp_path, "run_name=split", *six, "train.resume=true")
@@ -105,14 +107,11 @@ def test_help_lists_the_groups():
         assert group in out.stdout, out.stdout
 
 
-
-
 def test_terminal_timeouts_reach_the_replay_buffer(tmp_path):
     from torchrl.data import LazyTensorStorage, ReplayBuffer
 
     def stored(name, *overrides):
-        out = train(tmp_path, f"run_name={name}", "env.backend=batched", "env.batch_size=4", "env.duration=3",
-                    "train.eval_backend=batched", *overrides)
+        out = train(tmp_path, f"run_name={name}", "env.duration=3", "train.eval_backend=batched", *overrides)
         assert out.returncode == 0, out.stderr[-2000:]
         buffer = ReplayBuffer(storage=LazyTensorStorage(15000))
         buffer.load_state_dict(torch.load(tmp_path / name / "checkpoints/last.pt", weights_only=False)["buffer"])
@@ -130,8 +129,8 @@ def test_terminal_timeouts_reach_the_replay_buffer(tmp_path):
 def test_async_workers_act_on_the_learners_schedule(tmp_path):
     # the exploration schedule lives in the learner; the workers' policy copies only follow it through the weight
     # sync: with epsilon at 0 after 4 steps, workers that kept their own copy would act at random throughout
-    out = train(tmp_path, "task=right", "env.num_workers=2", "env.collector=async", "train.episodes=10",
-                "train.eval_every=0", "algo.exploration.steps=4", "algo.exploration.eps_end=0.0")
+    out = train(tmp_path, "task=right", "env.backend=highway", "env.num_workers=2", "env.collector=async",
+                "train.episodes=10", "train.eval_every=0", "algo.exploration.steps=4", "algo.exploration.eps_end=0.0")
     assert out.returncode == 0, out.stderr[-2000:]
     episodes = rows(tmp_path / "right_dueling_scratch_seed0" / "episodes.csv")
     assert len(episodes) == 10 and all(1 <= int(r["length"]) <= 5 for r in episodes)
@@ -145,3 +144,73 @@ def test_video_of_a_checkpoint_plays_the_env_it_was_trained_on(tmp_path):
               str(tmp_path / "timed" / "checkpoints" / "best.pt"), "--out", str(gif))
     assert out.returncode == 0, out.stderr[-2000:]
     assert gif.stat().st_size > 0
+
+
+# -- the parts of the loop, in-process ----------------------------------------------------------------------------
+def composed(tmp_path, *overrides: str):
+    from hydra import compose, initialize_config_dir
+
+    from trl_torchrl.train import CONFIG_PATH
+
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+        return compose("config", overrides=[f"runs_dir={tmp_path}", *TINY, SCENES, *overrides])
+
+
+def test_replay_batch_makes_time_outs_terminal_unless_they_bootstrap():
+    from tensordict import TensorDict
+
+    from trl_torchrl.learn.update import REPLAY_KEYS, replay_batch
+
+    done, terminated = torch.tensor([[True], [True], [False]]), torch.tensor([[True], [False], [False]])
+    data = TensorDict({"observation": torch.zeros(3, 2), "action": torch.zeros(3), "speed": torch.ones(3),
+                       "next": {"observation": torch.ones(3, 2), "reward": torch.ones(3, 1), "done": done,
+                                "terminated": terminated}}, [3])
+    kept = replay_batch(data, bootstrap_timeouts=True)
+    assert set(kept.keys(True, True)) == set(REPLAY_KEYS) and torch.equal(kept["next", "terminated"], terminated)
+    timed = replay_batch(data, bootstrap_timeouts=False)
+    assert torch.equal(timed["next", "terminated"], done)
+    assert torch.equal(data["next", "terminated"], terminated)  # the collector's batch is left as it was
+
+
+def test_learner_counts_its_updates_and_samples_max_q(tmp_path):
+    from trl_torchrl.learn.update import MAX_Q_EVERY
+    from trl_torchrl.train import build_single
+    from trl_torchrl.runs import RunDir
+
+    s = build_single(composed(tmp_path), RunDir(tmp_path / "run"), None, torch.device("cpu"))
+    for data in s.collector:
+        s.learner.buffer.extend(data.reshape(-1).select("observation", "action", "next"))
+        break
+    before = {k: v.clone() for k, v in s.learner.qnet.state_dict().items()}
+    counters = {"updates": 5}
+    losses, max_q = s.learner.update(2 * MAX_Q_EVERY, counters)
+    s.collector.shutdown()
+    assert counters["updates"] == 5 + 2 * MAX_Q_EVERY and len(losses) == 2 * MAX_Q_EVERY and len(max_q) == 2
+    assert all(loss >= 0 for loss in losses) and all(torch.isfinite(torch.tensor(max_q)))
+    assert any(not torch.equal(before[k], v) for k, v in s.learner.qnet.state_dict().items())
+
+
+def test_build_single_restores_what_save_last_wrote(tmp_path):
+    from trl_torchrl import checkpoint
+    from trl_torchrl.train import build_single
+    from trl_torchrl.runs import RunDir
+
+    cfg, run, cpu = composed(tmp_path), RunDir(tmp_path / "run"), torch.device("cpu")
+    s = build_single(cfg, run, None, cpu)
+    assert s.c["frames"] == s.c["updates"] == s.c["episodes"] == 0 and len(s.learner.buffer) == 0
+    for data in s.collector:
+        s.learner.buffer.extend(data.reshape(-1).select("observation", "action", "next"))
+        break
+    s.learner.update(3, s.c)
+    s.exploration.step(40)
+    s.c.update(frames=4, episodes=2)
+    s.save_last()
+    s.collector.shutdown()
+    ckpt = checkpoint.load(run.last)
+    r = build_single(cfg, run, ckpt, cpu)
+    r.collector.shutdown()
+    assert r.c == s.c and len(r.learner.buffer) == 4 and r.learner.updater.counter == s.learner.updater.counter
+    assert r.exploration.eps == s.exploration.eps < s.cfg.algo.exploration.eps_init
+    for k, v in s.learner.qnet.state_dict().items():
+        assert torch.equal(r.learner.qnet.state_dict()[k], v), k
+    assert torch.equal(torch.get_rng_state(), ckpt["rng"]["torch"])  # the RNG goes on where the run stopped

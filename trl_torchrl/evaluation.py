@@ -26,19 +26,19 @@ EVAL_SEED = 1_000_003  # evaluation stream; training streams use the run's seed 
 
 
 def episode_metrics(*, total_reward: Any, length: Any, mean_speed: Any, distance: Any, crashed: Any, arrived: Any,
-                    success: Any = None) -> dict[str, float]:
-    """One episode's record, as evaluations, training logs and the benchmarks keep it: its return, length
-    (decisions), mean ego speed (m/s), distance travelled (m) and how it ended. Values are scalars (Python, numpy or
-    one-element tensors) in whatever precision the caller summed them; `success` defaults to arrived without a
-    crash."""
+                    success: Any = None) -> dict[str, float | int]:
+    """One episode's record, as evaluations, training's episodes.csv rows and the benchmarks keep it: its return,
+    length (decisions), mean ego speed (m/s), distance travelled (m) and how it ended (0 or 1 each). Values are
+    scalars (Python, numpy or one-element tensors) in whatever precision the caller summed them; `success` defaults
+    to arrived without a crash."""
     if success is None:
         success = bool(arrived) and not bool(crashed)
     return {"return": float(total_reward), "length": int(length), "distance": float(distance),
-            "speed": float(mean_speed), "crashed": float(crashed), "arrived": float(arrived), "success": float(success)}
+            "speed": float(mean_speed), "crashed": int(crashed), "arrived": int(arrived), "success": int(success)}
 
 
 def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int = EVAL_SEED
-                 ) -> list[dict[str, float]]:
+                 ) -> list[dict[str, float | int]]:
     """Run `episodes` greedy episodes on `env` and return their metrics. An unbatched env plays them one after
     another; a batched-backend env (batch size [episodes]) plays them all at once, scene b's first episode each."""
     env.set_seed(seed)

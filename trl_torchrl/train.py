@@ -27,6 +27,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
+from torchrl.envs import EnvBase
 from torchrl.objectives import HardUpdate
 
 from trl_torchrl import checkpoint
@@ -39,17 +40,13 @@ from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
 from trl_torchrl.evaluation import EVAL_SEED
 from trl_torchrl.learn.evaluator import EvalEnvs, Evaluator
 from trl_torchrl.learn.members import StackedPolicy, build_stacked_learner, member_qnet
-from trl_torchrl.learn.replay import StackedReplay
-from trl_torchrl.learn.update import dqn_update
+from trl_torchrl.learn.replay import StackedReplay, member_batch
+from trl_torchrl.learn.update import Learner, replay_batch
 from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
 from trl_torchrl.runs import ExpertError, RunDir, member_run_name, plan, register_resolvers, resumed_stream_seed
 from trl_torchrl.transfer import env_specs
-
-MAX_Q_EVERY = 8  # updates between mean-max-Q samples (logged per episode, as train/max_q)
-REPLAY_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
-               ("next", "terminated")]
 
 register_resolvers()
 register()
@@ -136,25 +133,46 @@ def restore_single(cfg: DictConfig, ckpt: dict, ckpts: Checkpointer, updater, en
     return stream_seed
 
 
-# -- the loop -----------------------------------------------------------------------------------------------------
-def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, Any]:
-    """Train one run into `run_dir` (or, with `train.seeds`, K runs beside it). In a sweep (`in_sweep`), a run
-    stopped part-way resumes by itself, so that running a stopped sweep again continues it."""
-    validate(cfg)
-    if cfg.train.seeds:
-        return train_members(cfg, run_dir, in_sweep)
-    device = resolve_device(cfg.device)
-    run = RunDir(run_dir)
-    todo = single_plan(cfg, run, in_sweep, device)
-    if todo.action == "skip":
-        return todo.eval
-    ckpt = todo.ckpt
-    seed_everything(cfg.seed, device)
+@dataclass
+class SingleRun:
+    """A single run's components (`build_single`): what the loop steps, logs and checkpoints."""
+    cfg: DictConfig
+    run: RunDir
+    c: dict
+    meta: dict
+    specs: dict
+    expert_record: dict | None
+    eval_env: EnvBase
+    greedy: Any
+    exploration: Any  # modules.TransferExploration
+    learner: Learner
+    collector: Any
+    logger: Any
+    episode_log: Any  # runs.EpisodeLog
+    checkpointer: Checkpointer
+
+    @property
+    def source(self) -> str | None:
+        return self.meta["transfer"]["source"]
+
+    def best_payload(self) -> dict[str, Any]:
+        return {"config": self.meta["config"], "specs": self.specs, "qnet": self.learner.qnet.state_dict(),
+                "expert": self.expert_record}
+
+    def save_last(self) -> None:
+        self.checkpointer.save(qnet=self.learner.qnet.state_dict(),
+                               updater_counter=getattr(self.learner.updater, "counter", 0), counters=dict(self.c),
+                               rng=rng_state(), logger=logger_state(self.cfg, self.logger))
+
+
+def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.device) -> SingleRun:
+    """A single run's components from its config (builders.py), restored from `ckpt` when it resumes, with its run
+    directory started. The order of construction is part of a seeded run: each may draw from the global RNG."""
     # scenes stepped per collector batch: highway-env processes, or the batched backend's batch; the expert's spec
     # check runs in highway-env, the reference
     workers = scenes(cfg.env) if cfg.env.backend == "batched" else cfg.env.num_workers
-    asynchronous = cfg.env.collector == "async"
     eval_env = build_env(cfg, EVAL_SEED, 1)
+    asynchronous = cfg.env.collector == "async"
     env = eval_env if asynchronous else build_env(cfg, cfg.seed, workers, cfg.env.backend)  # async: specs only
     expert, expert_record = build_expert(cfg, eval_env, device)
     qnet, greedy, exploration, policy = build_policy(cfg, env, expert, expert_record, device)
@@ -172,59 +190,63 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     collector = build_collector(cfg, env, policy, workers, stream_seed, device)
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
+    return SingleRun(cfg, run, c, meta, specs, expert_record, eval_env, greedy, exploration,
+                     Learner(qnet, loss, optim, updater, buffer, cfg.algo.grad_clip), collector, logger, episode_log,
+                     ckpts)
 
-    def save_last() -> None:
-        ckpts.save(qnet=qnet.state_dict(), updater_counter=getattr(updater, "counter", 0), counters=dict(c),
-                   rng=rng_state(), logger=logger_state(cfg, logger))
 
+# -- the loop -----------------------------------------------------------------------------------------------------
+def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, Any]:
+    """Train one run into `run_dir` (or, with `train.seeds`, K runs beside it). In a sweep (`in_sweep`), a run
+    stopped part-way resumes by itself, so that running a stopped sweep again continues it."""
+    validate(cfg)
+    if cfg.train.seeds:
+        return train_members(cfg, run_dir, in_sweep)
+    device = resolve_device(cfg.device)
+    run = RunDir(run_dir)
+    todo = single_plan(cfg, run, in_sweep, device)
+    if todo.action == "skip":
+        return todo.eval
+    seed_everything(cfg.seed, device)
+    s = build_single(cfg, run, todo.ckpt, device)
+    c, exploration, learner = s.c, s.exploration, s.learner
     envs = EvalEnvs(cfg.env.backend, cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend),
-                    eval_env)
-    evaluator = Evaluator(greedy, logger, run, lambda: {"config": meta["config"], "specs": specs,
-                                                        "qnet": qnet.state_dict(), "expert": expert_record}, envs,
-                          build_video(cfg, EVAL_SEED))
+                    s.eval_env)
+    evaluator = Evaluator(s.greedy, s.logger, run, s.best_payload, envs, build_video(cfg, EVAL_SEED))
     tracker, speed, bar = EpisodeTracker(c["wall_time"]), Speed(c["frames"], c["updates"]), progress_bar(cfg, c)
     sps = 0.0
-    for data in collector:
+    for data in s.collector:
         data = data.reshape(-1)
         c["frames"] += data.numel()
         exploration.step(data.numel())
-        if not cfg.algo.bootstrap_timeouts:  # the loss bootstraps unless terminated: make time-outs terminal too
-            data.set(("next", "terminated"), data.get(("next", "done")).clone())
-        buffer.extend(data.select(*REPLAY_KEYS))
+        learner.buffer.extend(replay_batch(data, cfg.algo.bootstrap_timeouts))
 
         if c["frames"] >= cfg.algo.warmup_steps:
             t0 = time.perf_counter()
-            for _ in range(cfg.algo.updates_per_step * data.numel()):
-                td_loss, sample = dqn_update(buffer, loss, optim, updater, cfg.algo.grad_clip)
-                c["updates"] += 1
-                max_q = []
-                if c["updates"] % MAX_Q_EVERY == 0:  # a second forward pass: a sample of the updates is enough
-                    with torch.no_grad():
-                        max_q = [qnet(sample.select("observation"))["action_value"].max(-1)[0].mean().item()]
-                tracker.add_updates([td_loss.item()], max_q)
+            tracker.add_updates(*learner.update(cfg.algo.updates_per_step * data.numel(), c))
             speed.update_seconds += time.perf_counter() - t0
 
         for row in tracker.finished(data, c, exploration):
-            episode_log.write(row)
-            log_episode(logger, row, c["frames"])
-            sps = speed.log(logger, c["frames"], c["updates"])
+            s.episode_log.write(row)
+            log_episode(s.logger, row, c["frames"])
+            sps = speed.log(s.logger, c["frames"], c["updates"])
             bar.episode(row)
             if cfg.train.eval_every and c["episodes"] % cfg.train.eval_every == 0:
                 bar.write(eval_line(c["episodes"], evaluator(cfg.train.eval_episodes, c)))
             if c["episodes"] % cfg.train.checkpoint_every == 0:
                 c["wall_time"] = row["wall_time"]
-                save_last()
+                s.save_last()
         bar.batch(data.numel(), sps, exploration.eps, bool(data["next", "done"].any()))
         if budget_reached(cfg, c):
             break
-        collector.update_policy_weights_()
+        s.collector.update_policy_weights_()
 
     bar.close()
-    collector.shutdown()  # closes the training env (and its workers) too
-    final = final_eval(cfg, evaluator, c, source)
-    save_last()
-    episode_log.close()
-    run.finish(meta, final, c)
+    s.collector.shutdown()  # closes the training env (and its workers) too
+    final = final_eval(cfg, evaluator, c, s.source)
+    s.save_last()
+    s.episode_log.close()
+    run.finish(s.meta, final, c)
     envs.close()
     print(finish_line(run, c, final))
     return final
@@ -278,6 +300,73 @@ def member_runs(cfg: DictConfig, job_dir: Path, in_sweep: bool, device: torch.de
     return members
 
 
+class MemberJob:
+    """What the K members of a job share: one batched env of K x B scenes (member k's are those of a single run
+    with its seed), one stacked learner and replay, the evaluation envs and net; each member's exploration and random
+    generators. Built in a fixed order, resumed members restored, every member's run directory started."""
+
+    def __init__(self, cfg: DictConfig, members: list[Member], device: torch.device) -> None:
+        K, B = len(members), scenes(cfg.env)
+        self.cfg, self.members = cfg, members
+        env = build_env(cfg, 0, K * B, "batched")
+        self.specs = specs = env_specs(env, cfg.env.action)
+        self.gens = [member_generators(m.seed, device) for m in members]
+        experts, init = member_experts(cfg, members, env, device)
+        self.learner = build_stacked_learner(cfg, env, [m.seed for m in members], device, cfg.algo.compile, init)
+        self.replay = StackedReplay(K, cfg.algo.buffer_size, cfg.algo.batch_size, [g[1] for g in self.gens], device)
+        action_spec = env.action_spec_unbatched.to(device)
+        self.explore = [build_exploration(m.cfg, action_spec, expert, device, g[0]) for m, (expert, _), g in
+                        zip(members, experts, self.gens)]
+        self.eval_qnet = member_qnet(cfg, specs["observation_shape"], specs["n_actions"], 0, device)
+        greedy = make_greedy_policy(self.eval_qnet, action_spec)
+        self.envs = EvalEnvs("batched", cfg.train.eval_backend,
+                             lambda n, backend: build_env(cfg, EVAL_SEED, n, backend))
+        for m, (_, record) in zip(members, experts):
+            if m.ckpt is not None:
+                self.restore(m)
+            start_member(cfg, m, record)
+            m.evaluator = Evaluator(greedy, m.logger, m.run, partial(member_payload, m, self.learner, specs, record),
+                                    self.envs, build_video(m.cfg, EVAL_SEED))
+        env.base_env.set_seeds([m.seed if m.ckpt is None else resumed_stream_seed(m.seed, m.c["episodes"])
+                                for m in members])
+        self.collector = build_collector(cfg, env, StackedPolicy(self.learner, self.explore), K * B, 0, device)
+
+    def restore(self, m: Member) -> None:
+        self.learner.load_member_state_dict(m.k, m.ckpt["learner"])
+        self.replay.load_member_state_dict(m.k, m.ckpt["replay"])
+        self.explore[m.k].load_state_dict(m.ckpt["exploration"])
+        self.gens[m.k][0].set_state(m.ckpt["explore_rng"])
+
+    def update(self, n: int, first: bool) -> tuple[list[list[float]], list[list[float]]]:
+        """n stacked updates on replay samples: each member's TD losses and max-Q, [K][n]."""
+        losses, max_qs = zip(*(self.learner.update(self.replay.sample()) for _ in range(n)))
+        if first and self.learner.compile_seconds is not None:
+            print(f"compiled the stacked update of {self.learner.members} members in "
+                  f"{self.learner.compile_seconds:.1f} s")
+        return torch.stack(losses).T.tolist(), torch.stack(max_qs).T.tolist()
+
+    def evaluate(self, m: Member, n: int, final: bool = False) -> dict[str, Any]:
+        self.eval_qnet.load_state_dict(member_state(self.learner.params, m.k))
+        return m.evaluator(n, m.c, final)
+
+    def save_last(self, m: Member) -> None:
+        checkpoint.save(m.run.last, {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]),
+                                     "learner": self.learner.member_state_dict(m.k),
+                                     "replay": self.replay.member_state_dict(m.k),
+                                     "exploration": self.explore[m.k].state_dict(),
+                                     "explore_rng": self.gens[m.k][0].get_state(), "counters": dict(m.c),
+                                     "logger": logger_state(self.cfg, m.logger), "started_at": m.meta["started_at"]})
+
+    def finish(self, m: Member) -> None:
+        """Member m's final evaluation, checkpoint and run.json."""
+        m.final = final_eval(m.cfg, lambda n, _c, final: self.evaluate(m, n, final), m.c, m.source)
+        self.save_last(m)
+        m.log.close()
+        m.run.finish(m.meta, m.final, m.c)
+        m.finished = True
+        print(finish_line(m.run, m.c, m.final))
+
+
 def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dict[int, Any]:
     """Train the seeds `train.seeds` as K members of one process: K x env.batch_size scenes in one batched
     simulator (member k's scenes are those of a single run with its seed), one stacked learner. Each member writes
@@ -288,90 +377,50 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
         return {}
     seed_everything(cfg.train.seeds[0], device)  # members draw from their own generators; this fixes the rest
     K, B = len(members), scenes(cfg.env)
-    env = build_env(cfg, 0, K * B, "batched")
-    specs = env_specs(env, cfg.env.action)
-    gens = [member_generators(m.seed, device) for m in members]
-    experts, init = member_experts(cfg, members, env, device)
-    learner = build_stacked_learner(cfg, env, [m.seed for m in members], device, cfg.algo.compile, init)
-    replay = StackedReplay(K, cfg.algo.buffer_size, cfg.algo.batch_size, [g[1] for g in gens], device)
-    action_spec = env.action_spec_unbatched.to(device)
-    explore = [build_exploration(m.cfg, action_spec, expert, device, g[0]) for m, (expert, _), g in
-               zip(members, experts, gens)]
-    eval_qnet = member_qnet(cfg, specs["observation_shape"], specs["n_actions"], 0, device)
-    greedy = make_greedy_policy(eval_qnet, action_spec)
-    envs = EvalEnvs("batched", cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend))
-    for m, (_, record) in zip(members, experts):
-        if m.ckpt is not None:
-            learner.load_member_state_dict(m.k, m.ckpt["learner"])
-            replay.load_member_state_dict(m.k, m.ckpt["replay"])
-            explore[m.k].load_state_dict(m.ckpt["exploration"])
-            gens[m.k][0].set_state(m.ckpt["explore_rng"])
-        start_member(cfg, m, record)
-        m.evaluator = Evaluator(greedy, m.logger, m.run, partial(member_payload, m, learner, specs, record), envs,
-                                build_video(m.cfg, EVAL_SEED))
-    env.base_env.set_seeds([m.seed if m.ckpt is None else resumed_stream_seed(m.seed, m.c["episodes"])
-                            for m in members])
-    collector = build_collector(cfg, env, StackedPolicy(learner, explore), K * B, 0, device)
-
-    def evaluate(m: Member, n: int, final: bool = False) -> dict[str, Any]:
-        eval_qnet.load_state_dict(member_state(learner.params, m.k))
-        return m.evaluator(n, m.c, final)
-
-    def save_last(m: Member) -> None:
-        checkpoint.save(m.run.last, {**member_payload(m, learner, specs, m.meta["transfer"]["expert"]),
-                                     "learner": learner.member_state_dict(m.k), "replay": replay.member_state_dict(m.k),
-                                     "exploration": explore[m.k].state_dict(), "explore_rng": gens[m.k][0].get_state(),
-                                     "counters": dict(m.c), "logger": logger_state(cfg, m.logger),
-                                     "started_at": m.meta["started_at"]})
-
+    job = MemberJob(cfg, members, device)
     bar = progress_bar(cfg, members[0].c)
-    for data in collector:
+    for data in job.collector:
         data = data.reshape(K, B)
         live = [m for m in members if not m.finished]
         for m in live:
             m.c["frames"] += B
-            explore[m.k].step(B)
-        replay.extend(member_batch(data, cfg.algo.bootstrap_timeouts))
+            job.explore[m.k].step(B)
+        job.replay.extend(member_batch(data, cfg.algo.bootstrap_timeouts))
+
         if live[0].c["frames"] >= cfg.algo.warmup_steps:
             t0 = time.perf_counter()
-            losses, max_qs = zip(*(learner.update(replay.sample()) for _ in range(cfg.algo.updates_per_step * B)))
-            losses, max_qs = torch.stack(losses).T.tolist(), torch.stack(max_qs).T.tolist()  # [K][updates]
-            if learner.compile_seconds is not None and live[0].c["updates"] == 0:
-                print(f"compiled the stacked update of {K} members in {learner.compile_seconds:.1f} s")
+            losses, max_qs = job.update(cfg.algo.updates_per_step * B, first=live[0].c["updates"] == 0)
             seconds = time.perf_counter() - t0
             for m in live:
                 m.c["updates"] += len(losses[m.k])
                 m.tracker.add_updates(losses[m.k], max_qs[m.k])
                 m.speed.update_seconds += seconds
+
         block = min(m.c["episodes"] for m in live) // cfg.train.checkpoint_every
         for m in live:
-            for row in m.tracker.finished(data[m.k], m.c, explore[m.k]):
+            for row in m.tracker.finished(data[m.k], m.c, job.explore[m.k]):
                 m.log.write(row)
                 log_episode(m.logger, row, m.c["frames"])
                 m.speed.log(m.logger, m.c["frames"], m.c["updates"])
                 if m.k == live[0].k:
                     bar.episode(row)
                 if cfg.train.eval_every and m.c["episodes"] % cfg.train.eval_every == 0:
-                    bar.write(f"seed {m.seed} " + eval_line(m.c["episodes"], evaluate(m, cfg.train.eval_episodes)))
+                    bar.write(f"seed {m.seed} " + eval_line(m.c["episodes"], job.evaluate(m, cfg.train.eval_episodes)))
             if budget_reached(m.cfg, m.c):
-                final = final_eval(m.cfg, lambda n, _c, final, m=m: evaluate(m, n, final), m.c, m.source)
-                save_last(m)
-                m.log.close()
-                m.run.finish(m.meta, final, m.c)
-                m.finished, m.final = True, final
-                print(finish_line(m.run, m.c, final))
+                job.finish(m)
         going = [m for m in members if not m.finished]
         if going and min(m.c["episodes"] for m in going) // cfg.train.checkpoint_every > block:
             for m in going:  # all at once, when the slowest passes a multiple: they resume from one point
                 m.c["wall_time"] = m.tracker.wall_time()
-                save_last(m)
-        bar.batch(B, live[0].speed.env_steps_per_s(live[0].c["frames"]) * K, explore[live[0].k].eps,
+                job.save_last(m)
+        bar.batch(B, live[0].speed.env_steps_per_s(live[0].c["frames"]) * K, job.explore[live[0].k].eps,
                   bool(data["next", "done"].any()))
         if all(m.finished for m in members):
             break
+
     bar.close()
-    collector.shutdown()
-    envs.close()
+    job.collector.shutdown()
+    job.envs.close()
     return {m.seed: m.final for m in members}
 
 
@@ -406,14 +455,6 @@ def member_payload(m: Member, learner, specs: dict, expert_record: dict | None) 
     """What a member's checkpoints share with a single run's: config, specs, its Q-net, its expert."""
     return {"config": m.meta["config"], "specs": specs, "qnet": member_state(learner.params, m.k),
             "expert": expert_record}
-
-
-def member_batch(data, bootstrap_timeouts: bool) -> dict[str, torch.Tensor]:
-    """[K, B] collector transitions as the stacked replay's columns."""
-    nxt = data["next"]
-    terminated = nxt["terminated"] if bootstrap_timeouts else nxt["done"]
-    return {"observation": data["observation"], "action": data["action"], "next_observation": nxt["observation"],
-            "reward": nxt["reward"].squeeze(-1), "terminated": terminated.squeeze(-1).float()}
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")

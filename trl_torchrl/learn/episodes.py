@@ -11,12 +11,14 @@ import numpy as np
 from tensordict import TensorDictBase
 from torchrl.record.loggers import Logger
 
+from trl_torchrl.evaluation import episode_metrics
 from trl_torchrl.modules import RULES
 
 
 class EpisodeTracker:
     """Accumulates each trajectory's speed and rule counts over collector batches (by the collector's `traj_ids`),
-    and the TD loss / max-Q of the updates since an episode last ended; yields a row when an episode finishes."""
+    and the TD loss / max-Q of the updates since an episode last ended; yields a row when an episode finishes: its
+    `episode_metrics` (the record evaluations keep) and the training's own columns."""
 
     def __init__(self, wall_time: float = 0.0) -> None:
         self._acc: dict[int, dict] = defaultdict(lambda: {"speed": 0.0, "rules": np.zeros(3)})
@@ -50,10 +52,10 @@ class EpisodeTracker:
             length = int(nxt["step_count"][w])
             episode = self._acc.pop(traj)
             rules = episode["rules"] / max(episode["rules"].sum(), 1)
-            yield {"episode": counters["episodes"], "frames": counters["frames"],
-                   "return": float(nxt["episode_reward"][w]), "length": length, "distance": float(nxt["distance"][w]),
-                   "speed": episode["speed"] / length, "crashed": int(nxt["crashed"][w]),
-                   "arrived": int(nxt["arrived"][w]), "success": int(nxt["success"][w]), "epsilon": exploration.eps,
+            metrics = episode_metrics(total_reward=nxt["episode_reward"][w], length=length,
+                                      mean_speed=episode["speed"] / length, distance=nxt["distance"][w],
+                                      crashed=nxt["crashed"][w], arrived=nxt["arrived"][w], success=nxt["success"][w])
+            yield {"episode": counters["episodes"], "frames": counters["frames"], **metrics, "epsilon": exploration.eps,
                    "p_expert": exploration.p_expert, **{f"frac_{RULES[k]}": float(rules[k]) for k in RULES},
                    "td_loss": means["loss"], "max_q": means["max_q"], "wall_time": self.wall_time()}
 

@@ -56,3 +56,12 @@ class StackedReplay:
         for n, v in stored.items():
             self.storage[n][k, :self.size] = v.to(self.device)
         self.generators[k].set_state(state["generator"])
+
+
+def member_batch(data, bootstrap_timeouts: bool) -> dict[str, torch.Tensor]:
+    """[K, B] collector transitions as the stacked replay's columns (without `bootstrap_timeouts`, time-outs are
+    terminal too)."""
+    nxt = data["next"]
+    terminated = nxt["terminated"] if bootstrap_timeouts else nxt["done"]
+    return {"observation": data["observation"], "action": data["action"], "next_observation": nxt["observation"],
+            "reward": nxt["reward"].squeeze(-1), "terminated": terminated.squeeze(-1).float()}

@@ -3,11 +3,17 @@ target update."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 from torchrl.objectives import DQNLoss
 from torchrl.objectives.utils import TargetNetUpdater
+
+MAX_Q_EVERY = 8  # updates between mean-max-Q samples (logged per episode, as train/max_q)
+REPLAY_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
+               ("next", "terminated")]
 
 
 def dqn_update(buffer: ReplayBuffer, loss: DQNLoss, optim: torch.optim.Optimizer, updater: TargetNetUpdater,
@@ -21,3 +27,34 @@ def dqn_update(buffer: ReplayBuffer, loss: DQNLoss, optim: torch.optim.Optimizer
     optim.step()
     updater.step()
     return loss_td["loss"].detach(), sample
+
+
+def replay_batch(data: TensorDictBase, bootstrap_timeouts: bool) -> TensorDictBase:
+    """The columns of collector transitions the replay keeps. The loss bootstraps unless terminated: without
+    `bootstrap_timeouts`, time-outs are made terminal too."""
+    batch = data.select(*REPLAY_KEYS)
+    if not bootstrap_timeouts:
+        batch.set(("next", "terminated"), batch.get(("next", "done")).clone())
+    return batch
+
+
+class Learner:
+    """A single run's Q-net, DQN loss, Adam, target updater and replay buffer. `update(n, counters)` takes n gradient
+    steps, counting them in `counters["updates"]`, and returns their TD losses and, every MAX_Q_EVERY-th update, the
+    sample's mean max-Q (a second forward pass: a sample of the updates is enough)."""
+
+    def __init__(self, qnet: torch.nn.Module, loss: DQNLoss, optim: torch.optim.Optimizer, updater: TargetNetUpdater,
+                 buffer: ReplayBuffer, grad_clip: float) -> None:
+        self.qnet, self.loss, self.optim, self.updater, self.buffer = qnet, loss, optim, updater, buffer
+        self.grad_clip = grad_clip
+
+    def update(self, n: int, counters: dict[str, Any]) -> tuple[list[float], list[float]]:
+        losses, max_q = [], []
+        for _ in range(n):
+            td_loss, sample = dqn_update(self.buffer, self.loss, self.optim, self.updater, self.grad_clip)
+            counters["updates"] += 1
+            losses.append(td_loss.item())
+            if counters["updates"] % MAX_Q_EVERY == 0:
+                with torch.no_grad():
+                    max_q.append(self.qnet(sample.select("observation"))["action_value"].max(-1)[0].mean().item())
+        return losses, max_q

@@ -16,9 +16,10 @@ def test_installed_wheel_lists_the_config_groups(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-q",
                     "-w", str(tmp_path / "dist")], check=True, capture_output=True)
     wheel = next((tmp_path / "dist").glob("trl_torchrl-*.whl"))
-    venv.create(tmp_path / "venv", with_pip=True)
+    venv.create(tmp_path / "venv")  # without pip: this interpreter's pip installs into it (--python)
     python = tmp_path / "venv" / "bin" / "python"
-    subprocess.run([python, "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True, capture_output=True)
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", str(wheel)],
+                   check=True, capture_output=True)
     # The dependencies come from this interpreter's site-packages (a venv's or the system's; system_site_packages
     # would see only the base interpreter's). A .pth appends them after the inner venv's own site-packages, so the
     # wheel's copy is found first, and its lines are plain paths: the editable install's finder there never runs.
@@ -33,12 +34,12 @@ def test_installed_wheel_lists_the_config_groups(tmp_path):
                          cwd=tmp_path, check=True)
     assert "task: left, right, straight" in out.stdout and "transfer: default" in out.stdout
     assert "experiment: paper_training, paper_transfer, tl_vs_scratch" in out.stdout
-    # Every subpackage of the checkout is in the wheel (the package list in pyproject.toml is explicit).
+    # Every subpackage of the checkout is in the wheel (the package list in pyproject.toml is explicit), and the
+    # configs are the packaged copy, not the checkout's conf/.
     init_files = (REPO / "trl_torchrl").glob("**/__init__.py")
     subpackages = sorted(".".join(p.parent.relative_to(REPO).parts) for p in init_files)
-    code = f"import importlib; [importlib.import_module(m) for m in {subpackages}]"
+    code = (f"import importlib; [importlib.import_module(m) for m in {subpackages}]; "
+            "import trl_torchrl.train as t; print(t.CONFIG_PATH)")
     imported = subprocess.run([python, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=False)
     assert imported.returncode == 0, imported.stderr[-2000:]
-    where = subprocess.run([python, "-c", "import trl_torchrl.train as t; print(t.CONFIG_PATH)"],
-                           capture_output=True, text=True, cwd=tmp_path, check=True).stdout
-    assert str(tmp_path / "venv") in where  # the packaged copy, not the checkout's conf/
+    assert str(tmp_path / "venv") in imported.stdout

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import torch
-from conftest import SCENES, TINY, cli, rows, train, train_cli
+from conftest import TINY, cli, rows, train, train_cli
 
 FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",
          ".hydra/config.yaml", "logs"]
@@ -50,8 +50,8 @@ def test_two_seeded_runs_are_identical_and_seeds_differ(tmp_path):
 
 
 def test_stop_and_resume_equals_an_uninterrupted_run(tmp_path):
-    # one scene: the resumed run replays the scenes it would have had (with more, episodes in flight are dropped)
-    six = ["train.episodes=6", "env.batch_size=1", "train.checkpoint_every=3", "train.eval_every=0"]
+    # highway-env, one worker: the resumed run replays the scenes it would have had
+    six = ["train.episodes=6", "env.backend=highway", "train.checkpoint_every=3", "train.eval_every=0"]
     assert train(tmp_path, "run_name=full", *six).returncode == 0
     assert train(tmp_path, "run_name=split", *six[1:], "train.episodes=3").returncode == 0
     out = train(tmp_path, "run_name=split", *six, "train.resume=true")
@@ -111,7 +111,7 @@ def test_terminal_timeouts_reach_the_replay_buffer(tmp_path):
     from torchrl.data import LazyTensorStorage, ReplayBuffer
 
     def stored(name, *overrides):
-        out = train(tmp_path, f"run_name={name}", "env.duration=3", "train.eval_backend=batched", *overrides)
+        out = train(tmp_path, f"run_name={name}", "env.backend=highway", "env.duration=3", *overrides)
         assert out.returncode == 0, out.stderr[-2000:]
         buffer = ReplayBuffer(storage=LazyTensorStorage(15000))
         buffer.load_state_dict(torch.load(tmp_path / name / "checkpoints/last.pt", weights_only=False)["buffer"])
@@ -153,7 +153,15 @@ def composed(tmp_path, *overrides: str):
     from trl_torchrl.train import CONFIG_PATH
 
     with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
-        return compose("config", overrides=[f"runs_dir={tmp_path}", *TINY, SCENES, *overrides])
+        return compose("config", overrides=[f"runs_dir={tmp_path}", *TINY, "env.backend=highway", *overrides])
+
+
+def collect(s, n: int) -> None:
+    """n transitions of the run's collector (one highway-env worker) into its replay buffer."""
+    for i, data in enumerate(s.collector, 1):
+        s.learner.buffer.extend(data.reshape(-1).select("observation", "action", "next"))
+        if i == n:
+            return
 
 
 def test_replay_batch_makes_time_outs_terminal_unless_they_bootstrap():
@@ -178,9 +186,7 @@ def test_learner_counts_its_updates_and_samples_max_q(tmp_path):
     from trl_torchrl.runs import RunDir
 
     s = build_single(composed(tmp_path), RunDir(tmp_path / "run"), None, torch.device("cpu"))
-    for data in s.collector:
-        s.learner.buffer.extend(data.reshape(-1).select("observation", "action", "next"))
-        break
+    collect(s, 4)
     before = {k: v.clone() for k, v in s.learner.qnet.state_dict().items()}
     counters = {"updates": 5}
     losses, max_q = s.learner.update(2 * MAX_Q_EVERY, counters)
@@ -198,9 +204,7 @@ def test_build_single_restores_what_save_last_wrote(tmp_path):
     cfg, run, cpu = composed(tmp_path), RunDir(tmp_path / "run"), torch.device("cpu")
     s = build_single(cfg, run, None, cpu)
     assert s.c["frames"] == s.c["updates"] == s.c["episodes"] == 0 and len(s.learner.buffer) == 0
-    for data in s.collector:
-        s.learner.buffer.extend(data.reshape(-1).select("observation", "action", "next"))
-        break
+    collect(s, 4)
     s.learner.update(3, s.c)
     s.exploration.step(40)
     s.c.update(frames=4, episodes=2)

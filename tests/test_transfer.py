@@ -15,7 +15,9 @@ from trl_torchrl.checkpoint import sha256
 def test_transfer_run_uses_the_expert_and_records_it(expert_runs, tmp_path):
     runs = tmp_path / "runs"
     shutil.copytree(expert_runs, runs)
-    out = train(runs, "task=left", "transfer.source=straight", "transfer.steps=8", "transfer.beta0=1.0")
+    # one scene: the 8 steps of the schedule are the first episodes' 8 decisions
+    out = train(runs, "task=left", "transfer.source=straight", "transfer.steps=8", "transfer.beta0=1.0",
+                "env.batch_size=1")
     assert out.returncode == 0, out.stderr
     run = runs / "left_dueling_tl-straight_seed0"
     episodes = rows(run / "episodes.csv")
@@ -33,8 +35,9 @@ def test_transfer_run_uses_the_expert_and_records_it(expert_runs, tmp_path):
 def test_transfer_resume_keeps_the_schedule(expert_runs, tmp_path):
     runs = tmp_path / "runs"
     shutil.copytree(expert_runs, runs)
+    # highway-env, one worker: the resumed run replays the scenes it would have had
     common = ["task=left", "transfer.source=straight", "transfer.steps=40", "train.eval_every=0",
-              "train.checkpoint_every=2"]
+              "train.checkpoint_every=2", "env.backend=highway"]
     assert train(runs, "run_name=full", *common).returncode == 0
     assert train(runs, "run_name=split", *common, "train.episodes=2").returncode == 0
     out = train(runs, "run_name=split", *common, "train.resume=true")

@@ -168,7 +168,8 @@ def _front_vehicle(lanes: Lanes, st: State, coords: geo.Coords, lane_ids: torch.
         else:
             s_j, r_j = coords.pairwise(ids) if rows is None else coords.column(ids, rows)  # [B, N, N] / [P, N]
         length = lanes.length[ids].unsqueeze(-1)
-        on = (r_j.abs() <= geo.LANE_WIDTH / 2 + 1.0) & (s_j >= -geo.VEHICLE_LENGTH) & (s_j < length + geo.VEHICLE_LENGTH)
+        on = ((r_j.abs() <= geo.LANE_WIDTH / 2 + 1.0) & (s_j >= -geo.VEHICLE_LENGTH)
+              & (s_j < length + geo.VEHICLE_LENGTH))
         if e == 0:
             s_v, matched = s_j, on
             continue

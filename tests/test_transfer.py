@@ -15,9 +15,9 @@ from trl_torchrl.checkpoint import sha256
 def test_transfer_run_uses_the_expert_and_records_it(expert_runs, tmp_path):
     runs = tmp_path / "runs"
     shutil.copytree(expert_runs, runs)
-    # one scene: the 8 steps of the schedule are the first episodes' 8 decisions
+    # highway-env, one worker: the 8 steps of the schedule are the first episodes' 8 decisions
     out = train(runs, "task=left", "transfer.source=straight", "transfer.steps=8", "transfer.beta0=1.0",
-                "env.batch_size=1")
+                "env.backend=highway")
     assert out.returncode == 0, out.stderr
     run = runs / "left_dueling_tl-straight_seed0"
     episodes = rows(run / "episodes.csv")

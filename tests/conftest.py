@@ -17,13 +17,14 @@ REPO = Path(__file__).resolve().parents[1]
 # A few short episodes: 5 s scenes, updates from the 8th step, evaluation on 2 scenes.
 TINY = ["train.episodes=4", "env.duration=5", "algo.warmup_steps=8", "train.eval_every=2", "train.eval_episodes=2",
         "train.final_eval_episodes=2", "train.checkpoint_every=2", "train.progress=false", "algo.batch_size=16"]
-# The batched backend (the default) with 4 scenes: a few episodes per collector batch, not 64.
-SCENES = "env.batch_size=4"
+# The batched backend (the default) with 4 scenes: a few episodes per collector batch, not 64; its stacked learner
+# eager (compiling outlasts these runs; test_members tests the compiled update).
+SCENES = ["env.batch_size=4", "algo.compile=false"]
 
 
 def tiny_args(overrides: tuple[str, ...]) -> list[str]:
     """TINY for a run with these overrides: 4 scenes, unless it runs highway-env (which batches by env.num_workers)."""
-    return [*TINY, *([] if "env.backend=highway" in overrides else [SCENES])]
+    return [*TINY, *([] if "env.backend=highway" in overrides else SCENES)]
 
 
 def cli(module: str, *args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:

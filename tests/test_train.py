@@ -28,7 +28,8 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
             "frac_expert", "frac_random", "frac_student"} <= set(episodes[0])
     assert any(float(r["td_loss"]) > 0 for r in episodes[1:])  # updates ran and were logged
     last = torch.load(run / "checkpoints/last.pt", weights_only=False)
-    assert {"qnet", "loss", "optimizer", "buffer", "exploration", "counters", "rng", "config"} <= set(last)
+    # the batched backend trains one seed as the one-member case of the stacked learner
+    assert {"qnet", "learner", "replay", "exploration", "explore_rng", "counters", "config"} <= set(last)
     assert (run / "logs" / run.name / "scalars" / "train").is_dir()  # TorchRL CSVLogger scalars
 
 

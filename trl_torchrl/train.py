@@ -45,7 +45,8 @@ from trl_torchrl.learn.update import Learner, replay_batch
 from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
-from trl_torchrl.runs import ExpertError, RunDir, member_run_name, plan, register_resolvers, resumed_stream_seed
+from trl_torchrl.runs import (ExpertError, RunDir, member_run_name, plan, read_eval, register_resolvers,
+                              resumed_stream_seed)
 from trl_torchrl.transfer import env_specs
 
 register_resolvers()
@@ -198,10 +199,14 @@ def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.
 # -- the loop -----------------------------------------------------------------------------------------------------
 def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, Any]:
     """Train one run into `run_dir` (or, with `train.seeds`, K runs beside it). In a sweep (`in_sweep`), a run
-    stopped part-way resumes by itself, so that running a stopped sweep again continues it."""
+    stopped part-way resumes by itself, so that running a stopped sweep again continues it. On the batched backend
+    one seed is the one-member case of the stacked learner; this loop, through TorchRL's loss, replay buffer and
+    target updater, trains in highway-env."""
     validate(cfg)
     if cfg.train.seeds:
         return train_members(cfg, run_dir, in_sweep)
+    if cfg.env.backend == "batched":
+        return train_members(cfg, run_dir, in_sweep).get(cfg.seed) or read_eval(run_dir)  # {}: finished before
     device = resolve_device(cfg.device)
     run = RunDir(run_dir)
     todo = single_plan(cfg, run, in_sweep, device)
@@ -273,6 +278,11 @@ class Member:
     final: dict | None = None
 
 
+def job_seeds(cfg: DictConfig) -> list[int]:
+    """The seeds a job trains as members: `train.seeds`, or `seed` alone."""
+    return list(cfg.train.seeds or [cfg.seed])
+
+
 def member_config(cfg: DictConfig, seed: int) -> DictConfig:
     """The config a single run with `seed` would have (train.seeds kept: it says how the run was made)."""
     mcfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
@@ -283,11 +293,12 @@ def member_config(cfg: DictConfig, seed: int) -> DictConfig:
 def member_runs(cfg: DictConfig, job_dir: Path, in_sweep: bool, device: torch.device) -> list[Member]:
     """The members still to train (finished ones are skipped), each with its plan."""
     members = []
-    for seed in cfg.train.seeds:
+    for seed in job_seeds(cfg):
         mcfg = member_config(cfg, seed)
         t = cfg.transfer
-        run = RunDir(job_dir.parent / member_run_name(cfg.run_name, cfg.task.name, cfg.algo.name, t.source,
-                                                       t.checkpoint, t.init, seed))
+        run = RunDir(job_dir if not cfg.train.seeds else  # one seed: the run's own directory
+                     job_dir.parent / member_run_name(cfg.run_name, cfg.task.name, cfg.algo.name, t.source,
+                                                      t.checkpoint, t.init, seed))
         todo = plan(run, OmegaConf.to_container(mcfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
         if todo.ckpt is not None and "learner" not in todo.ckpt:
             raise ConfigError(f"{run.path} holds a single run: resume it without train.seeds (seed={seed})")
@@ -375,7 +386,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
     members = member_runs(cfg, job_dir, in_sweep, device)
     if not members:
         return {}
-    seed_everything(cfg.train.seeds[0], device)  # members draw from their own generators; this fixes the rest
+    seed_everything(job_seeds(cfg)[0], device)  # members draw from their own generators; this fixes the rest
     K, B = len(members), scenes(cfg.env)
     job = MemberJob(cfg, members, device)
     bar = progress_bar(cfg, members[0].c)

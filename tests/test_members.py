@@ -205,10 +205,6 @@ def test_bad_member_inputs(tmp_path):
         train(composed(f"runs_dir={tmp_path}", "env.backend=highway", "train.seeds=[0,1]"), tmp_path / "job")
     with pytest.raises(ConfigError, match="more than once"):
         train(composed(f"runs_dir={tmp_path}", "train.seeds=[0,0]", *SMALL), tmp_path / "job")
-    runs = tmp_path / "single_first"  # a single run where a member would go
-    train(composed(f"runs_dir={runs}", *SMALL), runs / "left_dueling_scratch_seed0")
-    with pytest.raises(ConfigError, match="single run"):
-        run_members(runs, [0, 1], "train.episodes=48", "train.resume=true")
 
 
 def test_member_state_round_trips():

@@ -112,12 +112,8 @@ def finish_line(run: RunDir, c: dict[str, Any], final: dict[str, Any]) -> str:
 
 
 def single_plan(cfg: DictConfig, run: RunDir, in_sweep: bool, device: torch.device):
-    """The run directory's plan for a single run (a member's directory resumes only as a member)."""
-    todo = plan(run, OmegaConf.to_container(cfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
-    if todo.ckpt is not None and "learner" in todo.ckpt:
-        raise ConfigError(f"{run.path} was trained as a member of train.seeds={todo.ckpt['config']['train']['seeds']}"
-                          ": resume it with those train.seeds")
-    return todo
+    """The run directory's plan for a single (highway-env) run."""
+    return plan(run, OmegaConf.to_container(cfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
 
 
 def restore_single(cfg: DictConfig, ckpt: dict, ckpts: Checkpointer, updater, env, c: dict, workers: int) -> int:
@@ -300,8 +296,6 @@ def member_runs(cfg: DictConfig, job_dir: Path, in_sweep: bool, device: torch.de
                      job_dir.parent / member_run_name(cfg.run_name, cfg.task.name, cfg.algo.name, t.source,
                                                       t.checkpoint, t.init, seed))
         todo = plan(run, OmegaConf.to_container(mcfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
-        if todo.ckpt is not None and "learner" not in todo.ckpt:
-            raise ConfigError(f"{run.path} holds a single run: resume it without train.seeds (seed={seed})")
         if todo.action != "skip":
             members.append(Member(len(members), seed, mcfg, run, todo.ckpt))
     resumed = {m.ckpt["counters"]["frames"] if m.ckpt else 0 for m in members}

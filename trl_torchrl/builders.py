@@ -141,6 +141,16 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
                       **kwargs)
 
 
+def close_logger(logger: Logger) -> None:
+    """Flush and close a finished run's logger: a W&B run is finished (its files, media included, written) and a
+    TensorBoard writer closed; CSV writes as it goes."""
+    experiment = getattr(logger, "experiment", None)
+    if hasattr(experiment, "finish"):  # wandb.Run
+        experiment.finish()
+    elif hasattr(experiment, "close"):  # SummaryWriter
+        experiment.close()
+
+
 def build_video(cfg: DictConfig, seed: int) -> EvalVideo | None:
     """The evaluator's video: one greedy episode in highway-env, on the scene stream `seed`, in the run's env;
     None when train.video_every is 0."""

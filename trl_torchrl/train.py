@@ -32,8 +32,8 @@ from torchrl.objectives import HardUpdate
 
 from trl_torchrl import checkpoint
 from trl_torchrl.builders import (build_buffer, build_collector, build_env, build_expert, build_exploration,
-                                  build_logger, build_loss, build_policy, build_video, check_init, logger_state,
-                                  resolve_device)
+                                  build_logger, build_loss, build_policy, build_video, check_init, close_logger,
+                                  logger_state, resolve_device)
 from trl_torchrl.config import ConfigError, register, scenes, validate
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
@@ -248,6 +248,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     s.save_last()
     s.episode_log.close()
     run.finish(s.meta, final, c)
+    close_logger(s.logger)
     envs.close()
     print(finish_line(run, c, final))
     return final
@@ -368,6 +369,7 @@ class MemberJob:
         self.save_last(m)
         m.log.close()
         m.run.finish(m.meta, m.final, m.c)
+        close_logger(m.logger)
         m.finished = True
         print(finish_line(m.run, m.c, m.final))
 

@@ -68,3 +68,17 @@ def test_evaluate_zoo_without_agents_names_the_fix(tmp_path, monkeypatch, capsys
     with pytest.raises(SystemExit):
         evaluate.main(["--zoo"])
     assert "python -m trl_torchrl.reproduce --publish-zoo" in capsys.readouterr().err
+
+
+def test_the_package_ships_the_study_agents():
+    """The zoo the package installs: one seed-0 agent per task and algo of the default recipe, each small, loading
+    and describing its own run."""
+    shipped = zoo.entries()
+    assert {(e["task"], e["algo"]) for e in shipped if e["recipe"] == "attention"} == {
+        (t, a) for t in ("left", "straight", "right") for a in ("dqn", "dueling")}
+    for entry in shipped:
+        path = zoo.ZOO_DIR / entry["file"]
+        assert path.stat().st_size < 1_000_000 and entry["seed"] == 0
+        ckpt = checkpoint.load(path)
+        assert (ckpt["config"]["task"]["name"], ckpt["config"]["algo"]["name"]) == (entry["task"], entry["algo"])
+        assert 0 <= entry["eval"]["success_rate"] <= 1 and entry["eval"]["episodes"] == 200

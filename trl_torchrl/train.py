@@ -165,12 +165,10 @@ class SingleRun:
 def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.device) -> SingleRun:
     """A single run's components from its config (builders.py), restored from `ckpt` when it resumes, with its run
     directory started. The order of construction is part of a seeded run: each may draw from the global RNG."""
-    # scenes stepped per collector batch: highway-env processes, or the batched backend's batch; the expert's spec
-    # check runs in highway-env, the reference
-    workers = scenes(cfg.env) if cfg.env.backend == "batched" else cfg.env.num_workers
+    workers = cfg.env.num_workers  # highway-env processes stepped per collector batch
     eval_env = build_env(cfg, EVAL_SEED, 1)
     asynchronous = cfg.env.collector == "async"
-    env = eval_env if asynchronous else build_env(cfg, cfg.seed, workers, cfg.env.backend)  # async: specs only
+    env = eval_env if asynchronous else build_env(cfg, cfg.seed, workers)  # async: specs only
     expert, expert_record = build_expert(cfg, eval_env, device)
     qnet, greedy, exploration, policy = build_policy(cfg, env, expert, expert_record, device)
     loss, updater = build_loss(cfg, greedy, env)
@@ -211,7 +209,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     seed_everything(cfg.seed, device)
     s = build_single(cfg, run, todo.ckpt, device)
     c, exploration, learner = s.c, s.exploration, s.learner
-    envs = EvalEnvs(cfg.env.backend, cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend),
+    envs = EvalEnvs("highway", cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend),
                     s.eval_env)
     evaluator = Evaluator(s.greedy, s.logger, run, s.best_payload, envs, build_video(cfg, EVAL_SEED))
     tracker, speed, bar = EpisodeTracker(c["wall_time"]), Speed(c["frames"], c["updates"]), progress_bar(cfg, c)

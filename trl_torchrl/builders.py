@@ -52,22 +52,21 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
     try:
         path = find_expert(t.experts_dir or cfg.runs_dir, t.source, cfg.algo.name, cfg.seed if seed is None else seed)
     except ExpertError:
-        if t.experts_dir:  # a named experts directory never falls back
+        path = None if t.experts_dir else zoo_expert(cfg)  # a named experts directory never falls back
+        if path is None:
             raise
-        path = zoo_expert(cfg)
     return load_expert(path, env, cfg.env.action, device)
 
 
 _announced: set[Path] = set()
 
 
-def zoo_expert(cfg: DictConfig) -> Path:
+def zoo_expert(cfg: DictConfig) -> Path | None:
     """The shipped agent of transfer.source with the student's algo and recipe, said in one line (once per process);
-    find_expert's error where the zoo has none."""
-    recipe = recipe_of(OmegaConf.to_container(cfg, resolve=True))
-    found = zoo.lookup(cfg.transfer.source, cfg.algo.name, recipe)
+    None where the zoo has none."""
+    found = zoo.lookup(cfg.transfer.source, cfg.algo.name, recipe_of(OmegaConf.to_container(cfg, resolve=True)))
     if found is None:
-        find_expert(cfg.runs_dir, cfg.transfer.source, cfg.algo.name)  # raises its error, which names the fix
+        return None
     path, entry = found
     if path not in _announced:
         _announced.add(path)

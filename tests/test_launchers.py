@@ -94,7 +94,7 @@ def test_ray_sweep_runs_its_jobs_on_the_cluster(ray_head, tmp_path):
 def test_ray_worker_reports_a_missing_expert(ray_head, tmp_path):
     address, driver_env = ray_head
     out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address={address}", f"runs_dir={tmp_path}",
-                  "transfer.source=straight", *TINY, *SCENES, "seed=0", env=driver_env, timeout=180)
+                  "transfer.source=straight", "transfer.zoo=false", *TINY, *SCENES, "seed=0", env=driver_env, timeout=180)
     assert out.returncode != 0
     assert f"no finished dueling run of task 'straight' under {tmp_path}" in out.stderr
 

@@ -112,8 +112,8 @@ def test_stopped_sweep_job_resumes(tmp_path):
 
 
 def test_failed_job_does_not_stop_its_siblings(tmp_path):
-    # No experts exist, so the transfer job fails; the from-scratch job beside it still finishes.
-    out = sweep(tmp_path, "task=right", "algo=dqn", "transfer.source=null,straight")
+    # No experts exist (nor the zoo's), so the transfer job fails; the from-scratch job beside it still finishes.
+    out = sweep(tmp_path, "task=right", "algo=dqn", "transfer.source=null,straight", "transfer.zoo=false")
     assert out.returncode != 0
     assert "no finished dqn run of task 'straight'" in out.stderr
     _finished(tmp_path / "right_dqn_scratch_seed0")

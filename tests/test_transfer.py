@@ -46,7 +46,7 @@ def test_transfer_resume_keeps_the_schedule(expert_runs, tmp_path):
 
 
 def test_missing_source_prints_the_command_that_trains_it(expert_runs):
-    out = train(expert_runs, "task=left", "transfer.source=right", "run_name=nope")
+    out = train(expert_runs, "task=left", "transfer.source=right", "transfer.zoo=false", "run_name=nope")
     assert out.returncode == 2
     assert "train the expert there first (`python -m trl_torchrl.train task=right algo=dueling" in out.stderr
     assert not (expert_runs / "nope").exists() or not (expert_runs / "nope" / "episodes.csv").exists()

@@ -17,7 +17,7 @@ EVAL = {"success_rate": 0.5, "collision_rate": 0.5, "return": 1.0, "episodes": 2
 @pytest.fixture
 def tiny_zoo(expert_runs, tmp_path, monkeypatch):
     """The dueling expert of `straight` published into a zoo of its own, which the package then uses."""
-    run_dir = next(d for d, m in finished_runs(expert_runs) if m["algo"] == "dueling")
+    run_dir = next(d for d, m in finished_runs(expert_runs) if (m["task"], m["algo"]) == ("straight", "dueling"))
     monkeypatch.setattr(zoo, "ZOO_DIR", tmp_path / "zoo")
     zoo.publish(run_dir, EVAL)
     return tmp_path / "zoo"
@@ -53,6 +53,8 @@ def test_no_fallback_without_a_zoo_agent_or_with_a_named_experts_dir(tiny_zoo, e
     out = train(tmp_path / "fresh", "task=left", "transfer.source=straight", f"transfer.experts_dir={tmp_path}/none")
     assert out.returncode == 2 and "no finished dueling run of task 'straight'" in out.stderr
     assert "zoo" not in out.stdout
+    out = train(tmp_path / "fresh", "task=left", "transfer.source=straight", "transfer.zoo=false")
+    assert out.returncode == 2 and "no finished dueling run of task 'straight'" in out.stderr
 
 
 def test_evaluate_zoo_lists_and_evaluates(tiny_zoo, tmp_path, capsys):

@@ -52,7 +52,7 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
     try:
         path = find_expert(t.experts_dir or cfg.runs_dir, t.source, cfg.algo.name, cfg.seed if seed is None else seed)
     except ExpertError:
-        path = None if t.experts_dir else zoo_expert(cfg)  # a named experts directory never falls back
+        path = zoo_expert(cfg) if t.zoo and not t.experts_dir else None  # a named experts dir never falls back
         if path is None:
             raise
     return load_expert(path, env, cfg.env.action, device)

@@ -81,6 +81,7 @@ class TransferConfig:
     source: str | None = None  # source task whose expert guides learning (null: no transfer)
     checkpoint: str | None = None  # explicit expert checkpoint (overrides the lookup by source)
     experts_dir: str | None = None  # where the lookup by source searches (null: runs_dir); a shared path on clusters
+    zoo: bool = True  # no run of transfer.source in runs_dir: fall back to the package zoo's agent (false: an error)
     init: str = "scratch"  # scratch: fresh student weights; expert: start from the expert's weights
     beta0: float = 0.8  # initial transfer belief (p1 at t = 0, eq. 13)
     steps: int = 3000  # T_tran: env steps over which p1 decays to 0

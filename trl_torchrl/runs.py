@@ -205,7 +205,7 @@ def differing_settings(saved: dict[str, Any], now: dict[str, Any], budget: bool 
     often it logs or evaluates and which other seeds shared its process do not count. Keys the saved config lacks
     (fields added to the schema since, at their defaults) do not count either, so runs stay valid across versions."""
     keys = ["task", "algo", "env", "seed", "transfer"] + (["train"] if budget else [])
-    ignore = {"transfer": {"experts_dir"}, "train": set(now.get("train", {})) - {"episodes", "frames"},
+    ignore = {"transfer": {"experts_dir", "zoo"}, "train": set(now.get("train", {})) - {"episodes", "frames"},
               "algo": {"compile"}}
 
     def same(old: Any, new: Any, skip: set = frozenset()) -> bool:

@@ -11,3 +11,4 @@ init: scratch
 beta0: 0.8
 steps: 3000
 experts_dir: null  # where transfer.source is looked up (null: runs_dir)
+zoo: true  # no run of the source under runs_dir: use the shipped zoo's agent (false: stop with an error)

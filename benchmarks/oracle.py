@@ -55,6 +55,15 @@ def play_out(planner: Simulator, start: State, family: list[tuple[int, int]], st
     return {k: v.view(n_plans, n) for k, v in (("success", success), ("crashed", crashed), ("return", ret))}
 
 
+def best_actions(planner: Simulator, start: State, family: list[tuple[int, int]], steps: int) -> torch.Tensor:
+    """The first action of each scene's best plan from `start` (success first, then no collision, then return)."""
+    outcome = play_out(planner, start, family, steps)
+    score = 100.0 * outcome["success"] + 10.0 * ~outcome["crashed"] + outcome["return"]
+    best = score.argmax(0)  # ties go to the earlier plan: accelerate first, then the shortest wait
+    w, k = torch.tensor([p[0] for p in family])[best], torch.tensor([p[1] for p in family])[best]
+    return torch.where(k > 0, w, ACCELERATE)
+
+
 def run(task: str, episodes: int, wait: int) -> dict:
     env = BatchedIntersectionEnv(task, batch_size=episodes, seed=EVAL_SEED)
     env.reset()
@@ -66,11 +75,7 @@ def run(task: str, episodes: int, wait: int) -> dict:
     success, crashed = torch.zeros_like(finished), torch.zeros_like(finished)
     t0 = time.perf_counter()
     for t in range(horizon):
-        outcome = play_out(planner, sim.state, family, horizon - t)
-        score = 100.0 * outcome["success"] + 10.0 * ~outcome["crashed"] + outcome["return"]
-        best = score.argmax(0)  # ties go to the earlier plan: accelerate first, then the shortest wait
-        w, k = torch.tensor([p[0] for p in family])[best], torch.tensor([p[1] for p in family])[best]
-        out = sim.step(torch.where(k > 0, w, ACCELERATE))
+        out = sim.step(best_actions(planner, sim.state, family, horizon - t))
         ended = ~finished & (out["terminated"] | out["truncated"])
         success |= ended & out["success"]
         crashed |= ended & out["crashed"]

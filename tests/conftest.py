@@ -70,6 +70,24 @@ def train(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.Comp
     return subprocess.CompletedProcess(["trl_torchrl.train", *args], code, out.getvalue(), err.getvalue())
 
 
+# Run with pytest-xdist (`-n 2 --dist loadgroup`): the tests of a costly module- or session-scoped fixture share one
+# worker, so it is built once, not once per worker.
+SHARED_FIXTURES = ("tiny_sweep", "ray_head", "expert_runs")
+
+
+def pytest_configure(config):
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        torch.set_num_threads(1)  # a core per worker: more OpenMP threads only contend with the other worker
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the groups
+def pytest_collection_modifyitems(items):
+    for item in items:
+        shared = [f for f in SHARED_FIXTURES if f in getattr(item, "fixturenames", ())]
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(shared[0]))
+
+
 def rows(path: Path, drop=("wall_time",)) -> list[dict]:
     with path.open() as f:
         return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(f)]

@@ -13,24 +13,23 @@ import nbformat
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import REPO, TINY, cli, rows
+from conftest import REPO, TINY, cli, rows, train
 from nbclient import NotebookClient
 from scipy import stats as scipy_stats
 
 from trl_torchrl.report import FIGURES, build_figures, load_runs, stats, write_report
+from trl_torchrl.report.__main__ import main as report_main
 from trl_torchrl.report.claims import check_all
 from trl_torchrl.report.runs import recipe_of
 from trl_torchrl.report.tables import aggregate_iqm, crosseval, final_performance, transfer_matrix
 
 SCALE = ["experiment.scale=0.001"]  # budgets shrink to 1-4 episodes; TINY fixes them at 4
-# the experiments train on the batched backend: 2 scenes per member, eager (compiling outlasts these runs)
+# every sweep trains on the batched backend: 2 scenes per member, eager (compiling outlasts these runs)
 MEMBER_SCENES = ["env.batch_size=2", "algo.compile=false"]
 
 
 def sweep(runs_dir: Path, *overrides: str):
-    experiment = any(o.startswith("+experiment=") for o in overrides)
-    return cli("trl_torchrl.train", "-m", f"runs_dir={runs_dir}", *TINY, *SCALE, *(MEMBER_SCENES if experiment else []),
-               *overrides)
+    return cli("trl_torchrl.train", "-m", f"runs_dir={runs_dir}", *TINY, *SCALE, *MEMBER_SCENES, *overrides)
 
 
 @pytest.fixture(scope="module")
@@ -95,9 +94,9 @@ def test_stopped_sweep_job_resumes(tmp_path):
     # A job stopped after its checkpoint at episode 2 (its run.json still says running), as a kill leaves it.
     runs = tmp_path / "runs"
     job_dir = runs / "paper_training_scale0.001"
-    out = cli("trl_torchrl.train", f"runs_dir={job_dir}", *TINY, *SCALE, *MEMBER_SCENES, "+experiment=paper_training",
-              "task=right",
-              "algo=dqn", "train.episodes=2", "train.seeds=[0]")
+    # the job's first part in this process (what is tested is the sweep that resumes it)
+    out = train(job_dir, *TINY, *SCALE, *MEMBER_SCENES, "+experiment=paper_training", "task=right", "algo=dqn",
+                "train.episodes=2", "train.seeds=[0]", tiny=False)
     assert out.returncode == 0, out.stderr[-2000:]
     run = job_dir / "right_dqn_scratch_seed0"
     meta = json.loads((run / "run.json").read_text())
@@ -128,8 +127,8 @@ def test_finished_run_with_other_budget_is_not_skipped_silently(tiny_sweep, tmp_
 
 
 def test_report_writes_every_figure_and_table(tiny_sweep, tmp_path):
-    out = cli("trl_torchrl.report", str(tiny_sweep), "--out", str(tmp_path / "report"), "--window", "2")
-    assert out.returncode == 0, out.stderr[-2000:]
+    # in this process: the files are what is tested (test_report_on_a_missing_directory_is_one_line runs the command)
+    report_main([str(tiny_sweep), "--out", str(tmp_path / "report"), "--window", "2"])
     report = tmp_path / "report"
     for stem in FIGURES:
         assert (report / f"{stem}.png").stat().st_size > 1000, stem

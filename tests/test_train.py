@@ -141,9 +141,11 @@ def test_async_workers_act_on_the_learners_schedule(tmp_path):
 def test_video_of_a_checkpoint_plays_the_env_it_was_trained_on(tmp_path):
     assert train(tmp_path, "env.time_feature=true", "run_name=timed", "train.episodes=2").returncode == 0
     gif = tmp_path / "timed.gif"
-    out = cli("trl_torchrl.apps.video", "--task", "left", "--checkpoint",
-              str(tmp_path / "timed" / "checkpoints" / "best.pt"), "--out", str(gif))
-    assert out.returncode == 0, out.stderr[-2000:]
+    from trl_torchrl.apps import video
+
+    # in this process: the command's GIF is what is tested, not its process start
+    video.main(["--task", "left", "--checkpoint", str(tmp_path / "timed" / "checkpoints" / "best.pt"),
+                "--out", str(gif)])
     assert gif.stat().st_size > 0
 
 

@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 import shutil
 
+import pytest
 import torch
-from conftest import REPO, cli, rows, train
+from conftest import REPO, rows, train
 from hydra import compose, initialize_config_dir
 
+from trl_torchrl.apps import evaluate
 from trl_torchrl.checkpoint import sha256
 
 
@@ -78,12 +80,12 @@ def test_init_expert_copies_the_expert_weights(expert_runs):
     assert exploration.p_expert == 0.0  # beta0 = 0 with init=expert: plain fine-tuning
 
 
-def test_evaluate_builds_the_matrix(expert_runs, tmp_path):
+def test_evaluate_builds_the_matrix(expert_runs, tmp_path, capsys):
     runs = tmp_path / "runs"
     shutil.copytree(expert_runs, runs)
     assert train(runs, "task=right", "transfer.source=straight", "train.episodes=2").returncode == 0
-    out = cli("trl_torchrl.evaluate", "--matrix", str(runs), "--episodes", "2", "--out", str(tmp_path / "m"))
-    assert out.returncode == 0, out.stderr
+    # in this process: the command's output files are what is tested, not its process start
+    evaluate.main(["--matrix", str(runs), "--episodes", "2", "--out", str(tmp_path / "m")])
     cells = json.loads((tmp_path / "m" / "matrix.json").read_text())
     zero = [c for c in cells if c["mode"] == "zero_shot"]
     assert {(c["algo"], c["task"]) for c in zero} == {(a, t) for a in ("dqn", "dueling")
@@ -92,8 +94,9 @@ def test_evaluate_builds_the_matrix(expert_runs, tmp_path):
     for name in ("matrix.csv", "heatmap_no_collision_rate_zero_shot.png", "heatmap_success_rate_transfer.png",
                  "returns_zero_shot.png", "returns_transfer.png"):
         assert (tmp_path / "m" / name).stat().st_size > 0, name
-    bad = cli("trl_torchrl.evaluate", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x"))
-    assert bad.returncode == 2 and "no checkpoint at" in bad.stderr
+    with pytest.raises(SystemExit) as bad:
+        evaluate.main(["--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x")])
+    assert bad.value.code == 2 and "no checkpoint at" in capsys.readouterr().err
 
 
 def test_lookup_skips_transfer_trained_runs(expert_runs, tmp_path):

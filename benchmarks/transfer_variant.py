@@ -1,0 +1,135 @@
+"""Does a transfer variant help where the paper's three rules do not? Each pair's transfer arms against scratch.
+
+    python benchmarks/transfer_variant.py [--root runs/paper] [--algo dueling] [--out results/transfer_variant]
+
+Reads, under the study's root (`python -m trl_torchrl.reproduce` and `+experiment=transfer_variant`), per source ->
+target pair (source != target) and seed: the variant's runs (transfer_variant/, transfer=warmstart), the paper's
+three-rule runs (paper_transfer/) and the from-scratch runs at the same budget (tl_vs_scratch/). Per pair and arm,
+each against scratch, with 95% percentile-bootstrap intervals over seeds (the two groups resampled apart):
+  final success   the final greedy evaluation (eval.json: 200 fixed batched scenes), TL - scratch
+  jumpstart       training success over the first 50 episodes, TL - scratch
+  threshold ratio episodes until the 100-episode training success reaches --threshold, median TL / median scratch
+                  (a run that never reaches it counts as the budget: in the ratio's favour of scratch)
+The verdict rule (issue "make transfer help"): an arm helps on a pair when final success TL - scratch >= 0 with the
+interval's low end >= -0.02, the jumpstart is > 0 and the threshold ratio is <= 0.5.
+Writes <out>/summary.json, summary.md and curves.png (training success, mean over seeds, 100-episode average).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from trl_torchrl.envs import TASKS
+from trl_torchrl.report import stats
+from trl_torchrl.runs import finished_runs, read_episodes, read_eval
+
+ARMS = {"variant": "transfer_variant", "paper": "paper_transfer"}
+SCRATCH = "tl_vs_scratch"
+FIRST, WINDOW = 50, 100
+
+
+def runs_of(root: Path, experiment: str, algo: str) -> dict[tuple[str, str | None], list[Path]]:
+    """(target, source) -> that cell's run directories, by seed."""
+    cells: dict[tuple[str, str | None], list[Path]] = {}
+    for run_dir, meta in sorted(finished_runs(root / experiment), key=lambda r: r[1]["seed"]):
+        if meta["algo"] == algo:
+            cells.setdefault((meta["task"], meta["transfer"]["source"]), []).append(run_dir)
+    return cells
+
+
+def measures(run_dirs: list[Path], threshold: float) -> dict[str, list[float]]:
+    out: dict[str, list[float]] = {"final": [], "jumpstart": [], "threshold": []}
+    for d in run_dirs:
+        success = read_episodes(d)["success"].to_numpy(float)
+        hit = stats.time_to_threshold(success, threshold, WINDOW)
+        out["final"].append(read_eval(d)["success_rate"])
+        out["jumpstart"].append(stats.jumpstart(success, FIRST))
+        out["threshold"].append(float(hit if hit is not None else success.size))
+    return out
+
+
+def ratio_ci(a: list[float], b: list[float], n_boot: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
+    """median(a) / median(b) and its percentile-bootstrap interval, the groups resampled apart."""
+    a_, b_ = np.asarray(a), np.asarray(b)
+    rng = np.random.default_rng(seed)
+    boot = (np.median(a_[rng.integers(0, a_.size, (n_boot, a_.size))], 1)
+            / np.median(b_[rng.integers(0, b_.size, (n_boot, b_.size))], 1))
+    return float(np.median(a_) / np.median(b_)), float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975))
+
+
+def compare(arm: dict[str, list[float]], scratch: dict[str, list[float]]) -> dict:
+    final, jump = stats.diff_ci(arm["final"], scratch["final"]), stats.diff_ci(arm["jumpstart"], scratch["jumpstart"])
+    ratio = ratio_ci(arm["threshold"], scratch["threshold"])
+    rnd = lambda t: [round(v, 4) for v in t]  # noqa: E731
+    return {"seeds": len(arm["final"]), "final_success_diff": rnd(final), "jumpstart_diff": rnd(jump),
+            "threshold_ratio": rnd(ratio), "final_success_tl": round(float(np.mean(arm["final"])), 4),
+            "final_success_scratch": round(float(np.mean(scratch["final"])), 4),
+            "helps": bool(final[0] >= 0 and final[1] >= -0.02 and jump[0] > 0 and ratio[0] <= 0.5)}
+
+
+def plot(root: Path, cells: dict, algo: str, out: Path) -> None:
+    fig = Figure(figsize=(12, 6.5))
+    axes = fig.subplots(2, 3, sharex=True, sharey=True).ravel()
+    pairs = [(s, t) for t in TASKS for s in TASKS if s != t]
+    for ax, (source, target) in zip(axes, pairs):
+        for label, dirs in (("scratch", cells[SCRATCH].get((target, None), [])),
+                            *((a, cells[a].get((target, source), [])) for a in ARMS)):
+            if dirs:
+                curves = [stats.smooth(read_episodes(d)["success"].to_numpy(float), WINDOW) for d in dirs]
+                n = min(map(len, curves))
+                ax.plot(np.arange(1, n + 1), np.mean([c[:n] for c in curves], 0), label=f"{label} ({len(dirs)})")
+        ax.set_title(f"{source} -> {target}", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.supxlabel("training episode")
+    fig.supylabel(f"training success ({WINDOW}-episode average)")
+    fig.suptitle(f"{algo}: the warmstart variant and the paper's three rules against scratch ({root.name})")
+    fig.tight_layout()
+    fig.savefig(out / "curves.png", dpi=110)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--root", type=Path, default=Path("runs/paper"), help="the study's runs root")
+    parser.add_argument("--algo", default="dueling")
+    parser.add_argument("--threshold", type=float, default=0.5, help="training success of the threshold metric")
+    parser.add_argument("--out", type=Path, default=Path("results/transfer_variant"))
+    args = parser.parse_args()
+    cells = {name: runs_of(args.root, name, args.algo) for name in (SCRATCH, *ARMS.values())}
+    cells = {**{a: cells[e] for a, e in ARMS.items()}, SCRATCH: cells[SCRATCH]}
+    pairs, lines = [], []
+    for target in TASKS:
+        scratch = measures(cells[SCRATCH].get((target, None), []), args.threshold)
+        for source in [s for s in TASKS if s != target]:
+            row = {"source": source, "target": target}
+            for arm in ARMS:
+                dirs = cells[arm].get((target, source), [])
+                if dirs and len(scratch["final"]) > 1:
+                    row[arm] = compare(measures(dirs, args.threshold), scratch)
+                    r = row[arm]
+                    lines.append(f"| {source} -> {target} | {arm} | {r['seeds']} | {r['final_success_tl']:.2f} vs "
+                                 f"{r['final_success_scratch']:.2f} | " + " | ".join(
+                                     f"{v[0]:+.2f} [{v[1]:+.2f}, {v[2]:+.2f}]" if k != "threshold_ratio" else
+                                     f"{v[0]:.2f} [{v[1]:.2f}, {v[2]:.2f}]" for k, v in r.items()
+                                     if k in ("final_success_diff", "jumpstart_diff", "threshold_ratio"))
+                                 + f" | {'yes' if r['helps'] else 'no'} |")
+            pairs.append(row)
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = {"algo": args.algo, "root": str(args.root), "threshold": args.threshold, "first": FIRST,
+               "window": WINDOW, "pairs": pairs}
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+    table = ["| pair | arm | seeds | final success TL vs scratch | final TL - scratch | jumpstart TL - scratch | "
+             "threshold ratio | helps |", "|---|---|---|---|---|---|---|---|", *lines]
+    (args.out / "summary.md").write_text("\n".join(table) + "\n")
+    plot(args.root, cells, args.algo, args.out)
+    print("\n".join(table))
+    print(f"wrote {args.out}/summary.json, summary.md, curves.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import fcntl
 import io
 import os
 import subprocess
@@ -91,6 +92,21 @@ def pytest_collection_modifyitems(items):
 def rows(path: Path, drop=("wall_time",)) -> list[dict]:
     with path.open() as f:
         return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def numba_kernel_cached(tmp_path_factory):
+    """The batched backend's numba kernel compiled into numba's cache before any test, by one worker at a time: on a
+    cold cache (a fresh clone) the others, and every trainer process the tests start, then load it in seconds
+    instead of each compiling it for minutes."""
+    from trl_torchrl.envs import make_env
+
+    root = tmp_path_factory.getbasetemp()
+    lock = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "numba-kernel.lock"
+    with lock.open("w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        make_env("left", backend="batched", batch_size=1, seed=0, kernel="numba").rollout(1)
+        fcntl.flock(f, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope="session")

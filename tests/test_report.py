@@ -452,6 +452,28 @@ def test_claims_are_inconclusive_on_ties_and_few_seeds(tmp_path):
     assert comparisons.p_improvement_lo.isna().all()
 
 
+def test_scene_network_ci_covers_what_shared_scene_luck_hides():
+    # Both backends alike; each scene is easy or hard for every network at once. Fixed scene sets then shift every
+    # network's difference together: an interval over networks alone misses 0 often, one over scenes too does not.
+    rng = np.random.default_rng(0)
+
+    def scene_set(n):
+        easy = rng.random(n) < 0.8
+        return np.where(easy, 0.95, 0.2)
+
+    covered = {"scenes": 0, "networks": 0}
+    for _ in range(60):
+        q_h, q_b = scene_set(50), scene_set(200)
+        cells_h = [(rng.random((5, 50)) < q_h).astype(float) for _ in range(2)]
+        cells_b = [(rng.random((5, 200)) < q_b).astype(float) for _ in range(2)]
+        _, lo, hi = stats.scene_network_diff_ci(cells_h, cells_b, n_boot=500, seed=rng)
+        covered["scenes"] += lo <= 0 <= hi
+        diffs = [h.mean(1) - b.mean(1) for h, b in zip(cells_h, cells_b)]
+        _, lo, hi = stats.stratified_ci(diffs, lambda *d: np.concatenate(d, axis=-1).mean(-1), n_boot=500, seed=rng)
+        covered["networks"] += lo <= 0 <= hi
+    assert covered["scenes"] >= 51 and covered["networks"] <= 40, covered  # 95% nominal: 57 of 60
+
+
 def test_crosseval_pairs_each_seed_across_backends(tmp_path):
     _study(tmp_path / "close", offset=0.01)
     cross = crosseval(load_runs(tmp_path / "close")[0])

@@ -8,7 +8,7 @@ import pandas as pd
 
 from trl_torchrl.apps import reproduce
 from trl_torchrl.report import load_runs
-from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval
+from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval, read_eval
 
 
 def study(expert_runs, tmp_path):
@@ -25,6 +25,8 @@ def test_crosseval_writes_highway_evals_once(expert_runs, tmp_path, capsys):
     for run_dir, _ in finished_runs(root):
         ev = read_crosseval(run_dir)
         assert ev["eval_backend"] == "highway" and ev["episodes"] == 2 and 0 <= ev["success_rate"] <= 1
+        assert len(ev["scene_success"]) == 2 and sum(ev["scene_success"]) / 2 == ev["success_rate"]
+        assert len(ev["batched_scene_success"]) == read_eval(run_dir)["episodes"]
     assert "highway success" in capsys.readouterr().out
     assert reproduce.crosseval(root, 1.0, seeds=[0], episodes=2) == []  # already there: kept
     assert reproduce.crosseval(root, 1.0, seeds=[1], episodes=2) == []  # no run of seed 1

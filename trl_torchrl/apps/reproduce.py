@@ -65,14 +65,20 @@ def iva_runs(root: Path, scale: float) -> list[tuple[Path, dict]]:
 
 def crosseval(root: Path, scale: float, seeds: list[int], episodes: int) -> list[Path]:
     """Evaluate the final network (last.pt) of the given seeds of every IV.A run under `root` in highway-env on
-    `episodes` fixed scenes, into each run's CROSSEVAL_FILE; runs that have one are skipped."""
+    `episodes` fixed scenes, into each run's CROSSEVAL_FILE with the per-scene successes on both backends (the
+    batched ones: eval.json's scenes); runs that have one are skipped."""
     written = []
     todo = [(d, m) for d, m in iva_runs(root, scale) if m["seed"] in seeds and read_crosseval(d) is None]
     for i, (run_dir, meta) in enumerate(todo, 1):
         t0 = time.perf_counter()
-        episodes_run, _ = checkpoint_episodes(run_dir / "checkpoints" / "last.pt", meta["task"], episodes, "highway")
+        last = run_dir / "checkpoints" / "last.pt"
+        episodes_run, _ = checkpoint_episodes(last, meta["task"], episodes, "highway")
+        # the same network on eval.json's batched scenes again, scene by scene, so the report can resample scenes
+        batched_run, _ = checkpoint_episodes(last, meta["task"], read_eval(run_dir)["episodes"], "batched")
         metrics = {**summarize(episodes_run), "task": meta["task"], "algo": meta["algo"], "seed": meta["seed"],
-                   "eval_seed": EVAL_SEED, "eval_backend": "highway"}
+                   "eval_seed": EVAL_SEED, "eval_backend": "highway",
+                   "scene_success": [int(e["success"]) for e in episodes_run],
+                   "batched_scene_success": [int(e["success"]) for e in batched_run]}
         written.append(write_crosseval(run_dir, metrics))
         print(f"crosseval {i}/{len(todo)} {run_dir.name}: highway success {metrics['success_rate']:.2f}, batched "
               f"{read_eval(run_dir)['success_rate']:.2f} ({episodes} scenes, {time.perf_counter() - t0:.0f} s)",

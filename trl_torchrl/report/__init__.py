@@ -114,10 +114,14 @@ def _crosseval_text(cross: pd.DataFrame) -> list[str]:
             (f"Pooled over {pooled['n_seeds']} seeds of {len(cross) - 1} cells, highway-env - batched success is "
              f"{pooled['diff']:+.3f} [{pooled['diff_lo']:+.3f}, {pooled['diff_hi']:+.3f}]: its 95% CI {within} "
              f"+-{CROSSEVAL_TOLERANCE:.2f}. Per cell the difference is paired by seed (the same network evaluated "
-             "on both backends), with a bootstrap CI over seeds; pooled, seeds are resampled within cells. The CI "
-             "leaves out the scenes: every network plays the same fixed scenes on each backend, so how hard those "
-             "two scene sets happen to be is shared by all networks (results/fidelity/crosseval_bias/ measures it)."),
-            ""]
+             "on both backends), with a bootstrap CI over seeds; pooled, seeds are resampled within cells"
+             + (", and each backend's scenes jointly over the networks (every network plays the same fixed scenes, "
+                "so how hard a scene set happens to be is shared by all of them)." if pooled.get("resampled") ==
+                "scenes and seeds" else
+                ". That CI leaves out the scenes: every network plays the same fixed scenes on each backend, so how "
+                "hard those two scene sets happen to be is shared by all networks (results/fidelity/crosseval_bias/ "
+                "measures it; cross-evaluations written since keep per-scene successes, which the CI then "
+                "resamples).")), ""]
 
 
 def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list[Claim], final: pd.DataFrame,

@@ -155,6 +155,30 @@ def stratified_ci(samples: Sequence[Sequence[float]], statistic, n_boot: int = N
     return estimate, res.confidence_interval.low, res.confidence_interval.high
 
 
+def scene_network_diff_ci(highway: Sequence[np.ndarray], batched: Sequence[np.ndarray], n_boot: int = N_BOOT,
+                          level: float = LEVEL, seed: Seed = 0) -> tuple[float, float, float]:
+    """Mean over networks of (highway - batched success), per cell a [networks, scenes] 0/1 array for each backend,
+    where every network of every cell played the same scenes of a backend. Its interval resamples both sources of
+    error: the networks within each cell, and each backend's scenes, jointly over all networks (a scene hard for
+    one network is hard for all, so resampling networks alone would treat that shared luck as known)."""
+    highway = [np.asarray(h, dtype=float) for h in highway]
+    batched = [np.asarray(b, dtype=float) for b in batched]
+    n_nets = sum(h.shape[0] for h in highway)
+    estimate = float(sum((h.mean(1) - b.mean(1)).sum() for h, b in zip(highway, batched)) / n_nets)
+    n_h, n_b = highway[0].shape[1], batched[0].shape[1]
+    rng = _rng(seed)
+    # a resampled scene set as how often it draws each scene: [n_boot, scenes]
+    h_draws = rng.multinomial(n_h, np.full(n_h, 1 / n_h), size=n_boot) / n_h
+    b_draws = rng.multinomial(n_b, np.full(n_b, 1 / n_b), size=n_boot) / n_b
+    total = np.zeros(n_boot)
+    for h, b in zip(highway, batched):
+        h_rate, b_rate = h_draws @ h.T, b_draws @ b.T  # each network's success on each resampled set
+        nets = rng.integers(0, h.shape[0], (n_boot, h.shape[0]))
+        total += np.take_along_axis(h_rate - b_rate, nets, 1).sum(1)
+    lo, hi = _bounds(total / n_nets, level)
+    return estimate, float(lo), float(hi)
+
+
 def _iqm_last_axis(*per_task: np.ndarray) -> np.ndarray:
     return scipy_stats.trim_mean(np.concatenate(per_task, axis=-1), 0.25, axis=-1)
 

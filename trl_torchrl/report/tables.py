@@ -125,7 +125,9 @@ def crosseval(runs: list[Run]) -> pd.DataFrame:
     budget) over
     the seeds evaluated in both (eval.json on the batched backend, eval_highway.json): mean success of each, the
     paired difference highway - batched with a 95% bootstrap CI over seeds, and whether that CI lies within
-    +-CROSSEVAL_TOLERANCE; then one row "all": the mean difference over every such seed, resampled within cells."""
+    +-CROSSEVAL_TOLERANCE; then one row "all": the mean difference over every such seed, its CI resampling seeds
+    within cells and, where every run holds its per-scene successes on both backends (all on the same scene sets),
+    also each backend's scenes, jointly over the networks (`resampled` says which)."""
     cells: dict[tuple, list[Run]] = defaultdict(list)
     for r in runs:
         if r.source is None and r.crosseval is not None and r.eval.get("eval_backend") == "batched":
@@ -144,13 +146,23 @@ def crosseval(runs: list[Run]) -> pd.DataFrame:
                      **dict(zip(("diff", "diff_lo", "diff_hi"), stats.bootstrap_ci(highway - batched)))})
     if rows:
         est, lo, hi = stats.stratified_ci(diffs, lambda *d: np.concatenate(d, axis=-1).mean(-1))
+        groups = list(cells.values())
+        by_scene = [[r.crosseval.get(k) for r in g] for g in groups for k in ("scene_success", "batched_scene_success")]
+        resampled = "seeds"
+        if all(v is not None for lists in by_scene for v in lists) and \
+                all(len({len(v) for v in lists}) == 1 for lists in by_scene) and \
+                len({len(lists[0]) for lists in by_scene[0::2]}) == 1 and \
+                len({len(lists[0]) for lists in by_scene[1::2]}) == 1:
+            est, lo, hi = stats.scene_network_diff_ci([np.array(x) for x in by_scene[0::2]],
+                                                      [np.array(x) for x in by_scene[1::2]])
+            resampled = "scenes and seeds"
         rows.append({"recipe": " ".join(sorted({r["recipe"] for r in rows})), "task": "all", "algo": "all",
                      "budget": "", "seeds": "", "n_seeds": sum(r["n_seeds"] for r in rows),
                      "batched_success": float(np.mean([r.eval["success_rate"] for g in cells.values() for r in g])),
                      "highway_success": float(np.mean([r.crosseval["success_rate"] for g in cells.values()
                                                        for r in g])),
                      "batched_episodes": float("nan"), "highway_episodes": float("nan"),
-                     "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi)})
+                     "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi), "resampled": resampled})
     frame = pd.DataFrame(rows)
     if not frame.empty:
         frame["within_tolerance"] = ((frame["diff_lo"] >= -CROSSEVAL_TOLERANCE)

@@ -8,8 +8,11 @@ three-rule runs (paper_transfer/) and the from-scratch runs at the same budget (
 each against scratch, with 95% percentile-bootstrap intervals over seeds (the two groups resampled apart):
   final success   the final greedy evaluation (eval.json: 200 fixed batched scenes), TL - scratch
   jumpstart       training success over the first 50 episodes, TL - scratch
-  threshold ratio episodes until the 100-episode training success reaches --threshold, median TL / median scratch
-                  (a run that never reaches it counts as the budget: in the ratio's favour of scratch)
+  threshold ratio episodes until the 100-episode training success reaches the target's threshold, median TL /
+                  median scratch (a run that never reaches it counts as the budget: in the ratio's favour of
+                  scratch). The threshold is 0.9 x the scratch arm's training success over its last 100 episodes
+                  (mean over seeds), so it asks the same of every target (a fixed 0.5 is reached by both arms in
+                  the first 100 episodes of the right turn); `--threshold` fixes one instead.
 The verdict rule (issue "make transfer help"): an arm helps on a pair when final success TL - scratch >= 0 with the
 interval's low end >= -0.02, the jumpstart is > 0 and the threshold ratio is <= 0.5.
 Writes <out>/summary.json, summary.md and curves.png (training success, mean over seeds, 100-episode average).
@@ -97,20 +100,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--root", type=Path, default=Path("runs/paper"), help="the study's runs root")
     parser.add_argument("--algo", default="dueling")
-    parser.add_argument("--threshold", type=float, default=0.5, help="training success of the threshold metric")
+    parser.add_argument("--threshold", type=float, default=None,
+                        help="training success of the threshold metric (default: 0.9 x scratch's final level)")
     parser.add_argument("--out", type=Path, default=Path("results/transfer_variant"))
     args = parser.parse_args()
     cells = {name: runs_of(args.root, name, args.algo) for name in (SCRATCH, *ARMS.values())}
     cells = {**{a: cells[e] for a, e in ARMS.items()}, SCRATCH: cells[SCRATCH]}
     pairs, lines = [], []
+    thresholds = {}
     for target in TASKS:
-        scratch = measures(cells[SCRATCH].get((target, None), []), args.threshold)
+        scratch_dirs = cells[SCRATCH].get((target, None), [])
+        if not scratch_dirs:
+            continue
+        final_level = np.mean([stats.asymptotic(read_episodes(d)["success"].to_numpy(float), WINDOW)
+                               for d in scratch_dirs])
+        threshold = thresholds[target] = round(float(args.threshold or 0.9 * final_level), 4)
+        scratch = measures(scratch_dirs, threshold)
         for source in [s for s in TASKS if s != target]:
             row = {"source": source, "target": target}
             for arm in ARMS:
                 dirs = cells[arm].get((target, source), [])
                 if dirs and len(scratch["final"]) > 1:
-                    row[arm] = compare(measures(dirs, args.threshold), scratch)
+                    row[arm] = compare(measures(dirs, threshold), scratch)
                     r = row[arm]
                     lines.append(f"| {source} -> {target} | {arm} | {r['seeds']} | {r['final_success_tl']:.2f} vs "
                                  f"{r['final_success_scratch']:.2f} | " + " | ".join(
@@ -118,13 +129,16 @@ def main() -> None:
                                      f"{v[0]:.2f} [{v[1]:.2f}, {v[2]:.2f}]" for k, v in r.items()
                                      if k in ("final_success_diff", "jumpstart_diff", "threshold_ratio"))
                                  + f" | {'yes' if r['helps'] else 'no'} |")
+            row["threshold"] = threshold
             pairs.append(row)
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"algo": args.algo, "root": str(args.root), "threshold": args.threshold, "first": FIRST,
+    summary = {"algo": args.algo, "root": str(args.root), "thresholds": thresholds, "first": FIRST,
                "window": WINDOW, "pairs": pairs}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     table = ["| pair | arm | seeds | final success TL vs scratch | final TL - scratch | jumpstart TL - scratch | "
              "threshold ratio | helps |", "|---|---|---|---|---|---|---|---|", *lines]
+    table += ["", "Thresholds (training success, 100-episode average): "
+              + ", ".join(f"{t} {v:.2f}" for t, v in thresholds.items())]
     (args.out / "summary.md").write_text("\n".join(table) + "\n")
     plot(args.root, cells, args.algo, args.out)
     print("\n".join(table))

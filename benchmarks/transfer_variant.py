@@ -34,6 +34,7 @@ from trl_torchrl.runs import finished_runs, read_episodes, read_eval
 ARMS = {"variant": "transfer_variant", "paper": "paper_transfer"}
 SCRATCH = "tl_vs_scratch"
 FIRST, WINDOW = 50, 100
+COLORS = {"scratch": "tab:blue", "variant": "tab:orange", "paper": "tab:green"}
 
 
 def runs_of(root: Path, experiment: str, algo: str) -> dict[tuple[str, str | None], list[Path]]:
@@ -85,10 +86,12 @@ def plot(root: Path, cells: dict, algo: str, out: Path) -> None:
             if dirs:
                 curves = [stats.smooth(read_episodes(d)["success"].to_numpy(float), WINDOW) for d in dirs]
                 n = min(map(len, curves))
-                ax.plot(np.arange(1, n + 1), np.mean([c[:n] for c in curves], 0), label=f"{label} ({len(dirs)})")
+                ax.plot(np.arange(1, n + 1), np.mean([c[:n] for c in curves], 0), label=f"{label} ({len(dirs)})",
+                        color=COLORS[label])
         ax.set_title(f"{source} -> {target}", fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+    for ax in axes:
+        ax.legend(fontsize=7)
     fig.supxlabel("training episode")
     fig.supylabel(f"training success ({WINDOW}-episode average)")
     fig.suptitle(f"{algo}: the warmstart variant and the paper's three rules against scratch ({root.name})")

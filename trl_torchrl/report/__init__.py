@@ -191,8 +191,8 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
         *_table_or(rows_of(iqm, False), IQM_COLUMNS, "No transfer runs."),
         *comparisons_of("IV.B")], figure_files, out, SECTIONS["IV.B"])
     transfer_table = _table_or(metrics, {
-        "recipe": "recipe", "algo": "algo", "source": "source", "target": "target", "n_tl": "TL seeds",
-        "n_scratch": "scratch seeds", "jumpstart_return_diff": "jumpstart (return)",
+        "recipe": "recipe", "algo": "algo", "source": "source", "init": "init", "target": "target",
+        "n_tl": "TL seeds", "n_scratch": "scratch seeds", "jumpstart_return_diff": "jumpstart (return)",
         "asymptotic_return_diff": "asymptotic (return)", "final_success_diff": "final success",
         "area_ratio": "area ratio (success)", "time_to_threshold_tl": "episodes to threshold, TL",
         "reached_tl": "reached, TL", "time_to_threshold_scratch": "episodes to threshold, scratch",

@@ -1,6 +1,7 @@
 # Transfer (paper Section II.C, eq. 13). Inactive until an expert is named:
 #   transfer.source=<task>       best checkpoint of the newest finished from-scratch run of <task>, same algo
 #   transfer.checkpoint=<path>   an explicit expert checkpoint
+# (transfer=warmstart: the same rules, the student starting from the expert's weights; conf/transfer/warmstart.yaml)
 # Defaults: beta0 = 0.8 trusts the expert for most early actions but keeps 20% for the student's own
 # epsilon-greedy rules from the first step, so the replay buffer also sees the student's mistakes; T_tran = 3000
 # steps hands over before epsilon ends (T_exp = algo.exploration.steps = 6000), so the

@@ -128,3 +128,11 @@ def test_every_numeric_field_of_the_schema_has_a_bound():
     unchecked = set(_numeric_fields(config.Config)) - set(config.BOUNDS) - {"train.episodes", "train.frames"}
     assert not unchecked, f"add these to config.BOUNDS: {sorted(unchecked)}"
     assert "algo.lr" in config.BOUNDS and "env.duration" in config.BOUNDS
+
+
+def test_warmstart_is_the_three_rules_from_the_experts_weights():
+    default, warm = composed("transfer.source=straight"), composed("transfer=warmstart", "transfer.source=straight")
+    assert warm.transfer.init == "expert" and default.transfer.init == "scratch"
+    rules = ("beta0", "steps", "source", "zoo")
+    assert {k: warm.transfer[k] for k in rules} == {k: default.transfer[k] for k in rules}  # eq. 13 unchanged
+    validate(warm)

@@ -107,8 +107,7 @@ def main() -> None:
                         help="training success of the threshold metric (default: 0.9 x scratch's final level)")
     parser.add_argument("--out", type=Path, default=Path("results/transfer_variant"))
     args = parser.parse_args()
-    cells = {name: runs_of(args.root, name, args.algo) for name in (SCRATCH, *ARMS.values())}
-    cells = {**{a: cells[e] for a, e in ARMS.items()}, SCRATCH: cells[SCRATCH]}
+    cells = {arm: runs_of(args.root, experiment, args.algo) for arm, experiment in {**ARMS, SCRATCH: SCRATCH}.items()}
     pairs, lines = [], []
     thresholds = {}
     for target in TASKS:

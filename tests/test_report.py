@@ -499,3 +499,19 @@ def test_summary_has_a_section_per_part_of_the_study(tmp_path, monkeypatch):
     for name in ("iqm", "probability_of_improvement", "crosseval", "claims"):
         assert not pd.read_csv(tmp_path / "report" / f"{name}.csv").empty, name
     assert (tmp_path / "report" / "fig_profiles_iva.png").stat().st_size > 1000
+
+
+def test_crosseval_resamples_scenes_only_where_every_run_has_the_same_scene_sets():
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(0)
+    runs = [SimpleNamespace(source=None, recipe="attention", task=t, algo="dueling", budget="4000 episodes", seed=s,
+                            eval={"success_rate": 0.8, "episodes": 20, "eval_backend": "batched"},
+                            crosseval={"success_rate": 0.7, "episodes": 10,
+                                       "scene_success": (rng.random(10) < 0.7).astype(int).tolist(),
+                                       "batched_scene_success": (rng.random(20) < 0.8).astype(int).tolist()})
+            for t in ("left", "right") for s in range(3)]
+    pooled = crosseval(runs).iloc[-1]
+    assert pooled["resampled"] == "scenes and seeds" and pooled["diff_lo"] < pooled["diff"] < pooled["diff_hi"]
+    runs[0].crosseval["scene_success"] = runs[0].crosseval["scene_success"][:5]  # another scene set
+    assert crosseval(runs).iloc[-1]["resampled"] == "seeds"

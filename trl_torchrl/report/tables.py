@@ -146,15 +146,14 @@ def crosseval(runs: list[Run]) -> pd.DataFrame:
                      **dict(zip(("diff", "diff_lo", "diff_hi"), stats.bootstrap_ci(highway - batched)))})
     if rows:
         est, lo, hi = stats.stratified_ci(diffs, lambda *d: np.concatenate(d, axis=-1).mean(-1))
-        groups = list(cells.values())
-        by_scene = [[r.crosseval.get(k) for r in g] for g in groups for k in ("scene_success", "batched_scene_success")]
         resampled = "seeds"
-        if all(v is not None for lists in by_scene for v in lists) and \
-                all(len({len(v) for v in lists}) == 1 for lists in by_scene) and \
-                len({len(lists[0]) for lists in by_scene[0::2]}) == 1 and \
-                len({len(lists[0]) for lists in by_scene[1::2]}) == 1:
-            est, lo, hi = stats.scene_network_diff_ci([np.array(x) for x in by_scene[0::2]],
-                                                      [np.array(x) for x in by_scene[1::2]])
+        per_scene = {k: [[r.crosseval.get(k) or [] for r in g] for g in cells.values()]
+                     for k in ("scene_success", "batched_scene_success")}
+        # one scene set per backend, every run on all of it: then the scenes can be resampled jointly
+        if all(len({len(v) for cell in lists for v in cell} - {0}) == 1 and all(v for cell in lists for v in cell)
+               for lists in per_scene.values()):
+            est, lo, hi = stats.scene_network_diff_ci(*(list(map(np.array, per_scene[k]))
+                                                        for k in ("scene_success", "batched_scene_success")))
             resampled = "scenes and seeds"
         rows.append({"recipe": " ".join(sorted({r["recipe"] for r in rows})), "task": "all", "algo": "all",
                      "budget": "", "seeds": "", "n_seeds": sum(r["n_seeds"] for r in rows),

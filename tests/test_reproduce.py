@@ -8,7 +8,7 @@ import pandas as pd
 
 from trl_torchrl.apps import reproduce
 from trl_torchrl.report import load_runs
-from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval, read_eval
+from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval
 
 
 def study(expert_runs, tmp_path):
@@ -20,13 +20,13 @@ def study(expert_runs, tmp_path):
 
 def test_crosseval_writes_highway_evals_once(expert_runs, tmp_path, capsys):
     root = study(expert_runs, tmp_path)
-    written = reproduce.crosseval(root, 1.0, seeds=[0], episodes=2)
+    written = reproduce.crosseval(root, 1.0, seeds=[0], episodes=2, batched_episodes=6, jobs=2)
     assert len(written) == 2  # the dueling and the dqn run, seed 0
     for run_dir, _ in finished_runs(root):
         ev = read_crosseval(run_dir)
         assert ev["eval_backend"] == "highway" and ev["episodes"] == 2 and 0 <= ev["success_rate"] <= 1
         assert len(ev["scene_success"]) == 2 and sum(ev["scene_success"]) / 2 == ev["success_rate"]
-        assert len(ev["batched_scene_success"]) == read_eval(run_dir)["episodes"]
+        assert len(ev["batched_scene_success"]) == 6
     assert "highway success" in capsys.readouterr().out
     assert reproduce.crosseval(root, 1.0, seeds=[0], episodes=2) == []  # already there: kept
     assert reproduce.crosseval(root, 1.0, seeds=[1], episodes=2) == []  # no run of seed 1

@@ -19,17 +19,19 @@ from __future__ import annotations
 
 import argparse
 import gzip
+import multiprocessing
 import shutil
 import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import torch
 
 from trl_torchrl import zoo
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
-from trl_torchrl.runs import CROSSEVAL_FILE, experiment_dir, finished_runs, read_crosseval, read_eval, write_crosseval
+from trl_torchrl.runs import CROSSEVAL_FILE, experiment_dir, finished_runs, read_crosseval, write_crosseval
 
 STAGES = ("iva", "iva_paper", "ivb", "ivc", "crosseval", "report")
 # stage -> the experiment and its extra overrides
@@ -63,26 +65,43 @@ def iva_runs(root: Path, scale: float) -> list[tuple[Path, dict]]:
     return [run for d in dirs if d.is_dir() for run in finished_runs(d)]
 
 
-def crosseval(root: Path, scale: float, seeds: list[int], episodes: int) -> list[Path]:
-    """Evaluate the final network (last.pt) of the given seeds of every IV.A run under `root` in highway-env on
-    `episodes` fixed scenes, into each run's CROSSEVAL_FILE with the per-scene successes on both backends (the
-    batched ones: eval.json's scenes); runs that have one are skipped."""
-    written = []
+def crosseval_one(run_dir: Path, meta: dict, episodes: int, batched_episodes: int) -> tuple[Path, str]:
+    """Write one run's CROSSEVAL_FILE: its final network (last.pt) on `episodes` fixed highway-env scenes and on
+    the first `batched_episodes` fixed batched scenes (eval.json's among them), scene by scene on both backends, so
+    the report can resample scenes; returns the file and a progress line."""
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    last = run_dir / "checkpoints" / "last.pt"
+    episodes_run, _ = checkpoint_episodes(last, meta["task"], episodes, "highway")
+    batched_run, _ = checkpoint_episodes(last, meta["task"], batched_episodes, "batched")
+    metrics = {**summarize(episodes_run), "task": meta["task"], "algo": meta["algo"], "seed": meta["seed"],
+               "eval_seed": EVAL_SEED, "eval_backend": "highway",
+               "scene_success": [int(e["success"]) for e in episodes_run],
+               "batched_scene_success": [int(e["success"]) for e in batched_run]}
+    line = (f"{run_dir.name}: highway success {metrics['success_rate']:.2f} ({episodes} scenes), batched "
+            f"{summarize(batched_run)['success_rate']:.2f} ({batched_episodes} scenes), {time.perf_counter() - t0:.0f} s")
+    return write_crosseval(run_dir, metrics), line
+
+
+def crosseval(root: Path, scale: float, seeds: list[int], episodes: int, batched_episodes: int = 2000,
+              jobs: int = 1) -> list[Path]:
+    """Cross-evaluate the given seeds of every IV.A run under `root` (`crosseval_one`), `jobs` runs at once (one
+    process each); runs that have a CROSSEVAL_FILE are skipped. Returns the files written."""
     todo = [(d, m) for d, m in iva_runs(root, scale) if m["seed"] in seeds and read_crosseval(d) is None]
-    for i, (run_dir, meta) in enumerate(todo, 1):
-        t0 = time.perf_counter()
-        last = run_dir / "checkpoints" / "last.pt"
-        episodes_run, _ = checkpoint_episodes(last, meta["task"], episodes, "highway")
-        # the same network on eval.json's batched scenes again, scene by scene, so the report can resample scenes
-        batched_run, _ = checkpoint_episodes(last, meta["task"], read_eval(run_dir)["episodes"], "batched")
-        metrics = {**summarize(episodes_run), "task": meta["task"], "algo": meta["algo"], "seed": meta["seed"],
-                   "eval_seed": EVAL_SEED, "eval_backend": "highway",
-                   "scene_success": [int(e["success"]) for e in episodes_run],
-                   "batched_scene_success": [int(e["success"]) for e in batched_run]}
-        written.append(write_crosseval(run_dir, metrics))
-        print(f"crosseval {i}/{len(todo)} {run_dir.name}: highway success {metrics['success_rate']:.2f}, batched "
-              f"{read_eval(run_dir)['success_rate']:.2f} ({episodes} scenes, {time.perf_counter() - t0:.0f} s)",
-              flush=True)
+    written = []
+
+    def done(path: Path, line: str) -> None:
+        written.append(path)
+        print(f"crosseval {len(written)}/{len(todo)} {line}", flush=True)
+
+    if jobs == 1 or len(todo) < 2:
+        for d, m in todo:
+            done(*crosseval_one(d, m, episodes, batched_episodes))
+    else:
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            for future in as_completed([pool.submit(crosseval_one, d, m, episodes, batched_episodes)
+                                        for d, m in todo]):
+                done(*future.result())
     return written
 
 
@@ -126,17 +145,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scale", type=float, default=1.0, help="budget factor (1: the paper's; <1: a quick look)")
     parser.add_argument("--seeds", type=seed_list, default=list(range(10)), help="seeds per cell (default 0-9)")
     parser.add_argument("--stages", nargs="+", choices=STAGES, default=list(STAGES), help="stages to run")
-    parser.add_argument("--jobs", type=int, default=2, help="grid cells trained at once (one process each)")
+    parser.add_argument("--jobs", type=int, default=2,
+                        help="grid cells trained (or runs cross-evaluated) at once, one process each")
     parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="where the study's runs go")
     parser.add_argument("--out", type=Path, default=None, help="report directory (default results/paper[_scaleS])")
     parser.add_argument("--crosseval-seeds", type=seed_list, default=[0, 1, 2], help="IV.A seeds cross-evaluated")
     parser.add_argument("--crosseval-episodes", type=int, default=200, help="highway-env scenes per cross-evaluation")
+    parser.add_argument("--crosseval-batched-episodes", type=int, default=2000,
+                        help="batched scenes per cross-evaluation (cheap: they narrow the difference's interval)")
     parser.add_argument("--publish-zoo", action="store_true",
                         help="after the stages, ship the IV.A seed-0 networks as the package's zoo")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     args = parser.parse_args(argv)
-    if args.scale <= 0 or args.jobs < 1 or args.crosseval_episodes < 1:
-        parser.error("--scale, --jobs and --crosseval-episodes must be positive")
+    if min(args.scale, args.jobs, args.crosseval_episodes, args.crosseval_batched_episodes) <= 0:
+        parser.error("--scale, --jobs, --crosseval-episodes and --crosseval-batched-episodes must be positive")
     root, out = study_dirs(args.runs_dir, args.out, args.scale)
     started = time.perf_counter()
     for stage in [s for s in STAGES if s in args.stages]:
@@ -148,8 +170,8 @@ def main(argv: list[str] | None = None) -> None:
             if not args.dry_run and subprocess.run(command).returncode != 0:
                 sys.exit(f"error: stage {stage} failed (see above); fix it and run the same command again to go on")
         elif stage == "crosseval" and not args.dry_run:
-            torch.set_num_threads(1)
-            crosseval(root, args.scale, args.crosseval_seeds, args.crosseval_episodes)
+            crosseval(root, args.scale, args.crosseval_seeds, args.crosseval_episodes, args.crosseval_batched_episodes,
+                      args.jobs)
         elif stage == "report" and not args.dry_run:
             from trl_torchrl.report import write_report
 

@@ -93,3 +93,20 @@ def test_fidelity_benchmark_cells_are_episode_records(monkeypatch):
         assert list(cell) == list(fidelity.METRICS) and all(len(v) == n for v in cell.values())
         assert ((1 <= cell["length"]) & (cell["length"] <= 15)).all()
         assert set(cell["crashed"]) <= {0.0, 1.0} and (cell["speed"] > 0).all()
+
+
+def test_split_episodes_play_the_same_scenes_as_one_env():
+    from functools import partial
+
+    from trl_torchrl.evaluation import split_episodes
+    from trl_torchrl.modules import make_greedy_policy, make_qnet
+
+    make = partial(make_env, "left", duration=4)
+    env = make()
+    torch.manual_seed(0)
+    qnet = make_qnet("dqn", env.observation_spec["observation"].shape, int(env.action_spec.space.n), [8], "mlp")
+    policy = make_greedy_policy(qnet, env.action_spec)  # a picklable policy: the spawned worker gets a copy
+    one = run_episodes(env, policy, 3)
+    assert split_episodes(env, make, policy, 3, workers=2) == one  # scenes 0-1 here, 2 in a worker
+    assert run_episodes(env, policy, 2, first=1) == one[1:]
+    env.close()

@@ -33,12 +33,17 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def build_env(cfg: DictConfig, seed: int, num_workers: int, backend: str = "highway"):
+def env_maker(cfg: DictConfig, seed: int, num_workers: int, backend: str = "highway"):
+    """`build_env`'s env as a picklable function of no arguments (what a spawned worker builds its env with)."""
     overrides = env_overrides_from(OmegaConf.to_container(cfg.env, resolve=True))
     if backend == "batched":  # num_workers scenes in one torch simulator (env.batch_size)
-        return make_env(cfg.task.name, seed=seed, backend="batched", batch_size=num_workers, action=cfg.env.action,
-                        kernel=cfg.env.kernel, **overrides)
-    return make_env(cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **overrides)
+        return partial(make_env, cfg.task.name, seed=seed, backend="batched", batch_size=num_workers,
+                       action=cfg.env.action, kernel=cfg.env.kernel, **overrides)
+    return partial(make_env, cfg.task.name, seed=seed, num_workers=num_workers, action=cfg.env.action, **overrides)
+
+
+def build_env(cfg: DictConfig, seed: int, num_workers: int, backend: str = "highway"):
+    return env_maker(cfg, seed, num_workers, backend)()
 
 
 def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = None):

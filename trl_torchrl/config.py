@@ -106,6 +106,7 @@ class TrainConfig:
     final_eval_episodes: int = 100  # evaluation episodes at the end (eval.json)
     eval_backend: str = "highway"  # simulator of the final evaluation: highway (the reference) or batched (all at once);
     # the evaluations during training run on env.backend
+    final_eval_workers: int = 2  # processes sharing a highway-env final evaluation (10+ scenes each; same metrics)
     checkpoint_every: int = 100  # write checkpoints/last.pt every this many episodes
     resume: bool = False  # continue the run in run_dir from checkpoints/last.pt
     progress: bool = True  # show a progress bar
@@ -174,7 +175,7 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "algo.exploration.steps": _AT_LEAST_ONE,
     "transfer.beta0": _PROBABILITY, "transfer.steps": _AT_LEAST_ONE,
     "train.eval_every": _NON_NEGATIVE, "train.eval_episodes": _AT_LEAST_ONE, "train.final_eval_episodes": _AT_LEAST_ONE,
-    "train.video_every": _NON_NEGATIVE,
+    "train.video_every": _NON_NEGATIVE, "train.final_eval_workers": _AT_LEAST_ONE,
     "train.checkpoint_every": _AT_LEAST_ONE,
     "experiment.scale": _POSITIVE,
 }

@@ -7,6 +7,9 @@ for every run and disjoint from training streams, so numbers from different runs
 
 from __future__ import annotations
 
+import multiprocessing
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -37,13 +40,17 @@ def episode_metrics(*, total_reward: Any, length: Any, mean_speed: Any, distance
             "speed": float(mean_speed), "crashed": int(crashed), "arrived": int(arrived), "success": int(success)}
 
 
-def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int = EVAL_SEED
+def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int = EVAL_SEED, first: int = 0
                  ) -> list[dict[str, float | int]]:
     """Run `episodes` greedy episodes on `env` and return their metrics. An unbatched env plays them one after
-    another; a batched-backend env (batch size [episodes]) plays them all at once, scene b's first episode each."""
+    another, from scene `first` of the stream on; a batched-backend env (batch size [episodes]) plays them all at
+    once, scene b's first episode each."""
     env.set_seed(seed)
     if env.batch_size:
+        if first:
+            raise ValueError("a batched evaluation env plays its scenes from the first: first=0")
         return _batched_episodes(env, policy, episodes)
+    getattr(env, "base_env", env).episodes_started = first
     results = []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):
@@ -54,6 +61,30 @@ def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed
                 distance=nxt["distance"][-1], crashed=nxt["crashed"][-1], arrived=nxt["arrived"][-1],
                 success=nxt["success"][-1]))
     return results
+
+
+def _episodes_in_worker(make_env: Callable[[], EnvBase], policy: TensorDictModuleBase, episodes: int, seed: int,
+                        first: int) -> list[dict[str, float | int]]:
+    torch.set_num_threads(1)
+    env = make_env()
+    try:
+        return run_episodes(env, policy, episodes, seed, first)
+    finally:
+        env.close()
+
+
+def split_episodes(env: EnvBase, make_env: Callable[[], EnvBase], policy: TensorDictModuleBase, episodes: int,
+                   workers: int, seed: int = EVAL_SEED) -> list[dict[str, float | int]]:
+    """`run_episodes(env, policy, episodes, seed)` on an unbatched env, its scenes shared out in consecutive blocks:
+    this process plays the first block on `env`, `workers - 1` spawned ones the others, each on its own
+    `make_env()` (a picklable function). The same scenes in the same order, so the same metrics."""
+    blocks = [b for b in np.array_split(np.arange(episodes), max(1, min(workers, episodes))) if len(b)]
+    if len(blocks) == 1:
+        return run_episodes(env, policy, episodes, seed)
+    with ProcessPoolExecutor(len(blocks) - 1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        others = [pool.submit(_episodes_in_worker, make_env, policy, len(b), seed, int(b[0])) for b in blocks[1:]]
+        mine = run_episodes(env, policy, len(blocks[0]), seed)
+        return mine + [e for f in others for e in f.result()]
 
 
 def _batched_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int) -> list[dict[str, float]]:

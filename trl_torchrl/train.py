@@ -31,8 +31,8 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import HardUpdate
 
 from trl_torchrl import checkpoint
-from trl_torchrl.builders import (build_buffer, build_collector, build_env, build_expert, build_exploration,
-                                  build_logger, build_loss, build_policy, build_video, check_init, close_logger,
+from trl_torchrl.builders import (build_buffer, build_collector, build_env, build_expert, build_exploration, build_logger,
+                                  build_loss, build_policy, build_video, check_init, close_logger, env_maker,
                                   logger_state, resolve_device)
 from trl_torchrl.config import ConfigError, register, scenes, validate
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
@@ -209,8 +209,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     seed_everything(cfg.seed, device)
     s = build_single(cfg, run, todo.ckpt, device)
     c, exploration, learner = s.c, s.exploration, s.learner
-    envs = EvalEnvs("highway", cfg.train.eval_backend, lambda n, backend: build_env(cfg, EVAL_SEED, n, backend),
-                    s.eval_env)
+    envs = EvalEnvs("highway", cfg.train.eval_backend, partial(env_maker, cfg, EVAL_SEED), s.eval_env,
+                    cfg.train.final_eval_workers)
     evaluator = Evaluator(s.greedy, s.logger, run, s.best_payload, envs, build_video(cfg, EVAL_SEED))
     tracker, speed, bar = EpisodeTracker(c["wall_time"]), Speed(c["frames"], c["updates"]), progress_bar(cfg, c)
     sps = 0.0
@@ -323,8 +323,8 @@ class MemberJob:
                         zip(members, experts, self.gens)]
         self.eval_qnet = member_qnet(cfg, specs["observation_shape"], specs["n_actions"], 0, device)
         greedy = make_greedy_policy(self.eval_qnet, action_spec)
-        self.envs = EvalEnvs("batched", cfg.train.eval_backend,
-                             lambda n, backend: build_env(cfg, EVAL_SEED, n, backend))
+        self.envs = EvalEnvs("batched", cfg.train.eval_backend, partial(env_maker, cfg, EVAL_SEED),
+                             final_workers=cfg.train.final_eval_workers)
         for m, (_, record) in zip(members, experts):
             if m.ckpt is not None:
                 self.restore(m)

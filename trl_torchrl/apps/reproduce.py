@@ -79,7 +79,8 @@ def crosseval_one(run_dir: Path, meta: dict, episodes: int, batched_episodes: in
                "scene_success": [int(e["success"]) for e in episodes_run],
                "batched_scene_success": [int(e["success"]) for e in batched_run]}
     line = (f"{run_dir.name}: highway success {metrics['success_rate']:.2f} ({episodes} scenes), batched "
-            f"{summarize(batched_run)['success_rate']:.2f} ({batched_episodes} scenes), {time.perf_counter() - t0:.0f} s")
+            f"{summarize(batched_run)['success_rate']:.2f} ({batched_episodes} scenes), "
+            f"{time.perf_counter() - t0:.0f} s")
     return write_crosseval(run_dir, metrics), line
 
 

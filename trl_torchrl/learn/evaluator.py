@@ -11,7 +11,7 @@ from torchrl.envs import EnvBase
 from torchrl.record.loggers import Logger
 
 from trl_torchrl import checkpoint
-from trl_torchrl.evaluation import run_episodes, summarize
+from trl_torchrl.evaluation import run_episodes, split_episodes, summarize
 from trl_torchrl.learn.video import EvalVideo
 from trl_torchrl.runs import RunDir
 
@@ -19,20 +19,31 @@ from trl_torchrl.runs import RunDir
 class EvalEnvs:
     """The evaluation envs of a run, built on first use: those of the evaluations during training on `during`, the
     final one's on `final` (each "highway": the highway-env env, `highway` if given; "batched": one env of n scenes,
-    all n episodes stepped together). Each evaluation reseeds its env, so members can share them."""
+    all n episodes stepped together). Each evaluation reseeds its env, so members can share them. `make(n,
+    backend)` returns a picklable function that builds such an env; a final evaluation in highway-env shares its
+    scenes out over `final_workers` processes (`split_episodes`)."""
 
-    def __init__(self, during: str, final: str, make: Callable[[int, str], EnvBase],
-                 highway: EnvBase | None = None) -> None:
+    def __init__(self, during: str, final: str, make: Callable[[int, str], Callable[[], EnvBase]],
+                 highway: EnvBase | None = None, final_workers: int = 1) -> None:
         self.during, self.final, self._make, self.highway = during, final, make, highway
+        self.final_workers = final_workers
         self._batched: dict[int, EnvBase] = {}
+
+    def episodes(self, policy: TensorDictModuleBase, n: int, final: bool = False) -> list[dict]:
+        """`n` greedy episodes of `policy` on the fixed evaluation scenes."""
+        env = self(n, final)
+        workers = min(self.final_workers, n // 10)  # a spawned worker spends seconds importing: ten episodes each
+        if final and self.final == "highway" and workers > 1:
+            return split_episodes(env, self._make(1, "highway"), policy, n, workers)
+        return run_episodes(env, policy, n)
 
     def __call__(self, n: int, final: bool = False) -> EnvBase:
         if (self.final if final else self.during) != "batched":
             if self.highway is None:
-                self.highway = self._make(1, "highway")
+                self.highway = self._make(1, "highway")()
             return self.highway
         if n not in self._batched:
-            self._batched[n] = self._make(n, "batched")
+            self._batched[n] = self._make(n, "batched")()
         return self._batched[n]
 
     def close(self) -> None:
@@ -41,20 +52,20 @@ class EvalEnvs:
 
 
 class Evaluator:
-    """`evaluator(n, counters)` plays `n` greedy episodes of `policy` on the fixed evaluation scenes (`envs(n)`;
-    `final=True`: the final evaluation's, `envs(n, final=True)`);
+    """`evaluator(n, counters)` plays `n` greedy episodes of `policy` on the fixed evaluation scenes
+    (`envs.episodes`; `final=True`: the final evaluation's);
     logs `eval/...` at `counters["frames"]`; and writes `best.pt` (`best_payload()` plus the metrics) when the
     (success, return) pair is at least the best so far, which it tracks in `counters`. With a `video`, every
     `video.every`-th evaluation during training (counted from this evaluator's start) and the final one also log
     a video of one greedy episode, never twice at one frame count."""
 
     def __init__(self, policy: TensorDictModuleBase, logger: Logger, run: RunDir, best_payload: Callable[[], dict],
-                 envs: Callable[[int], EnvBase], video: EvalVideo | None = None) -> None:
+                 envs: EvalEnvs, video: EvalVideo | None = None) -> None:
         self.policy, self.logger, self.run, self.best_payload, self.envs = policy, logger, run, best_payload, envs
         self.video, self.evaluations, self.video_frames = video, 0, None
 
     def __call__(self, n: int, counters: dict[str, Any], final: bool = False) -> dict[str, Any]:
-        metrics = summarize(run_episodes(self.envs(n, final), self.policy, n))
+        metrics = summarize(self.envs.episodes(self.policy, n, final))
         for k, v in metrics.items():
             self.logger.log_scalar(f"eval/{k}", v, step=counters["frames"])
         if not final:

@@ -42,7 +42,7 @@ def test_summaries_rebuild_the_report_without_checkpoints(expert_runs, tmp_path)
     summary, _ = load_runs(tmp_path / "summaries")
     assert [r.setting for r in summary] == [r.setting for r in full]
     for a, b in zip(full, summary):
-        pd.testing.assert_frame_equal(a.episodes, b.episodes)
+        pd.testing.assert_frame_equal(a.episodes, b.episodes, rtol=1e-5)  # six significant digits kept
         assert a.eval == b.eval
 
 

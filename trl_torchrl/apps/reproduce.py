@@ -18,6 +18,7 @@ already written are kept.
 from __future__ import annotations
 
 import argparse
+import csv
 import gzip
 import multiprocessing
 import shutil
@@ -116,10 +117,30 @@ def copy_summaries(root: Path, dest: Path) -> int:
         for name in SUMMARY_FILES:
             if (run_dir / name).is_file():
                 shutil.copy2(run_dir / name, target / name)
-        with (run_dir / "episodes.csv").open("rb") as src, gzip.open(target / "episodes.csv.gz", "wb", 9) as gz:
-            shutil.copyfileobj(src, gz)
+        compact_csv(run_dir / "episodes.csv", target / "episodes.csv.gz")
         n += 1
     return n
+
+
+def _six_digits(value: str) -> str:
+    if "." not in value and "e" not in value:
+        return value  # integers (and text) as they are
+    try:
+        short = f"{float(value):.6g}"
+    except ValueError:
+        return value
+    return short if any(c in short for c in ".ena") else short + ".0"  # still read back as a float
+
+
+def compact_csv(src: Path, dest: Path) -> None:
+    """Copy the CSV file `src` gzipped to `dest`, its decimals to six significant digits (what a figure can show;
+    it halves the committed study)."""
+    with src.open(newline="") as f, gzip.open(dest, "wt", 9, newline="") as gz:
+        out = csv.writer(gz, lineterminator="\n")
+        rows = csv.reader(f)
+        out.writerow(next(rows))
+        for row in rows:
+            out.writerow([_six_digits(v) for v in row])
 
 
 def publish_zoo(root: Path, scale: float, episodes: int) -> None:

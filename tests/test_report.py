@@ -28,19 +28,24 @@ SCALE = ["experiment.scale=0.001"]  # budgets shrink to 1-4 episodes; TINY fixes
 MEMBER_SCENES = ["env.batch_size=2", "algo.compile=false"]
 
 
+# Hydra's basic launcher runs a sweep's jobs in its own process, one after another: for the tests of what the jobs
+# do, it saves the joblib workers' start-up (test_sweep_jobs_run_in_parallel and the failed-job test keep joblib).
+SERIAL = ["hydra/launcher=basic"]
+
+
 def sweep(runs_dir: Path, *overrides: str):
     return cli("trl_torchrl.train", "-m", f"runs_dir={runs_dir}", *TINY, *SCALE, *MEMBER_SCENES, *overrides)
 
 
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory) -> Path:
-    """paper_training on left and straight, paper_transfer into left, and tl_vs_scratch's scratch arm, each through
-    the joblib launcher (two jobs at a time on this machine)."""
+    """paper_training on left and straight through the joblib launcher (two jobs at a time on this machine), then
+    paper_transfer into left and tl_vs_scratch's scratch arm."""
     runs = tmp_path_factory.mktemp("sweep")
     for args in (["+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "train.seeds=[0]"],
                  ["+experiment=paper_transfer", "transfer.source=left,straight", "task=left", "algo=dqn,dueling",
-                  "train.seeds=[0,1]"],
-                 ["+experiment=tl_vs_scratch", "task=left", "algo=dueling", "train.seeds=[0,1]"]):
+                  "train.seeds=[0,1]", *SERIAL],
+                 ["+experiment=tl_vs_scratch", "task=left", "algo=dueling", "train.seeds=[0,1]", *SERIAL]):
         out = sweep(runs, *args)
         assert out.returncode == 0, out.stderr[-3000:]
     return runs
@@ -84,7 +89,8 @@ def test_sweep_jobs_run_in_parallel(tiny_sweep):
 def test_rerun_of_a_finished_sweep_starts_no_training(tiny_sweep):
     training = tiny_sweep / "paper_training_scale0.001"
     before = {p: p.stat().st_mtime_ns for p in training.glob("*/episodes.csv")}
-    out = sweep(tiny_sweep, "+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "train.seeds=[0]")
+    out = sweep(tiny_sweep, "+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "train.seeds=[0]",
+                *SERIAL)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.count("already finished") == 4
     assert before == {p: p.stat().st_mtime_ns for p in training.glob("*/episodes.csv")}
@@ -102,7 +108,7 @@ def test_stopped_sweep_job_resumes(tmp_path):
     meta = json.loads((run / "run.json").read_text())
     (run / "run.json").write_text(json.dumps({**meta, "status": "running"}))
     first_two = rows(run / "episodes.csv")
-    out = sweep(runs, "+experiment=paper_training", "task=right", "algo=dqn", "train.seeds=[0]")
+    out = sweep(runs, "+experiment=paper_training", "task=right", "algo=dqn", "train.seeds=[0]", *SERIAL)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "stopped at episode 2: resuming it" in out.stdout
     episodes = rows(run / "episodes.csv")
@@ -121,7 +127,8 @@ def test_failed_job_does_not_stop_its_siblings(tmp_path):
 def test_finished_run_with_other_budget_is_not_skipped_silently(tiny_sweep, tmp_path):
     runs = tmp_path / "runs"
     shutil.copytree(tiny_sweep / "paper_training_scale0.001", runs / "paper_training_scale0.001")
-    out = sweep(runs, "+experiment=paper_training", "task=left", "algo=dqn", "train.seeds=[0]", "train.episodes=6")
+    out = sweep(runs, "+experiment=paper_training", "task=left", "algo=dqn", "train.seeds=[0]", "train.episodes=6",
+                *SERIAL)
     assert out.returncode != 0
     assert "holds a finished run with other train settings" in out.stderr
 

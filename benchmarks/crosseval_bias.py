@@ -38,10 +38,10 @@ from trl_torchrl.envs.batched.env import sim_config
 from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import Simulator
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
+from trl_torchrl.report import stats
 from trl_torchrl.transfer import load_expert
 
 TOL = 1e-5  # float32 observations: equal up to rounding
-RESAMPLES = 2000  # bootstrap draws per interval
 
 
 def with_clock(obs: torch.Tensor, t: int, horizon: int, time_feature: bool) -> torch.Tensor:
@@ -150,22 +150,18 @@ def batched_rates(path: Path, task: str, n: int, eval_scenes: int = 200) -> dict
 
 # -- analysis: the success gap on the cross-evaluation's scenes and on fresh ones, scenes resampled jointly ------
 def _set_gap(hw: dict, bt: dict, hw_idx: np.ndarray, bt_idx: np.ndarray, rng: np.random.Generator) -> dict:
-    """Mean over networks of highway success on scenes hw_idx minus batched success on scenes bt_idx, with a 95%
-    bootstrap interval that resamples the scenes (shared by every network: the scene sets are common to all, so
-    resampling networks alone, as crosseval.csv's interval does, leaves their shared luck out)."""
+    """Mean over networks of highway success on scenes hw_idx minus batched success on scenes bt_idx, with the
+    report's 95% interval that resamples each backend's scenes jointly over the networks, and the networks (the
+    scene sets are common to all, so resampling networks alone, as crosseval.csv's interval did, leaves their
+    shared luck out); and that networks-only interval beside it."""
     nets = sorted(set(hw) & set(bt))
     h = np.array([hw[n][hw_idx] for n in nets])  # [nets, scenes]
     b = np.array([bt[n][bt_idx] for n in nets])
-    point = float(h.mean() - b.mean())
-    draws = [h[:, rng.integers(0, h.shape[1], h.shape[1])].mean() - b[:, rng.integers(0, b.shape[1], b.shape[1])].mean()
-             for _ in range(RESAMPLES)]
-    lo, hi = np.percentile(draws, [2.5, 97.5])
-    # crosseval.csv's kind of interval: the networks resampled, their scenes fixed
+    point, lo, hi = stats.scene_network_diff_ci([h], [b], seed=rng)
     d_net = h.mean(1) - b.mean(1)
-    net_draws = [d_net[rng.integers(0, len(nets), len(nets))].mean() for _ in range(RESAMPLES)]
-    lo_n, hi_n = np.percentile(net_draws, [2.5, 97.5])
+    _, lo_n, hi_n = stats.bootstrap_ci(d_net, seed=rng)
     return {"nets": len(nets), "highway_scenes": int(h.shape[1]), "batched_scenes": int(b.shape[1]),
-            "highway": float(h.mean()), "batched": float(b.mean()), "difference": point, "ci": [float(lo), float(hi)],
+            "highway": float(h.mean()), "batched": float(b.mean()), "difference": point, "ci": [lo, hi],
             "ci_networks_only": [float(lo_n), float(hi_n)], "networks_negative": int((d_net < 0).sum())}
 
 

@@ -24,10 +24,10 @@ run_name: ""
 hydra:
   run:
     # Deterministic per (task, algo, transfer, seed): a rerun finds its own directory (resume, or a clear error).
-    dir: ${runs_dir}/${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds}}
+    dir: ${runs_dir}/${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds},${env.version}}
   sweep:
     dir: ${runs_dir}
-    subdir: ${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds}}
+    subdir: ${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds},${env.version}}
   job:
     chdir: false
   callbacks:

@@ -153,7 +153,7 @@ def test_members_are_independent_bit_for_bit(tmp_path):
 def test_member_directories_are_ordinary_runs(tmp_path):
     from trl_torchrl.evaluation import evaluate_checkpoint
     from trl_torchrl.report.runs import load_runs
-    from trl_torchrl.runs import find_expert
+    from trl_torchrl.runs import ExpertError, find_expert
 
     finals = run_members(tmp_path, [3, 4])
     assert sorted(finals) == [3, 4]
@@ -166,6 +166,9 @@ def test_member_directories_are_ordinary_runs(tmp_path):
         assert json.loads((d / "eval.json").read_text()) == finals[seed]
         assert (d / "config.yaml").is_file()
         assert find_expert(tmp_path, "left", "dueling", seed) == d / "checkpoints" / "best.pt"
+        assert find_expert(tmp_path, "left", "dueling", seed, "v0") == d / "checkpoints" / "best.pt"
+    with pytest.raises(ExpertError, match=r"task 'left' \(v2\)"):  # v0 runs are no experts for a v2 student
+        find_expert(tmp_path, "left", "dueling", 3, "v2")
     m = evaluate_checkpoint(tmp_path / "left_dueling_scratch_seed3" / "checkpoints" / "best.pt", "left", 2)
     assert m["episodes"] == 2 and m["trained_on"] == "left"
     # a rerun of the finished job has nothing to do

@@ -27,6 +27,9 @@ def test_names_of_single_runs_jobs_and_members():
     assert job_run_name("", "left", "dqn", "straight", None, "expert", 0, [0, 1, 2]) == "left_dqn_tl-straight-init_seeds0-2"
     assert member_run_name("", "left", "dqn", "straight", None, "scratch", 2) == "left_dqn_tl-straight_seed2"
     assert member_run_name("mine", "left", "dqn", None, None, "scratch", 2) == "mine_seed2"
+    # intersection-v2 runs are named apart from the paper's v0
+    assert job_run_name("", "left", "dqn", None, None, "scratch", 1, None, "v2") == "left-v2_dqn_scratch_seed1"
+    assert member_run_name("", "right", "dqn", None, None, "scratch", 2, "v2") == "right-v2_dqn_scratch_seed2"
 
 
 def test_settings_that_make_another_run():

@@ -41,30 +41,34 @@ class ExpertError(RuntimeError):
 
 # -- names ----------------------------------------------------------------------------------------------------
 def default_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
-                     seed: int) -> str:
+                     seed: int, version: str = "v0") -> str:
+    """`<task>[-<version>]_<algo>_<scratch | tl-<source>[-init]>_seed<seed>`; the version only where it is not the
+    paper's v0 (so a v2 run never meets a v0 run's directory)."""
     if name:
         return name
     if source is None and checkpoint_path is None:
         tag = "scratch"
     else:
         tag = f"tl-{source or 'checkpoint'}" + ("-init" if init == "expert" else "")
-    return f"{task}_{algo}_{tag}_seed{seed}"
+    where = task if version == "v0" else f"{task}-{version}"
+    return f"{where}_{algo}_{tag}_seed{seed}"
 
 
 def member_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
-                    seed: int) -> str:
+                    seed: int, version: str = "v0") -> str:
     """Member `seed` of a K-member job: what a single run with that seed is called (`<run_name>_seed<seed>` when
     run_name is set)."""
-    return f"{name}_seed{seed}" if name else default_run_name("", task, algo, source, checkpoint_path, init, seed)
+    return f"{name}_seed{seed}" if name else default_run_name("", task, algo, source, checkpoint_path, init, seed,
+                                                              version)
 
 
 def job_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
-                 seed: int, seeds: Any = None) -> str:
+                 seed: int, seeds: Any = None, version: str = "v0") -> str:
     """The Hydra job directory's name: a single run's, or for `train.seeds` the members' common stem +
     `_seeds<first>-<last>` (the members' own directories are its siblings)."""
     if not seeds:
-        return default_run_name(name, task, algo, source, checkpoint_path, init, seed)
-    stem = name or default_run_name("", task, algo, source, checkpoint_path, init, 0).rsplit("_seed", 1)[0]
+        return default_run_name(name, task, algo, source, checkpoint_path, init, seed, version)
+    stem = name or default_run_name("", task, algo, source, checkpoint_path, init, 0, version).rsplit("_seed", 1)[0]
     seeds = list(seeds)
     return f"{stem}_seeds{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"{stem}_seeds{seeds[0]}"
 
@@ -281,20 +285,24 @@ def finished_runs(runs_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
     return out
 
 
-def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None = None) -> Path:
-    """The best checkpoint of the finished from-scratch run of `source` with `algo` under `runs_dir`: the one with
-    `seed` if any (so a sweep over seeds pairs expert and student seeds), else the newest."""
+def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None = None, version: str | None = None
+                ) -> Path:
+    """The best checkpoint of the finished from-scratch run of `source` with `algo` (on intersection `version`, if
+    given) under `runs_dir`: the one with `seed` if any (so a sweep over seeds pairs expert and student seeds), else
+    the newest."""
     runs_dir = Path(runs_dir)
     candidates = []
     for run_dir, meta in finished_runs(runs_dir):
         scratch = not meta.get("transfer", {}).get("source")
-        if meta.get("task") == source and meta.get("algo") == algo and scratch:
+        same_env = version is None or meta.get("config", {}).get("env", {}).get("version", "v0") == version
+        if meta.get("task") == source and meta.get("algo") == algo and scratch and same_env:
             best = run_dir / "checkpoints" / "best.pt"
             if best.is_file():
                 candidates.append((meta.get("seed") == seed, meta.get("finished_at", ""), str(best)))
     if not candidates:
         raise ExpertError(
-            f"no finished {algo} run of task {source!r} under {runs_dir}/: train the expert there first "
+            f"no finished {algo} run of task {source!r}{'' if version in (None, 'v0') else f' ({version})'} under "
+            f"{runs_dir}/: train the expert there first "
             f"(`python -m trl_torchrl.train task={source} algo={algo} runs_dir={runs_dir}`; for an experiment's "
             "transfer runs, `-m +experiment=paper_training` at the same experiment.scale), "
             "or name one with transfer.checkpoint=<path>"

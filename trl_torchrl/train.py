@@ -293,7 +293,7 @@ def member_runs(cfg: DictConfig, job_dir: Path, in_sweep: bool, device: torch.de
         t = cfg.transfer
         run = RunDir(job_dir if not cfg.train.seeds else  # one seed: the run's own directory
                      job_dir.parent / member_run_name(cfg.run_name, cfg.task.name, cfg.algo.name, t.source,
-                                                      t.checkpoint, t.init, seed))
+                                                      t.checkpoint, t.init, seed, cfg.env.version))
         todo = plan(run, OmegaConf.to_container(mcfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
         if todo.action != "skip":
             members.append(Member(len(members), seed, mcfg, run, todo.ckpt))

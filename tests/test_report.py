@@ -484,7 +484,8 @@ def test_scene_network_ci_covers_what_shared_scene_luck_hides():
 def test_crosseval_pairs_each_seed_across_backends(tmp_path):
     _study(tmp_path / "close", offset=0.01)
     cross = crosseval(load_runs(tmp_path / "close")[0])
-    assert len(cross) == 2 * 3 * 2 + 1 and cross.iloc[-1].task == "all" and cross.iloc[-1].n_seeds == 48
+    pooled = cross[cross.task == "all"]  # one pooled row per recipe
+    assert len(cross) == 2 * 3 * 2 + 2 and len(pooled) == 2 and (pooled.n_seeds == 24).all()
     # highway - batched is 0.01 + 0.001 * seed on every cell
     assert cross["diff"].to_numpy() == pytest.approx(0.0115) and cross.within_tolerance.all()
     _study(tmp_path / "far", offset=0.05)
@@ -520,5 +521,14 @@ def test_crosseval_resamples_scenes_only_where_every_run_has_the_same_scene_sets
             for t in ("left", "right") for s in range(3)]
     pooled = crosseval(runs).iloc[-1]
     assert pooled["resampled"] == "scenes and seeds" and pooled["diff_lo"] < pooled["diff"] < pooled["diff_hi"]
+    assert pooled["batched_success"] == np.mean([r.crosseval["batched_scene_success"] for r in runs])
+    # another recipe's runs, cross-evaluated on fewer scenes, are pooled apart and leave these alone
+    other = [SimpleNamespace(**{**vars(r), "recipe": "paper", "crosseval": {**r.crosseval, "episodes": 5,
+                                                                             "scene_success": r.crosseval[
+                                                                                 "scene_success"][:5]}})
+             for r in runs[:3]]
+    both = crosseval(runs + other).set_index(["recipe", "task"])
+    assert both.loc[("attention", "all"), "diff_lo"] == pooled["diff_lo"]
+    assert both.loc[("paper", "all"), "resampled"] == "scenes and seeds"
     runs[0].crosseval["scene_success"] = runs[0].crosseval["scene_success"][:5]  # another scene set
     assert crosseval(runs).iloc[-1]["resampled"] == "seeds"

@@ -105,23 +105,26 @@ def _table_or(df: pd.DataFrame, columns: dict[str, str], empty: str) -> list[str
 def _crosseval_text(cross: pd.DataFrame) -> list[str]:
     if cross.empty:
         return ["No run holds both a batched-backend eval.json and a highway-env eval_highway.json.", ""]
-    pooled = cross.iloc[-1]
-    within = "stays within" if pooled["within_tolerance"] else "does not stay within"
-    return [_md_table(cross, {"recipe": "recipe", "task": "task", "algo": "algo", "budget": "budget",
-                              "seeds": "seeds", "batched_success": "batched success",
-                              "highway_success": "highway success", "diff": "highway - batched",
-                              "within_tolerance": f"CI within +-{CROSSEVAL_TOLERANCE:.2f}"}), "",
-            (f"Pooled over {pooled['n_seeds']} seeds of {len(cross) - 1} cells, highway-env - batched success is "
-             f"{pooled['diff']:+.3f} [{pooled['diff_lo']:+.3f}, {pooled['diff_hi']:+.3f}]: its 95% CI {within} "
-             f"+-{CROSSEVAL_TOLERANCE:.2f}. Per cell the difference is paired by seed (the same network evaluated "
-             "on both backends), with a bootstrap CI over seeds; pooled, seeds are resampled within cells"
-             + (", and each backend's scenes jointly over the networks (every network plays the same fixed scenes, "
-                "so how hard a scene set happens to be is shared by all of them)." if pooled.get("resampled") ==
-                "scenes and seeds" else
-                ". That CI leaves out the scenes: every network plays the same fixed scenes on each backend, so how "
-                "hard those two scene sets happen to be is shared by all networks (results/fidelity/crosseval_bias/ "
-                "measures it; cross-evaluations written since keep per-scene successes, which the CI then "
-                "resamples).")), ""]
+    lines = [_md_table(cross, {"recipe": "recipe", "task": "task", "algo": "algo", "budget": "budget",
+                               "seeds": "seeds", "batched_success": "batched success",
+                               "highway_success": "highway success", "batched_episodes": "batched scenes",
+                               "highway_episodes": "highway scenes", "diff": "highway - batched",
+                               "within_tolerance": f"CI within +-{CROSSEVAL_TOLERANCE:.2f}"}), ""]
+    for _, pooled in cross[cross.task == "all"].iterrows():
+        within = "stays within" if pooled["within_tolerance"] else "does not stay within"
+        cells = int(((cross.task != "all") & (cross.recipe == pooled["recipe"])).sum())
+        lines.append(f"Recipe {pooled['recipe']}, pooled over {pooled['n_seeds']} seeds of {cells} cells: highway-env "
+                     f"- batched success is {pooled['diff']:+.3f} [{pooled['diff_lo']:+.3f}, "
+                     f"{pooled['diff_hi']:+.3f}]; its 95% CI {within} +-{CROSSEVAL_TOLERANCE:.2f}.")
+    scenes = (cross[cross.task == "all"]["resampled"] == "scenes and seeds").all()
+    lines += ["", "Per cell the difference is paired by seed (the same network evaluated on both backends), with a "
+              "bootstrap CI over seeds; pooled, seeds are resampled within cells"
+              + (", and each backend's scenes jointly over the networks (every network plays the same fixed scenes, "
+                 "so how hard a scene set happens to be is shared by all of them)." if scenes else
+                 ". Where a recipe's runs lack per-scene successes (or differ in their scene sets) that CI leaves out "
+                 "the scenes: every network plays the same fixed scenes on each backend, so how hard those two scene "
+                 "sets happen to be is shared by all networks (results/fidelity/crosseval_bias/ measures it)."), ""]
+    return lines
 
 
 def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list[Claim], final: pd.DataFrame,

@@ -122,48 +122,62 @@ CROSSEVAL_TOLERANCE = 0.03  # the most highway-env success may differ from the b
 
 def crosseval(runs: list[Run]) -> pd.DataFrame:
     """The batched backend against highway-env, per IV.A cell (from-scratch runs of one recipe, task, algo and
-    budget) over
-    the seeds evaluated in both (eval.json on the batched backend, eval_highway.json): mean success of each, the
-    paired difference highway - batched with a 95% bootstrap CI over seeds, and whether that CI lies within
-    +-CROSSEVAL_TOLERANCE; then one row "all": the mean difference over every such seed, its CI resampling seeds
-    within cells and, where every run holds its per-scene successes on both backends (all on the same scene sets),
-    also each backend's scenes, jointly over the networks (`resampled` says which)."""
+    budget) over the seeds evaluated in both (eval.json on the batched backend, eval_highway.json): mean success of
+    each (`_batched_success`), the paired difference highway - batched with a 95% bootstrap CI over seeds, and
+    whether that CI lies within +-CROSSEVAL_TOLERANCE; then per recipe one row "all" (`_pooled_crosseval`)."""
     cells: dict[tuple, list[Run]] = defaultdict(list)
     for r in runs:
         if r.source is None and r.crosseval is not None and r.eval.get("eval_backend") == "batched":
             cells[(r.recipe, r.task, r.algo, r.budget)].append(r)
-    rows, diffs = [], []
+    rows = []
     for (recipe, task, algo, budget), group in sorted(cells.items()):
-        batched = np.array([r.eval["success_rate"] for r in group])
+        batched = np.array([_batched_success(r) for r in group])
         highway = np.array([r.crosseval["success_rate"] for r in group])
-        diffs.append(highway - batched)
         rows.append({"recipe": recipe, "task": task, "algo": algo, "budget": budget,
                      "seeds": " ".join(str(r.seed) for r in group),
                      "n_seeds": len(group), "batched_success": float(batched.mean()),
                      "highway_success": float(highway.mean()),
-                     "batched_episodes": int(np.mean([r.eval["episodes"] for r in group])),
+                     "batched_episodes": int(np.mean([_batched_scenes(r) for r in group])),
                      "highway_episodes": int(np.mean([r.crosseval["episodes"] for r in group])),
                      **dict(zip(("diff", "diff_lo", "diff_hi"), stats.bootstrap_ci(highway - batched)))})
-    if rows:
-        est, lo, hi = stats.stratified_ci(diffs, lambda *d: np.concatenate(d, axis=-1).mean(-1))
-        resampled = "seeds"
-        per_scene = {k: [[r.crosseval.get(k) or [] for r in g] for g in cells.values()]
-                     for k in ("scene_success", "batched_scene_success")}
-        # one scene set per backend, every run on all of it: then the scenes can be resampled jointly
-        if all(len({len(v) for cell in lists for v in cell} - {0}) == 1 and all(v for cell in lists for v in cell)
-               for lists in per_scene.values()):
-            est, lo, hi = stats.scene_network_diff_ci(*(list(map(np.array, per_scene[k]))
-                                                        for k in ("scene_success", "batched_scene_success")))
-            resampled = "scenes and seeds"
-        rows.append({"recipe": " ".join(sorted({r["recipe"] for r in rows})), "task": "all", "algo": "all",
-                     "budget": "", "seeds": "", "n_seeds": sum(r["n_seeds"] for r in rows),
-                     "batched_success": float(np.mean([r.eval["success_rate"] for g in cells.values() for r in g])),
-                     "highway_success": float(np.mean([r.crosseval["success_rate"] for g in cells.values()
-                                                       for r in g])),
-                     "batched_episodes": float("nan"), "highway_episodes": float("nan"),
-                     "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi), "resampled": resampled})
+    for recipe in sorted({key[0] for key in cells}):
+        rows.append(_pooled_crosseval(recipe, [g for key, g in sorted(cells.items()) if key[0] == recipe]))
     frame = pd.DataFrame(rows)
     if not frame.empty:
         frame["within_tolerance"] = ((frame["diff_lo"] >= -CROSSEVAL_TOLERANCE)
                                      & (frame["diff_hi"] <= CROSSEVAL_TOLERANCE))
     return frame
+
+
+def _batched_success(r: Run) -> float:
+    """A cross-evaluated run's batched success: on the cross-evaluation's own batched scenes where it kept them
+    (more than eval.json's), else eval.json's."""
+    scenes = r.crosseval.get("batched_scene_success")
+    return float(np.mean(scenes)) if scenes else r.eval["success_rate"]
+
+
+def _batched_scenes(r: Run) -> int:
+    return len(r.crosseval.get("batched_scene_success") or []) or r.eval["episodes"]
+
+
+def _pooled_crosseval(recipe: str, cells: list[list[Run]]) -> dict:
+    """One recipe's cells pooled: the mean difference over every seed, its CI resampling seeds within cells and,
+    where every run holds its per-scene successes on both backends (all on the same scene sets), also each
+    backend's scenes, jointly over the networks (`resampled` says which)."""
+    diffs = [np.array([r.crosseval["success_rate"] - _batched_success(r) for r in g]) for g in cells]
+    est, lo, hi = stats.stratified_ci(diffs, lambda *d: np.concatenate(d, axis=-1).mean(-1))
+    resampled = "seeds"
+    per_scene = {k: [[r.crosseval.get(k) or [] for r in g] for g in cells]
+                 for k in ("scene_success", "batched_scene_success")}
+    # one scene set per backend, every run on all of it: then the scenes can be resampled jointly
+    if all(len({len(v) for cell in lists for v in cell} - {0}) == 1 and all(v for cell in lists for v in cell)
+           for lists in per_scene.values()):
+        est, lo, hi = stats.scene_network_diff_ci(*(list(map(np.array, per_scene[k]))
+                                                    for k in ("scene_success", "batched_scene_success")))
+        resampled = "scenes and seeds"
+    every = [r for g in cells for r in g]
+    return {"recipe": recipe, "task": "all", "algo": "all", "budget": "", "seeds": "",
+            "n_seeds": len(every), "batched_success": float(np.mean([_batched_success(r) for r in every])),
+            "highway_success": float(np.mean([r.crosseval["success_rate"] for r in every])),
+            "batched_episodes": float("nan"), "highway_episodes": float("nan"),
+            "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi), "resampled": resampled}

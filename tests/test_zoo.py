@@ -55,6 +55,9 @@ def test_no_fallback_without_a_zoo_agent_or_with_a_named_experts_dir(tiny_zoo, e
     assert "zoo" not in out.stdout
     out = train(tmp_path / "fresh", "task=left", "transfer.source=straight", "transfer.zoo=false")
     assert out.returncode == 2 and "no finished dueling run of task 'straight'" in out.stderr
+    # the zoo's agents drove intersection-v0: a v2 student gets none of them
+    out = train(tmp_path / "fresh", "task=left", "transfer.source=straight", "env.version=v2")
+    assert out.returncode == 2 and "no finished dueling run of task 'straight' (v2)" in out.stderr
 
 
 def test_evaluate_zoo_lists_and_evaluates(tiny_zoo, tmp_path, capsys):

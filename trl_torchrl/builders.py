@@ -69,7 +69,9 @@ _announced: set[Path] = set()
 
 def zoo_expert(cfg: DictConfig) -> Path | None:
     """The shipped agent of transfer.source with the student's algo and recipe, said in one line (once per process);
-    None where the zoo has none."""
+    None where the zoo has none (its agents are intersection-v0's: none for another version)."""
+    if cfg.env.version != "v0":
+        return None
     found = zoo.lookup(cfg.transfer.source, cfg.algo.name, recipe_of(OmegaConf.to_container(cfg, resolve=True)))
     if found is None:
         return None

@@ -131,7 +131,7 @@ class Config:
     seed: int = 0  # seeds torch, the env's episode stream and the replay sampler
     device: str = "auto"  # learner device: auto (cuda when present), cpu or cuda; the env stays on CPU
     runs_dir: str = "runs"  # where runs live (and where transfer looks for experts)
-    run_name: str = ""  # run directory name (default: <task>_<algo>_<source or scratch>_seed<seed>)
+    run_name: str = ""  # run directory name (default: <task>[-v2]_<algo>_<source or scratch>_seed<seed>)
 
 
 def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:

@@ -7,6 +7,7 @@ for every run and disjoint from training streams, so numbers from different runs
 
 from __future__ import annotations
 
+import copy
 import multiprocessing
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -50,7 +51,10 @@ def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed
         if first:
             raise ValueError("a batched evaluation env plays its scenes from the first: first=0")
         return _batched_episodes(env, policy, episodes)
-    getattr(env, "base_env", env).episodes_started = first
+    scenes = getattr(env, "base_env", env)
+    if first and not hasattr(scenes, "episodes_started"):
+        raise ValueError(f"{type(scenes).__name__} has no scene stream position: play it from first=0")
+    scenes.episodes_started = first
     results = []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):
@@ -78,11 +82,14 @@ def split_episodes(env: EnvBase, make_env: Callable[[], EnvBase], policy: Tensor
     """`run_episodes(env, policy, episodes, seed)` on an unbatched env, its scenes shared out in consecutive blocks:
     this process plays the first block on `env`, `workers - 1` spawned ones the others, each on its own
     `make_env()` (a picklable function). The same scenes in the same order, so the same metrics."""
-    blocks = [b for b in np.array_split(np.arange(episodes), max(1, min(workers, episodes))) if len(b)]
-    if len(blocks) == 1:
+    blocks = [b for b in np.array_split(np.arange(episodes), max(1, min(workers, episodes)))]
+    if len(blocks) <= 1:
         return run_episodes(env, policy, episodes, seed)
+    # the workers get a CPU copy: pickling moves a module's tensors into shared memory, under the feet of this
+    # process's own episodes
+    shipped = copy.deepcopy(policy).to("cpu")
     with ProcessPoolExecutor(len(blocks) - 1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        others = [pool.submit(_episodes_in_worker, make_env, policy, len(b), seed, int(b[0])) for b in blocks[1:]]
+        others = [pool.submit(_episodes_in_worker, make_env, shipped, len(b), seed, int(b[0])) for b in blocks[1:]]
         mine = run_episodes(env, policy, len(blocks[0]), seed)
         return mine + [e for f in others for e in f.result()]
 

@@ -1,6 +1,6 @@
 """The run directory: its files, their formats, the skip / resume / refuse policy, and lookups over many runs.
 
-    <runs_dir>/<task>_<algo>_<scratch | tl-<source>[-init]>_seed<seed>/
+    <runs_dir>/<task>[-<version>]_<algo>_<scratch | tl-<source>[-init]>_seed<seed>/   (version: v2; none for v0)
         run.json            status (running / finished), task, algo, seed, transfer record, the resolved config
         config.yaml         the resolved config, for people
         episodes.csv        one row per finished training episode (EPISODE_FIELDS)

@@ -31,9 +31,9 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import HardUpdate
 
 from trl_torchrl import checkpoint
-from trl_torchrl.builders import (build_buffer, build_collector, build_env, build_expert, build_exploration, build_logger,
-                                  build_loss, build_policy, build_video, check_init, close_logger, env_maker,
-                                  logger_state, resolve_device)
+from trl_torchrl.builders import (build_buffer, build_collector, build_env, build_expert, build_exploration,
+                                  build_logger, build_loss, build_policy, build_video, check_init, close_logger,
+                                  env_maker, logger_state, resolve_device)
 from trl_torchrl.config import ConfigError, register, scenes, validate
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode

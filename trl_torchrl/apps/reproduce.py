@@ -68,7 +68,7 @@ def iva_runs(root: Path, scale: float) -> list[tuple[Path, dict]]:
 
 def crosseval_one(run_dir: Path, meta: dict, episodes: int, batched_episodes: int) -> tuple[Path, str]:
     """Write one run's CROSSEVAL_FILE: its final network (last.pt) on `episodes` fixed highway-env scenes and on
-    the first `batched_episodes` fixed batched scenes (eval.json's among them), scene by scene on both backends, so
+    the first `batched_episodes` fixed batched scenes (a prefix of the stream, as eval.json's), scene by scene on both backends, so
     the report can resample scenes; returns the file and a progress line."""
     torch.set_num_threads(1)
     t0 = time.perf_counter()
@@ -101,9 +101,13 @@ def crosseval(root: Path, scale: float, seeds: list[int], episodes: int, batched
             done(*crosseval_one(d, m, episodes, batched_episodes))
     else:
         with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for future in as_completed([pool.submit(crosseval_one, d, m, episodes, batched_episodes)
-                                        for d, m in todo]):
-                done(*future.result())
+            try:
+                for future in as_completed([pool.submit(crosseval_one, d, m, episodes, batched_episodes)
+                                            for d, m in todo]):
+                    done(*future.result())
+            except BaseException:
+                pool.shutdown(cancel_futures=True)  # a failure stops the queue, not after hours of the rest
+                raise
     return written
 
 

@@ -25,7 +25,7 @@ class Run:
     experiment: str
     episodes: pd.DataFrame  # episodes.csv
     eval: dict[str, Any]  # eval.json: final greedy evaluation
-    recipe: str = "attention"  # recipe_of(config): runs of two recipes are never pooled
+    recipe: str = "attention"  # recipe_of(config), "-v2" added on intersection-v2: two recipes are never pooled
     crosseval: dict[str, Any] | None = None  # eval_highway.json: the final network evaluated again in highway-env
 
     @property
@@ -50,6 +50,13 @@ def shown(path: str | Path) -> str:
 
 
 DEFAULT_RECIPE = "attention"
+
+
+def _version_tag(config: dict[str, Any]) -> str:
+    """"" for the paper's intersection-v0, else "-<version>": runs on other versions are reported as recipes of their
+    own, never pooled with v0's."""
+    version = config.get("env", {}).get("version", "v0")
+    return "" if version == "v0" else f"-{version}"
 
 
 def recipe_of(config: dict[str, Any]) -> str:
@@ -95,7 +102,7 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
         runs.append(Run(path=run_dir, task=meta["task"], algo=meta["algo"], source=meta["transfer"].get("source"),
                         init=meta["transfer"].get("init", "scratch"), seed=int(meta["seed"]), budget=_budget(config),
                         experiment=config.get("experiment", {}).get("name", ""), episodes=episodes, eval=final,
-                        recipe=recipe_of(config), crosseval=read_crosseval(run_dir)))
+                        recipe=recipe_of(config) + _version_tag(config), crosseval=read_crosseval(run_dir)))
     by_experiment: dict[tuple, list[Run]] = defaultdict(list)
     for run in runs:
         by_experiment[(run.setting, run.experiment)].append(run)

@@ -179,5 +179,5 @@ def _pooled_crosseval(recipe: str, cells: list[list[Run]]) -> dict:
     return {"recipe": recipe, "task": "all", "algo": "all", "budget": "", "seeds": "",
             "n_seeds": len(every), "batched_success": float(np.mean([_batched_success(r) for r in every])),
             "highway_success": float(np.mean([r.crosseval["success_rate"] for r in every])),
-            "batched_episodes": float("nan"), "highway_episodes": float("nan"),
-            "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi), "resampled": resampled}
+            "batched_episodes": int(np.mean([_batched_scenes(r) for r in every])),
+            "highway_episodes": int(np.mean([r.crosseval["episodes"] for r in every])), "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi), "resampled": resampled}

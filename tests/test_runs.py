@@ -39,3 +39,36 @@ def test_settings_that_make_another_run():
     assert differing_settings(saved, {**now, "seed": 1}) == ["seed"]
     assert differing_settings(saved, {**now, "train": {"episodes": 20}}) == ["train"]
     assert differing_settings(saved, {**now, "train": {"episodes": 20}}, budget=False) == []
+
+
+def test_a_stop_between_the_members_checkpoint_writes_resumes_them_together(tmp_path, capsys):
+    from trl_torchrl import checkpoint
+    from trl_torchrl.config import ConfigError
+    from trl_torchrl.runs import common_resume_point, write_group
+
+    runs = [RunDir(tmp_path / f"m{k}") for k in range(3)]
+
+    def at(frames):
+        return {"counters": {"frames": frames}}
+
+    def loaded():
+        return [checkpoint.load(r.last) for r in runs]
+
+    write_group(runs, [at(64)] * 3)
+    assert [c["counters"]["frames"] for c in loaded()] == [64] * 3
+    assert not any(r.last_next.exists() for r in runs)
+    # stopped during the renames: m0 has the new point in last.pt, m1 and m2 still in last.next.pt
+    checkpoint.save(runs[0].last, at(128))
+    for r in runs[1:]:
+        checkpoint.save(r.last_next, at(128))
+    assert [c["counters"]["frames"] for c in common_resume_point(runs, loaded())] == [128] * 3
+    assert "all 3 resume from step 128" in capsys.readouterr().out
+    assert not any(r.last_next.exists() for r in runs)
+    assert [c["counters"]["frames"] for c in loaded()] == [128] * 3  # the cut renames are done
+    # stopped during the first phase: only m0 wrote the next point; all go on from the last one they share
+    checkpoint.save(runs[0].last_next, at(192))
+    assert [c["counters"]["frames"] for c in common_resume_point(runs, loaded())] == [128] * 3
+    assert not runs[0].last_next.exists()
+    checkpoint.save(runs[2].last, at(192))  # no point in common: one line naming the fix
+    with pytest.raises(ConfigError, match="resume each group of seeds with its own train.seeds"):
+        common_resume_point(runs, loaded())

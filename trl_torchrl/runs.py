@@ -182,6 +182,7 @@ class RunDir:
         self.path = Path(path)
         self.last = self.path / "checkpoints" / "last.pt"
         self.best = self.path / "checkpoints" / "best.pt"
+        self.last_next = self.path / "checkpoints" / "last.next.pt"  # a group checkpoint's first phase (write_group)
 
     @property
     def name(self) -> str:
@@ -257,6 +258,48 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
                           "now; resume with the original settings or start a new run_name")
     print(f"{run.path} stopped at episode {ckpt['counters']['episodes']}: resuming it")
     return Plan("resume", ckpt=ckpt)
+
+
+def write_group(runs: list[RunDir], payloads: list[dict[str, Any]]) -> None:
+    """The last.pt of K members written as one checkpoint: every member's payload to its last.next.pt first, then
+    the renames. A kill during the first phase leaves every last.pt at the previous point; one during the renames
+    leaves each member with the new point in last.pt or last.next.pt (`common_resume_point` finds it)."""
+    for run, payload in zip(runs, payloads):
+        checkpoint.save(run.last_next, payload)
+    for run in runs:
+        os.replace(run.last_next, run.last)
+
+
+def common_resume_point(runs: list[RunDir], ckpts: list[dict[str, Any] | None], map_location: Any = "cpu"
+                        ) -> list[dict[str, Any] | None]:
+    """The checkpoints K members resume from together (None: start afresh): their last.pt where all stopped at
+    one step count, else each member's checkpoint (last.pt or last.next.pt) at the newest step count all of them
+    hold. ConfigError, naming the fix, where they hold none in common."""
+    def frames(c: dict[str, Any] | None) -> int:
+        return c["counters"]["frames"] if c else 0
+
+    if len({frames(c) for c in ckpts}) > 1:
+        options = []
+        for run, c in zip(runs, ckpts):
+            held = {frames(c): c}
+            if run.last_next.is_file():
+                nxt = checkpoint.load(run.last_next, map_location=map_location)
+                held.setdefault(frames(nxt), nxt)
+            options.append(held)
+        common = set.intersection(*(set(o) for o in options))
+        if not common:
+            raise ConfigError(f"the members {', '.join(r.name for r in runs)} stopped at different points "
+                              f"({sorted({frames(c) for c in ckpts})} steps): resume each group of seeds with its "
+                              "own train.seeds")
+        point = max(common)
+        for run, c, held in zip(runs, ckpts, options):
+            if frames(c) != point:  # the renames the stop cut short
+                os.replace(run.last_next, run.last)
+        ckpts = [held[point] for held in options]
+        print(f"a stop fell between the members' checkpoint writes: all {len(runs)} resume from step {point}")
+    for run in runs:
+        run.last_next.unlink(missing_ok=True)  # a first phase that never finished
+    return ckpts
 
 
 def resumed_stream_seed(seed: int, episodes: int) -> int:

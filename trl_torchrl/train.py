@@ -45,8 +45,8 @@ from trl_torchrl.learn.update import Learner, replay_batch
 from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
-from trl_torchrl.runs import (ExpertError, RunDir, member_run_name, plan, read_eval, register_resolvers,
-                              resumed_stream_seed)
+from trl_torchrl.runs import (ExpertError, RunDir, common_resume_point, member_run_name, plan, read_eval,
+                              register_resolvers, resumed_stream_seed, write_group)
 from trl_torchrl.transfer import env_specs
 
 register_resolvers()
@@ -297,10 +297,9 @@ def member_runs(cfg: DictConfig, job_dir: Path, in_sweep: bool, device: torch.de
         todo = plan(run, OmegaConf.to_container(mcfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
         if todo.action != "skip":
             members.append(Member(len(members), seed, mcfg, run, todo.ckpt))
-    resumed = {m.ckpt["counters"]["frames"] if m.ckpt else 0 for m in members}
-    if len(resumed) > 1:
-        raise ConfigError(f"the members of {job_dir.name} stopped at different points ({sorted(resumed)} steps): "
-                          "resume each group of seeds with its own train.seeds")
+    ckpts = common_resume_point([m.run for m in members], [m.ckpt for m in members], device)
+    for m, ckpt in zip(members, ckpts):
+        m.ckpt = ckpt
     return members
 
 
@@ -353,13 +352,18 @@ class MemberJob:
         self.eval_qnet.load_state_dict(member_state(self.learner.params, m.k))
         return m.evaluator(n, m.c, final)
 
+    def last_payload(self, m: Member) -> dict[str, Any]:
+        return {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]),
+                "learner": self.learner.member_state_dict(m.k), "replay": self.replay.member_state_dict(m.k),
+                "exploration": self.explore[m.k].state_dict(), "explore_rng": self.gens[m.k][0].get_state(),
+                "counters": dict(m.c), "logger": logger_state(self.cfg, m.logger), "started_at": m.meta["started_at"]}
+
     def save_last(self, m: Member) -> None:
-        checkpoint.save(m.run.last, {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]),
-                                     "learner": self.learner.member_state_dict(m.k),
-                                     "replay": self.replay.member_state_dict(m.k),
-                                     "exploration": self.explore[m.k].state_dict(),
-                                     "explore_rng": self.gens[m.k][0].get_state(), "counters": dict(m.c),
-                                     "logger": logger_state(self.cfg, m.logger), "started_at": m.meta["started_at"]})
+        checkpoint.save(m.run.last, self.last_payload(m))
+
+    def save_group(self, members: list[Member]) -> None:
+        """The members' last.pt as one checkpoint, so that a stop while writing them still resumes them together."""
+        write_group([m.run for m in members], [self.last_payload(m) for m in members])
 
     def finish(self, m: Member) -> None:
         """Member m's final evaluation, checkpoint and run.json."""
@@ -417,7 +421,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
         if going and min(m.c["episodes"] for m in going) // cfg.train.checkpoint_every > block:
             for m in going:  # all at once, when the slowest passes a multiple: they resume from one point
                 m.c["wall_time"] = m.tracker.wall_time()
-                job.save_last(m)
+            job.save_group(going)
         bar.batch(B, live[0].speed.env_steps_per_s(live[0].c["frames"]) * K, job.explore[live[0].k].eps,
                   bool(data["next", "done"].any()))
         if all(m.finished for m in members):

@@ -76,11 +76,11 @@ def test_evaluate_zoo_without_agents_names_the_fix(tmp_path, monkeypatch, capsys
 
 
 def test_the_package_ships_the_study_agents():
-    """The zoo the package installs: one seed-0 agent per task and algo of the default recipe, each small, loading
-    and describing its own run."""
+    """The zoo the package installs: one seed-0 agent per task, algo and recipe (the default and the paper's),
+    each small, loading and describing its own run."""
     shipped = zoo.entries()
-    assert {(e["task"], e["algo"]) for e in shipped if e["recipe"] == "attention"} == {
-        (t, a) for t in ("left", "straight", "right") for a in ("dqn", "dueling")}
+    assert {(e["task"], e["algo"], e["recipe"]) for e in shipped} == {
+        (t, a, r) for t in ("left", "straight", "right") for a in ("dqn", "dueling") for r in ("attention", "paper")}
     for entry in shipped:
         path = zoo.ZOO_DIR / entry["file"]
         assert path.stat().st_size < 1_000_000 and entry["seed"] == 0

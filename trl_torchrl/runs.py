@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -260,7 +261,7 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
     return Plan("resume", ckpt=ckpt)
 
 
-def write_group(runs: list[RunDir], payloads: list[dict[str, Any]]) -> None:
+def write_group(runs: list[RunDir], payloads: Iterable[dict[str, Any]]) -> None:
     """The last.pt of K members written as one checkpoint: every member's payload to its last.next.pt first, then
     the renames. A kill during the first phase leaves every last.pt at the previous point; one during the renames
     leaves each member with the new point in last.pt or last.next.pt (`common_resume_point` finds it)."""

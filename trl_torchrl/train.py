@@ -363,7 +363,7 @@ class MemberJob:
 
     def save_group(self, members: list[Member]) -> None:
         """The members' last.pt as one checkpoint, so that a stop while writing them still resumes them together."""
-        write_group([m.run for m in members], [self.last_payload(m) for m in members])
+        write_group([m.run for m in members], (self.last_payload(m) for m in members))  # one payload at a time
 
     def finish(self, m: Member) -> None:
         """Member m's final evaluation, checkpoint and run.json."""

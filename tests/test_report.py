@@ -20,7 +20,7 @@ from scipy import stats as scipy_stats
 from trl_torchrl.report import FIGURES, build_figures, load_runs, stats, write_report
 from trl_torchrl.report.__main__ import main as report_main
 from trl_torchrl.report.claims import check_all
-from trl_torchrl.report.runs import recipe_of
+from trl_torchrl.runs import recipe_of
 from trl_torchrl.report.tables import aggregate_iqm, crosseval, final_performance, transfer_matrix
 
 SCALE = ["experiment.scale=0.001"]  # budgets shrink to 1-4 episodes; TINY fixes them at 4

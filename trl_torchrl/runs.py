@@ -127,9 +127,11 @@ RECIPES = {"attention": ("attention", True, False), "paper": ("mlp", False, True
 
 
 def recipe_of(config: dict[str, Any]) -> str:
-    """The recipe (conf/recipe/) a run's resolved config was made with, or "custom" where it matches none."""
+    """The recipe (conf/recipe/) a run's resolved config was made with: "attention" (the default: attention encoder,
+    the clock observed, no bootstrap at time-outs), "paper" (the paper's MLP agent as stated), or "custom" where it
+    matches none (a config without these keys included)."""
     algo, env = config.get("algo", {}), config.get("env", {})
-    key = (algo.get("encoder", "mlp"), bool(env.get("time_feature", False)), bool(algo.get("bootstrap_timeouts", True)))
+    key = (algo.get("encoder"), env.get("time_feature"), algo.get("bootstrap_timeouts"))
     return next((name for name, settings in RECIPES.items() if settings == key), "custom")
 
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from trl_torchrl.runs import read_crosseval, read_episodes, read_run, run_files
+from trl_torchrl.runs import read_crosseval, read_episodes, read_run, recipe_of, run_files
 
 
 @dataclass
@@ -57,14 +57,6 @@ def _version_tag(config: dict[str, Any]) -> str:
     own, never pooled with v0's."""
     version = config.get("env", {}).get("version", "v0")
     return "" if version == "v0" else f"-{version}"
-
-
-def recipe_of(config: dict[str, Any]) -> str:
-    """The recipe (conf/recipe/) a run's config matches: "attention" (the default: attention encoder, the clock
-    observed, no bootstrap at time-outs), "paper" (the paper's MLP agent as stated), else "custom"."""
-    key = (config.get("algo", {}).get("encoder"), config.get("env", {}).get("time_feature"),
-           config.get("algo", {}).get("bootstrap_timeouts"))
-    return {("attention", True, False): "attention", ("mlp", False, True): "paper"}.get(key, "custom")
 
 
 def _budget(config: dict[str, Any]) -> str:

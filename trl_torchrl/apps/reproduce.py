@@ -137,8 +137,8 @@ def _six_digits(value: str) -> str:
 
 
 def compact_csv(src: Path, dest: Path) -> None:
-    """Copy the CSV file `src` gzipped to `dest`, its decimals to six significant digits (what a figure can show;
-    it halves the committed study)."""
+    """Copy the CSV file `src` gzipped to `dest`, its decimals to six significant digits: what a figure can show,
+    so the committed study's summaries stay small."""
     with src.open(newline="") as f, gzip.open(dest, "wt", 9, newline="") as gz:
         out = csv.writer(gz, lineterminator="\n")
         rows = csv.reader(f)

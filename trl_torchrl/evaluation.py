@@ -51,10 +51,11 @@ def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed
         if first:
             raise ValueError("a batched evaluation env plays its scenes from the first: first=0")
         return _batched_episodes(env, policy, episodes)
-    scenes = getattr(env, "base_env", env)
-    if first and not hasattr(scenes, "episodes_started"):
-        raise ValueError(f"{type(scenes).__name__} has no scene stream position: play it from first=0")
-    scenes.episodes_started = first
+    if first:  # set_seed started the stream at its scene 0
+        scenes = getattr(env, "base_env", env)
+        if not hasattr(scenes, "episodes_started"):
+            raise ValueError(f"{type(scenes).__name__} has no scene stream position: play it from first=0")
+        scenes.episodes_started = first
     results = []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):
@@ -82,7 +83,7 @@ def split_episodes(env: EnvBase, make_env: Callable[[], EnvBase], policy: Tensor
     """`run_episodes(env, policy, episodes, seed)` on an unbatched env, its scenes shared out in consecutive blocks:
     this process plays the first block on `env`, `workers - 1` spawned ones the others, each on its own
     `make_env()` (a picklable function). The same scenes in the same order, so the same metrics."""
-    blocks = [b for b in np.array_split(np.arange(episodes), max(1, min(workers, episodes)))]
+    blocks = np.array_split(np.arange(episodes), max(1, min(workers, episodes)))
     if len(blocks) <= 1:
         return run_episodes(env, policy, episodes, seed)
     # the workers get a CPU copy: pickling moves a module's tensors into shared memory, under the feet of this

@@ -68,8 +68,8 @@ def iva_runs(root: Path, scale: float) -> list[tuple[Path, dict]]:
 
 def crosseval_one(run_dir: Path, meta: dict, episodes: int, batched_episodes: int) -> tuple[Path, str]:
     """Write one run's CROSSEVAL_FILE: its final network (last.pt) on `episodes` fixed highway-env scenes and on
-    the first `batched_episodes` fixed batched scenes (a prefix of the stream, as eval.json's), scene by scene on both backends, so
-    the report can resample scenes; returns the file and a progress line."""
+    the first `batched_episodes` fixed batched scenes (a prefix of the stream, as eval.json's), scene by scene on
+    both backends, so the report can resample scenes; returns the file and a progress line."""
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     last = run_dir / "checkpoints" / "last.pt"

@@ -180,4 +180,5 @@ def _pooled_crosseval(recipe: str, cells: list[list[Run]]) -> dict:
             "n_seeds": len(every), "batched_success": float(np.mean([_batched_success(r) for r in every])),
             "highway_success": float(np.mean([r.crosseval["success_rate"] for r in every])),
             "batched_episodes": int(np.mean([_batched_scenes(r) for r in every])),
-            "highway_episodes": int(np.mean([r.crosseval["episodes"] for r in every])), "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi), "resampled": resampled}
+            "highway_episodes": int(np.mean([r.crosseval["episodes"] for r in every])),
+            "diff": float(est), "diff_lo": float(lo), "diff_hi": float(hi), "resampled": resampled}

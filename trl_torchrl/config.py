@@ -69,6 +69,7 @@ class AlgoConfig:
     target_period: int = 512  # updates between hard target copies
     tau: float = 0.005  # soft-update rate
     double_dqn: bool = False  # Double DQN targets
+    n_steps: int = 1  # TD target over up to n steps of the episode (rewards discounted, then gamma^n bootstrap)
     bootstrap_timeouts: bool = True  # bootstrap the TD target at the time limit (false: a time-out ends the return)
     loss: str = "l2"  # TD loss: l2 (paper eq. 8) or smooth_l1
     grad_clip: float = 10.0  # max gradient norm
@@ -170,6 +171,7 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "env.initial_vehicle_count": _NON_NEGATIVE,
     "algo.gamma": _PROBABILITY, "algo.lr": _POSITIVE, "algo.batch_size": _AT_LEAST_ONE,
     "algo.buffer_size": _AT_LEAST_ONE, "algo.warmup_steps": _NON_NEGATIVE, "algo.updates_per_step": _AT_LEAST_ONE,
+    "algo.n_steps": _AT_LEAST_ONE,
     "algo.target_period": _AT_LEAST_ONE, "algo.tau": _RATE, "algo.grad_clip": _POSITIVE,
     "algo.exploration.eps_init": _PROBABILITY, "algo.exploration.eps_end": _PROBABILITY,
     "algo.exploration.steps": _AT_LEAST_ONE,
@@ -240,6 +242,9 @@ def validate(cfg: Any) -> None:
     _one_of(cfg.env.kernel, KERNELS, "kernel", "env.kernel")
     if cfg.env.backend == "highway" and cfg.env.kernel != "auto":
         raise ConfigError("env.kernel picks the batched backend's frame loop: add env.backend=batched or drop it")
+    if cfg.env.backend == "highway" and cfg.algo.n_steps > 1:
+        raise ConfigError("algo.n_steps > 1 trains on the batched backend: add env.backend=batched, or drop "
+                          "algo.n_steps")
     _one_of(cfg.env.collector, ("sync", "async"), "collector", "env.collector")
     if cfg.env.collector == "async" and (cfg.env.backend != "highway" or cfg.env.num_workers < 2):
         raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "

@@ -316,7 +316,8 @@ class MemberJob:
         self.gens = [member_generators(m.seed, device) for m in members]
         experts, init = member_experts(cfg, members, env, device)
         self.learner = build_stacked_learner(cfg, env, [m.seed for m in members], device, cfg.algo.compile, init)
-        self.replay = StackedReplay(K, cfg.algo.buffer_size, cfg.algo.batch_size, [g[1] for g in self.gens], device)
+        self.replay = StackedReplay(K, cfg.algo.buffer_size, cfg.algo.batch_size, [g[1] for g in self.gens], device,
+                                    cfg.algo.n_steps, cfg.algo.gamma)
         action_spec = env.action_spec_unbatched.to(device)
         self.explore = [build_exploration(m.cfg, action_spec, expert, device, g[0]) for m, (expert, _), g in
                         zip(members, experts, self.gens)]

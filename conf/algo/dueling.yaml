@@ -15,6 +15,7 @@ target_update: hard
 target_period: 512
 tau: 0.005
 double_dqn: false
+n_steps: 1
 loss: l2
 grad_clip: 10.0
 exploration:

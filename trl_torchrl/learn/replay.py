@@ -3,6 +3,11 @@
 Every collector batch brings each member the same number of transitions, so one write cursor serves all members;
 sampling draws each member's indices from its own `torch.Generator`, so a member's samples depend only on its seed
 and its own data. (TorchRL's buffers sample over the storage's dims jointly, which would couple the members.)
+
+n-step returns are formed when sampling: a batch holds one transition per scene, in scene order, so the next
+transition of the same scene was written `stride` (scenes per member) rows later. A sampled transition sums the
+rewards of up to n consecutive steps of its episode and bootstraps from the last one's next observation, with
+discount gamma^m over its m steps; it stops early at the episode's end and at the newest row written.
 """
 
 from __future__ import annotations
@@ -12,17 +17,24 @@ import torch
 
 class StackedReplay:
     def __init__(self, members: int, capacity: int, batch_size: int, generators: list[torch.Generator],
-                 device: torch.device | str = "cpu") -> None:
+                 device: torch.device | str = "cpu", n_steps: int = 1, gamma: float = 1.0) -> None:
         if len(generators) != members:
             raise ValueError(f"one generator per member: {members} members, {len(generators)} generators")
         self.members, self.capacity, self.batch_size = members, int(capacity), int(batch_size)
         self.generators, self.device = generators, torch.device(device)
+        self.n_steps, self.gamma = int(n_steps), float(gamma)
         self.storage: dict[str, torch.Tensor] = {}
-        self.cursor, self.size = 0, 0
+        self.cursor, self.size, self.stride = 0, 0, 0
 
     def extend(self, batch: dict[str, torch.Tensor]) -> None:
-        """Append [K, n, ...] transitions (observation, action, next_observation, reward, terminated)."""
+        """Append [K, n, ...] transitions (observation, action, next_observation, reward, terminated, done), one
+        per scene in scene order, the same scenes every time."""
         n = batch["action"].shape[1]
+        if self.n_steps > 1 and self.stride and n != self.stride:
+            raise ValueError(f"every extend brings one transition per scene: {self.stride} before, {n} now")
+        self.stride = n
+        if self.n_steps == 1:  # `done` only serves n-step returns
+            batch = {k: v for k, v in batch.items() if k != "done"}
         if not self.storage:
             self.storage = {k: torch.zeros((self.members, self.capacity, *v.shape[2:]), dtype=v.dtype,
                                            device=self.device) for k, v in batch.items()}
@@ -37,11 +49,30 @@ class StackedReplay:
         idx = torch.stack([torch.randint(self.size, (self.batch_size,), generator=g) for g in self.generators])
         idx = idx.to(self.device)
         rows = torch.arange(self.members, device=self.device).unsqueeze(1)
-        return {k: v[rows, idx] for k, v in self.storage.items()}
+        if self.n_steps == 1:
+            return {k: v[rows, idx] for k, v in self.storage.items()}
+        return self._n_step(rows, idx)
+
+    def _n_step(self, rows: torch.Tensor, idx: torch.Tensor) -> dict[str, torch.Tensor]:
+        reward, done = self.storage["reward"], self.storage["done"]
+        written_after = (self.cursor - 1 - idx) % self.capacity  # rows newer than idx
+        ret, last = reward[rows, idx].clone(), idx
+        discount = torch.full_like(ret, self.gamma)
+        going = done[rows, idx] < 0.5
+        for m in range(1, self.n_steps):
+            pos = (idx + m * self.stride) % self.capacity
+            going = going & (written_after >= m * self.stride)
+            ret = ret + going * self.gamma ** m * reward[rows, pos]
+            last = torch.where(going, pos, last)
+            discount = torch.where(going, self.gamma ** (m + 1), discount)
+            going = going & (done[rows, pos] < 0.5)
+        return {"observation": self.storage["observation"][rows, idx], "action": self.storage["action"][rows, idx],
+                "next_observation": self.storage["next_observation"][rows, last], "reward": ret,
+                "terminated": self.storage["terminated"][rows, last], "discount": discount}
 
     def member_state_dict(self, k: int) -> dict:
         return {"storage": {n: v[k, :self.size].clone() for n, v in self.storage.items()}, "cursor": self.cursor,
-                "size": self.size, "generator": self.generators[k].get_state()}
+                "size": self.size, "stride": self.stride, "generator": self.generators[k].get_state()}
 
     def load_member_state_dict(self, k: int, state: dict) -> None:
         """Member k's stored transitions and sampler. The members of a run are checkpointed together, so they share
@@ -50,7 +81,7 @@ class StackedReplay:
         if not self.storage:
             self.storage = {n: torch.zeros((self.members, self.capacity, *v.shape[1:]), dtype=v.dtype,
                                            device=self.device) for n, v in stored.items()}
-            self.cursor, self.size = state["cursor"], state["size"]
+            self.cursor, self.size, self.stride = state["cursor"], state["size"], state.get("stride", 0)
         if (state["cursor"], state["size"]) != (self.cursor, self.size):
             raise ValueError("the members' checkpoints were written at different points: resume them one by one")
         for n, v in stored.items():
@@ -60,8 +91,9 @@ class StackedReplay:
 
 def member_batch(data, bootstrap_timeouts: bool) -> dict[str, torch.Tensor]:
     """[K, B] collector transitions as the stacked replay's columns (without `bootstrap_timeouts`, time-outs are
-    terminal too)."""
+    terminal too; `done` ends an n-step return either way)."""
     nxt = data["next"]
     terminated = nxt["terminated"] if bootstrap_timeouts else nxt["done"]
     return {"observation": data["observation"], "action": data["action"], "next_observation": nxt["observation"],
-            "reward": nxt["reward"].squeeze(-1), "terminated": terminated.squeeze(-1).float()}
+            "reward": nxt["reward"].squeeze(-1), "terminated": terminated.squeeze(-1).float(),
+            "done": nxt["done"].squeeze(-1).float()}

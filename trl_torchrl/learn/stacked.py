@@ -2,7 +2,8 @@
 
 Each member has its own parameters, target parameters, Adam moments and step count, update counter and replay
 samples; nothing is shared but the shapes, so a member's numbers do not depend on the others'. The update of one
-member is DQNLoss's (TD(0) target from the target network, Double DQN optional, l2 or smooth-l1), followed by
+member is DQNLoss's (TD(0) target from the target network, or the replay's n-step return with its discount; Double
+DQN optional, l2 or smooth-l1), followed by
 gradient-norm clipping, Adam, and a hard or soft target update, all written as tensor functions of the stacked
 state so that `torch.vmap` maps them over members and `torch.compile` can fuse the whole step.
 """
@@ -69,7 +70,8 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
                 next_value = q_next.gather(-1, best).squeeze(-1)
             else:
                 next_value = q_next.max(-1).values
-            y = batch["reward"] + cfg.gamma * (1.0 - batch["terminated"]) * next_value
+            discount = batch["discount"] if "discount" in batch else cfg.gamma  # n-step: gamma^m over m steps
+            y = batch["reward"] + discount * (1.0 - batch["terminated"]) * next_value
         if cfg.loss == "l2":
             loss = F.mse_loss(q_taken, y)
         else:

@@ -3,8 +3,10 @@
     python benchmarks/learner.py [--members 10] [--updates 200] [--rounds 3] [--threads 1] [--device cpu] [--curve 1,10,100]
 
 Rounds interleave the arms; the rates are medians over rounds. The single-run path is the trainer's (TorchRL
-`ReplayBuffer.sample` -> `DQNLoss` -> backward -> clip -> Adam -> `HardUpdate`); the stacked learner is `trl_torchrl.learn` (`StackedReplay.sample` -> one vmapped update of K
-members), eager and compiled. All on the default recipe's network and batch size, with transitions collected on the
+`ReplayBuffer.sample` -> `DQNLoss` -> backward -> clip -> Adam -> `HardUpdate`); the stacked learner is
+`trl_torchrl.learn` as the trainer drives it (`StackedDQN.store` of one env step's transitions, then `learn`:
+`StackedReplay.sample` -> one vmapped update of K members, the replay's cached target values refreshed after each
+copy), eager and compiled. All on the default recipe's network and batch size, with transitions collected on the
 batched backend. Compile time is excluded from the rates and printed apart. Last line:
 `updates_per_s_eager=... updates_per_s_compiled=... seed_updates_per_s_k10=... speedup_k10=...`, where
 `speedup_k10` is seed-updates/s of the K-member compiled learner over the single-run eager path.
@@ -63,15 +65,25 @@ def stacked(cfg, data, device, members: int, compile: bool):
     gens = [torch.Generator().manual_seed(s) for s in range(members)]
     replay = StackedReplay(members, cfg.algo.buffer_size, cfg.algo.batch_size, gens, device)
     nxt = data["next"]
-    replay.extend({"observation": data["observation"].expand(members, *data["observation"].shape),
-                   "action": data["action"].expand(members, -1),
-                   "next_observation": nxt["observation"].expand(members, *nxt["observation"].shape),
-                   "reward": nxt["reward"].squeeze(-1).expand(members, -1),
-                   "terminated": nxt["terminated"].squeeze(-1).float().expand(members, -1)})
-    learner.update(replay.sample())  # compiles, when asked
+    columns = {"observation": data["observation"].expand(members, *data["observation"].shape),
+               "action": data["action"].expand(members, -1),
+               "next_observation": nxt["observation"].expand(members, *nxt["observation"].shape),
+               "reward": nxt["reward"].squeeze(-1).expand(members, -1),
+               "terminated": nxt["terminated"].squeeze(-1).float().expand(members, -1)}
+    learner.store(replay, columns)
+    learner.learn(replay, 1)  # compiles, when asked
+    scenes, rows = cfg.env.batch_size or 64, data.shape[0]
+    state = {"row": 0}
 
     def run(n: int) -> None:
-        losses = [learner.update(replay.sample())[0] for _ in range(n)]
+        # as the trainer: one env step brings each member `scenes` transitions (the replay's cache of target values
+        # gets theirs), then `scenes` updates (refreshing the cache after a target copy)
+        losses = []
+        for done in range(0, n, scenes):
+            r = state["row"]
+            learner.store(replay, {k: v[:, r:r + scenes] for k, v in columns.items()})
+            state["row"] = (r + scenes) % rows
+            losses += learner.learn(replay, min(scenes, n - done))[0]
         float(torch.stack(losses).sum())  # what the trainer reads back, once per batch of updates
         if device.type == "cuda":
             torch.cuda.synchronize()
@@ -99,7 +111,7 @@ def main() -> None:
     device = torch.device(args.device)
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched", f"device={args.device}"])
-    data = transitions(cfg, 4096)
+    data = transitions(cfg, cfg.algo.buffer_size)  # a full replay, as for most of a run (its cache is refreshed whole)
     print(f"recipe: {cfg.algo.name} {cfg.algo.encoder} {list(cfg.algo.num_cells)}, batch {cfg.algo.batch_size}, "
           f"{args.threads} thread(s), {device}; {args.rounds} rounds, medians", flush=True)
     k = args.members

@@ -122,6 +122,31 @@ def test_compiled_update_agrees_with_eager():
         torch.testing.assert_close(compiled.params[name], eager.params[name], rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("n_steps", [1, 3])
+def test_cached_target_values_learn_as_the_target_network(n_steps):
+    """The replay's cached target values (refreshed at each hard copy) give the updates that computing the target
+    network's values on every sample gives, across several copies."""
+    torch.manual_seed(0)
+    qnets = [make_qnet("dueling", (15, 6), 3, [16], "attention") for _ in range(2)]
+    ucfg = UpdateConfig(gamma=0.9, lr=1e-3, target_period=3)
+    learners = [StackedDQN(functional_qnet("dueling", "attention"), stack_qnets(qnets), ucfg, cache_targets=c)
+                for c in (True, False)]
+    assert learners[0].caches_targets and not learners[1].caches_targets
+    replays = [StackedReplay(2, 96, 8, [torch.Generator().manual_seed(s) for s in range(2)], n_steps=n_steps,
+                             gamma=0.9) for _ in learners]
+    g = torch.Generator().manual_seed(1)
+    for _ in range(4):  # transitions in, updates, a copy every 4th update: the cache must follow the target
+        batch = {"observation": torch.randn(2, 8, 15, 6, generator=g), "action": torch.randint(3, (2, 8), generator=g),
+                 "next_observation": torch.randn(2, 8, 15, 6, generator=g), "reward": torch.randn(2, 8, generator=g),
+                 "terminated": (torch.rand(2, 8, generator=g) < 0.2).float(),
+                 "done": (torch.rand(2, 8, generator=g) < 0.3).float()}
+        losses = [learner.learn(replay, 5)[0] if learner.store(replay, batch) is None else None
+                  for learner, replay in zip(learners, replays)]
+        torch.testing.assert_close(torch.stack(losses[0]), torch.stack(losses[1]), rtol=1e-5, atol=1e-6)
+    assert "next_value" in replays[0].storage and "next_value" not in replays[1].storage
+    torch.testing.assert_close(learners[0].flat, learners[1].flat, rtol=1e-5, atol=1e-6)
+
+
 def test_compile_failure_falls_back_to_eager_with_one_warning(monkeypatch, capsys):
     def broken(*args, **kwargs):
         raise RuntimeError("no compiler here\nsecond line")

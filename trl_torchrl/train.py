@@ -343,7 +343,7 @@ class MemberJob:
 
     def update(self, n: int, first: bool) -> tuple[list[list[float]], list[list[float]]]:
         """n stacked updates on replay samples: each member's TD losses and max-Q, [K][n]."""
-        losses, max_qs = zip(*(self.learner.update(self.replay.sample()) for _ in range(n)))
+        losses, max_qs = self.learner.learn(self.replay, n)
         if first and self.learner.compile_seconds is not None:
             print(f"compiled the stacked update of {self.learner.members} members in "
                   f"{self.learner.compile_seconds:.1f} s")
@@ -395,7 +395,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
         for m in live:
             m.c["frames"] += B
             job.explore[m.k].step(B)
-        job.replay.extend(member_batch(data, cfg.algo.bootstrap_timeouts))
+        job.learner.store(job.replay, member_batch(data, cfg.algo.bootstrap_timeouts))
 
         if live[0].c["frames"] >= cfg.algo.warmup_steps:
             t0 = time.perf_counter()

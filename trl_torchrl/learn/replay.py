@@ -44,13 +44,21 @@ class StackedReplay:
         self.cursor = (self.cursor + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
 
+    def refresh(self, column: str, fn) -> None:
+        """Recompute a derived column from the stored next observations: column = fn([K, size, ...]) -> [K, size]."""
+        values = fn(self.storage["next_observation"][:, :self.size])
+        if column not in self.storage:
+            self.storage[column] = torch.zeros((self.members, self.capacity), dtype=values.dtype, device=self.device)
+        self.storage[column][:, :self.size] = values
+
     def sample(self) -> dict[str, torch.Tensor]:
         """[K, batch_size, ...] transitions, uniformly with replacement from what each member has stored."""
         idx = torch.stack([torch.randint(self.size, (self.batch_size,), generator=g) for g in self.generators])
         idx = idx.to(self.device)
         rows = torch.arange(self.members, device=self.device).unsqueeze(1)
-        if self.n_steps == 1:
-            return {k: v[rows, idx] for k, v in self.storage.items()}
+        if self.n_steps == 1:  # with cached target values, the update does not read the next observation
+            skip = "next_observation" if "next_value" in self.storage else None
+            return {k: v[rows, idx] for k, v in self.storage.items() if k != skip}
         return self._n_step(rows, idx)
 
     def _n_step(self, rows: torch.Tensor, idx: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -66,9 +74,11 @@ class StackedReplay:
             last = torch.where(going, pos, last)
             discount = torch.where(going, self.gamma ** (m + 1), discount)
             going = going & (done[rows, pos] < 0.5)
-        return {"observation": self.storage["observation"][rows, idx], "action": self.storage["action"][rows, idx],
-                "next_observation": self.storage["next_observation"][rows, last], "reward": ret,
-                "terminated": self.storage["terminated"][rows, last], "discount": discount}
+        out = {"observation": self.storage["observation"][rows, idx], "action": self.storage["action"][rows, idx],
+               "reward": ret, "terminated": self.storage["terminated"][rows, last], "discount": discount}
+        cached = "next_value" if "next_value" in self.storage else "next_observation"
+        out[cached] = self.storage[cached][rows, last]
+        return out
 
     def member_state_dict(self, k: int) -> dict:
         return {"storage": {n: v[k, :self.size].clone() for n, v in self.storage.items()}, "cursor": self.cursor,

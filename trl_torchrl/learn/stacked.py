@@ -64,12 +64,13 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
         q = qf(p, batch["observation"])
         q_taken = q.gather(-1, batch["action"].unsqueeze(-1)).squeeze(-1)
         with torch.no_grad():
-            q_next = qf(target, batch["next_observation"])
-            if cfg.double_dqn:
+            if "next_value" in batch:  # the replay's cache of the target network's max over next actions
+                next_value = batch["next_value"]
+            elif cfg.double_dqn:
                 best = qf(p, batch["next_observation"]).argmax(-1, keepdim=True)
-                next_value = q_next.gather(-1, best).squeeze(-1)
+                next_value = qf(target, batch["next_observation"]).gather(-1, best).squeeze(-1)
             else:
-                next_value = q_next.max(-1).values
+                next_value = qf(target, batch["next_observation"]).max(-1).values
             discount = batch["discount"] if "discount" in batch else cfg.gamma  # n-step: gamma^m over m steps
             y = batch["reward"] + discount * (1.0 - batch["terminated"]) * next_value
         if cfg.loss == "l2":
@@ -105,9 +106,16 @@ class StackedDQN:
     `flat`, `target`, `exp_avg`, `exp_avg_sq`: [K, P] (each member's parameters as one vector, `layout` names
     them; `params` gives them by name); `step` and `updates`: [K] counters (Adam's step, updates done).
     `update(batch)` takes a dict of [K, batch, ...] tensors and returns the members' TD losses and mean max-Q
-    ([K] each)."""
+    ([K] each).
 
-    def __init__(self, qf: Callable, params: Params, cfg: UpdateConfig, compile: bool = False) -> None:
+    With hard target copies and plain DQN targets, the target network's value of a stored next observation only
+    changes when the target is copied, so the replay can keep it (`caches_targets`): `store` adds it to what enters
+    the replay, `learn` refreshes the replay's values after a copy. A period of 512 updates samples 32,768 next
+    observations from at most buffer_size stored ones, so the cache computes each value about half as often, and
+    in large batches."""
+
+    def __init__(self, qf: Callable, params: Params, cfg: UpdateConfig, compile: bool = False,
+                 cache_targets: bool = True) -> None:
         self.cfg, self.qf = cfg, qf
         self.layout = FlatLayout(params)
         self.flat = self.layout.flatten(params).detach().clone()
@@ -121,6 +129,46 @@ class StackedDQN:
         self._fn = self._eager
         self.compile_seconds: float | None = None
         self._compile_pending = compile
+        self.host_updates = [0] * k0
+        self._cache_targets = cache_targets
+
+    @property
+    def caches_targets(self) -> bool:
+        return self._cache_targets and self.cfg.target_update == "hard" and not self.cfg.double_dqn
+
+    @torch.no_grad()
+    def target_values(self, next_observation: torch.Tensor, chunk: int = 2048) -> torch.Tensor:
+        """[K, N, ...] next observations -> [K, N] max over actions of each member's target network."""
+        target = self.layout.unflatten(self.target)
+        values = [self._target_max(target, part) for part in next_observation.split(chunk, 1)]
+        return torch.cat(values, 1)
+
+    def _target_max(self, target: Params, obs: torch.Tensor) -> torch.Tensor:
+        return vmap(lambda p, o: self.qf(p, o).max(-1).values)(target, obs)
+
+    def store(self, replay, batch: dict[str, torch.Tensor]) -> None:
+        """Put [K, n] transitions into `replay`, with their target values where the learner caches them."""
+        if self.caches_targets:
+            batch = {**batch, "next_value": self.target_values(batch["next_observation"])}
+        replay.extend(batch)
+
+    def learn(self, replay, n: int) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """n updates on samples of `replay`, refreshing its cached target values after each target copy."""
+        if self.caches_targets and "next_value" not in replay.storage:  # resumed from a replay saved without them
+            replay.refresh("next_value", self.target_values)
+        losses, max_qs = [], []
+        for _ in range(n):
+            loss, max_q = self.update(replay.sample())
+            losses.append(loss)
+            max_qs.append(max_q)
+            if self.caches_targets and self._copied():
+                replay.refresh("next_value", self.target_values)
+        return losses, max_qs
+
+    def _copied(self) -> bool:
+        # the compiled step copies on every (period + 1)-th update (see step_fn); the counter lives on the host
+        # mirror so that a GPU learner does not wait on the device here
+        return any(u % (self.cfg.target_period + 1) == 0 for u in self.host_updates)
 
     @property
     def members(self) -> int:
@@ -155,6 +203,7 @@ class StackedDQN:
         if out is None:
             out = self._fn(*self._state(), batch)
         self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates, loss, max_q = out
+        self.host_updates = [u + 1 for u in self.host_updates]
         return loss, max_q
 
     # -- one member's state, for its own checkpoint -----------------------------------------------------------
@@ -170,3 +219,4 @@ class StackedDQN:
             getattr(self, name)[k] = state["params" if name == "flat" else name].to(self.flat.device)
         self.step[k] = state["step"]
         self.updates[k] = state["updates"]
+        self.host_updates[k] = int(state["updates"])

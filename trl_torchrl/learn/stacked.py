@@ -100,6 +100,12 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
     return step_fn
 
 
+def _compile_warning(err: Exception) -> None:
+    first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
+    print(f"warning: algo.compile=true failed ({type(err).__name__}: {first}); training eagerly: "
+          "set algo.compile=false to skip the attempt", file=sys.stderr)
+
+
 class StackedDQN:
     """The learner state of K members and their update.
 
@@ -126,6 +132,9 @@ class StackedDQN:
         self.step = torch.zeros(k0, device=device)
         self.updates = torch.zeros(k0, dtype=torch.int64, device=device)
         self._eager = vmap(_member_step(qf, cfg, self.layout))
+        layout = self.layout
+        self._target_eager = vmap(lambda flat, obs: qf(layout.unflatten(flat), obs).max(-1).values)
+        self._target_fn = self._target_eager
         self._fn = self._eager
         self.compile_seconds: float | None = None
         self._compile_pending = compile
@@ -137,14 +146,25 @@ class StackedDQN:
         return self._cache_targets and self.cfg.target_update == "hard" and not self.cfg.double_dqn
 
     @torch.no_grad()
-    def target_values(self, next_observation: torch.Tensor, chunk: int = 2048) -> torch.Tensor:
-        """[K, N, ...] next observations -> [K, N] max over actions of each member's target network."""
-        target = self.layout.unflatten(self.target)
-        values = [self._target_max(target, part) for part in next_observation.split(chunk, 1)]
-        return torch.cat(values, 1)
+    def target_values(self, next_observation: torch.Tensor, chunk: int = 256) -> torch.Tensor:
+        """[K, N, ...] next observations -> [K, N] max over actions of each member's target network, in chunks of
+        one shape (the last one padded), so that a compiled learner compiles this once too."""
+        n = next_observation.shape[1]
+        pad = -n % chunk
+        if pad:
+            next_observation = torch.cat([next_observation, next_observation[:, :1].expand(-1, pad, *next_observation.shape[2:])], 1)
+        values = [self._target_max(part) for part in next_observation.split(chunk, 1)]
+        return torch.cat(values, 1)[:, :n]
 
-    def _target_max(self, target: Params, obs: torch.Tensor) -> torch.Tensor:
-        return vmap(lambda p, o: self.qf(p, o).max(-1).values)(target, obs)
+    def _target_max(self, obs: torch.Tensor) -> torch.Tensor:
+        if self._target_fn is self._target_eager:
+            return self._target_eager(self.target, obs)
+        try:
+            return self._target_fn(self.target, obs)
+        except Exception as err:  # noqa: BLE001 - as the update: a compiler failure goes on eagerly
+            self._target_fn = self._target_eager
+            _compile_warning(err)
+            return self._target_eager(self.target, obs)
 
     def store(self, replay, batch: dict[str, torch.Tensor]) -> None:
         """Put [K, n] transitions into `replay`, with their target values where the learner caches them."""
@@ -190,12 +210,11 @@ class StackedDQN:
             fn = torch.compile(self._eager, dynamic=False)
             out = fn(*self._state(), batch)
         except Exception as err:  # noqa: BLE001 - any compiler failure falls back to the same function, eager
-            first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
-            print(f"warning: algo.compile=true failed ({type(err).__name__}: {first}); training eagerly: "
-                  "set algo.compile=false to skip the attempt", file=sys.stderr)
+            _compile_warning(err)
             return None
         self.compile_seconds = time.perf_counter() - t0
         self._fn = fn
+        self._target_fn = torch.compile(self._target_eager, dynamic=False)  # compiles on its first use
         return out
 
     def update(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -87,17 +87,19 @@ def check_init(cfg: DictConfig, expert, expert_record) -> None:
     """transfer.init=expert needs an expert with the student's network."""
     if expert is None:
         raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
-    net = (expert_record["algo"], expert_record["num_cells"], expert_record["encoder"])
-    if net != (cfg.algo.name, list(cfg.algo.num_cells), cfg.algo.encoder):
+    a = cfg.algo
+    net = (expert_record["algo"], expert_record["num_cells"], expert_record["encoder"],
+           *((expert_record.get("embed", 64), expert_record.get("heads", 2)) if a.encoder == "attention" else ()))
+    student = (a.name, list(a.num_cells), a.encoder, *((a.embed, a.heads) if a.encoder == "attention" else ()))
+    if net != student:
         raise ExpertError(f"transfer.init=expert needs the same network: expert is {' '.join(map(str, net))}, "
-                          f"student is {cfg.algo.name} {list(cfg.algo.num_cells)} {cfg.algo.encoder}; "
-                          "use transfer.init=scratch or a matching algo")
+                          f"student is {' '.join(map(str, student))}; use transfer.init=scratch or a matching algo")
 
 
 def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.device):
     obs_shape = env.observation_spec["observation"].shape[len(env.batch_size):]
     qnet = make_qnet(cfg.algo.name, obs_shape, int(env.action_spec.space.n), cfg.algo.num_cells,
-                     cfg.algo.encoder).to(device)
+                     cfg.algo.encoder, cfg.algo.embed, cfg.algo.heads).to(device)
     if cfg.transfer.init == "expert":
         check_init(cfg, expert, expert_record)
         qnet.load_state_dict(expert[0].state_dict())

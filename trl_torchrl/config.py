@@ -59,6 +59,8 @@ class AlgoConfig:
     name: str = "dueling"  # dqn (MLP Q-net) or dueling (value + mean-subtracted advantage heads)
     num_cells: list[int] = field(default_factory=lambda: [128, 128])  # hidden layer widths
     encoder: str = "mlp"  # observation encoder: mlp (flattened rows) or attention (ego over rows; recipe=attention)
+    embed: int = 64  # attention encoder: features each vehicle row is embedded in
+    heads: int = 2  # attention encoder: attention heads (they split `embed`)
     gamma: float = 0.95  # discount factor
     lr: float = 5e-4  # Adam learning rate
     batch_size: int = 64  # transitions per gradient step
@@ -171,7 +173,7 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "env.initial_vehicle_count": _NON_NEGATIVE,
     "algo.gamma": _PROBABILITY, "algo.lr": _POSITIVE, "algo.batch_size": _AT_LEAST_ONE,
     "algo.buffer_size": _AT_LEAST_ONE, "algo.warmup_steps": _NON_NEGATIVE, "algo.updates_per_step": _AT_LEAST_ONE,
-    "algo.n_steps": _AT_LEAST_ONE,
+    "algo.n_steps": _AT_LEAST_ONE, "algo.embed": _AT_LEAST_ONE, "algo.heads": _AT_LEAST_ONE,
     "algo.target_period": _AT_LEAST_ONE, "algo.tau": _RATE, "algo.grad_clip": _POSITIVE,
     "algo.exploration.eps_init": _PROBABILITY, "algo.exploration.eps_end": _PROBABILITY,
     "algo.exploration.steps": _AT_LEAST_ONE,

@@ -42,12 +42,14 @@ def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.devic
                           "env settings (env.action, recipe, observation config) or pick a matching checkpoint")
     algo_cfg = ckpt["config"]["algo"]
     encoder = algo_cfg.get("encoder", "mlp")  # checkpoints from before the option are MLPs
-    qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"], encoder)
+    qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"], encoder,
+                     algo_cfg.get("embed", 64), algo_cfg.get("heads", 2))  # older checkpoints: the defaults
     qnet.load_state_dict(ckpt["qnet"])
     qnet.to(device)
     policy = make_greedy_policy(qnet, env.action_spec_unbatched.to(device))  # any batch of scenes
     policy.requires_grad_(False)
     policy.eval()
     record = {"path": str(path.resolve()), "sha256": checkpoint.sha256(path), "algo": algo_cfg["name"],
-              "num_cells": list(algo_cfg["num_cells"]), "encoder": encoder, "task": ckpt["config"]["task"]["name"]}
+              "num_cells": list(algo_cfg["num_cells"]), "encoder": encoder, "embed": algo_cfg.get("embed", 64),
+              "heads": algo_cfg.get("heads", 2), "task": ckpt["config"]["task"]["name"]}
     return policy, record

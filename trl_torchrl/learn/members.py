@@ -22,7 +22,8 @@ def member_qnet(cfg, obs_shape: Sequence[int], n_actions: int, seed: int, device
     """Member `seed`'s freshly initialised Q-net: its weights depend on its seed only."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return make_qnet(cfg.algo.name, obs_shape, n_actions, cfg.algo.num_cells, cfg.algo.encoder).to(device)
+        return make_qnet(cfg.algo.name, obs_shape, n_actions, cfg.algo.num_cells, cfg.algo.encoder, cfg.algo.embed,
+                         cfg.algo.heads).to(device)
 
 
 def build_stacked_learner(cfg, env, seeds: Sequence[int], device: torch.device, compile: bool = False,
@@ -38,7 +39,7 @@ def build_stacked_learner(cfg, env, seeds: Sequence[int], device: torch.device, 
     a = cfg.algo
     ucfg = UpdateConfig(gamma=a.gamma, lr=a.lr, loss=a.loss, double_dqn=a.double_dqn, grad_clip=a.grad_clip,
                         target_update=a.target_update, target_period=a.target_period, tau=a.tau)
-    return StackedDQN(functional_qnet(a.name, a.encoder), stack_qnets(qnets), ucfg, compile=compile)
+    return StackedDQN(functional_qnet(a.name, a.encoder, a.heads), stack_qnets(qnets), ucfg, compile=compile)
 
 
 class StackedPolicy(TensorDictModuleBase):

@@ -61,11 +61,12 @@ class EgoAttention(nn.Module):
 
 
 def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Sequence[int] = (128, 128),
-              encoder: str = "mlp") -> TensorDictSequential:
+              encoder: str = "mlp", embed: int = 64, heads: int = 2) -> TensorDictSequential:
     """The Q-network for `algo` ("dqn" or "dueling"): `observation` -> `action_value` (+ `state_value`, `advantage`).
 
     `encoder` turns the [vehicles, features] observation into `hidden`: "mlp" (flattened, hidden layers
-    `num_cells`; the paper's network) or "attention" (`EgoAttention` with `num_cells[-1]` outputs)."""
+    `num_cells`; the paper's network) or "attention" (`EgoAttention` with `num_cells[-1]` outputs, rows embedded in
+    `embed` features, `heads` attention heads)."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}: valid algos are {', '.join(ALGOS)}")
     if encoder not in ENCODERS:
@@ -73,7 +74,10 @@ def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Se
     if not num_cells:
         raise ValueError("num_cells needs at least one hidden layer")
     hidden = num_cells[-1]
-    body = _trunk(obs_shape, num_cells) if encoder == "mlp" else EgoAttention(int(obs_shape[-1]), hidden)
+    if encoder == "attention" and embed % heads:
+        raise ValueError(f"the attention's embedding ({embed}) must split evenly over its {heads} heads")
+    body = (_trunk(obs_shape, num_cells) if encoder == "mlp" else
+            EgoAttention(int(obs_shape[-1]), hidden, embed=embed, heads=heads))
     trunk = TensorDictModule(body, in_keys=["observation"], out_keys=["hidden"])
     if algo == "dqn":
         head = TensorDictModule(nn.Linear(hidden, n_actions), in_keys=["hidden"], out_keys=["action_value"])

@@ -1,0 +1,106 @@
+"""How close to the planner can a DQN-family recipe drive? Recipe variants against the default, task by task.
+
+    python benchmarks/ceiling.py --root runs/ceiling [--baseline default] [--out results/ceiling]
+
+Reads the finished runs under <root>/<variant>/ (any depth below it; a symlink to another study's runs counts),
+one variant per directory, each trained as the default recipe with a few settings changed:
+    python -m trl_torchrl.train task=left 'train.seeds=[0,1,2,3,4]' runs_dir=runs/ceiling/<variant> <settings>
+What each variant changed is read off its runs' configs (the settings that differ from the baseline's), not from
+its name. Per variant and task: the final greedy success of each seed (eval.json, the same fixed scenes for every
+run), its mean and IQM with 95% bootstrap intervals over seeds, and the difference of the means to the baseline
+with its interval (the two groups resampled apart). Writes <out>/variants.json and variants.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from omegaconf import OmegaConf
+
+from trl_torchrl.config import Config
+from trl_torchrl.report import stats
+from trl_torchrl.runs import finished_runs, read_eval
+
+# Settings that say how a run was driven or logged, not what it learned with.
+IGNORED = ("seed", "runs_dir", "run_name", "device", "train.seeds", "train.eval_every", "train.eval_episodes",
+           "train.progress", "train.final_eval_workers", "train.checkpoint_every", "train.resume", "train.video_every",
+           "experiment.", "logger.", "transfer.experts_dir", "task.")
+
+
+def flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def changed(config: dict[str, Any], baseline: dict[str, Any]) -> dict[str, Any]:
+    """The settings of `config` that differ from `baseline`'s, as key=value; a setting that one of them predates
+    counts as its schema default."""
+    defaults = flat(OmegaConf.to_container(OmegaConf.structured(Config)))
+    a, b = {**defaults, **flat(config)}, {**defaults, **flat(baseline)}
+    keys = sorted(k for k in a.keys() | b.keys() if not any(k == i or k.startswith(i) for i in IGNORED if i))
+    return {k: a.get(k) for k in keys if a.get(k) != b.get(k)}
+
+
+def variants(root: Path) -> dict[str, dict[str, list[tuple[int, Path, dict]]]]:
+    """variant -> task -> [(seed, run dir, run.json)], seeds in order."""
+    out: dict[str, dict[str, list]] = {}
+    for vdir in sorted(p for p in root.iterdir() if p.is_dir()):
+        for run_dir, meta in finished_runs(vdir):
+            if meta["transfer"]["source"]:
+                continue
+            out.setdefault(vdir.name, {}).setdefault(meta["task"], []).append((meta["seed"], run_dir, meta))
+    for tasks in out.values():
+        for runs in tasks.values():
+            runs.sort(key=lambda r: r[0])
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", type=Path, default=Path("runs/ceiling"))
+    ap.add_argument("--baseline", default="default", help="the variant the others are compared with")
+    ap.add_argument("--out", type=Path, default=Path("results/ceiling"))
+    args = ap.parse_args()
+    found = variants(args.root)
+    if args.baseline not in found:
+        raise SystemExit(f"error: no finished runs under {args.root / args.baseline}: train the baseline there first, "
+                         "or name another with --baseline")
+    base_cfg = next(iter(found[args.baseline].values()))[0][2]["config"]
+    rows = []
+    for name, tasks in found.items():
+        for task, runs in sorted(tasks.items()):
+            success = [read_eval(d)["success_rate"] for _, d, _ in runs]
+            scenes = {read_eval(d)["episodes"] for _, d, _ in runs}
+            base = [read_eval(d)["success_rate"] for _, d, _ in found[args.baseline].get(task, [])]
+            mean, lo, hi = stats.bootstrap_ci(success)
+            iqm, iqm_lo, iqm_hi = stats.iqm_ci([success])
+            d, dlo, dhi = stats.diff_ci(success, base) if name != args.baseline else (float("nan"),) * 3
+            rows.append({"variant": name, "task": task, "seeds": [s for s, _, _ in runs], "scenes": sorted(scenes),
+                         "budget_episodes": runs[0][2]["config"]["train"]["episodes"],
+                         "changed": changed(runs[0][2]["config"], base_cfg), "success": success,
+                         "mean": mean, "ci_low": lo, "ci_high": hi, "iqm": iqm, "iqm_low": iqm_lo,
+                         "iqm_high": iqm_hi, "diff": d, "diff_low": dlo, "diff_high": dhi})
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "variants.json").write_text(json.dumps(rows, indent=1, default=float) + "\n")
+    lines = [f"| variant | settings changed (vs `{args.baseline}`) | task | seeds | success, mean [95% CI] | IQM | "
+             f"mean - {args.baseline} [95% CI] |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        setting = ", ".join(f"`{k}={v}`" for k, v in r["changed"].items()) or "-"
+        diff = "-" if r["variant"] == args.baseline else f"{r['diff']:+.3f} [{r['diff_low']:+.3f}, {r['diff_high']:+.3f}]"
+        lines.append(f"| {r['variant']} | {setting} | {r['task']} | {len(r['seeds'])} | {r['mean']:.3f} "
+                     f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}] | {r['iqm']:.3f} | {diff} |")
+    (args.out / "variants.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"wrote {args.out / 'variants.json'}, {args.out / 'variants.md'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -90,10 +90,7 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
         v = v * b2 + g * g * (1 - b2)
         p = p - (cfg.lr / bc1) * m / (torch.sqrt(v) / torch.sqrt(bc2) + cfg.eps)
         updates = updates + 1
-        if cfg.target_update == "hard":
-            # as TorchRL's HardUpdate counts: the copy comes on every (period + 1)-th update
-            target = torch.where((updates % (cfg.target_period + 1)) == 0, p, target)
-        else:
+        if cfg.target_update == "soft":  # hard copies are made by StackedDQN.update, when they are due
             target = target + cfg.tau * (p - target)
         return p, target, m, v, step, updates, loss, max_q
 
@@ -150,6 +147,7 @@ class StackedDQN:
         """[K, N, ...] next observations -> [K, N] max over actions of each member's target network, in chunks of
         one shape (the last one padded), so that a compiled learner compiles this once too."""
         n = next_observation.shape[1]
+        chunk = min(chunk, n)  # the transitions of one env step: one chunk of their own shape
         pad = -n % chunk
         if pad:
             next_observation = torch.cat([next_observation, next_observation[:, :1].expand(-1, pad, *next_observation.shape[2:])], 1)
@@ -181,7 +179,7 @@ class StackedDQN:
             loss, max_q = self.update(replay.sample())
             losses.append(loss)
             max_qs.append(max_q)
-            if self.caches_targets and self._copied():
+            if self.caches_targets and self._copied():  # the copy was made in `update`
                 replay.refresh("next_value", self.target_values)
         return losses, max_qs
 
@@ -223,6 +221,12 @@ class StackedDQN:
             out = self._fn(*self._state(), batch)
         self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates, loss, max_q = out
         self.host_updates = [u + 1 for u in self.host_updates]
+        if self.cfg.target_update == "hard" and self._copied():
+            # as TorchRL's HardUpdate counts: the copy comes on every (period + 1)-th update. Here, not in the
+            # compiled step, so that the other updates do not read and write the whole target
+            due = torch.tensor([u % (self.cfg.target_period + 1) == 0 for u in self.host_updates],
+                               device=self.flat.device)
+            self.target = torch.where(due.unsqueeze(1), self.flat, self.target)
         return loss, max_q
 
     # -- one member's state, for its own checkpoint -----------------------------------------------------------

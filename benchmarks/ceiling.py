@@ -89,12 +89,14 @@ def main() -> None:
                          "mean": mean, "ci_low": lo, "ci_high": hi, "iqm": iqm, "iqm_low": iqm_lo,
                          "iqm_high": iqm_hi, "diff": d, "diff_low": dlo, "diff_high": dhi})
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "variants.json").write_text(json.dumps(rows, indent=1, default=float) + "\n")
+    strict = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()} for r in rows]  # NaN
+    (args.out / "variants.json").write_text(json.dumps(strict, indent=1) + "\n")
     lines = [f"| variant | settings changed (vs `{args.baseline}`) | task | seeds | success, mean [95% CI] | IQM | "
              f"mean - {args.baseline} [95% CI] |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         setting = ", ".join(f"`{k}={v}`" for k, v in r["changed"].items()) or "-"
-        diff = "-" if r["variant"] == args.baseline else f"{r['diff']:+.3f} [{r['diff_low']:+.3f}, {r['diff_high']:+.3f}]"
+        diff = ("-" if r["variant"] == args.baseline else
+                f"{r['diff']:+.3f} [{r['diff_low']:+.3f}, {r['diff_high']:+.3f}]")
         lines.append(f"| {r['variant']} | {setting} | {r['task']} | {len(r['seeds'])} | {r['mean']:.3f} "
                      f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}] | {r['iqm']:.3f} | {diff} |")
     (args.out / "variants.md").write_text("\n".join(lines) + "\n")

@@ -72,7 +72,8 @@ def stacked(cfg, data, device, members: int, compile: bool):
                "terminated": nxt["terminated"].squeeze(-1).float().expand(members, -1)}
     learner.store(replay, columns)
     learner.learn(replay, 1)  # compiles, when asked
-    scenes, rows = cfg.env.batch_size or 64, data.shape[0]
+    scenes = cfg.env.batch_size or 64
+    rows = data.shape[0] - data.shape[0] % scenes  # whole env steps: every store has one shape
     state = {"row": 0}
 
     def run(n: int) -> None:

@@ -75,7 +75,8 @@ def _batch_from(buffer_sample) -> dict:
 
 @pytest.mark.parametrize("double_dqn", [False, True])
 def test_stacked_update_is_the_single_run_update(double_dqn):
-    """Three updates of the stacked learner (K=1) on the same batches as DQNLoss + clip + Adam + HardUpdate."""
+    """Seven updates of the stacked learner (K=1) on the same batches as DQNLoss + clip + Adam + HardUpdate: the
+    losses after the copies (on the 3rd and 6th update) show that the copies come when HardUpdate makes them."""
     cfg = composed("env.backend=batched", "algo.target_period=2", f"algo.double_dqn={str(double_dqn).lower()}",
                    "algo.grad_clip=0.5", "algo.batch_size=16")
     env = build_env(cfg, 0, 16, "batched")
@@ -90,7 +91,7 @@ def test_stacked_update_is_the_single_run_update(double_dqn):
                                       grad_clip=a.grad_clip, target_period=a.target_period))
     buffer = build_buffer(cfg, torch.device("cpu"))
     buffer.extend(data)
-    for _ in range(3):
+    for _ in range(7):
         sample = buffer.sample()
         want = loss(sample)["loss"]
         optim.zero_grad()
@@ -146,6 +147,30 @@ def test_cached_target_values_learn_as_the_target_network(n_steps):
         torch.testing.assert_close(torch.stack(losses[0]), torch.stack(losses[1]), rtol=1e-5, atol=1e-6)
     assert "next_value" in replays[0].storage and "next_value" not in replays[1].storage
     torch.testing.assert_close(learners[0].flat, learners[1].flat, rtol=1e-5, atol=1e-6)
+
+
+def test_a_replay_saved_without_cached_values_gets_them_when_restored():
+    """A checkpoint's replay from before the cache (no `next_value`): the first transitions stored after the restore
+    bring the cache for everything stored, as the target network gives it."""
+    torch.manual_seed(0)
+    qnets = [make_qnet("dqn", (15, 6), 3, [16], "mlp") for _ in range(2)]
+    learner = StackedDQN(functional_qnet("dqn", "mlp"), stack_qnets(qnets), UpdateConfig(gamma=0.9, lr=1e-3))
+    g = torch.Generator().manual_seed(1)
+
+    def batch():
+        return {"observation": torch.randn(2, 8, 15, 6, generator=g), "action": torch.randint(3, (2, 8), generator=g),
+                "next_observation": torch.randn(2, 8, 15, 6, generator=g), "reward": torch.randn(2, 8, generator=g),
+                "terminated": torch.zeros(2, 8)}
+
+    old = StackedReplay(2, 64, 8, [torch.Generator().manual_seed(s) for s in range(2)])
+    old.extend(batch())  # written as before the cache: no next_value
+    restored = StackedReplay(2, 64, 8, [torch.Generator().manual_seed(s) for s in range(2)])
+    for k in range(2):
+        restored.load_member_state_dict(k, old.member_state_dict(k))
+    learner.store(restored, batch())
+    learner.learn(restored, 2)
+    stored = restored.storage["next_observation"][:, :restored.size]
+    torch.testing.assert_close(restored.storage["next_value"][:, :restored.size], learner.target_values(stored))
 
 
 def test_compile_failure_falls_back_to_eager_with_one_warning(monkeypatch, capsys):

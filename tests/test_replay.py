@@ -11,7 +11,8 @@ def stream(members: int, scenes: int, steps: int, seed: int = 0):
     g = torch.Generator().manual_seed(seed)
     batches = []
     for t in range(steps):
-        ids = torch.tensor([[[k * 10_000 + t * 100 + j] for j in range(scenes)] for k in range(members)], dtype=torch.float32)
+        ids = torch.tensor([[[k * 10_000 + t * 100 + j] for j in range(scenes)] for k in range(members)],
+                           dtype=torch.float32)
         done = (torch.rand(members, scenes, generator=g) < 0.3).float()
         batches.append({"observation": ids, "action": torch.zeros(members, scenes, dtype=torch.int64),
                         "next_observation": ids + 0.5, "reward": torch.rand(members, scenes, generator=g),
@@ -33,7 +34,7 @@ def reference(batches, k: int, obs_id: float, n: int, gamma: float):
     return ret, gamma ** m, float(last["next_observation"][k, j]), float(last["terminated"][k, j])
 
 
-@pytest.mark.parametrize("capacity", [64, 50])  # a whole number of steps, and a ring that wraps mid-step
+@pytest.mark.parametrize("capacity", [256, 64, 50])  # not yet full; full, wrapping at a step or mid-step
 def test_n_step_returns_walk_each_scenes_episode(capacity):
     n, gamma, batches = 3, 0.9, stream(2, 4, 30)
     replay = StackedReplay(2, capacity, 256, [torch.Generator().manual_seed(s) for s in (1, 2)], n_steps=n,

@@ -39,6 +39,9 @@ def test_settings_that_make_another_run():
     assert differing_settings(saved, {**now, "seed": 1}) == ["seed"]
     assert differing_settings(saved, {**now, "train": {"episodes": 20}}) == ["train"]
     assert differing_settings(saved, {**now, "train": {"episodes": 20}}, budget=False) == []
+    # a setting the saved run predates stands for its default: the default is the same run, another value is not
+    assert differing_settings(saved, {**now, "algo": {**now["algo"], "n_steps": 1}}) == []
+    assert differing_settings(saved, {**now, "algo": {**now["algo"], "n_steps": 3}}) == ["algo"]
 
 
 def test_a_stop_between_the_members_checkpoint_writes_resumes_them_together(tmp_path, capsys):

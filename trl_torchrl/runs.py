@@ -29,7 +29,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
-from trl_torchrl.config import ConfigError
+from trl_torchrl.config import Config, ConfigError
 
 EPISODE_FIELDS = ["episode", "frames", "return", "length", "distance", "speed", "crashed", "arrived", "success",
                   "epsilon", "p_expert", "frac_expert", "frac_random", "frac_student", "td_loss", "max_q",
@@ -210,18 +210,35 @@ def differing_settings(saved: dict[str, Any], now: dict[str, Any], budget: bool 
     """The config groups in which `now` describes another run than the `saved` config of a run directory.
 
     A run is its task, algo, env, seed, transfer and (unless resuming) budget; where it looked up its expert, how
-    often it logs or evaluates and which other seeds shared its process do not count. Keys the saved config lacks
-    (fields added to the schema since, at their defaults) do not count either, so runs stay valid across versions."""
+    often it logs or evaluates and which other seeds shared its process do not count. A key the saved config lacks
+    (a field added to the schema since) counts as its schema default, so runs stay valid across versions while a
+    new setting away from its default still makes another run."""
     keys = ["task", "algo", "env", "seed", "transfer"] + (["train"] if budget else [])
     ignore = {"transfer": {"experts_dir", "zoo"}, "train": set(now.get("train", {})) - {"episodes", "frames"},
               "algo": {"compile"}}
+    schema = _schema_defaults()
 
-    def same(old: Any, new: Any, skip: set = frozenset()) -> bool:
+    def same(old: Any, new: Any, path: str, skip: set = frozenset()) -> bool:
         if isinstance(old, dict) and isinstance(new, dict):
-            return all(k in skip or k not in new or same(v, new[k]) for k, v in old.items())
+            # a key the saved config lacks stands for its schema default (a setting added since)
+            missing = {k: OmegaConf.select(schema, f"{path}.{k}", default=_ABSENT) for k in new if k not in old}
+            return (all(k in skip or k not in new or same(v, new[k], f"{path}.{k}") for k, v in old.items())
+                    and all(k in skip or d is _ABSENT or same(_plain(d), new[k], f"{path}.{k}")
+                            for k, d in missing.items()))
         return old == new
 
-    return [k for k in keys if k in saved and not same(saved[k], now.get(k), ignore.get(k, set()))]
+    return [k for k in keys if k in saved and not same(saved[k], now.get(k), k, ignore.get(k, set()))]
+
+
+_ABSENT = object()
+
+
+def _plain(value: Any) -> Any:
+    return OmegaConf.to_container(value) if OmegaConf.is_config(value) else value
+
+
+def _schema_defaults():
+    return OmegaConf.structured(Config)  # an OmegaConf node, which OmegaConf.select walks
 
 
 @dataclass

@@ -35,6 +35,9 @@ class StackedReplay:
         self.stride = n
         if self.n_steps == 1:  # `done` only serves n-step returns
             batch = {k: v for k, v in batch.items() if k != "done"}
+        if self.storage and batch.keys() - self.storage.keys():
+            raise ValueError(f"the replay was restored without {sorted(batch.keys() - self.storage.keys())}: resume "
+                             "with the settings the run was started with (algo.n_steps)")
         if not self.storage:
             self.storage = {k: torch.zeros((self.members, self.capacity, *v.shape[2:]), dtype=v.dtype,
                                            device=self.device) for k, v in batch.items()}
@@ -52,7 +55,10 @@ class StackedReplay:
         self.storage[column][:, :self.size] = values
 
     def sample(self) -> dict[str, torch.Tensor]:
-        """[K, batch_size, ...] transitions, uniformly with replacement from what each member has stored."""
+        """[K, batch_size, ...] transitions, uniformly with replacement from what each member has stored. With
+        n_steps > 1, each is an n-step transition (summed `reward`, its `discount`, the last step's `terminated` and
+        next observation); where the replay caches target values (`next_value`), they replace the next
+        observation."""
         idx = torch.stack([torch.randint(self.size, (self.batch_size,), generator=g) for g in self.generators])
         idx = idx.to(self.device)
         rows = torch.arange(self.members, device=self.device).unsqueeze(1)

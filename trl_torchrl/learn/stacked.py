@@ -2,10 +2,10 @@
 
 Each member has its own parameters, target parameters, Adam moments and step count, update counter and replay
 samples; nothing is shared but the shapes, so a member's numbers do not depend on the others'. The update of one
-member is DQNLoss's (TD(0) target from the target network, or the replay's n-step return with its discount; Double
-DQN optional, l2 or smooth-l1), followed by
-gradient-norm clipping, Adam, and a hard or soft target update, all written as tensor functions of the stacked
-state so that `torch.vmap` maps them over members and `torch.compile` can fuse the whole step.
+member is DQNLoss's (the TD target from the target network, or from the replay's n-step return and its discount,
+or from the replay's cached target values; Double DQN optional; l2 or smooth-l1), then gradient-norm clipping, Adam
+and a soft target update, all written as tensor functions of the stacked state so that `torch.vmap` maps them over
+members and `torch.compile` fuses the step. Hard target copies, rare, are made outside it when due.
 """
 
 from __future__ import annotations
@@ -97,9 +97,9 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
     return step_fn
 
 
-def _compile_warning(err: Exception) -> None:
+def _compile_warning(err: Exception, fallback: str = "training eagerly") -> None:
     first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
-    print(f"warning: algo.compile=true failed ({type(err).__name__}: {first}); training eagerly: "
+    print(f"warning: algo.compile=true failed ({type(err).__name__}: {first}); {fallback}: "
           "set algo.compile=false to skip the attempt", file=sys.stderr)
 
 
@@ -145,14 +145,17 @@ class StackedDQN:
     @torch.no_grad()
     def target_values(self, next_observation: torch.Tensor, chunk: int = 256) -> torch.Tensor:
         """[K, N, ...] next observations -> [K, N] max over actions of each member's target network, in chunks of
-        one shape (the last one padded), so that a compiled learner compiles this once too."""
+        `chunk` (the last one padded) or, for fewer, all at once: a compiled learner compiles two shapes, one env
+        step's transitions and a refresh's chunk."""
         n = next_observation.shape[1]
-        chunk = min(chunk, n)  # the transitions of one env step: one chunk of their own shape
-        pad = -n % chunk
-        if pad:
-            next_observation = torch.cat([next_observation, next_observation[:, :1].expand(-1, pad, *next_observation.shape[2:])], 1)
-        values = [self._target_max(part) for part in next_observation.split(chunk, 1)]
-        return torch.cat(values, 1)[:, :n]
+        chunk = min(chunk, n)
+        values = []
+        for part in next_observation.split(chunk, 1):
+            short = chunk - part.shape[1]
+            if short:
+                part = torch.cat([part, part[:, :1].expand(-1, short, *part.shape[2:])], 1)
+            values.append(self._target_max(part)[:, :chunk - short])
+        return torch.cat(values, 1)
 
     def _target_max(self, obs: torch.Tensor) -> torch.Tensor:
         if self._target_fn is self._target_eager:
@@ -161,19 +164,20 @@ class StackedDQN:
             return self._target_fn(self.target, obs)
         except Exception as err:  # noqa: BLE001 - as the update: a compiler failure goes on eagerly
             self._target_fn = self._target_eager
-            _compile_warning(err)
+            _compile_warning(err, "computing the cached target values eagerly")
             return self._target_eager(self.target, obs)
 
     def store(self, replay, batch: dict[str, torch.Tensor]) -> None:
         """Put [K, n] transitions into `replay`, with their target values where the learner caches them."""
         if self.caches_targets:
+            if replay.storage and "next_value" not in replay.storage:  # restored from a replay saved without them
+                replay.refresh("next_value", self.target_values)
             batch = {**batch, "next_value": self.target_values(batch["next_observation"])}
         replay.extend(batch)
 
     def learn(self, replay, n: int) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """n updates on samples of `replay`, refreshing its cached target values after each target copy."""
-        if self.caches_targets and "next_value" not in replay.storage:  # resumed from a replay saved without them
-            replay.refresh("next_value", self.target_values)
+        """n updates on samples of `replay` (filled by `store`), refreshing its cached target values after each
+        target copy."""
         losses, max_qs = [], []
         for _ in range(n):
             loss, max_q = self.update(replay.sample())
@@ -184,8 +188,8 @@ class StackedDQN:
         return losses, max_qs
 
     def _copied(self) -> bool:
-        # the compiled step copies on every (period + 1)-th update (see step_fn); the counter lives on the host
-        # mirror so that a GPU learner does not wait on the device here
+        # whether the last update made a hard copy (`update`), read off the host's count of updates, so that a
+        # GPU learner does not wait on the device here
         return any(u % (self.cfg.target_period + 1) == 0 for u in self.host_updates)
 
     @property

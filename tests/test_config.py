@@ -135,4 +135,8 @@ def test_warmstart_is_the_three_rules_from_the_experts_weights():
     assert warm.transfer.init == "expert" and default.transfer.init == "scratch"
     rules = ("beta0", "steps", "source", "zoo")
     assert {k: warm.transfer[k] for k in rules} == {k: default.transfer[k] for k in rules}  # eq. 13 unchanged
+    assert warm.algo.exploration.eps_init == 0.2 and default.algo.exploration.eps_init == 1.0
+    # with another algo too; a command-line epsilon still wins
+    assert composed("transfer=warmstart", "algo=dqn").algo.exploration.eps_init == 0.2
+    assert composed("transfer=warmstart", "algo.exploration.eps_init=0.3").algo.exploration.eps_init == 0.3
     validate(warm)

@@ -20,7 +20,7 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
-from trl_torchrl.config import Config
+from trl_torchrl.config import BATCHED_SCENES, Config
 from trl_torchrl.report import stats
 from trl_torchrl.runs import finished_runs, read_eval
 
@@ -45,6 +45,8 @@ def changed(config: dict[str, Any], baseline: dict[str, Any]) -> dict[str, Any]:
     counts as its schema default."""
     defaults = flat(OmegaConf.to_container(OmegaConf.structured(Config)))
     a, b = {**defaults, **flat(config)}, {**defaults, **flat(baseline)}
+    for d in (a, b):  # an unset batch is the batched backend's default batch
+        d["env.batch_size"] = d["env.batch_size"] or BATCHED_SCENES
     keys = sorted(k for k in a.keys() | b.keys() if not any(k == i or k.startswith(i) for i in IGNORED if i))
     return {k: a.get(k) for k in keys if a.get(k) != b.get(k)}
 

@@ -207,6 +207,10 @@ class StackedDQN:
     def _compiled(self, batch: dict[str, torch.Tensor]):
         """Compile on the first call (timed); on any failure, go on eagerly with one warning line."""
         self._compile_pending = False
+        # Every learner's update and target values are the same vmap code object to dynamo, cached once per
+        # learner, shape and grad mode: past the default limit of 8 (several learners in one process, as in the
+        # tests and the learner benchmark), it would quietly run them eagerly.
+        torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 64)
         t0 = time.perf_counter()
         try:
             fn = torch.compile(self._eager, dynamic=False)

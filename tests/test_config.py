@@ -130,6 +130,12 @@ def test_every_numeric_field_of_the_schema_has_a_bound():
     assert "algo.lr" in config.BOUNDS and "env.duration" in config.BOUNDS
 
 
+def test_attention_width_must_split_over_its_heads():
+    with pytest.raises(ConfigError, match="split evenly"):
+        validate(composed("algo.embed=30", "algo.heads=4"))
+    validate(composed("algo.embed=32", "algo.heads=4"))
+
+
 def test_warmstart_is_the_three_rules_from_the_experts_weights():
     default, warm = composed("transfer.source=straight"), composed("transfer=warmstart", "transfer.source=straight")
     assert warm.transfer.init == "expert" and default.transfer.init == "scratch"

@@ -253,6 +253,9 @@ def validate(cfg: Any) -> None:
                           "env.num_workers=2 (or more) on env.backend=highway, or drop env.collector")
     _one_of(cfg.train.eval_backend, tuple(BACKENDS), "evaluation backend", "train.eval_backend")
     _one_of(cfg.algo.encoder, ENCODERS, "encoder", "algo.encoder")
+    if cfg.algo.encoder == "attention" and cfg.algo.embed % cfg.algo.heads:
+        raise ConfigError(f"algo.embed ({cfg.algo.embed}) must split evenly over algo.heads ({cfg.algo.heads}): "
+                          "e.g. algo.embed=64 algo.heads=2")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
     _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")
     _one_of(cfg.algo.exploration.schedule, SCHEDULES, "schedule", "algo.exploration.schedule")

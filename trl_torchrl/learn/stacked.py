@@ -56,8 +56,8 @@ class FlatLayout:
 
 
 def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
-    """One member's update as a pure function of flat vectors: (params, target, exp_avg, exp_avg_sq, step, updates,
-    batch) -> (params, target, exp_avg, exp_avg_sq, step, updates, td_loss, max_q)."""
+    """One member's update as a pure function of flat vectors: (params, target, exp_avg, exp_avg_sq, step, batch) ->
+    (params, target, exp_avg, exp_avg_sq, step, td_loss, max_q)."""
 
     def loss_fn(flat: torch.Tensor, target_flat: torch.Tensor, batch: dict[str, torch.Tensor]):
         p, target = layout.unflatten(flat), layout.unflatten(target_flat)
@@ -81,7 +81,7 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
 
     b1, b2 = cfg.betas
 
-    def step_fn(p, target, m, v, step, updates, batch):
+    def step_fn(p, target, m, v, step, batch):
         g, (loss, max_q) = grad(loss_fn, has_aux=True)(p, target, batch)
         g = g * torch.clamp(cfg.grad_clip / (g.norm() + 1e-6), max=1.0)  # as torch.nn.utils.clip_grad_norm_
         step = step + 1
@@ -89,10 +89,9 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
         m = m * b1 + g * (1 - b1)  # Adam, as torch.optim.Adam computes it
         v = v * b2 + g * g * (1 - b2)
         p = p - (cfg.lr / bc1) * m / (torch.sqrt(v) / torch.sqrt(bc2) + cfg.eps)
-        updates = updates + 1
         if cfg.target_update == "soft":  # hard copies are made by StackedDQN.update, when they are due
             target = target + cfg.tau * (p - target)
-        return p, target, m, v, step, updates, loss, max_q
+        return p, target, m, v, step, loss, max_q
 
     return step_fn
 
@@ -107,7 +106,8 @@ class StackedDQN:
     """The learner state of K members and their update.
 
     `flat`, `target`, `exp_avg`, `exp_avg_sq`: [K, P] (each member's parameters as one vector, `layout` names
-    them; `params` gives them by name); `step` and `updates`: [K] counters (Adam's step, updates done).
+    them; `params` gives them by name); `step`: [K] Adam step counts; `updates`: each member's updates so far
+    (host ints).
     `update(batch)` takes a dict of [K, batch, ...] tensors and returns the members' TD losses and mean max-Q
     ([K] each).
 
@@ -127,7 +127,6 @@ class StackedDQN:
         self.exp_avg_sq = torch.zeros_like(self.flat)
         k0, device = self.flat.shape[0], self.flat.device
         self.step = torch.zeros(k0, device=device)
-        self.updates = torch.zeros(k0, dtype=torch.int64, device=device)
         self._eager = vmap(_member_step(qf, cfg, self.layout))
         layout = self.layout
         self._target_eager = vmap(lambda flat, obs: qf(layout.unflatten(flat), obs).max(-1).values)
@@ -135,7 +134,7 @@ class StackedDQN:
         self._fn = self._eager
         self.compile_seconds: float | None = None
         self._compile_pending = compile
-        self.host_updates = [0] * k0
+        self.updates = [0] * k0  # per member, on the host: when a hard copy is due is known without the device
         self._cache_targets = cache_targets
 
     @property
@@ -183,14 +182,14 @@ class StackedDQN:
             loss, max_q = self.update(replay.sample())
             losses.append(loss)
             max_qs.append(max_q)
-            if self.caches_targets and self._copied():  # the copy was made in `update`
+            if self.caches_targets and any(self._copied()):  # the copy was made in `update`
                 replay.refresh("next_value", self.target_values)
         return losses, max_qs
 
-    def _copied(self) -> bool:
-        # whether the last update made a hard copy (`update`), read off the host's count of updates, so that a
-        # GPU learner does not wait on the device here
-        return any(u % (self.cfg.target_period + 1) == 0 for u in self.host_updates)
+    def _copied(self) -> list[bool]:
+        """Per member, whether its last update made a hard copy: as TorchRL's HardUpdate counts, the copy comes on
+        every (period + 1)-th update."""
+        return [self.cfg.target_update == "hard" and u % (self.cfg.target_period + 1) == 0 for u in self.updates]
 
     @property
     def members(self) -> int:
@@ -202,7 +201,7 @@ class StackedDQN:
         return self.layout.unflatten(self.flat)
 
     def _state(self):
-        return self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates
+        return self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step
 
     def _compiled(self, batch: dict[str, torch.Tensor]):
         """Compile on the first call (timed); on any failure, go on eagerly with one warning line."""
@@ -227,21 +226,18 @@ class StackedDQN:
         out = self._compiled(batch) if self._compile_pending else None
         if out is None:
             out = self._fn(*self._state(), batch)
-        self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, self.updates, loss, max_q = out
-        self.host_updates = [u + 1 for u in self.host_updates]
-        if self.cfg.target_update == "hard" and self._copied():
-            # as TorchRL's HardUpdate counts: the copy comes on every (period + 1)-th update. Here, not in the
-            # compiled step, so that the other updates do not read and write the whole target
-            due = torch.tensor([u % (self.cfg.target_period + 1) == 0 for u in self.host_updates],
-                               device=self.flat.device)
-            self.target = torch.where(due.unsqueeze(1), self.flat, self.target)
+        self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, loss, max_q = out
+        self.updates = [u + 1 for u in self.updates]
+        due = self._copied()
+        if any(due):  # here, not in the compiled step: the other updates neither read nor write the target
+            self.target = torch.where(torch.tensor(due, device=self.flat.device).unsqueeze(1), self.flat, self.target)
         return loss, max_q
 
     # -- one member's state, for its own checkpoint -----------------------------------------------------------
     def member_state_dict(self, k: int) -> dict:
         return {"params": self.flat[k].clone(), "target": self.target[k].clone(), "exp_avg": self.exp_avg[k].clone(),
                 "exp_avg_sq": self.exp_avg_sq[k].clone(), "step": float(self.step[k]),
-                "updates": int(self.updates[k]), "names": self.layout.names}
+                "updates": self.updates[k], "names": self.layout.names}
 
     def load_member_state_dict(self, k: int, state: dict) -> None:
         if state["names"] != self.layout.names or state["params"].shape != self.flat[k].shape:
@@ -249,5 +245,4 @@ class StackedDQN:
         for name in ("flat", "target", "exp_avg", "exp_avg_sq"):
             getattr(self, name)[k] = state["params" if name == "flat" else name].to(self.flat.device)
         self.step[k] = state["step"]
-        self.updates[k] = state["updates"]
-        self.host_updates[k] = int(state["updates"])
+        self.updates[k] = int(state["updates"])

@@ -14,12 +14,14 @@ from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 
 from trl_torchrl import checkpoint
+from trl_torchrl import train as train_module
 from trl_torchrl.builders import build_buffer, build_env, build_loss, build_policy
 from trl_torchrl.config import ConfigError
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.stacked import StackedDQN, UpdateConfig
 from trl_torchrl.modules import make_qnet
 from trl_torchrl.modules.stacked import functional_qnet, member_state, stack_qnets
+from trl_torchrl.runs import read_eval
 from trl_torchrl.train import train
 
 # 8 scenes per member, 5 s episodes: a few dozen episodes in seconds
@@ -237,21 +239,39 @@ def test_transfer_members_each_get_the_expert_of_their_seed(tmp_path):
             (experts / f"straight_dueling_scratch_seed{seed}" / "checkpoints" / "best.pt").resolve())
 
 
-def test_stopped_members_resume(tmp_path):
-    """A K-run stopped part-way continues from its members' last checkpoints (written together); what was written
-    before the stop is kept, and the members finish their budget."""
+class Stop(Exception):
+    """A kill right after a checkpoint write."""
+
+
+def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch):
+    """A K-run stopped part-way continues from its members' last checkpoints (written together) exactly where it
+    stopped: episodes in flight, replay, networks, exploration and scene streams, so every member's episodes.csv,
+    final network and evaluation equal those of an uninterrupted run."""
     run_members(tmp_path / "whole", [0, 1], "train.episodes=40")
-    run_members(tmp_path / "parts", [0, 1], "train.episodes=16")
+    save_group = train_module.MemberJob.save_group
+
+    def save_then_stop(job, members):  # the second checkpoint: some episodes are in flight
+        save_group(job, members)
+        if members[0].c["episodes"] >= 16:
+            raise Stop
+
+    monkeypatch.setattr(train_module.MemberJob, "save_group", save_then_stop)
+    with pytest.raises(Stop):
+        run_members(tmp_path / "parts", [0, 1], "train.episodes=40")
+    monkeypatch.undo()
+    stopped = {s: checkpoint.load(tmp_path / "parts" / f"left_dueling_scratch_seed{s}" / "checkpoints" / "last.pt")
+               for s in (0, 1)}
+    assert all(0 < c["counters"]["episodes"] < 40 for c in stopped.values())
+    assert any(bool((c["carrier"]["step_count"] > 0).any()) for c in stopped.values())
     finals = run_members(tmp_path / "parts", [0, 1], "train.episodes=40", "train.resume=true")
     assert sorted(finals) == [0, 1]
     for seed in (0, 1):
-        whole = rows(tmp_path / "whole" / f"left_dueling_scratch_seed{seed}" / "episodes.csv")
-        parts = rows(tmp_path / "parts" / f"left_dueling_scratch_seed{seed}" / "episodes.csv")
-        assert len(parts) >= 40
-        ckpt = checkpoint.load(tmp_path / "parts" / f"left_dueling_scratch_seed{seed}" / "checkpoints" / "last.pt")
-        assert ckpt["counters"]["episodes"] == len(parts)
-        stop = next(i for i, r in enumerate(parts) if int(r["episode"]) >= 16)
-        assert parts[:stop] == whole[:stop]  # before the stop: the same run
+        name = f"left_dueling_scratch_seed{seed}"
+        assert rows(tmp_path / "parts" / name / "episodes.csv") == rows(tmp_path / "whole" / name / "episodes.csv")
+        a, b = (checkpoint.load(tmp_path / d / name / "checkpoints" / "last.pt") for d in ("parts", "whole"))
+        assert same_tensors(a["qnet"], b["qnet"]) and same_tensors(a["learner"], b["learner"])
+        assert {**a["counters"], "wall_time": 0} == {**b["counters"], "wall_time": 0}
+        assert finals[seed]["success_rate"] == read_eval(tmp_path / "whole" / name)["success_rate"]
 
 
 def test_bad_member_inputs(tmp_path):

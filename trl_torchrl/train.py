@@ -331,15 +331,43 @@ class MemberJob:
             start_member(cfg, m, record)
             m.evaluator = Evaluator(greedy, m.logger, m.run, partial(member_payload, m, self.learner, specs, record),
                                     self.envs, build_video(m.cfg, EVAL_SEED))
-        env.base_env.set_seeds([m.seed if m.ckpt is None else resumed_stream_seed(m.seed, m.c["episodes"])
-                                for m in members])
-        self.collector = build_collector(cfg, env, StackedPolicy(self.learner, self.explore), K * B, 0, device)
+        self.env, self.B = env, B
+        # checkpoints from before scene states were saved go on with fresh scenes (reproducible from the resume point)
+        env.base_env.set_seeds([resumed_stream_seed(m.seed, m.c["episodes"]) if m.ckpt and "scenes" not in m.ckpt
+                                else m.seed for m in members])
+        self.policy = StackedPolicy(self.learner, self.explore)
+        self.collector = build_collector(cfg, env, self.policy, K * B, 0, device)
+        for m in members:  # after the collector, whose construction runs the policy once
+            if m.ckpt is not None:
+                self.gens[m.k][0].set_state(m.ckpt["explore_rng"])
+                if "scenes" in m.ckpt:
+                    self.restore_scenes(m)
 
     def restore(self, m: Member) -> None:
         self.learner.load_member_state_dict(m.k, m.ckpt["learner"])
         self.replay.load_member_state_dict(m.k, m.ckpt["replay"])
         self.explore[m.k].load_state_dict(m.ckpt["exploration"])
-        self.gens[m.k][0].set_state(m.ckpt["explore_rng"])
+
+    def scenes(self, m: Member) -> slice:
+        return slice(m.k * self.B, (m.k + 1) * self.B)
+
+    def scene_payload(self, m: Member) -> dict[str, Any]:
+        """Member m's episodes in flight: its scenes in the simulator, the collector's view of them (observation,
+        step count, return so far) and their rows' accumulators, so that a resumed run steps on exactly."""
+        sl, carrier = self.scenes(m), self.collector._carrier
+        return {"scenes": self.env.base_env.scene_state(torch.arange(sl.start, sl.stop)),
+                "carrier": {key: carrier.get(key)[sl].clone() for key in  # not the last step's policy outputs
+                            carrier.exclude("collector", *self.policy.out_keys).keys(True, leaves_only=True)},
+                "tracker": m.tracker.state_dict(carrier.get(("collector", "traj_ids"))[sl].tolist())}
+
+    def restore_scenes(self, m: Member) -> None:
+        sl, carrier = self.scenes(m), self.collector._carrier
+        self.env.base_env.load_scene_state(torch.arange(sl.start, sl.stop), m.ckpt["scenes"])
+        # TorchRL's collector starts its rollout state from a reset (its load_state_dict does not restore runtime
+        # state), so the in-flight episodes' entries are put back into it here
+        for key, value in m.ckpt["carrier"].items():
+            carrier.get(key)[sl] = value.to(carrier.get(key).device)
+        m.tracker.load_state_dict(m.ckpt["tracker"], carrier.get(("collector", "traj_ids"))[sl].tolist())
 
     def update(self, n: int, first: bool) -> tuple[list[list[float]], list[list[float]]]:
         """n stacked updates on replay samples: each member's TD losses and max-Q, [K][n]."""
@@ -357,7 +385,8 @@ class MemberJob:
         return {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]),
                 "learner": self.learner.member_state_dict(m.k), "replay": self.replay.member_state_dict(m.k),
                 "exploration": self.explore[m.k].state_dict(), "explore_rng": self.gens[m.k][0].get_state(),
-                "counters": dict(m.c), "logger": logger_state(self.cfg, m.logger), "started_at": m.meta["started_at"]}
+                "counters": dict(m.c), "logger": logger_state(self.cfg, m.logger), "started_at": m.meta["started_at"],
+                **self.scene_payload(m)}
 
     def save_last(self, m: Member) -> None:
         checkpoint.save(m.run.last, self.last_payload(m))

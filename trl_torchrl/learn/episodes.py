@@ -29,6 +29,19 @@ class EpisodeTracker:
         """Training wall time, including the time before a resume."""
         return self._wall0 + time.perf_counter() - self._t0
 
+    def state_dict(self, traj_ids: list[int]) -> dict[str, Any]:
+        """The episodes in flight on the scenes whose trajectories are `traj_ids` (in that order), and the updates
+        since an episode last ended: what a resumed run needs to finish those episodes' rows as this run would."""
+        acc = [self._acc.get(t, {"speed": 0.0, "rules": np.zeros(3)}) for t in traj_ids]
+        return {"speed": [a["speed"] for a in acc], "rules": [a["rules"].tolist() for a in acc],
+                "updates": {k: list(v) for k, v in self._updates.items()}}
+
+    def load_state_dict(self, state: dict[str, Any], traj_ids: list[int]) -> None:
+        """`state_dict`'s episodes, now on the trajectories `traj_ids` (a resumed collector numbers them anew)."""
+        for t, speed, rules in zip(traj_ids, state["speed"], state["rules"], strict=True):
+            self._acc[t] = {"speed": speed, "rules": np.array(rules)}
+        self._updates = {k: list(v) for k, v in state["updates"].items()}
+
     def add_updates(self, losses: list[float], max_qs: list[float]) -> None:
         self._updates["loss"] += losses
         self._updates["max_q"] += max_qs

@@ -8,6 +8,7 @@ stream of each seed), as Gymnasium seeds sub-envs. `episodes_started` counts the
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -139,6 +140,33 @@ class BatchedIntersectionEnv(IntersectionContract):
             raise ValueError("episodes_started can be set only with batch_size 1; reseed a batched env instead")
         self._episodes.fill_(int(value))
         self._ready = torch.zeros_like(self._ready)
+
+    def scene_state(self, scenes: torch.Tensor) -> dict[str, Any]:
+        """Everything the next steps of `scenes` depend on (their vehicles, the episodes built ahead, their seed
+        streams and the last observation), as tensors: with `load_scene_state`, a stopped run goes on exactly."""
+        if self._pool is None:
+            raise RuntimeError("the env has not been reset yet: there is no scene state to save")
+        scenes = torch.as_tensor(scenes, dtype=torch.int64, device=self.device)
+        fields = dataclasses.fields(State)
+        return {"sim": {f.name: getattr(self.sim.state, f.name)[scenes].clone() for f in fields},
+                "pool": {f.name: getattr(self._pool, f.name)[scenes].clone() for f in fields},
+                "ready": self._ready[scenes].clone(), "stream": self._stream[scenes].clone(),
+                "episodes": self._episodes[scenes].clone(),
+                "last": {k: v[scenes].clone() for k, v in self._last.items()}}
+
+    def load_scene_state(self, scenes: torch.Tensor, state: dict[str, Any]) -> None:
+        """Put back what `scene_state` saved into scenes `scenes` (after a reset, which builds the pool)."""
+        if self._pool is None:
+            raise RuntimeError("reset the env before loading a scene state into it")
+        scenes = torch.as_tensor(scenes, dtype=torch.int64, device=self.device)
+        dev = self.device
+        self.sim.state.assign(scenes, State(**{k: v.to(dev) for k, v in state["sim"].items()}))
+        self._pool.assign(scenes, State(**{k: v.to(dev) for k, v in state["pool"].items()}))
+        self._ready[scenes] = state["ready"].to(dev)
+        self._stream[scenes] = state["stream"].to(dev)
+        self._episodes[scenes] = state["episodes"].to(dev)
+        for k, v in state["last"].items():
+            self._last[k][scenes] = v.to(dev)
 
     def scene_keys(self, scenes: torch.Tensor) -> torch.Tensor:
         """The scene key of the next episode of each scene in `scenes`."""

@@ -1,6 +1,7 @@
 """A clairvoyant planner on the batched backend: how much better than always-accelerate can an agent do at all?
 
-    python benchmarks/oracle.py [--tasks left,straight,right] [--episodes 300] [--wait 6] [--out results/oracle]
+    python benchmarks/oracle.py [--tasks left,straight,right] [--episodes 300] [--wait 6] [--hypotheses 0]
+                                [--out results/oracle]
 
 At every decision the planner copies each scene once per plan and plays the plans to the end of the episode in the
 simulator itself: "hold action w (brake or keep speed) for k decisions, then accelerate", for k = 0..--wait
@@ -8,6 +9,12 @@ simulator itself: "hold action w (brake or keep speed) for k decisions, then acc
 return) and plans again at the next decision. The copies replay the scene's future exactly (counter-based draws:
 the same spawns, the same drivers), which no agent can know, so this is an upper reference, not a fair baseline;
 and the plan family is small, so a cleverer planner could do better still.
+
+`--hypotheses M` (M > 0) makes it fair in what it knows of the future: it plays each plan in M copies of the scene
+whose futures are drawn afresh (new arrivals, their routes and drivers), whose vehicles not yet in the junction
+head for an exit drawn anew (their route is what an observation cannot show) and whose drivers' IDM exponents are
+drawn anew, and ranks plans by their mean score over the M. It still knows the traffic model and every vehicle's
+position and speed, and replans every second, as an agent does.
 
 The scenes are the batched evaluation's (`evaluation.py`, seed EVAL_SEED, one scene per episode). Writes
 <out>/summary.json and summary.csv: per task, success / collision / time-out rates of the planner and of
@@ -22,6 +29,8 @@ import time
 import torch
 from _common import write_summary
 
+from trl_torchrl.envs.batched import dynamics as dyn
+from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.batched.sim import Simulator
@@ -55,27 +64,55 @@ def play_out(planner: Simulator, start: State, family: list[tuple[int, int]], st
     return {k: v.view(n_plans, n) for k, v in (("success", success), ("crashed", crashed), ("return", ret))}
 
 
-def best_actions(planner: Simulator, start: State, family: list[tuple[int, int]], steps: int) -> torch.Tensor:
-    """The first action of each scene's best plan from `start` (success first, then no collision, then return)."""
-    outcome = play_out(planner, start, family, steps)
+def hypotheses(start: State, m: int, decision: int) -> State:
+    """M copies of every scene of `start` ([M * n] scenes, copy-major) with what an agent cannot observe drawn
+    anew: the future (the scene key that draws arrivals), the exit of each vehicle still on its incoming lane and
+    each driver's IDM exponent. The ego (slot 0) and everything observable are kept."""
+    copies = []
+    for h in range(m):
+        st = start.clone()
+        st.key = dyn.mix32(start.key ^ dyn.mix32(torch.full_like(start.key, 0x5EED0000 + 1000 * decision + h)))
+        slots = torch.arange(st.x.shape[1], device=st.x.device).expand_as(st.x)
+        u_turn = dyn.uniform(st.key.unsqueeze(1), 2**30 + 2 * slots, torch.float64)
+        u_delta = dyn.uniform(st.key.unsqueeze(1), 2**30 + 2 * slots + 1, st.delta.dtype)
+        others = st.alive & (slots > 0)
+        undecided = others & (st.stage == 0)
+        origin = st.route[..., 0] // 5
+        turn = torch.tensor([geo.RIGHT, geo.LEFT, geo.STRAIGHT], device=st.x.device)[(u_turn * 3).long().clamp(max=2)]
+        route = torch.stack(geo.route_lanes(origin, turn), -1)
+        st.route = torch.where(undecided.unsqueeze(-1), route, st.route)
+        st.delta = torch.where(others, dyn.DELTA_RANGE[0] + (dyn.DELTA_RANGE[1] - dyn.DELTA_RANGE[0]) * u_delta,
+                               st.delta)
+        copies.append(st)
+    return State.cat(copies)
+
+
+def best_actions(planner: Simulator, start: State, family: list[tuple[int, int]], steps: int, m: int = 0,
+                 decision: int = 0) -> torch.Tensor:
+    """The first action of each scene's best plan from `start` (success first, then no collision, then return);
+    with `m` hypotheses, by the mean score over them."""
+    n = start.x.shape[0]
+    outcome = play_out(planner, hypotheses(start, m, decision) if m else start, family, steps)
     score = 100.0 * outcome["success"] + 10.0 * ~outcome["crashed"] + outcome["return"]
+    if m:
+        score = score.view(len(family), m, n).mean(1)
     best = score.argmax(0)  # ties go to the earlier plan: accelerate first, then the shortest wait
     w, k = torch.tensor([p[0] for p in family])[best], torch.tensor([p[1] for p in family])[best]
     return torch.where(k > 0, w, ACCELERATE)
 
 
-def run(task: str, episodes: int, wait: int) -> dict:
+def run(task: str, episodes: int, wait: int, m: int = 0) -> dict:
     env = BatchedIntersectionEnv(task, batch_size=episodes, seed=EVAL_SEED)
     env.reset()
     sim, family = env.sim, plans(wait)
-    planner = Simulator(sim.cfg, episodes * len(family))
+    planner = Simulator(sim.cfg, episodes * len(family) * max(m, 1))
     horizon = int(sim.cfg.duration)
     base = play_out(planner, sim.state, family[:1], horizon)  # always-accelerate on the same scenes
     finished = torch.zeros(episodes, dtype=torch.bool)
     success, crashed = torch.zeros_like(finished), torch.zeros_like(finished)
     t0 = time.perf_counter()
     for t in range(horizon):
-        out = sim.step(best_actions(planner, sim.state, family, horizon - t))
+        out = sim.step(best_actions(planner, sim.state, family, horizon - t, m, t))
         ended = ~finished & (out["terminated"] | out["truncated"])
         success |= ended & out["success"]
         crashed |= ended & out["crashed"]
@@ -84,7 +121,8 @@ def run(task: str, episodes: int, wait: int) -> dict:
             break
     n = float(episodes)
     return {
-        "task": task, "episodes": episodes, "plans": len(family), "wall_s": round(time.perf_counter() - t0, 1),
+        "task": task, "episodes": episodes, "plans": len(family), "hypotheses": m,
+        "wall_s": round(time.perf_counter() - t0, 1),
         "planner_success": float(success.sum()) / n, "planner_collision": float(crashed.sum()) / n,
         "planner_timeout": float((~success & ~crashed).sum()) / n,
         "accelerate_success": float(base["success"].sum()) / n, "accelerate_collision": float(base["crashed"].sum()) / n,
@@ -96,12 +134,14 @@ def main() -> None:
     parser.add_argument("--tasks", default="left,straight,right")
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--wait", type=int, default=6, help="longest hold of a plan, in decisions")
+    parser.add_argument("--hypotheses", type=int, default=0,
+                        help="M > 0: rank plans over M futures drawn afresh, not the scene's own (see above)")
     parser.add_argument("--out", default="results/oracle")
     args = parser.parse_args()
     torch.set_num_threads(1)
     rows = []
     for task in args.tasks.split(","):
-        rows.append(run(task, args.episodes, args.wait))
+        rows.append(run(task, args.episodes, args.wait, args.hypotheses))
         r = rows[-1]
         print(f"{task}: planner success {r['planner_success']:.3f} (collision {r['planner_collision']:.3f}, "
               f"time-out {r['planner_timeout']:.3f}) vs always-accelerate {r['accelerate_success']:.3f} "

@@ -348,21 +348,22 @@ class MemberJob:
         self.replay.load_member_state_dict(m.k, m.ckpt["replay"])
         self.explore[m.k].load_state_dict(m.ckpt["exploration"])
 
-    def scenes(self, m: Member) -> slice:
-        return slice(m.k * self.B, (m.k + 1) * self.B)
+    def scenes(self, m: Member) -> torch.Tensor:
+        """Member m's scenes in the job's simulator."""
+        return torch.arange(m.k * self.B, (m.k + 1) * self.B)
 
     def scene_payload(self, m: Member) -> dict[str, Any]:
         """Member m's episodes in flight: its scenes in the simulator, the collector's view of them (observation,
         step count, return so far) and their rows' accumulators, so that a resumed run steps on exactly."""
         sl, carrier = self.scenes(m), self.collector._carrier
-        return {"scenes": self.env.base_env.scene_state(torch.arange(sl.start, sl.stop)),
+        return {"scenes": self.env.base_env.scene_state(sl),
                 "carrier": {key: carrier.get(key)[sl].clone() for key in  # not the last step's policy outputs
                             carrier.exclude("collector", *self.policy.out_keys).keys(True, leaves_only=True)},
                 "tracker": m.tracker.state_dict(carrier.get(("collector", "traj_ids"))[sl].tolist())}
 
     def restore_scenes(self, m: Member) -> None:
         sl, carrier = self.scenes(m), self.collector._carrier
-        self.env.base_env.load_scene_state(torch.arange(sl.start, sl.stop), m.ckpt["scenes"])
+        self.env.base_env.load_scene_state(sl, m.ckpt["scenes"])
         # TorchRL's collector starts its rollout state from a reset (its load_state_dict does not restore runtime
         # state), so the in-flight episodes' entries are put back into it here
         for key, value in m.ckpt["carrier"].items():

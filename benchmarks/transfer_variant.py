@@ -73,6 +73,8 @@ def compare(arm: dict[str, list[float]], scratch: dict[str, list[float]]) -> dic
     return {"seeds": len(arm["final"]), "final_success_diff": rnd(final), "jumpstart_diff": rnd(jump),
             "threshold_ratio": rnd(ratio), "final_success_tl": round(float(np.mean(arm["final"])), 4),
             "final_success_scratch": round(float(np.mean(scratch["final"])), 4),
+            # seed by seed (both arms sorted by seed): where an expert starts the target below exploring at random
+            "jumpstart_by_seed": {"tl": rnd(arm["jumpstart"]), "scratch": rnd(scratch["jumpstart"])},
             "helps": bool(final[0] >= 0 and final[1] >= -0.02 and jump[0] > 0 and ratio[0] <= 0.5)}
 
 

@@ -274,6 +274,34 @@ def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch):
         assert finals[seed]["success_rate"] == read_eval(tmp_path / "whole" / name)["success_rate"]
 
 
+def test_checkpoints_without_scene_states_still_resume(tmp_path, monkeypatch):
+    """last.pt files written before scene states were saved resume on fresh scene streams: the members finish their
+    budget and keep what was written before the stop."""
+    save_group = train_module.MemberJob.save_group
+
+    def save_then_stop(job, members):
+        save_group(job, members)
+        raise Stop
+
+    monkeypatch.setattr(train_module.MemberJob, "save_group", save_then_stop)
+    with pytest.raises(Stop):
+        run_members(tmp_path, [0, 1], "train.episodes=24")
+    monkeypatch.undo()
+    before = {}
+    for seed in (0, 1):
+        run = tmp_path / f"left_dueling_scratch_seed{seed}"
+        ckpt = checkpoint.load(run / "checkpoints" / "last.pt")
+        for key in ("scenes", "carrier", "tracker"):
+            del ckpt[key]
+        checkpoint.save(run / "checkpoints" / "last.pt", ckpt)
+        before[seed] = rows(run / "episodes.csv")[:ckpt["counters"]["episodes"]]
+    finals = run_members(tmp_path, [0, 1], "train.episodes=24", "train.resume=true")
+    assert sorted(finals) == [0, 1]
+    for seed in (0, 1):
+        after = rows(tmp_path / f"left_dueling_scratch_seed{seed}" / "episodes.csv")
+        assert len(after) >= 24 and after[:len(before[seed])] == before[seed]
+
+
 def test_bad_member_inputs(tmp_path):
     with pytest.raises(ConfigError, match="env.backend=batched"):
         train(composed(f"runs_dir={tmp_path}", "env.backend=highway", "train.seeds=[0,1]"), tmp_path / "job")

@@ -58,7 +58,7 @@ def main() -> None:
     total = args.seed_updates or sum(json.loads(f.read_text())["frames"] for f in run_files(args.runs))
     print(f"recipe: {cfg.algo.name} {cfg.algo.encoder} {list(cfg.algo.num_cells)}, batch {cfg.algo.batch_size}, "
           f"{args.threads} thread(s); {args.updates} updates counted; grid: "
-          f"{args.seed_updates and 'given' or args.runs}")
+          f"{'given' if args.seed_updates else args.runs}")
     print(f"flop_per_seed_update={per_update / 1e6:.1f}M matmul_gflops={gflops:.1f} grid_seed_updates={total} "
           f"floor_minutes={total * per_update / (gflops * 1e9) / 60:.1f}")
 

@@ -243,19 +243,24 @@ class Stop(Exception):
     """A kill right after a checkpoint write."""
 
 
+def stop_after_checkpoint(monkeypatch, episodes: int = 0) -> None:
+    """Kill the next K-run right after the first group checkpoint written at `episodes` or more."""
+    save_group = train_module.MemberJob.save_group
+
+    def save_then_stop(job, members):
+        save_group(job, members)
+        if members[0].c["episodes"] >= episodes:
+            raise Stop
+
+    monkeypatch.setattr(train_module.MemberJob, "save_group", save_then_stop)
+
+
 def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch):
     """A K-run stopped part-way continues from its members' last checkpoints (written together) exactly where it
     stopped: episodes in flight, replay, networks, exploration and scene streams, so every member's episodes.csv,
     final network and evaluation equal those of an uninterrupted run."""
     run_members(tmp_path / "whole", [0, 1], "train.episodes=40")
-    save_group = train_module.MemberJob.save_group
-
-    def save_then_stop(job, members):  # the second checkpoint: some episodes are in flight
-        save_group(job, members)
-        if members[0].c["episodes"] >= 16:
-            raise Stop
-
-    monkeypatch.setattr(train_module.MemberJob, "save_group", save_then_stop)
+    stop_after_checkpoint(monkeypatch, episodes=16)  # the second checkpoint: some episodes are in flight
     with pytest.raises(Stop):
         run_members(tmp_path / "parts", [0, 1], "train.episodes=40")
     monkeypatch.undo()
@@ -267,23 +272,20 @@ def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch):
     assert sorted(finals) == [0, 1]
     for seed in (0, 1):
         name = f"left_dueling_scratch_seed{seed}"
-        assert rows(tmp_path / "parts" / name / "episodes.csv") == rows(tmp_path / "whole" / name / "episodes.csv")
+        parts = rows(tmp_path / "parts" / name / "episodes.csv")
+        assert len(parts) >= 40 and parts == rows(tmp_path / "whole" / name / "episodes.csv")
         a, b = (checkpoint.load(tmp_path / d / name / "checkpoints" / "last.pt") for d in ("parts", "whole"))
         assert same_tensors(a["qnet"], b["qnet"]) and same_tensors(a["learner"], b["learner"])
+        assert (a["learner"]["step"], a["learner"]["updates"]) == (b["learner"]["step"], b["learner"]["updates"])
         assert {**a["counters"], "wall_time": 0} == {**b["counters"], "wall_time": 0}
+        assert a["counters"]["episodes"] == len(parts)
         assert finals[seed]["success_rate"] == read_eval(tmp_path / "whole" / name)["success_rate"]
 
 
 def test_checkpoints_without_scene_states_still_resume(tmp_path, monkeypatch):
     """last.pt files written before scene states were saved resume on fresh scene streams: the members finish their
     budget and keep what was written before the stop."""
-    save_group = train_module.MemberJob.save_group
-
-    def save_then_stop(job, members):
-        save_group(job, members)
-        raise Stop
-
-    monkeypatch.setattr(train_module.MemberJob, "save_group", save_then_stop)
+    stop_after_checkpoint(monkeypatch)
     with pytest.raises(Stop):
         run_members(tmp_path, [0, 1], "train.episodes=24")
     monkeypatch.undo()

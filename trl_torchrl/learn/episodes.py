@@ -15,13 +15,18 @@ from trl_torchrl.evaluation import episode_metrics
 from trl_torchrl.modules import RULES
 
 
+def _new_episode() -> dict[str, Any]:
+    """An episode's accumulators before its first step."""
+    return {"speed": 0.0, "rules": np.zeros(3)}
+
+
 class EpisodeTracker:
     """Accumulates each trajectory's speed and rule counts over collector batches (by the collector's `traj_ids`),
     and the TD loss / max-Q of the updates since an episode last ended; yields a row when an episode finishes: its
     `episode_metrics` (the record evaluations keep) and the training's own columns."""
 
     def __init__(self, wall_time: float = 0.0) -> None:
-        self._acc: dict[int, dict] = defaultdict(lambda: {"speed": 0.0, "rules": np.zeros(3)})
+        self._acc: dict[int, dict] = defaultdict(_new_episode)
         self._updates: dict[str, list[float]] = {"loss": [], "max_q": []}
         self._t0, self._wall0 = time.perf_counter(), wall_time
 
@@ -32,7 +37,7 @@ class EpisodeTracker:
     def state_dict(self, traj_ids: list[int]) -> dict[str, Any]:
         """The episodes in flight on the scenes whose trajectories are `traj_ids` (in that order), and the updates
         since an episode last ended: what a resumed run needs to finish those episodes' rows as this run would."""
-        acc = [self._acc.get(t, {"speed": 0.0, "rules": np.zeros(3)}) for t in traj_ids]
+        acc = [self._acc.get(t) or _new_episode() for t in traj_ids]
         return {"speed": [a["speed"] for a in acc], "rules": [a["rules"].tolist() for a in acc],
                 "updates": {k: list(v) for k, v in self._updates.items()}}
 

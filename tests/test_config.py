@@ -92,6 +92,9 @@ def test_good_configs_validate(overrides):
     (["env.collector=eager"], "valid values are sync, async"),
     (["env.backend=batched", "env.kernel=cuda"], "valid values are auto, numba, torch"),
     (["env.backend=highway", "env.kernel=numba"], "env.kernel picks the batched backend's frame loop: add env.backend=batched"),
+    (["env.backend=highway", "algo.replay=prioritized"], "algo.replay=prioritized trains on the batched backend"),
+    (["algo.replay=ranked"], "unknown replay 'ranked' for algo.replay: valid values are uniform, prioritized"),
+    (["algo.priority_alpha=1.5"], "algo.priority_alpha must be in [0, 1], got 1.5"),
 ])
 def test_bad_values_are_one_line_naming_the_field(overrides, message):
     assert message in rejected(*overrides)

@@ -255,20 +255,21 @@ def stop_after_checkpoint(monkeypatch, episodes: int = 0) -> None:
     monkeypatch.setattr(train_module.MemberJob, "save_group", save_then_stop)
 
 
-def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch):
+@pytest.mark.parametrize("replay", ["uniform", "prioritized"])
+def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, replay):
     """A K-run stopped part-way continues from its members' last checkpoints (written together) exactly where it
-    stopped: episodes in flight, replay, networks, exploration and scene streams, so every member's episodes.csv,
-    final network and evaluation equal those of an uninterrupted run."""
-    run_members(tmp_path / "whole", [0, 1], "train.episodes=40")
+    stopped: episodes in flight, replay (and its priorities), networks, exploration and scene streams, so every
+    member's episodes.csv, final network and evaluation equal those of an uninterrupted run."""
+    run_members(tmp_path / "whole", [0, 1], "train.episodes=40", f"algo.replay={replay}")
     stop_after_checkpoint(monkeypatch, episodes=16)  # the second checkpoint: some episodes are in flight
     with pytest.raises(Stop):
-        run_members(tmp_path / "parts", [0, 1], "train.episodes=40")
+        run_members(tmp_path / "parts", [0, 1], "train.episodes=40", f"algo.replay={replay}")
     monkeypatch.undo()
     stopped = {s: checkpoint.load(tmp_path / "parts" / f"left_dueling_scratch_seed{s}" / "checkpoints" / "last.pt")
                for s in (0, 1)}
     assert all(0 < c["counters"]["episodes"] < 40 for c in stopped.values())
     assert any(bool((c["carrier"]["step_count"] > 0).any()) for c in stopped.values())
-    finals = run_members(tmp_path / "parts", [0, 1], "train.episodes=40", "train.resume=true")
+    finals = run_members(tmp_path / "parts", [0, 1], "train.episodes=40", "train.resume=true", f"algo.replay={replay}")
     assert sorted(finals) == [0, 1]
     for seed in (0, 1):
         name = f"left_dueling_scratch_seed{seed}"

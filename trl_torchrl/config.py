@@ -75,6 +75,10 @@ class AlgoConfig:
     bootstrap_timeouts: bool = True  # bootstrap the TD target at the time limit (false: a time-out ends the return)
     loss: str = "l2"  # TD loss: l2 (paper eq. 8) or smooth_l1
     grad_clip: float = 10.0  # max gradient norm
+    replay: str = "uniform"  # uniform, or prioritized by TD error (Schaul et al. 2016; batched backend)
+    priority_alpha: float = 0.6  # prioritized: sampling probability proportional to priority^alpha
+    priority_beta: float = 0.4  # prioritized: importance-weight exponent at the first update, annealed to 1
+    priority_beta_updates: int = 40000  # prioritized: updates over which beta reaches 1 (4000 episodes: ~38k)
     compile: bool = True  # train.seeds runs: torch.compile the stacked update (eager, with a warning, if it fails)
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
 
@@ -175,6 +179,8 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "algo.buffer_size": _AT_LEAST_ONE, "algo.warmup_steps": _NON_NEGATIVE, "algo.updates_per_step": _AT_LEAST_ONE,
     "algo.n_steps": _AT_LEAST_ONE, "algo.embed": _AT_LEAST_ONE, "algo.heads": _AT_LEAST_ONE,
     "algo.target_period": _AT_LEAST_ONE, "algo.tau": _RATE, "algo.grad_clip": _POSITIVE,
+    "algo.priority_alpha": _PROBABILITY, "algo.priority_beta": _PROBABILITY,
+    "algo.priority_beta_updates": _AT_LEAST_ONE,
     "algo.exploration.eps_init": _PROBABILITY, "algo.exploration.eps_end": _PROBABILITY,
     "algo.exploration.steps": _AT_LEAST_ONE,
     "transfer.beta0": _PROBABILITY, "transfer.steps": _AT_LEAST_ONE,
@@ -247,6 +253,10 @@ def validate(cfg: Any) -> None:
     if cfg.env.backend == "highway" and cfg.algo.n_steps > 1:
         raise ConfigError("algo.n_steps > 1 trains on the batched backend: add env.backend=batched, or drop "
                           "algo.n_steps")
+    _one_of(cfg.algo.replay, ("uniform", "prioritized"), "replay", "algo.replay")
+    if cfg.env.backend == "highway" and cfg.algo.replay != "uniform":
+        raise ConfigError("algo.replay=prioritized trains on the batched backend: add env.backend=batched, or drop "
+                          "algo.replay")
     _one_of(cfg.env.collector, ("sync", "async"), "collector", "env.collector")
     if cfg.env.collector == "async" and (cfg.env.backend != "highway" or cfg.env.num_workers < 2):
         raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "

@@ -316,8 +316,10 @@ class MemberJob:
         self.gens = [member_generators(m.seed, device) for m in members]
         experts, init = member_experts(cfg, members, env, device)
         self.learner = build_stacked_learner(cfg, env, [m.seed for m in members], device, cfg.algo.compile, init)
-        self.replay = StackedReplay(K, cfg.algo.buffer_size, cfg.algo.batch_size, [g[1] for g in self.gens], device,
-                                    cfg.algo.n_steps, cfg.algo.gamma)
+        a = cfg.algo
+        self.replay = StackedReplay(K, a.buffer_size, a.batch_size, [g[1] for g in self.gens], device, a.n_steps,
+                                    a.gamma, a.replay == "prioritized", a.priority_alpha, a.priority_beta,
+                                    a.priority_beta_updates)
         action_spec = env.action_spec_unbatched.to(device)
         self.explore = [build_exploration(m.cfg, action_spec, expert, device, g[0]) for m, (expert, _), g in
                         zip(members, experts, self.gens)]

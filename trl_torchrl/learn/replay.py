@@ -8,6 +8,10 @@ n-step returns are formed when sampling: a batch holds one transition per scene,
 transition of the same scene was written `stride` (scenes per member) rows later. A sampled transition sums the
 rewards of up to n consecutive steps of its episode and bootstraps from the last one's next observation, with
 discount gamma^m over its m steps; it stops early at the episode's end and at the newest row written.
+
+Prioritized (Schaul et al. 2016, proportional): a transition is drawn with probability p^alpha / sum p^alpha, p its
+last absolute TD error (new ones: the largest p so far), and weighted by (P(i) / min P)^-beta, as TorchRL's
+PrioritizedSampler weighs. Draws invert each member's cumulative priorities with uniforms from its own generator.
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ import torch
 
 class StackedReplay:
     def __init__(self, members: int, capacity: int, batch_size: int, generators: list[torch.Generator],
-                 device: torch.device | str = "cpu", n_steps: int = 1, gamma: float = 1.0) -> None:
+                 device: torch.device | str = "cpu", n_steps: int = 1, gamma: float = 1.0, prioritized: bool = False,
+                 alpha: float = 0.6, beta: float = 0.4, beta_updates: int = 40000) -> None:
         if len(generators) != members:
             raise ValueError(f"one generator per member: {members} members, {len(generators)} generators")
         self.members, self.capacity, self.batch_size = members, int(capacity), int(batch_size)
@@ -25,6 +30,11 @@ class StackedReplay:
         self.n_steps, self.gamma = int(n_steps), float(gamma)
         self.storage: dict[str, torch.Tensor] = {}
         self.cursor, self.size, self.stride = 0, 0, 0
+        self.prioritized, self.alpha, self.beta, self.beta_updates = prioritized, alpha, beta, beta_updates
+        # p^alpha of each stored transition, and each member's largest p so far (what new transitions get)
+        self.priority = torch.zeros((members, self.capacity), dtype=torch.float64, device=self.device)
+        self.max_priority = torch.ones(members, dtype=torch.float64, device=self.device)
+        self._index: torch.Tensor | None = None  # the last sample's rows, whose priorities `update_priority` sets
 
     def extend(self, batch: dict[str, torch.Tensor]) -> None:
         """Append [K, n, ...] transitions (observation, action, next_observation, reward, terminated, done), one
@@ -44,6 +54,7 @@ class StackedReplay:
         idx = (self.cursor + torch.arange(n)) % self.capacity
         for k, v in batch.items():
             self.storage[k][:, idx] = v.to(self.device)
+        self.priority[:, idx] = (self.max_priority ** self.alpha).unsqueeze(1)
         self.cursor = (self.cursor + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
 
@@ -54,18 +65,44 @@ class StackedReplay:
             self.storage[column] = torch.zeros((self.members, self.capacity), dtype=values.dtype, device=self.device)
         self.storage[column][:, :self.size] = values
 
-    def sample(self) -> dict[str, torch.Tensor]:
-        """[K, batch_size, ...] transitions, uniformly with replacement from what each member has stored. With
+    def sample(self, updates: list[int] | None = None) -> dict[str, torch.Tensor]:
+        """[K, batch_size, ...] transitions, with replacement from what each member has stored: uniformly, or by
+        priority with their importance `weight` (beta annealed over the members' `updates` so far). With
         n_steps > 1, each is an n-step transition (summed `reward`, its `discount`, the last step's `terminated` and
         next observation); where the replay caches target values (`next_value`), they replace the next
         observation."""
-        idx = torch.stack([torch.randint(self.size, (self.batch_size,), generator=g) for g in self.generators])
-        idx = idx.to(self.device)
         rows = torch.arange(self.members, device=self.device).unsqueeze(1)
+        if self.prioritized:
+            idx, weight = self._prioritized(rows, updates or [0] * self.members)
+        else:
+            idx = torch.stack([torch.randint(self.size, (self.batch_size,), generator=g) for g in self.generators])
+            idx = idx.to(self.device)
         if self.n_steps == 1:  # with cached target values, the update does not read the next observation
             skip = "next_observation" if "next_value" in self.storage else None
-            return {k: v[rows, idx] for k, v in self.storage.items() if k != skip}
-        return self._n_step(rows, idx)
+            out = {k: v[rows, idx] for k, v in self.storage.items() if k != skip}
+        else:
+            out = self._n_step(rows, idx)
+        if self.prioritized:
+            out["weight"] = weight
+        return out
+
+    def _prioritized(self, rows: torch.Tensor, updates: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+        prio = self.priority[:, :self.size]
+        cdf = prio.cumsum(1)
+        u = torch.stack([torch.rand(self.batch_size, generator=g, dtype=torch.float64) for g in self.generators])
+        idx = torch.searchsorted(cdf, u.to(self.device) * cdf[:, -1:]).clamp_max(self.size - 1)
+        beta = torch.tensor([self.beta + (1.0 - self.beta) * min(1.0, u_ / self.beta_updates) for u_ in updates],
+                            dtype=torch.float64, device=self.device)
+        weight = (prio[rows, idx] / prio.min(1, keepdim=True).values) ** -beta.unsqueeze(1)
+        self._index = idx
+        return idx, weight.float()
+
+    def update_priority(self, td_error: torch.Tensor) -> None:
+        """The last sample's priorities from its [K, batch_size] absolute TD errors."""
+        p = td_error.detach().to(self.device, torch.float64) + 1e-6  # never 0: every transition stays drawable
+        rows = torch.arange(self.members, device=self.device).unsqueeze(1)
+        self.priority[rows, self._index] = p ** self.alpha
+        self.max_priority = torch.maximum(self.max_priority, p.max(1).values)
 
     def _n_step(self, rows: torch.Tensor, idx: torch.Tensor) -> dict[str, torch.Tensor]:
         reward, done = self.storage["reward"], self.storage["done"]
@@ -87,8 +124,11 @@ class StackedReplay:
         return out
 
     def member_state_dict(self, k: int) -> dict:
-        return {"storage": {n: v[k, :self.size].clone() for n, v in self.storage.items()}, "cursor": self.cursor,
-                "size": self.size, "stride": self.stride, "generator": self.generators[k].get_state()}
+        state = {"storage": {n: v[k, :self.size].clone() for n, v in self.storage.items()}, "cursor": self.cursor,
+                 "size": self.size, "stride": self.stride, "generator": self.generators[k].get_state()}
+        if self.prioritized:
+            state["priority"] = (self.priority[k, :self.size].clone(), float(self.max_priority[k]))
+        return state
 
     def load_member_state_dict(self, k: int, state: dict) -> None:
         """Member k's stored transitions and sampler. The members of a run are checkpointed together, so they share
@@ -103,6 +143,12 @@ class StackedReplay:
         for n, v in stored.items():
             self.storage[n][k, :self.size] = v.to(self.device)
         self.generators[k].set_state(state["generator"])
+        if self.prioritized != ("priority" in state):
+            raise ValueError("the replay was saved with another algo.replay: resume with the settings the run was "
+                             "started with")
+        if self.prioritized:
+            priority, self.max_priority[k] = state["priority"]
+            self.priority[k, :self.size] = priority.to(self.device)
 
 
 def member_batch(data, bootstrap_timeouts: bool) -> dict[str, torch.Tensor]:

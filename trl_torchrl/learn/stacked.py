@@ -57,7 +57,7 @@ class FlatLayout:
 
 def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
     """One member's update as a pure function of flat vectors: (params, target, exp_avg, exp_avg_sq, step, batch) ->
-    (params, target, exp_avg, exp_avg_sq, step, td_loss, max_q)."""
+    (params, target, exp_avg, exp_avg_sq, step, td_loss, max_q, |td error| per sample)."""
 
     def loss_fn(flat: torch.Tensor, target_flat: torch.Tensor, batch: dict[str, torch.Tensor]):
         p, target = layout.unflatten(flat), layout.unflatten(target_flat)
@@ -73,16 +73,18 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
                 next_value = qf(target, batch["next_observation"]).max(-1).values
             discount = batch["discount"] if "discount" in batch else cfg.gamma  # n-step: gamma^m over m steps
             y = batch["reward"] + discount * (1.0 - batch["terminated"]) * next_value
-        if cfg.loss == "l2":
-            loss = F.mse_loss(q_taken, y)
+        distance = F.mse_loss if cfg.loss == "l2" else F.smooth_l1_loss
+        if "weight" in batch:  # prioritized replay: importance weights undo the sampling's bias
+            loss = (distance(q_taken, y, reduction="none") * batch["weight"]).mean()
         else:
-            loss = F.smooth_l1_loss(q_taken, y)
-        return loss, (loss.detach(), q.detach().max(-1).values.mean())
+            loss = distance(q_taken, y)
+        td = (q_taken - y).detach().abs()
+        return loss, (loss.detach(), q.detach().max(-1).values.mean(), td)
 
     b1, b2 = cfg.betas
 
     def step_fn(p, target, m, v, step, batch):
-        g, (loss, max_q) = grad(loss_fn, has_aux=True)(p, target, batch)
+        g, (loss, max_q, td) = grad(loss_fn, has_aux=True)(p, target, batch)
         g = g * torch.clamp(cfg.grad_clip / (g.norm() + 1e-6), max=1.0)  # as torch.nn.utils.clip_grad_norm_
         step = step + 1
         bc1, bc2 = 1 - b1 ** step, 1 - b2 ** step
@@ -91,7 +93,7 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
         p = p - (cfg.lr / bc1) * m / (torch.sqrt(v) / torch.sqrt(bc2) + cfg.eps)
         if cfg.target_update == "soft":  # hard copies are made by StackedDQN.update, when they are due
             target = target + cfg.tau * (p - target)
-        return p, target, m, v, step, loss, max_q
+        return p, target, m, v, step, loss, max_q, td
 
     return step_fn
 
@@ -108,8 +110,8 @@ class StackedDQN:
     `flat`, `target`, `exp_avg`, `exp_avg_sq`: [K, P] (each member's parameters as one vector, `layout` names
     them; `params` gives them by name); `step`: [K] Adam step counts; `updates`: each member's updates so far
     (host ints).
-    `update(batch)` takes a dict of [K, batch, ...] tensors and returns the members' TD losses and mean max-Q
-    ([K] each).
+    `update(batch)` takes a dict of [K, batch, ...] tensors (with `weight`: importance-weighted) and returns the
+    members' TD losses and mean max-Q ([K] each); `td_error` keeps the batch's absolute TD errors ([K, batch]).
 
     With hard target copies and plain DQN targets, the target network's value of a stored next observation only
     changes when the target is copied, so the replay can keep it (`caches_targets`): `store` adds it to what enters
@@ -135,6 +137,7 @@ class StackedDQN:
         self.compile_seconds: float | None = None
         self._compile_pending = compile
         self.updates = [0] * k0  # per member, on the host: when a hard copy is due is known without the device
+        self.td_error: torch.Tensor | None = None
         self._cache_targets = cache_targets
 
     @property
@@ -179,7 +182,9 @@ class StackedDQN:
         target copy."""
         losses, max_qs = [], []
         for _ in range(n):
-            loss, max_q = self.update(replay.sample())
+            loss, max_q = self.update(replay.sample(self.updates))
+            if replay.prioritized:
+                replay.update_priority(self.td_error)
             losses.append(loss)
             max_qs.append(max_q)
             if self.caches_targets and any(self._copied()):  # the copy was made in `update`
@@ -226,7 +231,7 @@ class StackedDQN:
         out = self._compiled(batch) if self._compile_pending else None
         if out is None:
             out = self._fn(*self._state(), batch)
-        self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, loss, max_q = out
+        self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, loss, max_q, self.td_error = out
         self.updates = [u + 1 for u in self.updates]
         due = self._copied()
         if any(due):  # here, not in the compiled step: the other updates neither read nor write the target

@@ -1,6 +1,7 @@
 """How close to the planner can a DQN-family recipe drive? Recipe variants against the default, task by task.
 
     python benchmarks/ceiling.py --root runs/ceiling [--baseline default] [--out results/ceiling]
+    python benchmarks/ceiling.py --summary results/ceiling/highway/*.csv [--out results/ceiling]
 
 Reads the finished runs under <root>/<variant>/ (any depth below it; a symlink to another study's runs counts),
 one variant per directory, each trained as the default recipe with a few settings changed:
@@ -9,20 +10,29 @@ What each variant changed is read off its runs' configs (the settings that diffe
 its name. Per variant and task: the final greedy success of each seed (eval.json, the same fixed scenes for every
 run), its mean and IQM with 95% bootstrap intervals over seeds, and the difference of the means to the baseline
 with its interval (the two groups resampled apart). Writes <out>/variants.json and variants.md.
+
+--summary reads `python -m trl_torchrl.evaluate` tables (highway-env, fixed scenes) of one recipe's networks, one
+row per network and task, and writes <out>/summary.json: per task the IQM of the seeds' success with its stratified
+bootstrap interval, the seeds, the scenes per network and the training budget (read off each network's run); and
+the lowest seed's network of each task, trimmed to what `evaluate` needs (under 1 MB), into <out>/checkpoints/ with
+its evaluation as <task>_seed<n>.eval.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 from pathlib import Path
 from typing import Any
 
 from omegaconf import OmegaConf
 
+from trl_torchrl import checkpoint
 from trl_torchrl.config import BATCHED_SCENES, Config
 from trl_torchrl.report import stats
 from trl_torchrl.runs import finished_runs, read_eval
+from trl_torchrl.zoo import KEPT
 
 # Settings that say how a run was driven or logged, not what it learned with.
 IGNORED = ("seed", "runs_dir", "run_name", "device", "train.seeds", "train.eval_every", "train.eval_episodes",
@@ -65,12 +75,52 @@ def variants(root: Path) -> dict[str, dict[str, list[tuple[int, Path, dict]]]]:
     return out
 
 
+def summary(tables: list[Path], out: Path) -> None:
+    """summary.json from evaluation tables: task -> IQM of the seeds' success [95% CI], seeds, scenes, budget."""
+    per_task: dict[str, list[dict[str, Any]]] = {}
+    for table in tables:
+        with table.open() as f:
+            for row in csv.DictReader(f):
+                run = json.loads((Path(row["checkpoint"]).parents[1] / "run.json").read_text())
+                if row["task"] != row["trained_on"]:
+                    raise SystemExit(f"error: {table} evaluates a {row['trained_on']} network on {row['task']}: "
+                                     "summarise each network on its own task")
+                per_task.setdefault(row["task"], []).append({"seed": run["seed"], "success": float(row["success_rate"]),
+                                                             "scenes": int(row["episodes"]), "row": row,
+                                                             "budget": run["config"]["train"]["episodes"]})
+    result = {}
+    for task, rows in sorted(per_task.items()):
+        rows.sort(key=lambda r: r["seed"])
+        success = [r["success"] for r in rows]
+        iqm, lo, hi = stats.iqm_ci([success])
+        result[task] = {"success_iqm": iqm, "ci_low": lo, "ci_high": hi, "seeds": [r["seed"] for r in rows],
+                        "success": success, "scenes_per_seed": sorted({r["scenes"] for r in rows}),
+                        "budget_episodes": sorted({r["budget"] for r in rows}), "backend": "highway"}
+        first = rows[0]
+        kept = checkpoint.load(first["row"]["checkpoint"])
+        name = f"{task}_seed{first['seed']}"
+        (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+        checkpoint.save(out / "checkpoints" / f"{name}.pt", {k: kept[k] for k in KEPT if k in kept})
+        evaluation = {**first["row"], "checkpoint": f"{name}.pt", "trained_from": first["row"]["checkpoint"]}
+        (out / "checkpoints" / f"{name}.eval.json").write_text(json.dumps(evaluation, indent=1) + "\n")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
+    for task, r in result.items():
+        print(f"{task:>8}: success IQM {r['success_iqm']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}], "
+              f"{len(r['seeds'])} seeds x {r['scenes_per_seed']} scenes, budget {r['budget_episodes']} episodes")
+    print(f"wrote {out / 'summary.json'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=Path("runs/ceiling"))
     ap.add_argument("--baseline", default="default", help="the variant the others are compared with")
     ap.add_argument("--out", type=Path, default=Path("results/ceiling"))
+    ap.add_argument("--summary", type=Path, nargs="+", metavar="CSV",
+                    help="evaluation tables of the recipe's networks: write <out>/summary.json instead")
     args = ap.parse_args()
+    if args.summary:
+        return summary(args.summary, args.out)
     found = variants(args.root)
     if args.baseline not in found:
         raise SystemExit(f"error: no finished runs under {args.root / args.baseline}: train the baseline there first, "

@@ -43,3 +43,12 @@ def test_installed_wheel_lists_the_config_groups(tmp_path):
     imported = subprocess.run([python, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=False)
     assert imported.returncode == 0, imported.stderr[-2000:]
     assert str(tmp_path / "venv") in imported.stdout
+
+
+def test_git_keeps_the_results_run_summaries():
+    """What a study commits under results/<question>/runs/ is not ignored; only the top-level runs/ is scratch (a
+    bare `runs/` pattern once kept every study's run summaries out of git)."""
+    paths = ["results/paper/runs/x/run.json", "results/ceiling/runs/x/eval.json", "runs/x/run.json"]
+    out = subprocess.run(["git", "check-ignore", "--no-index", *paths], cwd=REPO, capture_output=True, text=True)
+    assert out.returncode in (0, 1), out.stderr
+    assert out.stdout.split() == ["runs/x/run.json"]

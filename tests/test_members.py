@@ -19,6 +19,7 @@ from trl_torchrl.builders import build_buffer, build_env, build_loss, build_poli
 from trl_torchrl.config import ConfigError
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.stacked import StackedDQN, UpdateConfig
+from trl_torchrl.learn.update import scheduled_lr
 from trl_torchrl.modules import make_qnet
 from trl_torchrl.modules.stacked import functional_qnet, member_state, stack_qnets
 from trl_torchrl.runs import read_eval
@@ -75,12 +76,14 @@ def _batch_from(buffer_sample) -> dict:
             "terminated": nxt["terminated"].squeeze(-1).float()[None]}
 
 
-@pytest.mark.parametrize("double_dqn", [False, True])
-def test_stacked_update_is_the_single_run_update(double_dqn):
+@pytest.mark.parametrize("double_dqn,lr_end", [(False, None), (True, None), (False, 1e-4)])
+def test_stacked_update_is_the_single_run_update(double_dqn, lr_end):
     """Seven updates of the stacked learner (K=1) on the same batches as DQNLoss + clip + Adam + HardUpdate: the
-    losses after the copies (on the 3rd and 6th update) show that the copies come when HardUpdate makes them."""
+    losses after the copies (on the 3rd and 6th update) show that the copies come when HardUpdate makes them; with
+    a learning-rate decay (over 4 updates), the single run's schedule is the stacked one's."""
     cfg = composed("env.backend=batched", "algo.target_period=2", f"algo.double_dqn={str(double_dqn).lower()}",
-                   "algo.grad_clip=0.5", "algo.batch_size=16")
+                   "algo.grad_clip=0.5", "algo.batch_size=16", f"algo.lr_end={lr_end or 'null'}",
+                   "algo.lr_decay_updates=4")
     env = build_env(cfg, 0, 16, "batched")
     data = env.rollout(6, break_when_any_done=False).reshape(-1)
     torch.manual_seed(0)
@@ -90,15 +93,18 @@ def test_stacked_update_is_the_single_run_update(double_dqn):
     a = cfg.algo
     learner = StackedDQN(functional_qnet(a.name, a.encoder), stack_qnets([qnet]),
                          UpdateConfig(gamma=a.gamma, lr=a.lr, loss=a.loss, double_dqn=a.double_dqn,
-                                      grad_clip=a.grad_clip, target_period=a.target_period))
+                                      grad_clip=a.grad_clip, target_period=a.target_period, lr_end=a.lr_end,
+                                      lr_decay_updates=a.lr_decay_updates))
     buffer = build_buffer(cfg, torch.device("cpu"))
     buffer.extend(data)
-    for _ in range(7):
+    for i in range(7):
         sample = buffer.sample()
         want = loss(sample)["loss"]
         optim.zero_grad()
         want.backward()
         torch.nn.utils.clip_grad_norm_(loss.parameters(), cfg.algo.grad_clip)
+        for group in optim.param_groups:
+            group["lr"] = scheduled_lr(a.lr, a.lr_end, a.lr_decay_updates, i + 1)
         optim.step()
         updater.step()
         got, _ = learner.update(_batch_from(sample))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import torch
 from conftest import TINY, cli, rows, train, train_cli
 
@@ -188,12 +189,15 @@ def test_learner_counts_its_updates_and_samples_max_q(tmp_path):
     from trl_torchrl.train import build_single
     from trl_torchrl.runs import RunDir
 
-    s = build_single(composed(tmp_path), RunDir(tmp_path / "run"), None, torch.device("cpu"))
+    cfg = composed(tmp_path, "algo.lr_end=1e-4", "algo.lr_decay_updates=40")
+    s = build_single(cfg, RunDir(tmp_path / "run"), None, torch.device("cpu"))
     collect(s, 4)
     before = {k: v.clone() for k, v in s.learner.qnet.state_dict().items()}
     counters = {"updates": 5}
     losses, max_q = s.learner.update(2 * MAX_Q_EVERY, counters)
     s.collector.shutdown()
+    # the last update is number 21 of a linear decay from 5e-4 to 1e-4 over 40: halfway
+    assert s.learner.optim.param_groups[0]["lr"] == pytest.approx(3e-4)
     assert counters["updates"] == 5 + 2 * MAX_Q_EVERY and len(losses) == 2 * MAX_Q_EVERY and len(max_q) == 2
     assert all(loss >= 0 for loss in losses) and all(torch.isfinite(torch.tensor(max_q)))
     assert any(not torch.equal(before[k], v) for k, v in s.learner.qnet.state_dict().items())

@@ -63,6 +63,8 @@ class AlgoConfig:
     heads: int = 2  # attention encoder: attention heads (they split `embed`)
     gamma: float = 0.95  # discount factor
     lr: float = 5e-4  # Adam learning rate
+    lr_end: Optional[float] = None  # learning rate reached linearly from lr over lr_decay_updates (null: constant)
+    lr_decay_updates: int = 40000  # updates over which lr decays to lr_end (4000 episodes: ~38k updates)
     batch_size: int = 64  # transitions per gradient step
     buffer_size: int = 15000  # replay buffer capacity (transitions)
     warmup_steps: int = 256  # env steps collected before the first update
@@ -175,7 +177,8 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "env.num_workers": _AT_LEAST_ONE, "env.batch_size": _AT_LEAST_ONE, "env.duration": _POSITIVE,
     "env.simulation_frequency": _AT_LEAST_ONE, "env.spawn_probability": _PROBABILITY,
     "env.initial_vehicle_count": _NON_NEGATIVE,
-    "algo.gamma": _PROBABILITY, "algo.lr": _POSITIVE, "algo.batch_size": _AT_LEAST_ONE,
+    "algo.gamma": _PROBABILITY, "algo.lr": _POSITIVE, "algo.lr_end": _NON_NEGATIVE,
+    "algo.lr_decay_updates": _AT_LEAST_ONE, "algo.batch_size": _AT_LEAST_ONE,
     "algo.buffer_size": _AT_LEAST_ONE, "algo.warmup_steps": _NON_NEGATIVE, "algo.updates_per_step": _AT_LEAST_ONE,
     "algo.n_steps": _AT_LEAST_ONE, "algo.embed": _AT_LEAST_ONE, "algo.heads": _AT_LEAST_ONE,
     "algo.target_period": _AT_LEAST_ONE, "algo.tau": _RATE, "algo.grad_clip": _POSITIVE,

@@ -41,7 +41,7 @@ from trl_torchrl.evaluation import EVAL_SEED
 from trl_torchrl.learn.evaluator import EvalEnvs, Evaluator
 from trl_torchrl.learn.members import StackedPolicy, build_stacked_learner, member_qnet
 from trl_torchrl.learn.replay import StackedReplay, member_batch
-from trl_torchrl.learn.update import Learner, replay_batch
+from trl_torchrl.learn.update import Learner, replay_batch, scheduled_lr
 from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
@@ -186,8 +186,9 @@ def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
     return SingleRun(cfg, run, c, meta, specs, expert_record, eval_env, greedy, exploration,
-                     Learner(qnet, loss, optim, updater, buffer, cfg.algo.grad_clip), collector, logger, episode_log,
-                     ckpts)
+                     Learner(qnet, loss, optim, updater, buffer, cfg.algo.grad_clip,
+                             partial(scheduled_lr, cfg.algo.lr, cfg.algo.lr_end, cfg.algo.lr_decay_updates)),
+                     collector, logger, episode_log, ckpts)
 
 
 # -- the loop -----------------------------------------------------------------------------------------------------

@@ -20,12 +20,15 @@ import torch
 import torch.nn.functional as F
 from torch.func import grad, vmap
 
+from trl_torchrl.learn.update import scheduled_lr
 from trl_torchrl.modules.stacked import Params
 
 @dataclass
 class UpdateConfig:
     gamma: float
     lr: float
+    lr_end: float | None = None  # linear decay from lr to lr_end over lr_decay_updates (None: constant)
+    lr_decay_updates: int = 40000
     loss: str = "l2"  # l2 or smooth_l1
     double_dqn: bool = False
     grad_clip: float = 10.0
@@ -90,7 +93,8 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
         bc1, bc2 = 1 - b1 ** step, 1 - b2 ** step
         m = m * b1 + g * (1 - b1)  # Adam, as torch.optim.Adam computes it
         v = v * b2 + g * g * (1 - b2)
-        p = p - (cfg.lr / bc1) * m / (torch.sqrt(v) / torch.sqrt(bc2) + cfg.eps)
+        lr = scheduled_lr(cfg.lr, cfg.lr_end, cfg.lr_decay_updates, step)
+        p = p - (lr / bc1) * m / (torch.sqrt(v) / torch.sqrt(bc2) + cfg.eps)
         if cfg.target_update == "soft":  # hard copies are made by StackedDQN.update, when they are due
             target = target + cfg.tau * (p - target)
         return p, target, m, v, step, loss, max_q, td

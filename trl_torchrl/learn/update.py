@@ -3,6 +3,7 @@ target update."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -14,6 +15,16 @@ from torchrl.objectives.utils import TargetNetUpdater
 MAX_Q_EVERY = 8  # updates between mean-max-Q samples (logged per episode, as train/max_q)
 REPLAY_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
                ("next", "terminated")]
+
+
+def scheduled_lr(lr: float, lr_end: float | None, decay_updates: int, update):
+    """The learning rate of update number `update` (1 for the first; an int, or a tensor inside the stacked update):
+    linear from lr to lr_end over decay_updates updates, then lr_end; lr throughout without lr_end."""
+    if lr_end is None:
+        return lr
+    done = (update - 1) / decay_updates
+    done = done.clamp(max=1.0) if isinstance(done, torch.Tensor) else min(done, 1.0)
+    return lr + (lr_end - lr) * done
 
 
 def dqn_update(buffer: ReplayBuffer, loss: DQNLoss, optim: torch.optim.Optimizer, updater: TargetNetUpdater,
@@ -44,13 +55,16 @@ class Learner:
     sample's mean max-Q (a second forward pass: a sample of the updates is enough)."""
 
     def __init__(self, qnet: torch.nn.Module, loss: DQNLoss, optim: torch.optim.Optimizer, updater: TargetNetUpdater,
-                 buffer: ReplayBuffer, grad_clip: float) -> None:
+                 buffer: ReplayBuffer, grad_clip: float, lr: Callable[[int], float] | None = None) -> None:
         self.qnet, self.loss, self.optim, self.updater, self.buffer = qnet, loss, optim, updater, buffer
-        self.grad_clip = grad_clip
+        self.grad_clip, self.lr = grad_clip, lr  # lr: update number -> learning rate (None: the optimizer's)
 
     def update(self, n: int, counters: dict[str, Any]) -> tuple[list[float], list[float]]:
         losses, max_q = [], []
         for _ in range(n):
+            if self.lr is not None:  # from the update counter, so that a resumed run continues the schedule
+                for group in self.optim.param_groups:
+                    group["lr"] = self.lr(counters["updates"] + 1)
             td_loss, sample = dqn_update(self.buffer, self.loss, self.optim, self.updater, self.grad_clip)
             counters["updates"] += 1
             losses.append(td_loss.item())

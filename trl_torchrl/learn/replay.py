@@ -54,7 +54,8 @@ class StackedReplay:
         idx = (self.cursor + torch.arange(n)) % self.capacity
         for k, v in batch.items():
             self.storage[k][:, idx] = v.to(self.device)
-        self.priority[:, idx] = (self.max_priority ** self.alpha).unsqueeze(1)
+        if self.prioritized:
+            self.priority[:, idx] = (self.max_priority ** self.alpha).unsqueeze(1)
         self.cursor = (self.cursor + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
 
@@ -91,7 +92,7 @@ class StackedReplay:
         cdf = prio.cumsum(1)
         u = torch.stack([torch.rand(self.batch_size, generator=g, dtype=torch.float64) for g in self.generators])
         idx = torch.searchsorted(cdf, u.to(self.device) * cdf[:, -1:]).clamp_max(self.size - 1)
-        beta = torch.tensor([self.beta + (1.0 - self.beta) * min(1.0, u_ / self.beta_updates) for u_ in updates],
+        beta = torch.tensor([self.beta + (1.0 - self.beta) * min(1.0, n / self.beta_updates) for n in updates],
                             dtype=torch.float64, device=self.device)
         weight = (prio[rows, idx] / prio.min(1, keepdim=True).values) ** -beta.unsqueeze(1)
         self._index = idx

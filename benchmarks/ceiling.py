@@ -75,6 +75,17 @@ def variants(root: Path) -> dict[str, dict[str, list[tuple[int, Path, dict]]]]:
     return out
 
 
+def number(text: str) -> Any:
+    """A csv cell as the number it holds, or the text."""
+    try:
+        return int(text)
+    except ValueError:
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+
 def summary(tables: list[Path], out: Path) -> None:
     """summary.json from evaluation tables: task -> IQM of the seeds' success [95% CI], seeds, scenes, budget."""
     per_task: dict[str, list[dict[str, Any]]] = {}
@@ -101,7 +112,8 @@ def summary(tables: list[Path], out: Path) -> None:
         name = f"{task}_seed{first['seed']}"
         (out / "checkpoints").mkdir(parents=True, exist_ok=True)
         checkpoint.save(out / "checkpoints" / f"{name}.pt", {k: kept[k] for k in KEPT if k in kept})
-        evaluation = {**first["row"], "checkpoint": f"{name}.pt", "trained_from": first["row"]["checkpoint"]}
+        evaluation = {k: number(v) for k, v in first["row"].items()}
+        evaluation.update(checkpoint=f"{name}.pt", trained_from=first["row"]["checkpoint"])
         (out / "checkpoints" / f"{name}.eval.json").write_text(json.dumps(evaluation, indent=1) + "\n")
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")

@@ -1,7 +1,7 @@
 """How close to the planner can a DQN-family recipe drive? Recipe variants against the default, task by task.
 
     python benchmarks/ceiling.py --root runs/ceiling [--baseline default] [--out results/ceiling]
-    python benchmarks/ceiling.py --summary results/ceiling/highway/*.csv [--out results/ceiling]
+    python benchmarks/ceiling.py --summary results/ceiling/highway/*/evaluation.json [--out results/ceiling]
 
 Reads the finished runs under <root>/<variant>/ (any depth below it; a symlink to another study's runs counts),
 one variant per directory, each trained as the default recipe with a few settings changed:
@@ -11,8 +11,8 @@ its name. Per variant and task: the final greedy success of each seed (eval.json
 run), its mean and IQM with 95% bootstrap intervals over seeds, and the difference of the means to the baseline
 with its interval (the two groups resampled apart). Writes <out>/variants.json and variants.md.
 
---summary reads `python -m trl_torchrl.evaluate` tables (highway-env, fixed scenes) of one recipe's networks, one
-row per network and task, and writes <out>/summary.json: per task the IQM of the seeds' success with its stratified
+--summary reads `python -m trl_torchrl.evaluate` results (evaluation.json; highway-env, fixed scenes) of one
+recipe's networks, one cell per network and task, and writes <out>/summary.json: per task the IQM of the seeds' success with its stratified
 bootstrap interval, the seeds, the scenes per network and the training budget (read off each network's run); and
 the lowest seed's network of each task, trimmed to what `evaluate` needs (under 1 MB), into <out>/checkpoints/ with
 its evaluation as <task>_seed<n>.eval.json.
@@ -21,7 +21,6 @@ its evaluation as <task>_seed<n>.eval.json.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 from typing import Any
@@ -75,30 +74,18 @@ def variants(root: Path) -> dict[str, dict[str, list[tuple[int, Path, dict]]]]:
     return out
 
 
-def number(text: str) -> Any:
-    """A csv cell as the number it holds, or the text."""
-    try:
-        return int(text)
-    except ValueError:
-        try:
-            return float(text)
-        except ValueError:
-            return text
-
-
 def summary(tables: list[Path], out: Path) -> None:
     """summary.json from evaluation tables: task -> IQM of the seeds' success [95% CI], seeds, scenes, budget."""
     per_task: dict[str, list[dict[str, Any]]] = {}
     for table in tables:
-        with table.open() as f:
-            for row in csv.DictReader(f):
-                run = json.loads((Path(row["checkpoint"]).parents[1] / "run.json").read_text())
-                if row["task"] != row["trained_on"]:
-                    raise SystemExit(f"error: {table} evaluates a {row['trained_on']} network on {row['task']}: "
-                                     "summarise each network on its own task")
-                per_task.setdefault(row["task"], []).append({"seed": run["seed"], "success": float(row["success_rate"]),
-                                                             "scenes": int(row["episodes"]), "row": row,
-                                                             "budget": run["config"]["train"]["episodes"]})
+        for row in json.loads(table.read_text()):
+            run = json.loads((Path(row["checkpoint"]).parents[1] / "run.json").read_text())
+            if row["task"] != row["trained_on"]:
+                raise SystemExit(f"error: {table} evaluates a {row['trained_on']} network on {row['task']}: "
+                                 "summarise each network on its own task")
+            per_task.setdefault(row["task"], []).append({"seed": run["seed"], "success": row["success_rate"],
+                                                         "scenes": row["episodes"], "row": row,
+                                                         "budget": run["config"]["train"]["episodes"]})
     result = {}
     for task, rows in sorted(per_task.items()):
         rows.sort(key=lambda r: r["seed"])
@@ -112,8 +99,7 @@ def summary(tables: list[Path], out: Path) -> None:
         name = f"{task}_seed{first['seed']}"
         (out / "checkpoints").mkdir(parents=True, exist_ok=True)
         checkpoint.save(out / "checkpoints" / f"{name}.pt", {k: kept[k] for k in KEPT if k in kept})
-        evaluation = {k: number(v) for k, v in first["row"].items()}
-        evaluation.update(checkpoint=f"{name}.pt", trained_from=first["row"]["checkpoint"])
+        evaluation = {**first["row"], "checkpoint": f"{name}.pt", "trained_from": first["row"]["checkpoint"]}
         (out / "checkpoints" / f"{name}.eval.json").write_text(json.dumps(evaluation, indent=1) + "\n")
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
@@ -128,8 +114,8 @@ def main() -> None:
     ap.add_argument("--root", type=Path, default=Path("runs/ceiling"))
     ap.add_argument("--baseline", default="default", help="the variant the others are compared with")
     ap.add_argument("--out", type=Path, default=Path("results/ceiling"))
-    ap.add_argument("--summary", type=Path, nargs="+", metavar="CSV",
-                    help="evaluation tables of the recipe's networks: write <out>/summary.json instead")
+    ap.add_argument("--summary", type=Path, nargs="+", metavar="JSON",
+                    help="evaluate's evaluation.json of the recipe's networks: write <out>/summary.json instead")
     args = ap.parse_args()
     if args.summary:
         return summary(args.summary, args.out)

@@ -186,8 +186,8 @@ def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
     return SingleRun(cfg, run, c, meta, specs, expert_record, eval_env, greedy, exploration,
-                     Learner(qnet, loss, optim, updater, buffer, cfg.algo.grad_clip,
-                             partial(scheduled_lr, cfg.algo.lr, cfg.algo.lr_end, cfg.algo.lr_decay_updates)),
+                     Learner(qnet, loss, optim, updater, buffer, cfg.algo.grad_clip, None if cfg.algo.lr_end is None
+                             else partial(scheduled_lr, cfg.algo.lr, cfg.algo.lr_end, cfg.algo.lr_decay_updates)),
                      collector, logger, episode_log, ckpts)
 
 

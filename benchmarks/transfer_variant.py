@@ -1,10 +1,12 @@
 """Does a transfer variant help where the paper's three rules do not? Each pair's transfer arms against scratch.
 
     python benchmarks/transfer_variant.py [--root runs/paper] [--algo dueling] [--out results/transfer_variant]
+        [--arm NAME=EXPERIMENT ...]
 
 Reads, under the study's root (`python -m trl_torchrl.reproduce` and `+experiment=transfer_variant`), per source ->
 target pair (source != target) and seed: the variant's runs (transfer_variant/, transfer=warmstart), the paper's
-three-rule runs (paper_transfer/) and the from-scratch runs at the same budget (tl_vs_scratch/). Per pair and arm,
+three-rule runs (paper_transfer/), any further arm named with --arm (its runs under <root>/EXPERIMENT/) and the
+from-scratch runs at the same budget (tl_vs_scratch/). Per pair and arm,
 each against scratch, with 95% percentile-bootstrap intervals over seeds (the two groups resampled apart):
   final success   the final greedy evaluation (eval.json: 200 fixed batched scenes), TL - scratch
   jumpstart       training success over the first 50 episodes, TL - scratch
@@ -34,7 +36,7 @@ from trl_torchrl.runs import finished_runs, read_episodes, read_eval
 ARMS = {"variant": "transfer_variant", "paper": "paper_transfer"}
 SCRATCH = "tl_vs_scratch"
 FIRST, WINDOW = 50, 100
-COLORS = {"scratch": "tab:blue", "variant": "tab:orange", "paper": "tab:green"}
+COLORS = ("tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
 def runs_of(root: Path, experiment: str, algo: str) -> dict[tuple[str, str | None], list[Path]]:
@@ -78,25 +80,26 @@ def compare(arm: dict[str, list[float]], scratch: dict[str, list[float]]) -> dic
             "helps": bool(final[0] >= 0 and final[1] >= -0.02 and jump[0] > 0 and ratio[0] <= 0.5)}
 
 
-def plot(root: Path, cells: dict, algo: str, out: Path) -> None:
+def plot(root: Path, cells: dict, arms: dict[str, str], algo: str, out: Path) -> None:
     fig = Figure(figsize=(12, 6.5))
     axes = fig.subplots(2, 3, sharex=True, sharey=True).ravel()
     pairs = [(s, t) for t in TASKS for s in TASKS if s != t]
     for ax, (source, target) in zip(axes, pairs):
         for label, dirs in (("scratch", cells[SCRATCH].get((target, None), [])),
-                            *((a, cells[a].get((target, source), [])) for a in ARMS)):
+                            *((a, cells[a].get((target, source), [])) for a in arms)):
             if dirs:
                 curves = [stats.smooth(read_episodes(d)["success"].to_numpy(float), WINDOW) for d in dirs]
                 n = min(map(len, curves))
+                color = "tab:blue" if label == "scratch" else COLORS[list(arms).index(label) % len(COLORS)]
                 ax.plot(np.arange(1, n + 1), np.mean([c[:n] for c in curves], 0), label=f"{label} ({len(dirs)})",
-                        color=COLORS[label])
+                        color=color)
         ax.set_title(f"{source} -> {target}", fontsize=9)
         ax.grid(alpha=0.3)
     for ax in axes:
         ax.legend(fontsize=7)
     fig.supxlabel("training episode")
     fig.supylabel(f"training success ({WINDOW}-episode average)")
-    fig.suptitle(f"{algo}: the warmstart variant and the paper's three rules against scratch ({root.name})")
+    fig.suptitle(f"{algo}: {', '.join(arms)} against scratch ({root.name})")
     fig.tight_layout()
     fig.savefig(out / "curves.png", dpi=110)
 
@@ -108,8 +111,16 @@ def main() -> None:
     parser.add_argument("--threshold", type=float, default=None,
                         help="training success of the threshold metric (default: 0.9 x scratch's final level)")
     parser.add_argument("--out", type=Path, default=Path("results/transfer_variant"))
+    parser.add_argument("--arm", action="append", default=[], metavar="NAME=EXPERIMENT",
+                        help="a further transfer arm: its runs under <root>/EXPERIMENT (repeatable)")
     args = parser.parse_args()
-    cells = {arm: runs_of(args.root, experiment, args.algo) for arm, experiment in {**ARMS, SCRATCH: SCRATCH}.items()}
+    arms = dict(ARMS)
+    for text in args.arm:
+        name, sep, experiment = text.partition("=")
+        if not (sep and name and experiment) or name in (*arms, "scratch"):
+            parser.error(f"--arm {text!r}: give NAME=EXPERIMENT with a new name, e.g. --arm norules=transfer_norules")
+        arms[name] = experiment
+    cells = {arm: runs_of(args.root, experiment, args.algo) for arm, experiment in {**arms, SCRATCH: SCRATCH}.items()}
     pairs, lines = [], []
     thresholds = {}
     for target in TASKS:
@@ -122,7 +133,7 @@ def main() -> None:
         scratch = measures(scratch_dirs, threshold)
         for source in [s for s in TASKS if s != target]:
             row = {"source": source, "target": target}
-            for arm in ARMS:
+            for arm in arms:
                 dirs = cells[arm].get((target, source), [])
                 if dirs and len(scratch["final"]) > 1:
                     row[arm] = compare(measures(dirs, threshold), scratch)
@@ -136,7 +147,7 @@ def main() -> None:
             row["threshold"] = threshold
             pairs.append(row)
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"algo": args.algo, "root": str(args.root), "thresholds": thresholds, "first": FIRST,
+    summary = {"algo": args.algo, "root": str(args.root), "arms": arms, "thresholds": thresholds, "first": FIRST,
                "window": WINDOW, "pairs": pairs}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     table = ["| pair | arm | seeds | final success TL vs scratch | final TL - scratch | jumpstart TL - scratch | "
@@ -144,7 +155,7 @@ def main() -> None:
     table += ["", "Thresholds (training success, 100-episode average): "
               + ", ".join(f"{t} {v:.2f}" for t, v in thresholds.items())]
     (args.out / "summary.md").write_text("\n".join(table) + "\n")
-    plot(args.root, cells, args.algo, args.out)
+    plot(args.root, cells, arms, args.algo, args.out)
     print("\n".join(table))
     print(f"wrote {args.out}/summary.json, summary.md, curves.png")
 

@@ -46,6 +46,14 @@ def test_summaries_rebuild_the_report_without_checkpoints(expert_runs, tmp_path)
         assert a.eval == b.eval
 
 
+def test_the_summaries_stage_copies_without_a_report(expert_runs, tmp_path, capsys):
+    root = study(expert_runs, tmp_path)
+    reproduce.main(["--runs-dir", str(tmp_path), "--out", str(tmp_path / "out"), "--stages", "summaries"])
+    assert "2 runs' summaries" in capsys.readouterr().out
+    assert len(finished_runs(tmp_path / "out" / "runs")) == len(finished_runs(root)) == 2
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["runs"]  # no summary.md, no figures
+
+
 def test_stages_are_hydra_multiruns_written_apart_when_scaled(capsys):
     reproduce.main(["--dry-run", "--scale", "0.05", "--seeds", "0-2", "--stages", "iva", "ivb", "--jobs", "1"])
     out = capsys.readouterr().out

@@ -11,6 +11,7 @@ Stages, in order (each a Hydra multirun of the trainer, or a step over its runs)
   ivc        IV.C: the from-scratch arms at the transfer budget, every target and algo
   crosseval  the final networks of seeds 0-2 of every IV.A cell, evaluated again in highway-env (the reference)
   report     the report over all of it, and the runs' summaries (no checkpoints) copied beside it
+  summaries  only the copy of the runs' summaries, no report (not run unless named: for a study still partial)
 Running it again continues where it stopped: finished runs are skipped, stopped ones resume, cross-evaluations
 already written are kept.
 """
@@ -34,7 +35,8 @@ from trl_torchrl import zoo
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
 from trl_torchrl.runs import CROSSEVAL_FILE, experiment_dir, finished_runs, read_crosseval, write_crosseval
 
-STAGES = ("iva", "iva_paper", "ivb", "ivc", "crosseval", "report")
+STAGES = ("iva", "iva_paper", "ivb", "ivc", "crosseval", "report", "summaries")
+DEFAULT_STAGES = STAGES[:-1]
 # stage -> the experiment and its extra overrides
 SWEEPS = {
     "iva": ("paper_training", []),
@@ -170,7 +172,7 @@ def main(argv: list[str] | None = None) -> None:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scale", type=float, default=1.0, help="budget factor (1: the paper's; <1: a quick look)")
     parser.add_argument("--seeds", type=seed_list, default=list(range(10)), help="seeds per cell (default 0-9)")
-    parser.add_argument("--stages", nargs="+", choices=STAGES, default=list(STAGES), help="stages to run")
+    parser.add_argument("--stages", nargs="+", choices=STAGES, default=list(DEFAULT_STAGES), help="stages to run")
     parser.add_argument("--jobs", type=int, default=2,
                         help="grid cells trained (or runs cross-evaluated) at once, one process each")
     parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="where the study's runs go")
@@ -204,6 +206,8 @@ def main(argv: list[str] | None = None) -> None:
             n = copy_summaries(root, out / "runs")
             report = write_report(out / "runs", out)
             print(f"{n} runs' summaries -> {out / 'runs'}; {len(report['figures'])} figures, summary.md -> {out}")
+        elif stage == "summaries" and not args.dry_run:
+            print(f"{copy_summaries(root, out / 'runs')} runs' summaries -> {out / 'runs'}")
         print(f"== {stage} done in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
     if args.publish_zoo and not args.dry_run:
         publish_zoo(root, args.scale, 200)

@@ -234,6 +234,16 @@ def test_load_runs_keeps_the_largest_budget(tiny_sweep, tmp_path):
     assert any("small" in n and "9 episodes" in n for n in notes)
 
 
+def test_load_runs_keeps_only_the_experiments_asked_for(tiny_sweep):
+    every, _ = load_runs(tiny_sweep)
+    runs, notes = load_runs(tiny_sweep, experiments=["paper_training"])
+    assert {r.experiment for r in every} == {"paper_training", "paper_transfer", "tl_vs_scratch"}
+    assert [r.path for r in runs] == [r.path for r in every if r.experiment == "paper_training"] and runs
+    for name in ("paper_transfer", "tl_vs_scratch"):  # one note per experiment left out, with its count
+        n = len(list(tiny_sweep.glob(f"{name}_scale*/*/run.json")))
+        assert f"{n} runs of experiment {name}: not one of paper_training, left out" in notes
+
+
 def test_load_runs_follows_linked_run_directories(tiny_sweep, tmp_path):
     # an arm comparison links runs of two sweeps into one directory instead of copying them
     arms = tmp_path / "arms"

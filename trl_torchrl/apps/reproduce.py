@@ -45,6 +45,8 @@ SWEEPS = {
     "ivc": ("tl_vs_scratch", []),
 }
 IVA_DIRS = ("paper_training", "paper_training_mlp")
+# the report's runs: other experiments' runs under the study's root (results/transfer_variant's arms) stay out of it
+STUDY_EXPERIMENTS = (*IVA_DIRS, "paper_transfer", "tl_vs_scratch")
 # what the committed study keeps of a run: enough to rebuild every table and figure
 SUMMARY_FILES = ("run.json", "eval.json", CROSSEVAL_FILE)
 
@@ -204,7 +206,7 @@ def main(argv: list[str] | None = None) -> None:
             from trl_torchrl.report import write_report
 
             n = copy_summaries(root, out / "runs")
-            report = write_report(out / "runs", out)
+            report = write_report(out / "runs", out, experiments=STUDY_EXPERIMENTS)
             print(f"{n} runs' summaries -> {out / 'runs'}; {len(report['figures'])} figures, summary.md -> {out}")
         elif stage == "summaries" and not args.dry_run:
             print(f"{copy_summaries(root, out / 'runs')} runs' summaries -> {out / 'runs'}")

@@ -7,6 +7,7 @@ each of the paper's claims against the runs.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -211,12 +212,13 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
 
 
 def write_report(root: str | Path, out: str | Path | None = None, window: int = 100, threshold: float = 0.5,
-                 task: str = "left", algo: str = "dueling") -> dict[str, Any]:
-    """Gather the runs under `root` and write figures (PNG), tables (CSV) and summary.md to `out`
-    (default `<root>/report`). Returns the written paths and the tables."""
+                 task: str = "left", algo: str = "dueling", experiments: Collection[str] | None = None
+                 ) -> dict[str, Any]:
+    """Gather the runs under `root` (only those of `experiments`, if given) and write figures (PNG), tables (CSV)
+    and summary.md to `out` (default `<root>/report`). Returns the written paths and the tables."""
     root = Path(root)
     out = Path(out) if out is not None else root / "report"
-    runs, notes = load_runs(root)
+    runs, notes = load_runs(root, experiments)
     out.mkdir(parents=True, exist_ok=True)
     final, metrics = final_performance(runs), transfer_metrics(runs, threshold=threshold)
     iqm, cross = aggregate_iqm(runs), crosseval(runs)

@@ -42,6 +42,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="training success rate (100-episode average) for the time-to-threshold metric")
     parser.add_argument("--task", default="left", help="target task of Figs. 11-12 (with vs without transfer)")
     parser.add_argument("--algo", default="dueling", help="algo of Figs. 11-12")
+    parser.add_argument("--experiments", nargs="+", default=None,
+                        help="only the runs of these experiments (experiment.name; default: every run under root)")
     parser.add_argument("--wandb", action="store_true", help="also log figures and tables to W&B")
     parser.add_argument("--project", default="trl-torchrl", help="W&B project")
     parser.add_argument("--group", default=None, help="W&B group (default: the runs' experiment)")
@@ -49,7 +51,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="W&B mode (auto: online when WANDB_API_KEY is set)")
     args = parser.parse_args(argv)
     try:
-        report = write_report(args.root, args.out, args.window, args.threshold, args.task, args.algo)
+        report = write_report(args.root, args.out, args.window, args.threshold, args.task, args.algo,
+                              args.experiments)
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)

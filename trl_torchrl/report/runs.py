@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter, defaultdict
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -64,8 +65,10 @@ def _budget(config: dict[str, Any]) -> str:
     return f"{train['frames']} steps" if train.get("frames") else f"{train.get('episodes')} episodes"
 
 
-def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
-    """Finished runs under `root` (any depth), and notes on what was left out and why.
+def load_runs(root: str | Path, experiments: Collection[str] | None = None) -> tuple[list[Run], list[str]]:
+    """Finished runs under `root` (any depth), and notes on what was left out and why; with `experiments`, only the
+    runs of those experiments (`experiment.name`), so runs of other studies kept beside them are not mistaken for
+    more seeds of a setting (the setting does not say, say, which exploration an arm used).
 
     Where one setting (task, algo, transfer source, init, recipe) of one experiment has runs at several budgets, only
     the largest budget's runs are kept, so a scaled-down sweep never pools with a full one; experiments that train a
@@ -75,6 +78,7 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
     if not root.is_dir():
         raise FileNotFoundError(f"{root} is not a directory: point the report at a sweep or runs directory")
     runs, notes = [], []
+    others: Counter[str] = Counter()
     for meta_path in run_files(root):
         run_dir = meta_path.parent
         meta = read_run(run_dir)
@@ -84,17 +88,23 @@ def load_runs(root: str | Path) -> tuple[list[Run], list[str]]:
         if meta.get("status") != "finished":
             notes.append(f"{shown(run_dir)}: not finished ({meta.get('status')}), skipped")
             continue
+        config = meta.get("config", {})
+        experiment = config.get("experiment", {}).get("name", "")
+        if experiments is not None and experiment not in experiments:
+            others[experiment] += 1
+            continue
         try:
             episodes = read_episodes(run_dir)
             final = json.loads((run_dir / "eval.json").read_text())
         except (OSError, ValueError) as err:
             notes.append(f"{shown(run_dir)}: {type(err).__name__} reading episodes.csv/eval.json, skipped")
             continue
-        config = meta.get("config", {})
         runs.append(Run(path=run_dir, task=meta["task"], algo=meta["algo"], source=meta["transfer"].get("source"),
                         init=meta["transfer"].get("init", "scratch"), seed=int(meta["seed"]), budget=_budget(config),
-                        experiment=config.get("experiment", {}).get("name", ""), episodes=episodes, eval=final,
+                        experiment=experiment, episodes=episodes, eval=final,
                         recipe=recipe_of(config) + _version_tag(config), crosseval=read_crosseval(run_dir)))
+    notes += [f"{n} runs of experiment {name or '(none)'}: not one of {', '.join(experiments or ())}, left out"
+              for name, n in sorted(others.items())]
     by_experiment: dict[tuple, list[Run]] = defaultdict(list)
     for run in runs:
         by_experiment[(run.setting, run.experiment)].append(run)

@@ -1,9 +1,10 @@
 """Does a transfer variant help where the paper's three rules do not? Each pair's transfer arms against scratch.
 
-    python benchmarks/transfer_variant.py [--root runs/paper] [--algo dueling] [--out results/transfer_variant]
+    python benchmarks/transfer_variant.py [--root runs/paper ...] [--algo dueling] [--out results/transfer_variant]
         [--arm NAME=EXPERIMENT ...]
 
-Reads, under the study's root (`python -m trl_torchrl.reproduce` and `+experiment=transfer_variant`), per source ->
+Reads, under the study's root (`python -m trl_torchrl.reproduce` and `+experiment=transfer_variant`; several roots
+are read as one, e.g. further seeds trained apart), per source ->
 target pair (source != target) and seed: the variant's runs (transfer_variant/, transfer=warmstart), the paper's
 three-rule runs (paper_transfer/), any further arm named with --arm (its runs under <root>/EXPERIMENT/) and the
 from-scratch runs at the same budget (tl_vs_scratch/). Per pair and arm,
@@ -39,10 +40,11 @@ FIRST, WINDOW = 50, 100
 COLORS = ("tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
-def runs_of(root: Path, experiment: str, algo: str) -> dict[tuple[str, str | None], list[Path]]:
-    """(target, source) -> that cell's run directories, by seed."""
+def runs_of(roots: list[Path], experiment: str, algo: str) -> dict[tuple[str, str | None], list[Path]]:
+    """(target, source) -> that cell's run directories under any of `roots`, by seed."""
     cells: dict[tuple[str, str | None], list[Path]] = {}
-    for run_dir, meta in sorted(finished_runs(root / experiment), key=lambda r: r[1]["seed"]):
+    found = [run for root in roots for run in finished_runs(root / experiment)]
+    for run_dir, meta in sorted(found, key=lambda r: r[1]["seed"]):
         if meta["algo"] == algo:
             cells.setdefault((meta["task"], meta["transfer"]["source"]), []).append(run_dir)
     return cells
@@ -80,7 +82,7 @@ def compare(arm: dict[str, list[float]], scratch: dict[str, list[float]]) -> dic
             "helps": bool(final[0] >= 0 and final[1] >= -0.02 and jump[0] > 0 and ratio[0] <= 0.5)}
 
 
-def plot(root: Path, cells: dict, arms: dict[str, str], algo: str, out: Path) -> None:
+def plot(roots: list[Path], cells: dict, arms: dict[str, str], algo: str, out: Path) -> None:
     fig = Figure(figsize=(12, 6.5))
     axes = fig.subplots(2, 3, sharex=True, sharey=True).ravel()
     pairs = [(s, t) for t in TASKS for s in TASKS if s != t]
@@ -99,14 +101,15 @@ def plot(root: Path, cells: dict, arms: dict[str, str], algo: str, out: Path) ->
         ax.legend(fontsize=7)
     fig.supxlabel("training episode")
     fig.supylabel(f"training success ({WINDOW}-episode average)")
-    fig.suptitle(f"{algo}: {', '.join(arms)} against scratch ({root.name})")
+    fig.suptitle(f"{algo}: {', '.join(arms)} against scratch ({', '.join(r.name for r in roots)})")
     fig.tight_layout()
     fig.savefig(out / "curves.png", dpi=110)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--root", type=Path, default=Path("runs/paper"), help="the study's runs root")
+    parser.add_argument("--root", type=Path, action="append", default=None,
+                        help="the study's runs root (repeatable: the roots' runs are pooled; default runs/paper)")
     parser.add_argument("--algo", default="dueling")
     parser.add_argument("--threshold", type=float, default=None,
                         help="training success of the threshold metric (default: 0.9 x scratch's final level)")
@@ -114,13 +117,14 @@ def main() -> None:
     parser.add_argument("--arm", action="append", default=[], metavar="NAME=EXPERIMENT",
                         help="a further transfer arm: its runs under <root>/EXPERIMENT (repeatable)")
     args = parser.parse_args()
+    roots = args.root or [Path("runs/paper")]
     arms = dict(ARMS)
     for text in args.arm:
         name, sep, experiment = text.partition("=")
         if not (sep and name and experiment) or name in (*arms, "scratch"):
             parser.error(f"--arm {text!r}: give NAME=EXPERIMENT with a new name, e.g. --arm norules=transfer_norules")
         arms[name] = experiment
-    cells = {arm: runs_of(args.root, experiment, args.algo) for arm, experiment in {**arms, SCRATCH: SCRATCH}.items()}
+    cells = {arm: runs_of(roots, experiment, args.algo) for arm, experiment in {**arms, SCRATCH: SCRATCH}.items()}
     pairs, lines = [], []
     thresholds = {}
     for target in TASKS:
@@ -147,7 +151,7 @@ def main() -> None:
             row["threshold"] = threshold
             pairs.append(row)
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"algo": args.algo, "root": str(args.root), "arms": arms, "thresholds": thresholds, "first": FIRST,
+    summary = {"algo": args.algo, "roots": [str(r) for r in roots], "arms": arms, "thresholds": thresholds, "first": FIRST,
                "window": WINDOW, "pairs": pairs}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     table = ["| pair | arm | seeds | final success TL vs scratch | final TL - scratch | jumpstart TL - scratch | "
@@ -155,7 +159,7 @@ def main() -> None:
     table += ["", "Thresholds (training success, 100-episode average): "
               + ", ".join(f"{t} {v:.2f}" for t, v in thresholds.items())]
     (args.out / "summary.md").write_text("\n".join(table) + "\n")
-    plot(args.root, cells, arms, args.algo, args.out)
+    plot(roots, cells, arms, args.algo, args.out)
     print("\n".join(table))
     print(f"wrote {args.out}/summary.json, summary.md, curves.png")
 

@@ -202,14 +202,13 @@ def main(argv: list[str] | None = None) -> None:
         elif stage == "crosseval" and not args.dry_run:
             crosseval(root, args.scale, args.crosseval_seeds, args.crosseval_episodes, args.crosseval_batched_episodes,
                       args.jobs)
-        elif stage == "report" and not args.dry_run:
-            from trl_torchrl.report import write_report
+        elif stage in ("report", "summaries") and not args.dry_run:
+            print(f"{copy_summaries(root, out / 'runs')} runs' summaries -> {out / 'runs'}", flush=True)
+            if stage == "report":
+                from trl_torchrl.report import write_report
 
-            n = copy_summaries(root, out / "runs")
-            report = write_report(out / "runs", out, experiments=STUDY_EXPERIMENTS)
-            print(f"{n} runs' summaries -> {out / 'runs'}; {len(report['figures'])} figures, summary.md -> {out}")
-        elif stage == "summaries" and not args.dry_run:
-            print(f"{copy_summaries(root, out / 'runs')} runs' summaries -> {out / 'runs'}")
+                report = write_report(out / "runs", out, experiments=STUDY_EXPERIMENTS)
+                print(f"{len(report['figures'])} figures, summary.md -> {out}")
         print(f"== {stage} done in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
     if args.publish_zoo and not args.dry_run:
         publish_zoo(root, args.scale, 200)

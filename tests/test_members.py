@@ -261,21 +261,23 @@ def stop_after_checkpoint(monkeypatch, episodes: int = 0) -> None:
     monkeypatch.setattr(train_module.MemberJob, "save_group", save_then_stop)
 
 
-@pytest.mark.parametrize("replay", ["uniform", "prioritized"])
-def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, replay):
+@pytest.mark.parametrize("replay,average", [("uniform", "null"), ("prioritized", "null"), ("uniform", "0.9")])
+def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, replay, average):
     """A K-run stopped part-way continues from its members' last checkpoints (written together) exactly where it
     stopped: episodes in flight, replay (and its priorities), networks, exploration and scene streams, so every
-    member's episodes.csv, final network and evaluation equal those of an uninterrupted run."""
-    run_members(tmp_path / "whole", [0, 1], "train.episodes=40", f"algo.replay={replay}")
+    member's episodes.csv, final network and evaluation equal those of an uninterrupted run (with a weight
+    average: its average too)."""
+    replay = (f"algo.replay={replay}", f"algo.average={average}")
+    run_members(tmp_path / "whole", [0, 1], "train.episodes=40", *replay)
     stop_after_checkpoint(monkeypatch, episodes=16)  # the second checkpoint: some episodes are in flight
     with pytest.raises(Stop):
-        run_members(tmp_path / "parts", [0, 1], "train.episodes=40", f"algo.replay={replay}")
+        run_members(tmp_path / "parts", [0, 1], "train.episodes=40", *replay)
     monkeypatch.undo()
     stopped = {s: checkpoint.load(tmp_path / "parts" / f"left_dueling_scratch_seed{s}" / "checkpoints" / "last.pt")
                for s in (0, 1)}
     assert all(0 < c["counters"]["episodes"] < 40 for c in stopped.values())
     assert any(bool((c["carrier"]["step_count"] > 0).any()) for c in stopped.values())
-    finals = run_members(tmp_path / "parts", [0, 1], "train.episodes=40", "train.resume=true", f"algo.replay={replay}")
+    finals = run_members(tmp_path / "parts", [0, 1], "train.episodes=40", "train.resume=true", *replay)
     assert sorted(finals) == [0, 1]
     for seed in (0, 1):
         name = f"left_dueling_scratch_seed{seed}"
@@ -287,6 +289,43 @@ def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, repla
         assert {**a["counters"], "wall_time": 0} == {**b["counters"], "wall_time": 0}
         assert a["counters"]["episodes"] == len(parts)
         assert finals[seed]["success_rate"] == read_eval(tmp_path / "whole" / name)["success_rate"]
+
+
+def test_weight_average_is_what_evaluates_and_is_saved_while_the_online_net_learns(tmp_path):
+    """algo.average changes no step of training (episodes and online network as without it); the final evaluation,
+    best.pt and last.pt's qnet are the average's, and eval.json's `online` is the run without it's evaluation."""
+    plain = run_members(tmp_path / "plain", [0], "train.episodes=40")
+    averaged = run_members(tmp_path / "avg", [0], "train.episodes=40", "algo.average=0.9")
+    name = "left_dueling_scratch_seed0"
+    assert rows(tmp_path / "avg" / name / "episodes.csv") == rows(tmp_path / "plain" / name / "episodes.csv")
+    a, p = (checkpoint.load(tmp_path / d / name / "checkpoints" / "last.pt") for d in ("avg", "plain"))
+    assert torch.equal(a["learner"]["params"], p["learner"]["params"])
+    flat = torch.cat([a["qnet"][n].reshape(-1) for n in a["learner"]["names"]])
+    assert torch.equal(flat, a["learner"]["average"]) and not torch.equal(flat, a["learner"]["params"])
+    assert averaged[0]["online"] == {k: v for k, v in plain[0].items() if k in averaged[0]["online"]}
+    assert "online" not in plain[0]
+
+
+def test_weight_average_is_the_exponential_moving_average_of_the_updates():
+    """After n updates the average is d^n w_0 + (1 - d) sum_i d^(n-i) w_i, the weights w_i after update i."""
+    torch.manual_seed(0)
+    qnets = [make_qnet("dqn", (15, 6), 3, [16], "mlp") for _ in range(2)]
+    learner = StackedDQN(functional_qnet("dqn", "mlp"), stack_qnets(qnets),
+                         UpdateConfig(gamma=0.9, lr=1e-2, target_period=2, average=0.8))
+    assert learner.eval_params.keys() == learner.params.keys()
+    replay = StackedReplay(2, 64, 8, [torch.Generator().manual_seed(s) for s in range(2)])
+    replay.extend({"observation": torch.randn(2, 32, 15, 6), "action": torch.randint(3, (2, 32)),
+                   "next_observation": torch.randn(2, 32, 15, 6), "reward": torch.randn(2, 32),
+                   "terminated": torch.zeros(2, 32)})
+    weights = [learner.flat.clone()]
+    for _ in range(5):
+        learner.update(replay.sample())
+        weights.append(learner.flat.clone())
+    d, n = 0.8, 5
+    want = d ** n * weights[0] + sum((1 - d) * d ** (n - i) * weights[i] for i in range(1, n + 1))
+    torch.testing.assert_close(learner.average, want)
+    for name, value in learner.eval_params.items():
+        torch.testing.assert_close(value, learner.layout.unflatten(want)[name])
 
 
 def test_checkpoints_without_scene_states_still_resume(tmp_path, monkeypatch):
@@ -316,6 +355,10 @@ def test_bad_member_inputs(tmp_path):
         train(composed(f"runs_dir={tmp_path}", "env.backend=highway", "train.seeds=[0,1]"), tmp_path / "job")
     with pytest.raises(ConfigError, match="more than once"):
         train(composed(f"runs_dir={tmp_path}", "train.seeds=[0,0]", *SMALL), tmp_path / "job")
+    with pytest.raises(ConfigError, match="algo.average keeps .* add env.backend=batched"):
+        train(composed(f"runs_dir={tmp_path}", "env.backend=highway", "algo.average=0.99"), tmp_path / "job")
+    with pytest.raises(ConfigError, match=r"algo.average must be in \(0, 1\)"):
+        train(composed(f"runs_dir={tmp_path}", "algo.average=1", *SMALL), tmp_path / "job")
 
 
 def test_member_state_round_trips():

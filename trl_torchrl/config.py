@@ -81,6 +81,7 @@ class AlgoConfig:
     priority_alpha: float = 0.6  # prioritized: sampling probability proportional to priority^alpha
     priority_beta: float = 0.4  # prioritized: importance-weight exponent at the first update, annealed to 1
     priority_beta_updates: int = 40000  # prioritized: updates over which beta reaches 1 (4000 episodes: ~38k)
+    average: Optional[float] = None  # EMA decay of the weights evaluated and saved as qnet (null: the online ones)
     compile: bool = True  # train.seeds runs: torch.compile the stacked update (eager, with a warning, if it fails)
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
 
@@ -183,7 +184,7 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "algo.n_steps": _AT_LEAST_ONE, "algo.embed": _AT_LEAST_ONE, "algo.heads": _AT_LEAST_ONE,
     "algo.target_period": _AT_LEAST_ONE, "algo.tau": _RATE, "algo.grad_clip": _POSITIVE,
     "algo.priority_alpha": _PROBABILITY, "algo.priority_beta": _PROBABILITY,
-    "algo.priority_beta_updates": _AT_LEAST_ONE,
+    "algo.priority_beta_updates": _AT_LEAST_ONE, "algo.average": (lambda v: 0 < v < 1, "in (0, 1)"),
     "algo.exploration.eps_init": _PROBABILITY, "algo.exploration.eps_end": _PROBABILITY,
     "algo.exploration.steps": _AT_LEAST_ONE,
     "transfer.beta0": _PROBABILITY, "transfer.steps": _AT_LEAST_ONE,
@@ -260,6 +261,9 @@ def validate(cfg: Any) -> None:
     if cfg.env.backend == "highway" and cfg.algo.replay != "uniform":
         raise ConfigError("algo.replay=prioritized trains on the batched backend: add env.backend=batched, or drop "
                           "algo.replay")
+    if cfg.env.backend == "highway" and cfg.algo.average is not None:
+        raise ConfigError("algo.average keeps its moving average on the batched backend: add env.backend=batched, "
+                          "or drop algo.average")
     _one_of(cfg.env.collector, ("sync", "async"), "collector", "env.collector")
     if cfg.env.collector == "async" and (cfg.env.backend != "highway" or cfg.env.num_workers < 2):
         raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "

@@ -37,7 +37,7 @@ from trl_torchrl.builders import (build_buffer, build_collector, build_env, buil
 from trl_torchrl.config import ConfigError, register, scenes, validate
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
-from trl_torchrl.evaluation import EVAL_SEED
+from trl_torchrl.evaluation import EVAL_SEED, summarize
 from trl_torchrl.learn.evaluator import EvalEnvs, Evaluator
 from trl_torchrl.learn.members import StackedPolicy, build_stacked_learner, member_qnet
 from trl_torchrl.learn.replay import StackedReplay, member_batch
@@ -325,7 +325,7 @@ class MemberJob:
         self.explore = [build_exploration(m.cfg, action_spec, expert, device, g[0]) for m, (expert, _), g in
                         zip(members, experts, self.gens)]
         self.eval_qnet = member_qnet(cfg, specs["observation_shape"], specs["n_actions"], 0, device)
-        greedy = make_greedy_policy(self.eval_qnet, action_spec)
+        self.greedy = greedy = make_greedy_policy(self.eval_qnet, action_spec)
         self.envs = EvalEnvs("batched", cfg.train.eval_backend, partial(env_maker, cfg, EVAL_SEED),
                              final_workers=cfg.train.final_eval_workers)
         for m, (_, record) in zip(members, experts):
@@ -382,8 +382,13 @@ class MemberJob:
         return torch.stack(losses).T.tolist(), torch.stack(max_qs).T.tolist()
 
     def evaluate(self, m: Member, n: int, final: bool = False) -> dict[str, Any]:
-        self.eval_qnet.load_state_dict(member_state(self.learner.params, m.k))
+        self.eval_qnet.load_state_dict(member_state(self.learner.eval_params, m.k))
         return m.evaluator(n, m.c, final)
+
+    def evaluate_online(self, m: Member, n: int) -> dict[str, Any]:
+        """Member m's online network on the final evaluation's scenes (where the evaluated one is an average)."""
+        self.eval_qnet.load_state_dict(member_state(self.learner.params, m.k))
+        return summarize(self.envs.episodes(self.greedy, n, final=True))
 
     def last_payload(self, m: Member) -> dict[str, Any]:
         return {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]),
@@ -402,6 +407,8 @@ class MemberJob:
     def finish(self, m: Member) -> None:
         """Member m's final evaluation, checkpoint and run.json."""
         m.final = final_eval(m.cfg, lambda n, _c, final: self.evaluate(m, n, final), m.c, m.source)
+        if self.learner.average is not None:  # the same run's two final networks, side by side
+            m.final["online"] = self.evaluate_online(m, m.cfg.train.final_eval_episodes)
         self.save_last(m)
         m.log.close()
         m.run.finish(m.meta, m.final, m.c)
@@ -496,7 +503,7 @@ def member_generators(seed: int, device: torch.device) -> tuple[torch.Generator,
 
 def member_payload(m: Member, learner, specs: dict, expert_record: dict | None) -> dict[str, Any]:
     """What a member's checkpoints share with a single run's: config, specs, its Q-net, its expert."""
-    return {"config": m.meta["config"], "specs": specs, "qnet": member_state(learner.params, m.k),
+    return {"config": m.meta["config"], "specs": specs, "qnet": member_state(learner.eval_params, m.k),
             "expert": expert_record}
 
 

@@ -35,6 +35,7 @@ class UpdateConfig:
     target_update: str = "hard"  # hard or soft
     target_period: int = 512
     tau: float = 0.005
+    average: float | None = None  # decay of the weights' exponential moving average (None: none kept)
     betas: tuple[float, float] = (0.9, 0.999)
     eps: float = 1e-8
 
@@ -114,6 +115,8 @@ class StackedDQN:
     `flat`, `target`, `exp_avg`, `exp_avg_sq`: [K, P] (each member's parameters as one vector, `layout` names
     them; `params` gives them by name); `step`: [K] Adam step counts; `updates`: each member's updates so far
     (host ints).
+    `average`: [K, P], with `cfg.average`, the exponential moving average of `flat` over the updates (from the
+    initial weights), what `eval_params` gives to evaluate; the online `flat` acts and learns.
     `update(batch)` takes a dict of [K, batch, ...] tensors (with `weight`: importance-weighted) and returns the
     members' TD losses and mean max-Q ([K] each); `td_error` keeps the batch's absolute TD errors ([K, batch]).
 
@@ -129,6 +132,7 @@ class StackedDQN:
         self.layout = FlatLayout(params)
         self.flat = self.layout.flatten(params).detach().clone()
         self.target = self.flat.clone()
+        self.average = None if cfg.average is None else self.flat.clone()
         self.exp_avg = torch.zeros_like(self.flat)
         self.exp_avg_sq = torch.zeros_like(self.flat)
         k0, device = self.flat.shape[0], self.flat.device
@@ -209,6 +213,11 @@ class StackedDQN:
         """The members' parameters by name, [K, ...] views of `flat`."""
         return self.layout.unflatten(self.flat)
 
+    @property
+    def eval_params(self) -> Params:
+        """The parameters evaluated and saved as a member's network: the moving average where one is kept."""
+        return self.params if self.average is None else self.layout.unflatten(self.average)
+
     def _state(self):
         return self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step
 
@@ -236,6 +245,8 @@ class StackedDQN:
         if out is None:
             out = self._fn(*self._state(), batch)
         self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, loss, max_q, self.td_error = out
+        if self.average is not None:
+            self.average = torch.lerp(self.average, self.flat, 1.0 - self.cfg.average)
         self.updates = [u + 1 for u in self.updates]
         due = self._copied()
         if any(due):  # here, not in the compiled step: the other updates neither read nor write the target
@@ -244,14 +255,19 @@ class StackedDQN:
 
     # -- one member's state, for its own checkpoint -----------------------------------------------------------
     def member_state_dict(self, k: int) -> dict:
-        return {"params": self.flat[k].clone(), "target": self.target[k].clone(), "exp_avg": self.exp_avg[k].clone(),
-                "exp_avg_sq": self.exp_avg_sq[k].clone(), "step": float(self.step[k]),
-                "updates": self.updates[k], "names": self.layout.names}
+        state = {"params": self.flat[k].clone(), "target": self.target[k].clone(), "exp_avg": self.exp_avg[k].clone(),
+                 "exp_avg_sq": self.exp_avg_sq[k].clone(), "step": float(self.step[k]),
+                 "updates": self.updates[k], "names": self.layout.names}
+        if self.average is not None:
+            state["average"] = self.average[k].clone()
+        return state
 
     def load_member_state_dict(self, k: int, state: dict) -> None:
         if state["names"] != self.layout.names or state["params"].shape != self.flat[k].shape:
             raise ValueError("the checkpoint's network differs from this run's: resume with the same algo settings")
         for name in ("flat", "target", "exp_avg", "exp_avg_sq"):
             getattr(self, name)[k] = state["params" if name == "flat" else name].to(self.flat.device)
+        if self.average is not None:  # the run's config, checked on resume, says it kept one
+            self.average[k] = state["average"].to(self.flat.device)
         self.step[k] = state["step"]
         self.updates[k] = int(state["updates"])

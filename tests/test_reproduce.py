@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 
 import pandas as pd
@@ -61,3 +62,17 @@ def test_stages_are_hydra_multiruns_written_apart_when_scaled(capsys):
     assert "+experiment=paper_transfer" in out and "tl_vs_scratch" not in out
     assert reproduce.study_dirs(reproduce.Path("runs"), None, 1.0) == (reproduce.Path("runs/paper"),
                                                                       reproduce.Path("results/paper"))
+
+
+def test_compacted_csv_is_rewritten_only_when_its_rows_change(tmp_path):
+    src, dest = tmp_path / "episodes.csv", tmp_path / "episodes.csv.gz"
+    src.write_text("episode,return\n1,0.123456789\n")
+    reproduce.compact_csv(src, dest)
+    first = dest.read_bytes()
+    assert pd.read_csv(dest)["return"].tolist() == [0.123457]
+    os.utime(dest, (0, 0))
+    reproduce.compact_csv(src, dest)
+    assert dest.read_bytes() == first and dest.stat().st_mtime == 0  # the same rows: the file is not written
+    src.write_text("episode,return\n1,0.5\n")
+    reproduce.compact_csv(src, dest)
+    assert pd.read_csv(dest)["return"].tolist() == [0.5]

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import csv
 import gzip
+import io
 import multiprocessing
 import shutil
 import subprocess
@@ -142,13 +143,19 @@ def _six_digits(value: str) -> str:
 
 def compact_csv(src: Path, dest: Path) -> None:
     """Copy the CSV file `src` gzipped to `dest`, its decimals to six significant digits: what a figure can show,
-    so the committed study's summaries stay small."""
-    with src.open(newline="") as f, gzip.open(dest, "wt", 9, newline="") as gz:
-        out = csv.writer(gz, lineterminator="\n")
+    so the committed study's summaries stay small. A `dest` that already holds these rows is left as it is (a gzip
+    file's header carries its writing time: copying the same runs again changes no committed file)."""
+    text = io.StringIO()
+    with src.open(newline="") as f:
+        out = csv.writer(text, lineterminator="\n")
         rows = csv.reader(f)
         out.writerow(next(rows))
         for row in rows:
             out.writerow([_six_digits(v) for v in row])
+    data = text.getvalue().encode()
+    if dest.is_file() and gzip.decompress(dest.read_bytes()) == data:
+        return
+    dest.write_bytes(gzip.compress(data, 9, mtime=0))
 
 
 def publish_zoo(root: Path, scale: float, episodes: int) -> None:

@@ -1,13 +1,14 @@
 """Does a transfer variant help where the paper's three rules do not? Each pair's transfer arms against scratch.
 
     python benchmarks/transfer_variant.py [--root runs/paper ...] [--algo dueling] [--out results/transfer_variant]
-        [--arm NAME=EXPERIMENT ...]
+        [--arm NAME=EXPERIMENT ...] [--drop ARM ...] [--scratch EXPERIMENT]
 
 Reads, under the study's root (`python -m trl_torchrl.reproduce` and `+experiment=transfer_variant`; several roots
 are read as one, e.g. further seeds trained apart), per source ->
 target pair (source != target) and seed: the variant's runs (transfer_variant/, transfer=warmstart), the paper's
-three-rule runs (paper_transfer/), any further arm named with --arm (its runs under <root>/EXPERIMENT/) and the
-from-scratch runs at the same budget (tl_vs_scratch/). Per pair and arm,
+three-rule runs (paper_transfer/), any further arm named with --arm (its runs under <root>/EXPERIMENT/; naming
+variant or paper points that arm elsewhere, --drop leaves one out) and the from-scratch runs at the same budget
+(tl_vs_scratch/, or --scratch's). Per pair and arm,
 each against scratch, with 95% percentile-bootstrap intervals over seeds (the two groups resampled apart):
   final success   the final greedy evaluation (eval.json: 200 fixed batched scenes), TL - scratch
   jumpstart       training success over the first 50 episodes, TL - scratch
@@ -87,7 +88,7 @@ def plot(roots: list[Path], cells: dict, arms: dict[str, str], algo: str, out: P
     axes = fig.subplots(2, 3, sharex=True, sharey=True).ravel()
     pairs = [(s, t) for t in TASKS for s in TASKS if s != t]
     for ax, (source, target) in zip(axes, pairs):
-        for label, dirs in (("scratch", cells[SCRATCH].get((target, None), [])),
+        for label, dirs in (("scratch", cells["scratch"].get((target, None), [])),
                             *((a, cells[a].get((target, source), [])) for a in arms)):
             if dirs:
                 curves = [stats.smooth(read_episodes(d)["success"].to_numpy(float), WINDOW) for d in dirs]
@@ -115,20 +116,25 @@ def main() -> None:
                         help="training success of the threshold metric (default: 0.9 x scratch's final level)")
     parser.add_argument("--out", type=Path, default=Path("results/transfer_variant"))
     parser.add_argument("--arm", action="append", default=[], metavar="NAME=EXPERIMENT",
-                        help="a further transfer arm: its runs under <root>/EXPERIMENT (repeatable)")
+                        help="a further transfer arm: its runs under <root>/EXPERIMENT (repeatable; variant=... or "
+                             "paper=... moves a default arm)")
+    parser.add_argument("--drop", action="append", default=[], choices=sorted(ARMS), help="leave a default arm out")
+    parser.add_argument("--scratch", default=SCRATCH, metavar="EXPERIMENT",
+                        help=f"the from-scratch arm's experiment (default {SCRATCH})")
     args = parser.parse_args()
     roots = args.root or [Path("runs/paper")]
-    arms = dict(ARMS)
+    arms = {k: v for k, v in ARMS.items() if k not in args.drop}
     for text in args.arm:
         name, sep, experiment = text.partition("=")
-        if not (sep and name and experiment) or name in (*arms, "scratch"):
-            parser.error(f"--arm {text!r}: give NAME=EXPERIMENT with a new name, e.g. --arm norules=transfer_norules")
+        if not (sep and name and experiment) or name == "scratch":
+            parser.error(f"--arm {text!r}: give NAME=EXPERIMENT, e.g. --arm norules=transfer_norules "
+                         "(the from-scratch arm: --scratch EXPERIMENT)")
         arms[name] = experiment
-    cells = {arm: runs_of(roots, experiment, args.algo) for arm, experiment in {**arms, SCRATCH: SCRATCH}.items()}
+    cells = {arm: runs_of(roots, experiment, args.algo) for arm, experiment in {**arms, "scratch": args.scratch}.items()}
     pairs, lines = [], []
     thresholds = {}
     for target in TASKS:
-        scratch_dirs = cells[SCRATCH].get((target, None), [])
+        scratch_dirs = cells["scratch"].get((target, None), [])
         if not scratch_dirs:
             continue
         final_level = np.mean([stats.asymptotic(read_episodes(d)["success"].to_numpy(float), WINDOW)
@@ -151,7 +157,8 @@ def main() -> None:
             row["threshold"] = threshold
             pairs.append(row)
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"algo": args.algo, "roots": [str(r) for r in roots], "arms": arms, "thresholds": thresholds, "first": FIRST,
+    summary = {"algo": args.algo, "roots": [str(r) for r in roots], "arms": arms, "scratch": args.scratch,
+               "thresholds": thresholds, "first": FIRST,
                "window": WINDOW, "pairs": pairs}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     table = ["| pair | arm | seeds | final success TL vs scratch | final TL - scratch | jumpstart TL - scratch | "

@@ -1,6 +1,6 @@
 """Does the moving average of the weights (algo.average) drive better than the online network it averages?
 
-    python benchmarks/weight_average.py --root runs/paper --experiment tl_vs_scratch_avg [--experiment ...]
+    python benchmarks/weight_average.py [--root runs/paper ...] --experiment tl_vs_scratch_avg [--experiment ...]
         [--out results/weight_average]
 
 A run trained with algo.average plays the final evaluation's fixed scenes twice: with its average (eval.json's
@@ -8,7 +8,7 @@ success_rate) and with its online network (eval.json's online.success_rate), whi
 so the two are the same run's and the comparison is paired. Per experiment and cell (task, source): the seeds,
 each network's mean final success and lowest seed, and the mean of the per-seed differences average - online with
 its 95% percentile-bootstrap interval over seeds (pairs resampled together); then the same over every cell of an
-experiment. Writes <out>/summary.json and summary.md.
+experiment. Several roots are read as one (seeds trained apart). Writes <out>/summary.json and summary.md.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ from trl_torchrl.report import stats
 from trl_torchrl.runs import finished_runs, read_eval
 
 
-def cell_rows(root: Path, experiment: str) -> dict[tuple[str, str | None], list[tuple[int, float, float]]]:
+def cell_rows(roots: list[Path], experiment: str) -> dict[tuple[str, str | None], list[tuple[int, float, float]]]:
     """(task, source) -> [(seed, average success, online success)] of the experiment's averaged runs."""
     cells: dict[tuple[str, str | None], list[tuple[int, float, float]]] = {}
-    for run_dir, meta in finished_runs(root / experiment):
+    for run_dir, meta in (run for root in roots for run in finished_runs(root / experiment)):
         final = read_eval(run_dir)
         if "online" in final:
             cells.setdefault((meta["task"], meta["transfer"]["source"]), []).append(
@@ -44,15 +44,18 @@ def compare(rows: list[tuple[int, float, float]]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--root", type=Path, default=Path("runs/paper"))
+    parser.add_argument("--root", type=Path, action="append", default=None,
+                        help="a runs root (repeatable: the roots' runs are pooled; default runs/paper)")
     parser.add_argument("--experiment", action="append", required=True, help="an experiment directory (repeatable)")
     parser.add_argument("--out", type=Path, default=Path("results/weight_average"))
     args = parser.parse_args()
-    summary, lines = {"root": str(args.root), "experiments": {}}, []
+    roots = args.root or [Path("runs/paper")]
+    summary, lines = {"roots": [str(r) for r in roots], "experiments": {}}, []
     for experiment in args.experiment:
-        cells = cell_rows(args.root, experiment)
+        cells = cell_rows(roots, experiment)
         if not cells:
-            parser.error(f"no finished run with algo.average under {args.root / experiment}: train one with "
+            parser.error(f"no finished run with algo.average under {', '.join(str(r / experiment) for r in roots)}: "
+                         "train one with "
                          "algo.average=0.9995, or name its experiment directory")
         result = {f"{task}" + (f" from {source}" if source else ""): compare(rows)
                   for (task, source), rows in cells.items()}

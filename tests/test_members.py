@@ -355,8 +355,6 @@ def test_bad_member_inputs(tmp_path):
         train(composed(f"runs_dir={tmp_path}", "env.backend=highway", "train.seeds=[0,1]"), tmp_path / "job")
     with pytest.raises(ConfigError, match="more than once"):
         train(composed(f"runs_dir={tmp_path}", "train.seeds=[0,0]", *SMALL), tmp_path / "job")
-    with pytest.raises(ConfigError, match="algo.average keeps .* add env.backend=batched"):
-        train(composed(f"runs_dir={tmp_path}", "env.backend=highway", "algo.average=0.99"), tmp_path / "job")
     with pytest.raises(ConfigError, match=r"algo.average must be in \(0, 1\)"):
         train(composed(f"runs_dir={tmp_path}", "algo.average=1", *SMALL), tmp_path / "job")
 

@@ -61,6 +61,28 @@ def test_stop_and_resume_equals_an_uninterrupted_run(tmp_path):
     assert rows(tmp_path / "split" / "episodes.csv") == rows(tmp_path / "full" / "episodes.csv")
 
 
+def test_weight_average_evaluates_and_resumes_without_changing_training(tmp_path):
+    """algo.average on highway-env: the episodes are those of the run without it, eval.json's `online` is that run's
+    final evaluation, last.pt's qnet is the average (not the online weights), and a stopped run resumes it exactly."""
+    from trl_torchrl import checkpoint
+
+    six = ["train.episodes=6", "env.backend=highway", "train.checkpoint_every=3", "train.eval_every=0"]
+    assert train(tmp_path, "run_name=plain", *six).returncode == 0
+    assert train(tmp_path, "run_name=full", *six, "algo.average=0.9").returncode == 0
+    assert train(tmp_path, "run_name=split", *six[1:], "train.episodes=3", "algo.average=0.9").returncode == 0
+    assert train(tmp_path, "run_name=split", *six, "algo.average=0.9", "train.resume=true").returncode == 0
+    plain = rows(tmp_path / "plain" / "episodes.csv")
+    assert rows(tmp_path / "full" / "episodes.csv") == plain == rows(tmp_path / "split" / "episodes.csv")
+    final, plain_final = (json.loads((tmp_path / d / "eval.json").read_text()) for d in ("full", "plain"))
+    assert final["online"] == {k: plain_final[k] for k in final["online"]} and "online" not in plain_final
+    full, split = (checkpoint.load(tmp_path / d / "checkpoints" / "last.pt") for d in ("full", "split"))
+    averaged = {k.removeprefix("module."): v for k, v in full["average"].items() if k.startswith("module.")}
+    assert averaged.keys() == full["qnet"].keys() and all(torch.equal(full["qnet"][k], v) for k, v in averaged.items())
+    assert any(not torch.equal(full["qnet"][k], v) for k, v in checkpoint.load(
+        tmp_path / "plain" / "checkpoints" / "last.pt")["qnet"].items())
+    assert all(torch.equal(full["qnet"][k], split["qnet"][k]) for k in full["qnet"])
+
+
 def test_wandb_offline_and_tensorboard(tmp_path):
     out = train(tmp_path, "logger=wandb", "run_name=wb")
     assert out.returncode == 0, out.stderr

@@ -11,6 +11,7 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictSequential
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from torchrl.collectors import Collector, MultiAsyncCollector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
@@ -107,6 +108,15 @@ def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.devi
     greedy = make_greedy_policy(qnet, action_spec)
     exploration = build_exploration(cfg, action_spec, expert, device)
     return qnet, greedy, exploration, TensorDictSequential(greedy, exploration)
+
+
+def build_average(cfg: DictConfig, qnet: torch.nn.Module) -> AveragedModel | None:
+    """algo.average's exponential moving average of the Q-net's weights, from its initial weights (None: none)."""
+    if cfg.algo.average is None:
+        return None
+    average = AveragedModel(qnet, multi_avg_fn=get_ema_multi_avg_fn(cfg.algo.average))
+    average.update_parameters(qnet)  # the first update copies: the average starts at the initial weights
+    return average
 
 
 def build_loss(cfg: DictConfig, greedy, env):

@@ -261,9 +261,6 @@ def validate(cfg: Any) -> None:
     if cfg.env.backend == "highway" and cfg.algo.replay != "uniform":
         raise ConfigError("algo.replay=prioritized trains on the batched backend: add env.backend=batched, or drop "
                           "algo.replay")
-    if cfg.env.backend == "highway" and cfg.algo.average is not None:
-        raise ConfigError("algo.average keeps its moving average on the batched backend: add env.backend=batched, "
-                          "or drop algo.average")
     _one_of(cfg.env.collector, ("sync", "async"), "collector", "env.collector")
     if cfg.env.collector == "async" and (cfg.env.backend != "highway" or cfg.env.num_workers < 2):
         raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "

@@ -31,9 +31,9 @@ from torchrl.envs import EnvBase
 from torchrl.objectives import HardUpdate
 
 from trl_torchrl import checkpoint
-from trl_torchrl.builders import (build_buffer, build_collector, build_env, build_expert, build_exploration,
-                                  build_logger, build_loss, build_policy, build_video, check_init, close_logger,
-                                  env_maker, logger_state, resolve_device)
+from trl_torchrl.builders import (build_average, build_buffer, build_collector, build_env, build_expert,
+                                  build_exploration, build_logger, build_loss, build_policy, build_video, check_init,
+                                  close_logger, env_maker, logger_state, resolve_device)
 from trl_torchrl.config import ConfigError, register, scenes, validate
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
@@ -141,6 +141,7 @@ class SingleRun:
     expert_record: dict | None
     eval_env: EnvBase
     greedy: Any
+    eval_greedy: Any  # the greedy policy evaluated: over the weights' average where one is kept (algo.average)
     exploration: Any  # modules.TransferExploration
     learner: Learner
     collector: Any
@@ -153,11 +154,11 @@ class SingleRun:
         return self.meta["transfer"]["source"]
 
     def best_payload(self) -> dict[str, Any]:
-        return {"config": self.meta["config"], "specs": self.specs, "qnet": self.learner.qnet.state_dict(),
+        return {"config": self.meta["config"], "specs": self.specs, "qnet": self.learner.eval_qnet.state_dict(),
                 "expert": self.expert_record}
 
     def save_last(self) -> None:
-        self.checkpointer.save(qnet=self.learner.qnet.state_dict(),
+        self.checkpointer.save(qnet=self.learner.eval_qnet.state_dict(),
                                updater_counter=getattr(self.learner.updater, "counter", 0), counters=dict(self.c),
                                rng=rng_state(), logger=logger_state(self.cfg, self.logger))
 
@@ -174,10 +175,13 @@ def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.
     loss, updater = build_loss(cfg, greedy, env)
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.algo.lr)
     buffer = build_buffer(cfg, device)
+    average = build_average(cfg, qnet)
+    eval_greedy = greedy if average is None else make_greedy_policy(average.module, env.action_spec_unbatched.to(device))
     c, specs = new_counters(), env_specs(eval_env, cfg.env.action)
     source = cfg.transfer.source or (expert_record or {}).get("task")  # an explicit checkpoint names its own task
     meta = run_meta(cfg, source, expert_record, ckpt)
-    ckpts = Checkpointer(run.last, {"loss": loss, "optimizer": optim, "buffer": buffer, "exploration": exploration},
+    components = {"loss": loss, "optimizer": optim, "buffer": buffer, "exploration": exploration}
+    ckpts = Checkpointer(run.last, components if average is None else {**components, "average": average},
                          config=meta["config"], specs=specs, expert=expert_record, started_at=meta["started_at"])
     stream_seed = cfg.seed if ckpt is None else restore_single(cfg, ckpt, ckpts, updater, env, c, workers)
     episode_log = run.start(cfg, meta, c["episodes"] if ckpt is not None else None)
@@ -185,9 +189,10 @@ def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.
     collector = build_collector(cfg, env, policy, workers, stream_seed, device)
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
-    return SingleRun(cfg, run, c, meta, specs, expert_record, eval_env, greedy, exploration,
-                     Learner(qnet, loss, optim, updater, buffer, cfg.algo.grad_clip, None if cfg.algo.lr_end is None
-                             else partial(scheduled_lr, cfg.algo.lr, cfg.algo.lr_end, cfg.algo.lr_decay_updates)),
+    lr = None if cfg.algo.lr_end is None else partial(scheduled_lr, cfg.algo.lr, cfg.algo.lr_end,
+                                                      cfg.algo.lr_decay_updates)
+    return SingleRun(cfg, run, c, meta, specs, expert_record, eval_env, greedy, eval_greedy, exploration,
+                     Learner(qnet, loss, optim, updater, buffer, cfg.algo.grad_clip, lr, average),
                      collector, logger, episode_log, ckpts)
 
 
@@ -212,7 +217,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     c, exploration, learner = s.c, s.exploration, s.learner
     envs = EvalEnvs("highway", cfg.train.eval_backend, partial(env_maker, cfg, EVAL_SEED), s.eval_env,
                     cfg.train.final_eval_workers)
-    evaluator = Evaluator(s.greedy, s.logger, run, s.best_payload, envs, build_video(cfg, EVAL_SEED))
+    evaluator = Evaluator(s.eval_greedy, s.logger, run, s.best_payload, envs, build_video(cfg, EVAL_SEED))
     tracker, speed, bar = EpisodeTracker(c["wall_time"]), Speed(c["frames"], c["updates"]), progress_bar(cfg, c)
     sps = 0.0
     for data in s.collector:
@@ -244,6 +249,8 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     bar.close()
     s.collector.shutdown()  # closes the training env (and its workers) too
     final = final_eval(cfg, evaluator, c, s.source)
+    if learner.average is not None:  # the same run's two final networks, side by side
+        final["online"] = summarize(envs.episodes(s.greedy, cfg.train.final_eval_episodes, final=True))
     s.save_last()
     s.episode_log.close()
     run.finish(s.meta, final, c)

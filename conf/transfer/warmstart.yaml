@@ -4,7 +4,7 @@
 # student already acts as the expert does, epsilon starts at 0.2 instead of 1 (the same decay to 0.05 over
 # algo.exploration.steps); and the network it ends with is the moving average of its weights (algo.average), since a
 # warm-started student can swing into a phase of waiting out the clock and the last weights may be caught in one
-# (results/transfer_variant/). Needs an expert with the student's network, and the batched backend (the average's).
+# (results/transfer_variant/). Needs an expert with the student's network.
 #   python -m trl_torchrl.train task=left transfer=warmstart transfer.source=straight
 defaults:
   - default@transfer

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 import torch
+from torch.optim.swa_utils import AveragedModel
 from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 from torchrl.objectives import DQNLoss
@@ -52,12 +53,20 @@ def replay_batch(data: TensorDictBase, bootstrap_timeouts: bool) -> TensorDictBa
 class Learner:
     """A single run's Q-net, DQN loss, Adam, target updater and replay buffer. `update(n, counters)` takes n gradient
     steps, counting them in `counters["updates"]`, and returns their TD losses and, every MAX_Q_EVERY-th update, the
-    sample's mean max-Q (a second forward pass: a sample of the updates is enough)."""
+    sample's mean max-Q (a second forward pass: a sample of the updates is enough). With an `average`
+    (torch's AveragedModel of the Q-net), each step also updates it."""
 
     def __init__(self, qnet: torch.nn.Module, loss: DQNLoss, optim: torch.optim.Optimizer, updater: TargetNetUpdater,
-                 buffer: ReplayBuffer, grad_clip: float, lr: Callable[[int], float] | None = None) -> None:
+                 buffer: ReplayBuffer, grad_clip: float, lr: Callable[[int], float] | None = None,
+                 average: AveragedModel | None = None) -> None:
         self.qnet, self.loss, self.optim, self.updater, self.buffer = qnet, loss, optim, updater, buffer
         self.grad_clip, self.lr = grad_clip, lr  # lr: update number -> learning rate (None: the optimizer's)
+        self.average = average
+
+    @property
+    def eval_qnet(self) -> torch.nn.Module:
+        """The network evaluated and saved: the average where one is kept."""
+        return self.qnet if self.average is None else self.average.module
 
     def update(self, n: int, counters: dict[str, Any]) -> tuple[list[float], list[float]]:
         losses, max_q = [], []
@@ -66,6 +75,8 @@ class Learner:
                 for group in self.optim.param_groups:
                     group["lr"] = self.lr(counters["updates"] + 1)
             td_loss, sample = dqn_update(self.buffer, self.loss, self.optim, self.updater, self.grad_clip)
+            if self.average is not None:
+                self.average.update_parameters(self.qnet)
             counters["updates"] += 1
             losses.append(td_loss.item())
             if counters["updates"] % MAX_Q_EVERY == 0:

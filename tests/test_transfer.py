@@ -94,6 +94,12 @@ def test_evaluate_builds_the_matrix(expert_runs, tmp_path, capsys):
     for name in ("matrix.csv", "heatmap_no_collision_rate_zero_shot.png", "heatmap_success_rate_transfer.png",
                  "returns_zero_shot.png", "returns_transfer.png"):
         assert (tmp_path / "m" / name).stat().st_size > 0, name
+    best = sorted(expert_runs.glob("straight_*/checkpoints/best.pt"))
+    capsys.readouterr()
+    evaluate.main(["--checkpoint", *map(str, best), "--tasks", "left", "--episodes", "1", "--out", str(tmp_path / "c")])
+    progress = capsys.readouterr().err.splitlines()  # one line per cell as it finishes
+    assert [line.split("]")[0] for line in progress] == ["[1/2", "[2/2"] and "on left: success" in progress[0]
+    assert len(json.loads((tmp_path / "c" / "evaluation.json").read_text())) == 2
     with pytest.raises(SystemExit) as bad:
         evaluate.main(["--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x")])
     assert bad.value.code == 2 and "no checkpoint at" in capsys.readouterr().err

@@ -7,6 +7,7 @@ import argparse
 import csv
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,17 @@ def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
     return written
 
 
+def evaluate_checkpoints(paths: list[str], tasks: list[str], episodes: int) -> list[dict[str, Any]]:
+    """Every checkpoint on every task, one progress line per cell on stderr (a highway-env cell of 300 episodes
+    takes minutes)."""
+    cells, todo, t0 = [], [(p, t) for p in paths for t in tasks], time.perf_counter()
+    for i, (path, task) in enumerate(todo, 1):
+        cells.append(evaluate_checkpoint(path, task, episodes))
+        print(f"[{i}/{len(todo)}] {path} on {task}: success {cells[-1]['success_rate']:.2f} "
+              f"({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr, flush=True)
+    return cells
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m trl_torchrl.evaluate",
@@ -81,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
             if not cells:
                 parser.error(f"no finished runs under {args.matrix}: train some with python -m trl_torchrl.train")
         else:
-            cells = [evaluate_checkpoint(p, t, args.episodes) for p in args.checkpoint for t in args.tasks]
+            cells = evaluate_checkpoints(args.checkpoint, args.tasks, args.episodes)
     except (CheckpointError, ExpertError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)

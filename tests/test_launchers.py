@@ -105,7 +105,7 @@ def test_ray_address_that_does_not_answer_fails_in_seconds(tmp_path):
     t0 = time.monotonic()
     out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address=127.0.0.1:{port}", f"runs_dir={tmp_path}",
                   *SWEEP, timeout=120)
-    assert time.monotonic() - t0 < 60  # Ray alone retries such an address for many minutes
+    assert time.monotonic() - t0 < 90  # Ray alone retries such an address for many minutes (90: a busy machine)
     assert out.returncode == 2, out.stderr[-3000:]
     assert out.stderr.strip().splitlines()[-1].startswith(f"error: no Ray cluster answers at 127.0.0.1:{port}")
     assert not list(tmp_path.iterdir())

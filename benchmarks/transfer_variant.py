@@ -5,7 +5,7 @@
 
 Reads, under the study's root (`python -m trl_torchrl.reproduce` and `+experiment=transfer_variant`; several roots
 are read as one, e.g. further seeds trained apart), per source ->
-target pair (source != target) and seed: the variant's runs (transfer_variant/, transfer=warmstart), the paper's
+target pair (source != target) and seed: the variant's runs (transfer_variant_avg/, transfer=warmstart), the paper's
 three-rule runs (paper_transfer/), any further arm named with --arm (its runs under <root>/EXPERIMENT/; naming
 variant or paper points that arm elsewhere, --drop leaves one out) and the from-scratch runs at the same budget
 (tl_vs_scratch/, or --scratch's). Per pair and arm,
@@ -35,7 +35,7 @@ from trl_torchrl.envs import TASKS
 from trl_torchrl.report import stats
 from trl_torchrl.runs import finished_runs, read_episodes, read_eval
 
-ARMS = {"variant": "transfer_variant", "paper": "paper_transfer"}
+ARMS = {"variant": "transfer_variant_avg", "paper": "paper_transfer"}
 SCRATCH = "tl_vs_scratch"
 FIRST, WINDOW = 50, 100
 COLORS = ("tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")

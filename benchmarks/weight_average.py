@@ -1,7 +1,7 @@
 """Does the moving average of the weights (algo.average) drive better than the online network it averages?
 
     python benchmarks/weight_average.py [--root runs/paper ...] --experiment tl_vs_scratch_avg [--experiment ...]
-        [--out results/weight_average]
+        [--algo dueling] [--out results/weight_average]
 
 A run trained with algo.average plays the final evaluation's fixed scenes twice: with its average (eval.json's
 success_rate) and with its online network (eval.json's online.success_rate), which acted and learned throughout,
@@ -23,12 +23,13 @@ from trl_torchrl.report import stats
 from trl_torchrl.runs import finished_runs, read_eval
 
 
-def cell_rows(roots: list[Path], experiment: str) -> dict[tuple[str, str | None], list[tuple[int, float, float]]]:
-    """(task, source) -> [(seed, average success, online success)] of the experiment's averaged runs."""
+def cell_rows(roots: list[Path], experiment: str, algo: str
+              ) -> dict[tuple[str, str | None], list[tuple[int, float, float]]]:
+    """(task, source) -> [(seed, average success, online success)] of the experiment's averaged runs of `algo`."""
     cells: dict[tuple[str, str | None], list[tuple[int, float, float]]] = {}
     for run_dir, meta in (run for root in roots for run in finished_runs(root / experiment)):
         final = read_eval(run_dir)
-        if "online" in final:
+        if "online" in final and meta["algo"] == algo:
             cells.setdefault((meta["task"], meta["transfer"]["source"]), []).append(
                 (meta["seed"], final["success_rate"], final["online"]["success_rate"]))
     return {cell: sorted(rows) for cell, rows in sorted(cells.items(), key=lambda c: (c[0][0], c[0][1] or ""))}
@@ -47,14 +48,15 @@ def main() -> None:
     parser.add_argument("--root", type=Path, action="append", default=None,
                         help="a runs root (repeatable: the roots' runs are pooled; default runs/paper)")
     parser.add_argument("--experiment", action="append", required=True, help="an experiment directory (repeatable)")
+    parser.add_argument("--algo", default="dueling")
     parser.add_argument("--out", type=Path, default=Path("results/weight_average"))
     args = parser.parse_args()
     roots = args.root or [Path("runs/paper")]
-    summary, lines = {"roots": [str(r) for r in roots], "experiments": {}}, []
+    summary, lines = {"roots": [str(r) for r in roots], "algo": args.algo, "experiments": {}}, []
     for experiment in args.experiment:
-        cells = cell_rows(roots, experiment)
+        cells = cell_rows(roots, experiment, args.algo)
         if not cells:
-            parser.error(f"no finished run with algo.average under {', '.join(str(r / experiment) for r in roots)}: "
+            parser.error(f"no finished {args.algo} run with algo.average under {', '.join(str(r / experiment) for r in roots)}: "
                          "train one with "
                          "algo.average=0.9995, or name its experiment directory")
         result = {f"{task}" + (f" from {source}" if source else ""): compare(rows)

@@ -95,6 +95,8 @@ def test_good_configs_validate(overrides):
     (["env.backend=highway", "algo.replay=prioritized"], "algo.replay=prioritized trains on the batched backend"),
     (["algo.replay=ranked"], "unknown replay 'ranked' for algo.replay: valid values are uniform, prioritized"),
     (["algo.priority_alpha=1.5"], "algo.priority_alpha must be in [0, 1], got 1.5"),
+    (["algo.average=1"], "algo.average must be in (0, 1), got 1.0: e.g. algo.average=null (the default)"),
+    (["algo.lr_end=-1"], "e.g. algo.lr_end=null (the default)"),
 ])
 def test_bad_values_are_one_line_naming_the_field(overrides, message):
     assert message in rejected(*overrides)
@@ -145,6 +147,7 @@ def test_warmstart_is_the_three_rules_from_the_experts_weights():
     rules = ("beta0", "steps", "source", "zoo")
     assert {k: warm.transfer[k] for k in rules} == {k: default.transfer[k] for k in rules}  # eq. 13 unchanged
     assert warm.algo.exploration.eps_init == 0.2 and default.algo.exploration.eps_init == 1.0
+    assert warm.algo.average == 0.9995 and default.algo.average is None  # it ends with its weights' average
     # with another algo too; a command-line epsilon still wins
     assert composed("transfer=warmstart", "algo=dqn").algo.exploration.eps_init == 0.2
     assert composed("transfer=warmstart", "algo.exploration.eps_init=0.3").algo.exploration.eps_init == 0.3

@@ -294,14 +294,16 @@ def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, repla
 def test_weight_average_is_what_evaluates_and_is_saved_while_the_online_net_learns(tmp_path):
     """algo.average changes no step of training (episodes and online network as without it); the final evaluation,
     best.pt and last.pt's qnet are the average's, and eval.json's `online` is the run without it's evaluation."""
-    plain = run_members(tmp_path / "plain", [0], "train.episodes=40")
-    averaged = run_members(tmp_path / "avg", [0], "train.episodes=40", "algo.average=0.9")
+    plain = run_members(tmp_path / "plain", [0], "train.episodes=40", "train.eval_every=0")
+    averaged = run_members(tmp_path / "avg", [0], "train.episodes=40", "train.eval_every=0", "algo.average=0.9")
     name = "left_dueling_scratch_seed0"
     assert rows(tmp_path / "avg" / name / "episodes.csv") == rows(tmp_path / "plain" / name / "episodes.csv")
     a, p = (checkpoint.load(tmp_path / d / name / "checkpoints" / "last.pt") for d in ("avg", "plain"))
     assert torch.equal(a["learner"]["params"], p["learner"]["params"])
     flat = torch.cat([a["qnet"][n].reshape(-1) for n in a["learner"]["names"]])
     assert torch.equal(flat, a["learner"]["average"]) and not torch.equal(flat, a["learner"]["params"])
+    best = checkpoint.load(tmp_path / "avg" / name / "checkpoints" / "best.pt")  # written by the final evaluation
+    assert same_tensors(best["qnet"], a["qnet"]) and best["eval"]["success_rate"] == averaged[0]["success_rate"]
     assert averaged[0]["online"] == {k: v for k, v in plain[0].items() if k in averaged[0]["online"]}
     assert "online" not in plain[0]
 
@@ -355,8 +357,7 @@ def test_bad_member_inputs(tmp_path):
         train(composed(f"runs_dir={tmp_path}", "env.backend=highway", "train.seeds=[0,1]"), tmp_path / "job")
     with pytest.raises(ConfigError, match="more than once"):
         train(composed(f"runs_dir={tmp_path}", "train.seeds=[0,0]", *SMALL), tmp_path / "job")
-    with pytest.raises(ConfigError, match=r"algo.average must be in \(0, 1\)"):
-        train(composed(f"runs_dir={tmp_path}", "algo.average=1", *SMALL), tmp_path / "job")
+
 
 
 def test_member_state_round_trips():

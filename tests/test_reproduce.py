@@ -76,3 +76,6 @@ def test_compacted_csv_is_rewritten_only_when_its_rows_change(tmp_path):
     src.write_text("episode,return\n1,0.5\n")
     reproduce.compact_csv(src, dest)
     assert pd.read_csv(dest)["return"].tolist() == [0.5]
+    dest.write_bytes(b"not gzip")  # a broken copy is written again, not an error
+    reproduce.compact_csv(src, dest)
+    assert pd.read_csv(dest)["return"].tolist() == [0.5]

@@ -114,7 +114,7 @@ def build_average(cfg: DictConfig, qnet: torch.nn.Module) -> AveragedModel | Non
     """algo.average's exponential moving average of the Q-net's weights, from its initial weights (None: none)."""
     if cfg.algo.average is None:
         return None
-    average = AveragedModel(qnet, multi_avg_fn=get_ema_multi_avg_fn(cfg.algo.average))
+    average = AveragedModel(qnet, next(qnet.parameters()).device, multi_avg_fn=get_ema_multi_avg_fn(cfg.algo.average))
     average.update_parameters(qnet)  # the first update copies: the average starts at the initial weights
     return average
 

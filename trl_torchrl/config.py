@@ -205,7 +205,8 @@ def _check_bounds(cfg: Any) -> None:
         value = OmegaConf.select(cfg, key)
         if value is not None and not ok(value):  # None: an optional field left unset
             default = OmegaConf.select(_schema(), key)
-            raise ConfigError(f"{key} must be {bound}, got {value}: e.g. {key}={default} (the default)")
+            example = f"{key}={'null' if default is None else default} (the default)"
+            raise ConfigError(f"{key} must be {bound}, got {value}: e.g. {example}")
     cells = list(cfg.algo.num_cells)
     if not cells or not all(c >= 1 for c in cells):
         raise ConfigError(f"algo.num_cells must be one or more layer widths >= 1, got {cells}: e.g. "

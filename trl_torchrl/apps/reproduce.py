@@ -153,8 +153,12 @@ def compact_csv(src: Path, dest: Path) -> None:
         for row in rows:
             out.writerow([_six_digits(v) for v in row])
     data = text.getvalue().encode()
-    if dest.is_file() and gzip.decompress(dest.read_bytes()) == data:
-        return
+    if dest.is_file():
+        try:
+            if gzip.decompress(dest.read_bytes()) == data:
+                return
+        except (OSError, EOFError):  # not a gzip file, or a cut one: written again below
+            pass
     dest.write_bytes(gzip.compress(data, 9, mtime=0))
 
 

@@ -211,10 +211,11 @@ def test_highway_failure_names_task_and_seed():
 
 
 def test_parallel_worker_failure_is_clear_and_leaves_no_worker():
+    before = set(mp.active_children())  # under pytest-xdist, other tests' processes may still be closing
     env = make_env("left", seed=4, num_workers=2, policy_frequency=0)
     with pytest.raises(RuntimeError, match="a worker of the parallel 'left' env failed"):
         env.rollout(3)
-    assert mp.active_children() == []
+    assert set(mp.active_children()) <= before
 
 
 def test_relative_observation_is_the_absolute_one_minus_the_ego():

@@ -9,7 +9,7 @@ import sys
 import time
 from pathlib import Path
 
-from trl_torchrl.runs import read_run
+from trl_torchrl.runs import finished_runs, read_run
 
 
 def run_grid(jobs: list[list[str]], parallel: int) -> None:
@@ -45,3 +45,14 @@ def write_summary(out: str | Path, rows: list[dict]) -> None:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+
+
+def runs_of(roots: list[Path], experiment: str, algo: str) -> dict[tuple[str, str | None], list[Path]]:
+    """(task, transfer source) -> the finished run directories of `experiment` with `algo` under any of `roots`
+    (read as one: seeds trained apart), by seed."""
+    cells: dict[tuple[str, str | None], list[Path]] = {}
+    found = [run for root in roots for run in finished_runs(root / experiment)]
+    for run_dir, meta in sorted(found, key=lambda r: r[1]["seed"]):
+        if meta["algo"] == algo:
+            cells.setdefault((meta["task"], meta["transfer"]["source"]), []).append(run_dir)
+    return cells

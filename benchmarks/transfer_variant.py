@@ -29,26 +29,17 @@ import json
 from pathlib import Path
 
 import numpy as np
+from _common import runs_of
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS
 from trl_torchrl.report import stats
-from trl_torchrl.runs import finished_runs, read_episodes, read_eval
+from trl_torchrl.runs import read_episodes, read_eval
 
 ARMS = {"variant": "transfer_variant_avg", "paper": "paper_transfer"}
 SCRATCH = "tl_vs_scratch"
 FIRST, WINDOW = 50, 100
 COLORS = ("tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
-
-
-def runs_of(roots: list[Path], experiment: str, algo: str) -> dict[tuple[str, str | None], list[Path]]:
-    """(target, source) -> that cell's run directories under any of `roots`, by seed."""
-    cells: dict[tuple[str, str | None], list[Path]] = {}
-    found = [run for root in roots for run in finished_runs(root / experiment)]
-    for run_dir, meta in sorted(found, key=lambda r: r[1]["seed"]):
-        if meta["algo"] == algo:
-            cells.setdefault((meta["task"], meta["transfer"]["source"]), []).append(run_dir)
-    return cells
 
 
 def measures(run_dirs: list[Path], threshold: float) -> dict[str, list[float]]:

@@ -18,21 +18,19 @@ import json
 from pathlib import Path
 
 import numpy as np
+from _common import runs_of
 
 from trl_torchrl.report import stats
-from trl_torchrl.runs import finished_runs, read_eval
+from trl_torchrl.runs import read_eval
 
 
 def cell_rows(roots: list[Path], experiment: str, algo: str
               ) -> dict[tuple[str, str | None], list[tuple[int, float, float]]]:
     """(task, source) -> [(seed, average success, online success)] of the experiment's averaged runs of `algo`."""
-    cells: dict[tuple[str, str | None], list[tuple[int, float, float]]] = {}
-    for run_dir, meta in (run for root in roots for run in finished_runs(root / experiment)):
-        final = read_eval(run_dir)
-        if "online" in final and meta["algo"] == algo:
-            cells.setdefault((meta["task"], meta["transfer"]["source"]), []).append(
-                (meta["seed"], final["success_rate"], final["online"]["success_rate"]))
-    return {cell: sorted(rows) for cell, rows in sorted(cells.items(), key=lambda c: (c[0][0], c[0][1] or ""))}
+    cells = {cell: [read_eval(d) for d in dirs] for cell, dirs in runs_of(roots, experiment, algo).items()}
+    rows = {cell: [(f["seed"], f["success_rate"], f["online"]["success_rate"]) for f in finals if "online" in f]
+            for cell, finals in cells.items()}
+    return {cell: r for cell, r in sorted(rows.items(), key=lambda c: (c[0][0], c[0][1] or "")) if r}
 
 
 def compare(rows: list[tuple[int, float, float]]) -> dict:

@@ -229,6 +229,53 @@ def test_relative_observation_is_the_absolute_one_minus_the_ego():
     torch.testing.assert_close(rel[1:][present, 1:], (absolute[1:][present, 1:] - ego[1:]).clamp(-1, 1))
 
 
+def test_velocity_change_follows_each_vehicle_across_rows():
+    from tensordict import TensorDict
+
+    from trl_torchrl.envs.transforms import VelocityChange
+
+    def row(x, y, vx, vy):  # metres and m/s -> the observation's normalised units (paper ranges)
+        return [1.0, x / 100, y / 100, vx / 20, vy / 20]
+
+    before = {"ego": (0, 0, 0, -10), "brakes": (20, 5, -8, 0), "turns": (-30, 2, 9, 0), "stands": (3, 40, 0, 0)}
+    now_v = {"ego": (0, -5), "brakes": (-3, 0), "turns": (6, -6), "stands": (0, 0)}
+    now = {k: (x + (vx + now_v[k][0]) / 2, y + (vy + now_v[k][1]) / 2, *now_v[k]) for k, (x, y, vx, vy) in before.items()}
+    prev_rows = [row(*before[k]) for k in ("ego", "brakes", "turns", "stands")] + [[0.0] * 5] * 2
+    order = ("ego", "stands", "turns", "brakes")  # rows sorted anew: the vehicles swap rows
+    now_rows = [row(*now[k]) for k in order] + [row(60, 60, 5, 0)] + [[0.0] * 5]  # one new vehicle, one absent row
+    prev = torch.tensor(prev_rows)
+    prev = torch.cat([prev, torch.full((6, 2), 9.0)], -1)  # the change seen before is not read again
+    t = VelocityChange(step=(0.2, 0.2), radius=0.08)
+    out = t._step(TensorDict({"observation": prev[None]}, [1]), TensorDict({"observation": torch.tensor(now_rows)[None]}, [1]))
+    dv = out["observation"][0, :, 5:] * 20
+    expect = [[now_v[k][0] - before[k][2], now_v[k][1] - before[k][3]] for k in order] + [[0, 0], [0, 0]]
+    torch.testing.assert_close(dv, torch.tensor(expect, dtype=torch.float32), atol=1e-4, rtol=0)
+    torch.testing.assert_close(out["observation"][0, :, :5], torch.tensor(now_rows))
+
+
+@pytest.mark.parametrize("backend", ["highway", "batched"])
+def test_velocity_change_is_the_ego_s_own_and_zero_after_a_reset(backend):
+    size = {"batch_size": 3} if backend == "batched" else {}
+    env = make_env("left", seed=4, backend=backend, duration=4, time_feature=True, velocity_change=True, **size)
+    td = env.rollout(9, always(2), break_when_any_done=False)
+    check_env_specs(env)
+    plain = make_env("left", seed=4, backend=backend, duration=4, time_feature=True, **size)
+    base = plain.rollout(9, always(2), break_when_any_done=False)
+    obs, nxt = td["observation"], td["next", "observation"]
+    assert obs.shape[-2:] == (15, 8)
+    torch.testing.assert_close(obs[..., :5], base["observation"][..., :5])  # the paper's features untouched
+    torch.testing.assert_close(obs[..., 7], base["observation"][..., 5])  # the clock stays the last column
+    torch.testing.assert_close(nxt[..., 0, 5:7], nxt[..., 0, 3:5] - obs[..., 0, 3:5])  # the ego's own change
+    done = td["next", "done"].squeeze(-1)
+    assert done.any() and (~done).any()
+    time_axis = obs.ndim - 3
+    after = obs.unbind(time_axis)[1:]
+    for step, (was_done, seen) in enumerate(zip(done.unbind(time_axis)[:-1], after)):
+        assert (seen[was_done][..., 5:7] == 0).all()  # a fresh scene has no change to show
+        kept = nxt.unbind(time_axis)[step][~was_done]
+        torch.testing.assert_close(seen[~was_done], kept)  # a partial reset leaves the running scenes alone
+
+
 @pytest.mark.parametrize("backend", ["highway", "batched"])
 def test_time_feature_is_the_fraction_of_the_episode_left(backend):
     def run(time_feature):

@@ -6,6 +6,7 @@ import itertools
 import json
 import os
 import shutil
+from collections import Counter
 from datetime import datetime
 from pathlib import Path
 
@@ -404,6 +405,22 @@ def test_recipe_is_read_from_the_config():
     assert recipe_of({"algo": {"encoder": "attention", "bootstrap_timeouts": True}, "env": {"time_feature": True}}
                      ) == "custom"
     assert recipe_of({}) == "custom"
+
+
+def test_runs_with_an_averaged_or_a_wider_view_are_not_pooled_with_the_recipe_s_own(tmp_path):
+    variants = {"plain": {}, "average": {"algo": {"average": 0.9995}},
+                "velocity_change": {"env": {"velocity_change": True}}, "v2": {"env": {"version": "v2"}}}
+    for name, extra in variants.items():
+        for seed in (0, 1):
+            run_dir = tmp_path / name / f"left_dqn_scratch_seed{seed}"
+            _written_run(run_dir, seed, recipe="attention")
+            meta = json.loads((run_dir / "run.json").read_text())
+            for group, keys in extra.items():
+                meta["config"][group].update(keys)
+            (run_dir / "run.json").write_text(json.dumps(meta))
+    runs, _ = load_runs(tmp_path)
+    assert Counter(r.recipe for r in runs) == {"attention": 2, "attention+average": 2,
+                                                "attention+velocity_change": 2, "attention-v2": 2}
 
 
 def _study(root: Path, seeds: int = 4, gap: float = 0.2, paper_gap: float = -0.2, offset: float = 0.0) -> None:

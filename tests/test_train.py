@@ -161,6 +161,20 @@ def test_async_workers_act_on_the_learners_schedule(tmp_path):
     assert all(float(r["frac_random"]) == 0.0 for r in episodes[4:])
 
 
+def test_a_network_that_saw_velocity_changes_is_evaluated_with_them(tmp_path):
+    from trl_torchrl.evaluation import checkpoint_episodes
+
+    out = train(tmp_path, "env.velocity_change=true", "run_name=dv", "train.episodes=2")
+    assert out.returncode == 0, out.stderr[-2000:]
+    last = tmp_path / "dv" / "checkpoints" / "last.pt"
+    weights = torch.load(last, weights_only=False)["qnet"]
+    assert {w.shape[-1] for k, w in weights.items() if k.endswith("embed.0.weight")} == {8}  # 5 + 2 + the clock
+    # the checkpoint's env settings rebuild the env that gives the network its 8 features per row
+    for backend in ("highway", "batched"):
+        episodes, record = checkpoint_episodes(last, "left", 2, backend)
+        assert len(episodes) == 2 and record["task"] == "left"
+
+
 def test_video_of_a_checkpoint_plays_the_env_it_was_trained_on(tmp_path):
     assert train(tmp_path, "env.time_feature=true", "run_name=timed", "train.episodes=2").returncode == 0
     gif = tmp_path / "timed.gif"

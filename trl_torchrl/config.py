@@ -43,6 +43,7 @@ class EnvConfig:
     initial_vehicle_count: int = PAPER_CONFIG["initial_vehicle_count"]  # surrounding vehicles placed at reset
     relative: bool = False  # observe other vehicles' x, y, vx, vy relative to the ego (ego row stays absolute)
     time_feature: bool = False  # observe the fraction of the episode left (a 6th feature; recipe=attention sets it)
+    velocity_change: bool = False  # observe each vehicle's change of velocity since the last decision (2 features)
     extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {vehicles_count: 10}
 
 
@@ -152,6 +153,8 @@ def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
         overrides["observation"] = {**PAPER_CONFIG["observation"], "absolute": False}
     if env_cfg.get("time_feature"):
         overrides["time_feature"] = True  # a make_env switch (TimeLeft), not a highway-env key
+    if env_cfg.get("velocity_change"):
+        overrides["velocity_change"] = True  # a make_env switch (VelocityChange)
     return {**overrides, **env_cfg["extra"]}
 
 

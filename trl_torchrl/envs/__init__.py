@@ -14,7 +14,8 @@ from torchrl.envs import Compose, EnvBase, ParallelEnv, RewardSum, StepCounter, 
 
 from trl_torchrl.envs.highway import ACTIONS, TASKS
 from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_seed, highway_config
-from trl_torchrl.envs.transforms import TimeLeft
+from trl_torchrl.envs.paper import features_range
+from trl_torchrl.envs.transforms import TimeLeft, VelocityChange
 
 KERNELS: tuple[str, ...] = ("auto", "numba", "torch")  # the batched backend's frame loops (`batched/sim.py`)
 
@@ -79,6 +80,7 @@ def make_env(
     batch_size: int = 1,
     kernel: str = "auto",
     time_feature: bool = False,
+    velocity_change: bool = False,
     version: str = "v0",
     **overrides: Any,
 ) -> EnvBase:
@@ -90,7 +92,8 @@ def make_env(
     vehicle on connected lanes; `paper.VERSIONS`), on either backend.
     `num_workers > 1` steps that many scenes in as many processes (batch size `[num_workers]`). The env carries
     `episode_reward` (RewardSum) and `step_count` (StepCounter). `time_feature=True` adds the fraction of the
-    episode left as one more observation feature (`TimeLeft`; not in the paper).
+    episode left as one more observation feature (`TimeLeft`; not in the paper); `velocity_change=True` each vehicle's
+    change of velocity since the previous decision as two more (`VelocityChange`, before the clock's column).
 
     `backend="batched"` steps `batch_size` scenes at once on `device` (`trl_torchrl.envs.batched`, batch size
     `[batch_size]`, finished scenes reset on their own; `kernel=` "numba", "torch" or "auto", the default: numba on
@@ -99,7 +102,7 @@ def make_env(
     base = get_backend(backend).env(task, seed=seed, num_workers=num_workers, device=device, action=action,
                                     render_mode=render_mode, batch_size=batch_size, kernel=kernel, version=version,
                                     **overrides)
-    return TransformedEnv(base, _transforms(task, action, time_feature, overrides))
+    return TransformedEnv(base, _transforms(task, action, time_feature, velocity_change, overrides))
 
 
 def _highway_env(task: str, *, seed: int | None, num_workers: int, device: str | torch.device, action: str,
@@ -173,22 +176,34 @@ def get_backend(name: str) -> Backend:
 
 
 def worker_env_fns(task: str, *, seed: int | None = None, num_workers: int = 2, action: str = "accel",
-                   time_feature: bool = False, **overrides: Any) -> list:
+                   time_feature: bool = False, velocity_change: bool = False, **overrides: Any) -> list:
     """One env factory per worker, for collectors that step each worker on its own (TorchRL's
     `MultiAsyncCollector`): worker i gets the scene stream `worker_seeds(seed, num_workers)[i]`, as in
     `make_env(..., num_workers=num_workers)`, but no worker waits for the others."""
     highway_config(task, action, **overrides)  # fail fast, before any worker starts
-    return [functools.partial(_async_worker_env, task, action, s, time_feature, overrides)
+    return [functools.partial(_async_worker_env, task, action, s, time_feature, velocity_change, overrides)
             for s in worker_seeds(seed, num_workers)]
 
 
-def _async_worker_env(task: str, action: str, seed: int | None, time_feature: bool, overrides: dict) -> EnvBase:
-    return TransformedEnv(_worker_env(task, action, seed, overrides), _transforms(task, action, time_feature, overrides))
+def _async_worker_env(task: str, action: str, seed: int | None, time_feature: bool, velocity_change: bool,
+                      overrides: dict) -> EnvBase:
+    return TransformedEnv(_worker_env(task, action, seed, overrides),
+                          _transforms(task, action, time_feature, velocity_change, overrides))
 
 
-def _transforms(task: str, action: str, time_feature: bool, overrides: dict) -> Compose:
+# A vehicle seen a decision before is matched within this distance of where it was heading (`VelocityChange`):
+# braking at 5 m/s^2 for 1 s ends 2.5 m short of it, and vehicles in a queue stand more than 5 m apart.
+MATCH_RADIUS_M = 4.0
+
+
+def _transforms(task: str, action: str, time_feature: bool, velocity_change: bool, overrides: dict) -> Compose:
     transforms = [StepCounter(), RewardSum()]
+    config = highway_config(task, action, **overrides) if time_feature or velocity_change else {}
+    if velocity_change:
+        (xl, xh), (yl, yh), (vxl, vxh), (vyl, vyh) = features_range(config["observation"]["features_range"])
+        dt = 1.0 / config["policy_frequency"]
+        transforms.insert(0, VelocityChange(step=(dt * (vxh - vxl) / (xh - xl), dt * (vyh - vyl) / (yh - yl)),
+                                            radius=2 * MATCH_RADIUS_M / (xh - xl)))
     if time_feature:
-        config = highway_config(task, action, **overrides)
         transforms.append(TimeLeft(round(config["duration"] * config["policy_frequency"])))
     return Compose(*transforms)

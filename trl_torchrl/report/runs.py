@@ -26,7 +26,7 @@ class Run:
     experiment: str
     episodes: pd.DataFrame  # episodes.csv
     eval: dict[str, Any]  # eval.json: final greedy evaluation
-    recipe: str = "attention"  # recipe_of(config), "-v2" added on intersection-v2: two recipes are never pooled
+    recipe: str = "attention"  # recipe_of(config) and its variant's tag (`_variant_tag`): two recipes are never pooled
     crosseval: dict[str, Any] | None = None  # eval_highway.json: the final network evaluated again in highway-env
 
     @property
@@ -53,11 +53,18 @@ def shown(path: str | Path) -> str:
 DEFAULT_RECIPE = "attention"
 
 
-def _version_tag(config: dict[str, Any]) -> str:
-    """"" for the paper's intersection-v0, else "-<version>": runs on other versions are reported as recipes of their
-    own, never pooled with v0's."""
-    version = config.get("env", {}).get("version", "v0")
-    return "" if version == "v0" else f"-{version}"
+def _variant_tag(config: dict[str, Any]) -> str:
+    """"" for the paper's intersection-v0 and the recipe as its conf/recipe/ file states it; else "-<version>" for
+    another intersection and "+average" / "+velocity_change" for the options that change which weights are evaluated
+    or what the network sees: such runs are reported as recipes of their own, never pooled with the plain recipe's."""
+    env, algo = config.get("env", {}), config.get("algo", {})
+    version = env.get("version", "v0")
+    tag = "" if version == "v0" else f"-{version}"
+    if algo.get("average") is not None:
+        tag += "+average"
+    if env.get("velocity_change"):
+        tag += "+velocity_change"
+    return tag
 
 
 def _budget(config: dict[str, Any]) -> str:
@@ -102,7 +109,7 @@ def load_runs(root: str | Path, experiments: Collection[str] | None = None) -> t
         runs.append(Run(path=run_dir, task=meta["task"], algo=meta["algo"], source=meta["transfer"].get("source"),
                         init=meta["transfer"].get("init", "scratch"), seed=int(meta["seed"]), budget=_budget(config),
                         experiment=experiment, episodes=episodes, eval=final,
-                        recipe=recipe_of(config) + _version_tag(config), crosseval=read_crosseval(run_dir)))
+                        recipe=recipe_of(config) + _variant_tag(config), crosseval=read_crosseval(run_dir)))
     notes += [f"{n} runs of experiment {name or '(none)'}: not one of {', '.join(experiments or ())}, left out"
               for name, n in sorted(others.items())]
     by_experiment: dict[tuple, list[Run]] = defaultdict(list)

@@ -16,6 +16,10 @@ head for an exit drawn anew (their route is what an observation cannot show) and
 drawn anew, and ranks plans by their mean score over the M. It still knows the traffic model and every vehicle's
 position and speed, and replans every second, as an agent does.
 
+`--rank-by-return GAMMA` ranks the plans by their return discounted by GAMMA instead (the paper's reward, which
+also pays for speed): what a Q-learner with that discount maximises, so the success such a planner reaches is what
+that objective asks of the agent.
+
 The scenes are the batched evaluation's (`evaluation.py`, seed EVAL_SEED, one scene per episode). Writes
 <out>/summary.json and summary.csv: per task, success / collision / time-out rates of the planner and of
 always-accelerate on the same scenes.
@@ -44,8 +48,10 @@ def plans(wait: int) -> list[tuple[int, int]]:
     return [(ACCELERATE, 0)] + [(w, k) for w in (BRAKE, IDLE) for k in range(1, wait + 1)]
 
 
-def play_out(planner: Simulator, start: State, family: list[tuple[int, int]], steps: int) -> dict[str, torch.Tensor]:
-    """Outcome of every plan from `start` over `steps` decisions: [plans, scenes] success, crashed, return."""
+def play_out(planner: Simulator, start: State, family: list[tuple[int, int]], steps: int,
+             gamma: float = 1.0) -> dict[str, torch.Tensor]:
+    """Outcome of every plan from `start` over `steps` decisions: [plans, scenes] success, crashed, return (its
+    rewards discounted by `gamma` per decision)."""
     n_plans, n = len(family), start.x.shape[0]
     planner.state = State.cat([start.clone() for _ in family])
     hold = torch.tensor([w for w, _ in family]).repeat_interleave(n)
@@ -56,7 +62,7 @@ def play_out(planner: Simulator, start: State, family: list[tuple[int, int]], st
     for j in range(steps):
         out = planner.step(torch.where(held > j, hold, ACCELERATE))
         live = ~finished
-        ret += torch.where(live, out["reward"].float(), 0.0)
+        ret += torch.where(live, out["reward"].float(), 0.0) * gamma**j
         ended = live & (out["terminated"] | out["truncated"])
         success |= ended & out["success"]
         crashed |= ended & out["crashed"]
@@ -88,12 +94,15 @@ def hypotheses(start: State, m: int, decision: int) -> State:
 
 
 def best_actions(planner: Simulator, start: State, family: list[tuple[int, int]], steps: int, m: int = 0,
-                 decision: int = 0) -> torch.Tensor:
-    """The first action of each scene's best plan from `start` (success first, then no collision, then return);
-    with `m` hypotheses, by the mean score over them."""
+                 decision: int = 0, gamma: float | None = None) -> torch.Tensor:
+    """The first action of each scene's best plan from `start` (success first, then no collision, then return;
+    with `gamma`, by the return discounted by it alone: what a Q-learner maximises); with `m` hypotheses, by the
+    mean score over them."""
     n = start.x.shape[0]
-    outcome = play_out(planner, hypotheses(start, m, decision) if m else start, family, steps)
-    score = 100.0 * outcome["success"] + 10.0 * ~outcome["crashed"] + outcome["return"]
+    outcome = play_out(planner, hypotheses(start, m, decision) if m else start, family, steps,
+                       1.0 if gamma is None else gamma)
+    score = (100.0 * outcome["success"] + 10.0 * ~outcome["crashed"] + outcome["return"] if gamma is None
+             else outcome["return"])
     if m:
         score = score.view(len(family), m, n).mean(1)
     best = score.argmax(0)  # ties go to the earlier plan: accelerate first, then the shortest wait
@@ -101,7 +110,7 @@ def best_actions(planner: Simulator, start: State, family: list[tuple[int, int]]
     return torch.where(k > 0, w, ACCELERATE)
 
 
-def run(task: str, episodes: int, wait: int, m: int = 0) -> dict:
+def run(task: str, episodes: int, wait: int, m: int = 0, gamma: float | None = None) -> dict:
     env = BatchedIntersectionEnv(task, batch_size=episodes, seed=EVAL_SEED)
     env.reset()
     sim, family = env.sim, plans(wait)
@@ -110,9 +119,11 @@ def run(task: str, episodes: int, wait: int, m: int = 0) -> dict:
     base = play_out(planner, sim.state, family[:1], horizon)  # always-accelerate on the same scenes
     finished = torch.zeros(episodes, dtype=torch.bool)
     success, crashed = torch.zeros_like(finished), torch.zeros_like(finished)
+    ret = torch.zeros(episodes)
     t0 = time.perf_counter()
     for t in range(horizon):
-        out = sim.step(best_actions(planner, sim.state, family, horizon - t, m, t))
+        out = sim.step(best_actions(planner, sim.state, family, horizon - t, m, t, gamma))
+        ret += torch.where(finished, 0.0, out["reward"].float())
         ended = ~finished & (out["terminated"] | out["truncated"])
         success |= ended & out["success"]
         crashed |= ended & out["crashed"]
@@ -122,9 +133,10 @@ def run(task: str, episodes: int, wait: int, m: int = 0) -> dict:
     n = float(episodes)
     return {
         "task": task, "episodes": episodes, "plans": len(family), "hypotheses": m,
+        "rank": "success" if gamma is None else f"return (gamma {gamma:g})",
         "wall_s": round(time.perf_counter() - t0, 1),
         "planner_success": float(success.sum()) / n, "planner_collision": float(crashed.sum()) / n,
-        "planner_timeout": float((~success & ~crashed).sum()) / n,
+        "planner_timeout": float((~success & ~crashed).sum()) / n, "planner_return": float(ret.mean()),
         "accelerate_success": float(base["success"].sum()) / n, "accelerate_collision": float(base["crashed"].sum()) / n,
     }
 
@@ -136,15 +148,18 @@ def main() -> None:
     parser.add_argument("--wait", type=int, default=6, help="longest hold of a plan, in decisions")
     parser.add_argument("--hypotheses", type=int, default=0,
                         help="M > 0: rank plans over M futures drawn afresh, not the scene's own (see above)")
+    parser.add_argument("--rank-by-return", type=float, metavar="GAMMA", default=None,
+                        help="rank plans by their return discounted by GAMMA alone (the agent's objective), "
+                             "not by success first")
     parser.add_argument("--out", default="results/oracle")
     args = parser.parse_args()
     torch.set_num_threads(1)
     rows = []
     for task in args.tasks.split(","):
-        rows.append(run(task, args.episodes, args.wait, args.hypotheses))
+        rows.append(run(task, args.episodes, args.wait, args.hypotheses, args.rank_by_return))
         r = rows[-1]
         print(f"{task}: planner success {r['planner_success']:.3f} (collision {r['planner_collision']:.3f}, "
-              f"time-out {r['planner_timeout']:.3f}) vs always-accelerate {r['accelerate_success']:.3f} "
+              f"time-out {r['planner_timeout']:.3f}, return {r['planner_return']:.2f}) vs always-accelerate {r['accelerate_success']:.3f} "
               f"over {r['episodes']} scenes, {r['wall_s']} s", flush=True)
     write_summary(args.out, rows)
 

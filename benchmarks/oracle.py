@@ -22,13 +22,15 @@ that objective asks of the agent.
 
 The scenes are the batched evaluation's (`evaluation.py`, seed EVAL_SEED, one scene per episode). Writes
 <out>/summary.json and summary.csv: per task, success / collision / time-out rates of the planner and of
-always-accelerate on the same scenes.
+always-accelerate on the same scenes; and <out>/<task>_scenes.json, the planner's outcome scene by scene.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
 
 import torch
 from _common import write_summary
@@ -138,6 +140,7 @@ def run(task: str, episodes: int, wait: int, m: int = 0, gamma: float | None = N
         "planner_success": float(success.sum()) / n, "planner_collision": float(crashed.sum()) / n,
         "planner_timeout": float((~success & ~crashed).sum()) / n, "planner_return": float(ret.mean()),
         "accelerate_success": float(base["success"].sum()) / n, "accelerate_collision": float(base["crashed"].sum()) / n,
+        "scene_success": success.int().tolist(), "scene_crashed": crashed.int().tolist(),
     }
 
 
@@ -161,7 +164,10 @@ def main() -> None:
         print(f"{task}: planner success {r['planner_success']:.3f} (collision {r['planner_collision']:.3f}, "
               f"time-out {r['planner_timeout']:.3f}, return {r['planner_return']:.2f}) vs always-accelerate {r['accelerate_success']:.3f} "
               f"over {r['episodes']} scenes, {r['wall_s']} s", flush=True)
+    scenes = {r["task"]: {k: r.pop(k) for k in ("scene_success", "scene_crashed")} for r in rows}
     write_summary(args.out, rows)
+    for task, outcome in scenes.items():  # scene by scene, for comparisons with agents on the same scenes
+        (Path(args.out) / f"{task}_scenes.json").write_text(json.dumps(outcome) + "\n")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,101 @@
+"""Do the seeds of one recipe fail on the same scenes? Each network, and the mean of their Q-values as one policy.
+
+    python benchmarks/ensemble.py --task left --episodes 300 --out results/ceiling/ensemble \
+        runs/ceiling/average_k10/left_dueling_scratch_seed{0..9}/checkpoints/last.pt
+
+Every network plays the same first `--episodes` fixed batched evaluation scenes greedily (`evaluation.py`), then a
+policy that takes the action of the highest mean Q-value over all of them. If the seeds' failures were independent
+draws, the mean of ten estimates would fail less often than any one; if the seeds fail on the same scenes, it does
+not. Writes <out>/<task>.json: per network success, the ensemble's, and how many networks fail each scene; with
+`--planner`, how those scenes fare under the planner (`benchmarks/oracle.py`, the same scenes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+
+from trl_torchrl import checkpoint
+from trl_torchrl.config import env_overrides_from
+from trl_torchrl.envs import make_env
+from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
+from trl_torchrl.transfer import load_expert
+
+
+class MeanQ(TensorDictModuleBase):
+    """Greedy in the mean of the networks' action values."""
+
+    in_keys, out_keys = ["observation"], ["action"]
+
+    def __init__(self, policies: list) -> None:
+        super().__init__()
+        self.qnets = [p[0] for p in policies]  # make_greedy_policy: the Q-net, then the argmax
+
+    def forward(self, td):
+        values = torch.stack([q(td.clone())["action_value"] for q in self.qnets]).mean(0)
+        return td.set("action", values.argmax(-1))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoints", nargs="+")
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument("--planner", help="a planner's outcomes on the same scenes (benchmarks/oracle.py's "
+                        "<task>_scenes.json), to set beside the scenes the networks fail")
+    parser.add_argument("--out", default="results/ceiling/ensemble")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
+
+    def scenes():
+        return make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes,
+                        **env_overrides_from(env_cfg))
+
+    policies = [load_expert(p, scenes(), env_cfg["action"], torch.device("cpu"))[0] for p in args.checkpoints]
+    per_net = [[int(e["success"]) for e in run_episodes(scenes(), p, args.episodes)] for p in policies]
+    mean_q = run_episodes(scenes(), MeanQ(policies), args.episodes)
+    n = len(per_net)
+    fails = 1 - torch.tensor(per_net)  # [networks, scenes]
+
+    def share_in_common(f: torch.Tensor) -> float:  # of all failures, the share in scenes most networks fail
+        by = f.sum(0)
+        return float(by[by > n / 2].sum() / by.sum().clamp(min=1))
+
+    gen = torch.Generator().manual_seed(0)
+    # the null: each network keeps its own failure rate, but on scenes drawn independently of the others'
+    independent = sum(share_in_common(torch.stack([r[torch.randperm(len(r), generator=gen)] for r in fails]))
+                      for _ in range(200)) / 200
+    failed_by = fails.sum(0).tolist()
+    out = {
+        "task": args.task, "episodes": args.episodes, "networks": args.checkpoints,
+        "network_success": [sum(s) / args.episodes for s in per_net],
+        "network_success_mean": sum(map(sum, per_net)) / (n * args.episodes),
+        "mean_q_success": summarize(mean_q)["success_rate"], "mean_q": summarize(mean_q),
+        "scenes_failed_by_k_networks": {k: failed_by.count(k) for k in range(n + 1)},
+        "failures_in_scenes_most_fail": share_in_common(fails),
+        "failures_in_scenes_most_fail_if_independent": independent,
+    }
+    if args.planner:
+        planner = torch.tensor(json.loads(Path(args.planner).read_text())["scene_success"][: args.episodes])
+        common = fails.sum(0) > n / 2
+        out["planner"] = args.planner
+        out["planner_success"] = float(planner.float().mean())
+        out["scenes_most_networks_fail"] = int(common.sum())
+        out["of_those_the_planner_solves"] = int((common & (planner == 1)).sum())
+        out["scenes_the_planner_fails"] = int((planner == 0).sum())
+        out["of_those_most_networks_fail"] = int((common & (planner == 0)).sum())
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    path = Path(args.out) / f"{args.task}.json"
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"{args.task}: networks {out['network_success_mean']:.3f} on average, their mean Q {out['mean_q_success']:.3f}; "
+          f"failures in scenes most networks fail: {out['failures_in_scenes_most_fail']:.2f} (independent: "
+          f"{independent:.2f}) -> {path}")
+
+
+if __name__ == "__main__":
+    main()

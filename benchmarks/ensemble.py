@@ -1,19 +1,21 @@
 """Do the seeds of one recipe fail on the same scenes? Each network, and the mean of their Q-values as one policy.
 
     python benchmarks/ensemble.py --task left --episodes 300 --out results/ceiling/ensemble \
+        --planner results/oracle/left_scenes.json results/oracle/fair_m8/left_scenes.json \
         runs/ceiling/average_k10/left_dueling_scratch_seed{0..9}/checkpoints/last.pt
 
 Every network plays the same first `--episodes` fixed batched evaluation scenes greedily (`evaluation.py`), then a
 policy that takes the action of the highest mean Q-value over all of them. If the seeds' failures were independent
 draws, the mean of ten estimates would fail less often than any one; if the seeds fail on the same scenes, it does
 not. Writes <out>/<task>.json: per network success, the ensemble's, and how many networks fail each scene; with
-`--planner`, how those scenes fare under the planner (`benchmarks/oracle.py`, the same scenes).
+`--planner`, how those scenes fare under each planner (`benchmarks/oracle.py`, the same scenes).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from collections import Counter
 from pathlib import Path
 
 import torch
@@ -45,8 +47,8 @@ def main() -> None:
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--task", required=True)
     parser.add_argument("--episodes", type=int, default=300)
-    parser.add_argument("--planner", help="a planner's outcomes on the same scenes (benchmarks/oracle.py's "
-                        "<task>_scenes.json), to set beside the scenes the networks fail")
+    parser.add_argument("--planner", nargs="+", default=[], help="planners' outcomes on the same scenes "
+                        "(benchmarks/oracle.py's <task>_scenes.json), to set beside the scenes the networks fail")
     parser.add_argument("--out", default="results/ceiling/ensemble")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -80,15 +82,18 @@ def main() -> None:
         "failures_in_scenes_most_fail": share_in_common(fails),
         "failures_in_scenes_most_fail_if_independent": independent,
     }
-    if args.planner:
-        planner = torch.tensor(json.loads(Path(args.planner).read_text())["scene_success"][: args.episodes])
-        common = fails.sum(0) > n / 2
-        out["planner"] = args.planner
-        out["planner_success"] = float(planner.float().mean())
-        out["scenes_most_networks_fail"] = int(common.sum())
-        out["of_those_the_planner_solves"] = int((common & (planner == 1)).sum())
-        out["scenes_the_planner_fails"] = int((planner == 0).sum())
-        out["of_those_most_networks_fail"] = int((common & (planner == 0)).sum())
+    common = fails.sum(0) > n / 2
+    out["scene_failed_by"] = failed_by  # per scene, how many networks fail it: any other cross-tabulation
+    out["scenes_most_networks_fail"] = int(common.sum())
+    solved = {path: torch.tensor(json.loads(Path(path).read_text())["scene_success"][: args.episodes]) == 1
+              for path in args.planner}
+    out["planners"] = {path: {"success": float(s.float().mean()), "of_the_scenes_most_networks_fail_solves":
+                              int((common & s).sum()), "fails": int((~s).sum()),
+                              "of_those_most_networks_fail": int((common & ~s).sum())} for path, s in solved.items()}
+    # the scenes most networks fail, by which planners solve them
+    by_solvers = Counter(tuple(p for p, s in solved.items() if s[i]) for i in range(args.episodes) if common[i])
+    out["scenes_most_networks_fail_by_planners_solving"] = [{"solved_by": list(k), "scenes": v}
+                                                             for k, v in sorted(by_solvers.items())]
     Path(args.out).mkdir(parents=True, exist_ok=True)
     path = Path(args.out) / f"{args.task}.json"
     path.write_text(json.dumps(out, indent=1) + "\n")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-from collections import Counter
 from pathlib import Path
 
 import torch
@@ -59,7 +58,9 @@ def main() -> None:
                         **env_overrides_from(env_cfg))
 
     policies = [load_expert(p, scenes(), env_cfg["action"], torch.device("cpu"))[0] for p in args.checkpoints]
-    per_net = [[int(e["success"]) for e in run_episodes(scenes(), p, args.episodes)] for p in policies]
+    played = [run_episodes(scenes(), p, args.episodes) for p in policies]
+    per_net = [[e["success"] for e in eps] for eps in played]
+    crashes = torch.tensor([[e["crashed"] for e in eps] for eps in played])  # [networks, scenes]
     mean_q = run_episodes(scenes(), MeanQ(policies), args.episodes)
     n = len(per_net)
     fails = 1 - torch.tensor(per_net)  # [networks, scenes]
@@ -84,16 +85,21 @@ def main() -> None:
     }
     common = fails.sum(0) > n / 2
     out["scene_failed_by"] = failed_by  # per scene, how many networks fail it: any other cross-tabulation
+    out["scene_crashed_by"] = crashes.sum(0).tolist()  # and how many of those failures are collisions
     out["scenes_most_networks_fail"] = int(common.sum())
     solved = {path: torch.tensor(json.loads(Path(path).read_text())["scene_success"][: args.episodes]) == 1
               for path in args.planner}
     out["planners"] = {path: {"success": float(s.float().mean()), "of_the_scenes_most_networks_fail_solves":
                               int((common & s).sum()), "fails": int((~s).sum()),
                               "of_those_most_networks_fail": int((common & ~s).sum())} for path, s in solved.items()}
-    # the scenes most networks fail, by which planners solve them
-    by_solvers = Counter(tuple(p for p, s in solved.items() if s[i]) for i in range(args.episodes) if common[i])
-    out["scenes_most_networks_fail_by_planners_solving"] = [{"solved_by": list(k), "scenes": v}
-                                                             for k, v in sorted(by_solvers.items())]
+    # the scenes most networks fail, by which planners solve them; and how the networks fail there
+    groups: dict[tuple, list[int]] = {}
+    for i in range(args.episodes):
+        if common[i]:
+            groups.setdefault(tuple(p for p, s in solved.items() if s[i]), []).append(i)
+    out["scenes_most_networks_fail_by_planners_solving"] = [
+        {"solved_by": list(k), "scenes": len(v), "network_failures": int(fails[:, v].sum()),
+         "of_which_collisions": int(crashes[:, v].sum())} for k, v in sorted(groups.items())]
     Path(args.out).mkdir(parents=True, exist_ok=True)
     path = Path(args.out) / f"{args.task}.json"
     path.write_text(json.dumps(out, indent=1) + "\n")

@@ -1,7 +1,7 @@
 """Do the seeds of one recipe fail on the same scenes? Each network, and the mean of their Q-values as one policy.
 
     python benchmarks/ensemble.py --task left --episodes 300 --out results/ceiling/ensemble \
-        --planner results/oracle/left_scenes.json results/oracle/fair_m8/left_scenes.json \
+        --planner results/oracle/left_scenes.json --planner results/oracle/fair_m8/left_scenes.json \
         runs/ceiling/average_k10/left_dueling_scratch_seed{0..9}/checkpoints/last.pt
 
 Every network plays the same first `--episodes` fixed batched evaluation scenes greedily (`evaluation.py`), then a
@@ -46,11 +46,18 @@ def main() -> None:
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--task", required=True)
     parser.add_argument("--episodes", type=int, default=300)
-    parser.add_argument("--planner", nargs="+", default=[], help="planners' outcomes on the same scenes "
-                        "(benchmarks/oracle.py's <task>_scenes.json), to set beside the scenes the networks fail")
+    parser.add_argument("--planner", action="append", default=[], help="a planner's outcomes on the same scenes "
+                        "(benchmarks/oracle.py's <task>_scenes.json), to set beside the scenes the networks fail; "
+                        "repeat it for several")
     parser.add_argument("--out", default="results/ceiling/ensemble")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    solved = {path: torch.tensor(json.loads(Path(path).read_text())["scene_success"][: args.episodes]) == 1
+              for path in args.planner}
+    for path, s in solved.items():
+        if len(s) < args.episodes:
+            parser.error(f"{path} has {len(s)} scenes, fewer than --episodes {args.episodes}: run oracle.py with "
+                         f"--episodes {args.episodes} or lower --episodes")
     env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
 
     def scenes():
@@ -87,8 +94,6 @@ def main() -> None:
     out["scene_failed_by"] = failed_by  # per scene, how many networks fail it: any other cross-tabulation
     out["scene_crashed_by"] = crashes.sum(0).tolist()  # and how many of those failures are collisions
     out["scenes_most_networks_fail"] = int(common.sum())
-    solved = {path: torch.tensor(json.loads(Path(path).read_text())["scene_success"][: args.episodes]) == 1
-              for path in args.planner}
     out["planners"] = {path: {"success": float(s.float().mean()), "of_the_scenes_most_networks_fail_solves":
                               int((common & s).sum()), "fails": int((~s).sum()),
                               "of_those_most_networks_fail": int((common & ~s).sum())} for path, s in solved.items()}

@@ -7,8 +7,9 @@
 Every network plays the same first `--episodes` fixed batched evaluation scenes greedily (`evaluation.py`), then a
 policy that takes the action of the highest mean Q-value over all of them. If the seeds' failures were independent
 draws, the mean of ten estimates would fail less often than any one; if the seeds fail on the same scenes, it does
-not. Writes <out>/<task>.json: per network success, the ensemble's, and how many networks fail each scene; with
-`--planner`, how those scenes fare under each planner (`benchmarks/oracle.py`, the same scenes).
+not. Writes <out>/<task>.json: per network success, the ensemble's, how many networks fail each scene and where
+the ego was at its last decision before each collision; with `--planner`, how those scenes fare under each planner
+(`benchmarks/oracle.py`, the same scenes).
 """
 
 from __future__ import annotations
@@ -19,12 +20,35 @@ from pathlib import Path
 
 import torch
 from tensordict.nn import TensorDictModuleBase
+from transfer_agreement import PLACES, place_of_ego
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import make_env
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.transfer import load_expert
+
+
+class Placed(TensorDictModuleBase):
+    """A policy that notes, at every decision, where each scene's ego is (`place_of_ego`)."""
+
+    in_keys, out_keys = ["observation"], ["action"]
+
+    def __init__(self, policy, env) -> None:
+        super().__init__()
+        self.policy, self.sim, self.places = policy, env.base_env.sim, []
+
+    def forward(self, td):
+        self.places.append(place_of_ego(self.sim.state))
+        return self.policy(td)
+
+
+def play(policy, env, episodes: int) -> tuple[list[dict], torch.Tensor]:
+    """run_episodes' records, and per scene where the ego was at its last decision (before / in / after the junction)."""
+    placed = Placed(policy, env)
+    records = run_episodes(env, placed, episodes)
+    places = torch.stack(placed.places)  # [decisions, scenes]
+    return records, places.gather(0, torch.tensor([e["length"] - 1 for e in records])[None]).squeeze(0)
 
 
 class MeanQ(TensorDictModuleBase):
@@ -65,9 +89,10 @@ def main() -> None:
                         **env_overrides_from(env_cfg))
 
     policies = [load_expert(p, scenes(), env_cfg["action"], torch.device("cpu"))[0] for p in args.checkpoints]
-    played = [run_episodes(scenes(), p, args.episodes) for p in policies]
-    per_net = [[e["success"] for e in eps] for eps in played]
-    crashes = torch.tensor([[e["crashed"] for e in eps] for eps in played])  # [networks, scenes]
+    played = [play(p, scenes(), args.episodes) for p in policies]
+    per_net = [[e["success"] for e in eps] for eps, _ in played]
+    crashes = torch.tensor([[e["crashed"] for e in eps] for eps, _ in played])  # [networks, scenes]
+    last_place = torch.stack([places for _, places in played])  # [networks, scenes]
     mean_q = run_episodes(scenes(), MeanQ(policies), args.episodes)
     n = len(per_net)
     fails = 1 - torch.tensor(per_net)  # [networks, scenes]
@@ -97,6 +122,12 @@ def main() -> None:
     out["planners"] = {path: {"success": float(s.float().mean()), "of_the_scenes_most_networks_fail_solves":
                               int((common & s).sum()), "fails": int((~s).sum()),
                               "of_those_most_networks_fail": int((common & ~s).sum())} for path, s in solved.items()}
+
+    def collisions_by_place(scenes_: list[int]) -> dict[str, int]:  # where the ego was a decision before it collided
+        hit = crashes[:, scenes_] == 1
+        return {name: int((hit & (last_place[:, scenes_] == i)).sum()) for i, name in enumerate(PLACES)}
+
+    out["collisions_by_last_place"] = collisions_by_place(list(range(args.episodes)))
     # the scenes most networks fail, by which planners solve them; and how the networks fail there
     groups: dict[tuple, list[int]] = {}
     for i in range(args.episodes):
@@ -104,7 +135,8 @@ def main() -> None:
             groups.setdefault(tuple(p for p, s in solved.items() if s[i]), []).append(i)
     out["scenes_most_networks_fail_by_planners_solving"] = [
         {"solved_by": list(k), "scenes": len(v), "network_failures": int(fails[:, v].sum()),
-         "of_which_collisions": int(crashes[:, v].sum())} for k, v in sorted(groups.items())]
+         "of_which_collisions": int(crashes[:, v].sum()), "collisions_by_last_place": collisions_by_place(v)}
+        for k, v in sorted(groups.items())]
     Path(args.out).mkdir(parents=True, exist_ok=True)
     path = Path(args.out) / f"{args.task}.json"
     path.write_text(json.dumps(out, indent=1) + "\n")

@@ -84,16 +84,15 @@ def main() -> None:
                          f"--episodes {args.episodes} or lower --episodes")
     env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
 
-    def scenes():
-        return make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes,
-                        **env_overrides_from(env_cfg))
-
-    policies = [load_expert(p, scenes(), env_cfg["action"], torch.device("cpu"))[0] for p in args.checkpoints]
-    played = [play(p, scenes(), args.episodes) for p in policies]
+    # one env for every policy: run_episodes seeds it back to the first scene each time
+    env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes, **env_overrides_from(env_cfg))
+    policies = [load_expert(p, env, env_cfg["action"], torch.device("cpu"))[0] for p in args.checkpoints]
+    played = [play(p, env, args.episodes) for p in policies]
     per_net = [[e["success"] for e in eps] for eps, _ in played]
     crashes = torch.tensor([[e["crashed"] for e in eps] for eps, _ in played])  # [networks, scenes]
     last_place = torch.stack([places for _, places in played])  # [networks, scenes]
-    mean_q = run_episodes(scenes(), MeanQ(policies), args.episodes)
+    mean_q = run_episodes(env, MeanQ(policies), args.episodes)
+    env.close()
     n = len(per_net)
     fails = 1 - torch.tensor(per_net)  # [networks, scenes]
 

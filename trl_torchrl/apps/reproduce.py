@@ -191,7 +191,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="where the study's runs go")
     parser.add_argument("--out", type=Path, default=None, help="report directory (default results/paper[_scaleS])")
     parser.add_argument("--crosseval-seeds", type=seed_list, default=[0, 1, 2], help="IV.A seeds cross-evaluated")
-    parser.add_argument("--crosseval-episodes", type=int, default=200, help="highway-env scenes per cross-evaluation")
+    parser.add_argument("--crosseval-episodes", type=int, default=400,
+                        help="highway-env scenes per cross-evaluation (at 200 the pooled interval is too wide for +-0.03)")
     parser.add_argument("--crosseval-batched-episodes", type=int, default=2000,
                         help="batched scenes per cross-evaluation (cheap: they narrow the difference's interval)")
     parser.add_argument("--publish-zoo", action="store_true",

@@ -17,13 +17,15 @@ from trl_torchrl import checkpoint
 from trl_torchrl import train as train_module
 from trl_torchrl.builders import build_buffer, build_env, build_loss, build_policy
 from trl_torchrl.config import ConfigError
+from trl_torchrl.evaluation import checkpoint_episodes, summarize
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.stacked import StackedDQN, UpdateConfig
 from trl_torchrl.learn.update import scheduled_lr
 from trl_torchrl.modules import make_qnet
 from trl_torchrl.modules.stacked import functional_qnet, member_state, stack_qnets
-from trl_torchrl.runs import read_eval
+from trl_torchrl.runs import ExpertError, read_eval
 from trl_torchrl.train import train
+from trl_torchrl.transfer import online_weights
 
 # 8 scenes per member, 5 s episodes: a few dozen episodes in seconds
 SMALL = ["env.backend=batched", "env.batch_size=8", "env.duration=5", "train.episodes=24", "algo.warmup_steps=16",
@@ -306,6 +308,16 @@ def test_weight_average_is_what_evaluates_and_is_saved_while_the_online_net_lear
     assert same_tensors(best["qnet"], a["qnet"]) and best["eval"]["success_rate"] == averaged[0]["success_rate"]
     assert averaged[0]["online"] == {k: v for k, v in plain[0].items() if k in averaged[0]["online"]}
     assert "online" not in plain[0]
+    # `evaluate --online` plays last.pt's online network: the final evaluation's `online`, on the same scenes
+    last = tmp_path / "avg" / name / "checkpoints" / "last.pt"
+    online = summarize(checkpoint_episodes(last, "left", 4, "batched", online=True)[0])
+    assert online == {k: v for k, v in averaged[0]["online"].items() if k in online}
+    assert summarize(checkpoint_episodes(last, "left", 4, "batched")[0])["success_rate"] == averaged[0]["success_rate"]
+    assert same_tensors(a["qnet_online"], p["qnet"])  # training is that of the run without the average
+    legacy = {k: v for k, v in a.items() if k != "qnet_online"}  # a last.pt from before qnet_online was saved
+    assert same_tensors(online_weights(legacy, last), p["qnet"])
+    with pytest.raises(ExpertError, match="drop --online"):
+        checkpoint_episodes(tmp_path / "plain" / name / "checkpoints" / "last.pt", "left", 4, "batched", online=True)
 
 
 def test_weight_average_is_the_exponential_moving_average_of_the_updates():

@@ -81,6 +81,8 @@ def test_weight_average_evaluates_and_resumes_without_changing_training(tmp_path
     assert any(not torch.equal(full["qnet"][k], v) for k, v in checkpoint.load(
         tmp_path / "plain" / "checkpoints" / "last.pt")["qnet"].items())
     assert all(torch.equal(full["qnet"][k], split["qnet"][k]) for k in full["qnet"])
+    plain_qnet = checkpoint.load(tmp_path / "plain" / "checkpoints" / "last.pt")["qnet"]
+    assert all(torch.equal(full["qnet_online"][k], v) for k, v in plain_qnet.items())  # what evaluate --online plays
 
 
 def test_wandb_offline_and_tensorboard(tmp_path):

@@ -103,6 +103,12 @@ def test_evaluate_builds_the_matrix(expert_runs, tmp_path, capsys):
     with pytest.raises(SystemExit) as bad:
         evaluate.main(["--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x")])
     assert bad.value.code == 2 and "no checkpoint at" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as bad:  # best.pt of a run without algo.average: its qnet is the online network
+        evaluate.main(["--checkpoint", str(best[0]), "--online", "--tasks", "left", "--out", str(tmp_path / "x")])
+    assert bad.value.code == 2 and "drop --online" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as bad:
+        evaluate.main(["--zoo", "--online"])
+    assert bad.value.code == 2 and "give --checkpoint" in capsys.readouterr().err
 
 
 def test_lookup_skips_transfer_trained_runs(expert_runs, tmp_path):

@@ -134,25 +134,27 @@ def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:
 
 
 # -- checkpoints on tasks, and the source x target matrix ------------------------------------------------------
-def checkpoint_episodes(path: str | Path, task: str, episodes: int, backend: str = "highway"
+def checkpoint_episodes(path: str | Path, task: str, episodes: int, backend: str = "highway", online: bool = False
                         ) -> tuple[list[dict[str, float]], dict[str, Any]]:
     """Greedy episodes of the network in checkpoint `path` on `task`, in the env settings it was trained with, on
-    `backend` (the batched one plays them all at once), and the network's record."""
+    `backend` (the batched one plays them all at once), and the network's record; `online`: an `algo.average` run's
+    online network instead of its average."""
     env_cfg = checkpoint.load(path)["config"]["env"]
     size = {"batch_size": episodes} if backend == "batched" else {}
     env = make_env(task, seed=EVAL_SEED, action=env_cfg["action"], backend=backend, **size,
                    **env_overrides_from(env_cfg))
-    policy, record = load_expert(path, env, env_cfg["action"], torch.device("cpu"))
+    policy, record = load_expert(path, env, env_cfg["action"], torch.device("cpu"), online)
     results = run_episodes(env, policy, episodes)
     env.close()
     return results, record
 
 
-def evaluate_checkpoint(path: str | Path, task: str, episodes: int) -> dict[str, Any]:
+def evaluate_checkpoint(path: str | Path, task: str, episodes: int, online: bool = False, backend: str = "highway"
+                        ) -> dict[str, Any]:
     """Greedy metrics of the network in checkpoint `path` on `task` (same env settings it was trained with)."""
-    results, record = checkpoint_episodes(path, task, episodes)
+    results, record = checkpoint_episodes(path, task, episodes, backend, online)
     return {"checkpoint": str(path), "trained_on": record["task"], "algo": record["algo"], "task": task,
-            **summarize(results)}
+            "backend": backend, "weights": "online" if online else "saved", **summarize(results)}
 
 
 def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:

@@ -158,7 +158,8 @@ class SingleRun:
                 "expert": self.expert_record}
 
     def save_last(self) -> None:
-        self.checkpointer.save(qnet=self.learner.eval_qnet.state_dict(),
+        online = {} if self.learner.average is None else {"qnet_online": self.learner.qnet.state_dict()}
+        self.checkpointer.save(qnet=self.learner.eval_qnet.state_dict(), **online,
                                updater_counter=getattr(self.learner.updater, "counter", 0), counters=dict(self.c),
                                rng=rng_state(), logger=logger_state(self.cfg, self.logger))
 
@@ -398,7 +399,8 @@ class MemberJob:
         return summarize(self.envs.episodes(self.greedy, n, final=True))
 
     def last_payload(self, m: Member) -> dict[str, Any]:
-        return {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]),
+        online = {} if self.learner.average is None else {"qnet_online": member_state(self.learner.params, m.k)}
+        return {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]), **online,
                 "learner": self.learner.member_state_dict(m.k), "replay": self.replay.member_state_dict(m.k),
                 "exploration": self.explore[m.k].state_dict(), "explore_rng": self.gens[m.k][0].get_state(),
                 "counters": dict(m.c), "logger": logger_state(self.cfg, m.logger), "started_at": m.meta["started_at"],

@@ -28,9 +28,22 @@ def env_specs(env: EnvBase, action: str) -> dict[str, Any]:
     return {"observation_shape": list(obs_shape), "n_actions": int(env.action_spec.space.n), "action": action}
 
 
-def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.device
+def online_weights(ckpt: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
+    """The online network of an `algo.average` run, whose `qnet` is the weights' moving average."""
+    if "qnet_online" in ckpt:
+        return ckpt["qnet_online"]
+    learner = ckpt.get("learner", {})
+    if "average" not in learner:  # a stacked-learner last.pt from before `qnet_online` still holds them, flat
+        raise ExpertError(f"{path} holds no online network beside its qnet (only an algo.average run's last.pt does; "
+                          "elsewhere the qnet is the online network): drop --online")
+    sizes = [ckpt["qnet"][n].numel() for n in learner["names"]]
+    return {n: t.view_as(ckpt["qnet"][n]) for n, t in zip(learner["names"], learner["params"].split(sizes))}
+
+
+def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.device, online: bool = False
                 ) -> tuple[TensorDictSequential, dict[str, Any]]:
-    """The expert's frozen greedy policy and its record (path, hash, algo, task, net config)."""
+    """The expert's frozen greedy policy and its record (path, hash, algo, task, net config); `online`: the online
+    network of an `algo.average` run instead of its saved average."""
     path = Path(path)
     ckpt = checkpoint.load(path, map_location=device)
     if "qnet" not in ckpt or "specs" not in ckpt:
@@ -44,7 +57,7 @@ def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.devic
     encoder = algo_cfg.get("encoder", "mlp")  # checkpoints from before the option are MLPs
     qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"], encoder,
                      algo_cfg.get("embed", 64), algo_cfg.get("heads", 2))  # older checkpoints: the defaults
-    qnet.load_state_dict(ckpt["qnet"])
+    qnet.load_state_dict(online_weights(ckpt, path) if online else ckpt["qnet"])
     qnet.to(device)
     policy = make_greedy_policy(qnet, env.action_spec_unbatched.to(device))  # any batch of scenes
     policy.requires_grad_(False)

@@ -51,12 +51,13 @@ def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
     return written
 
 
-def evaluate_checkpoints(paths: list[str], tasks: list[str], episodes: int) -> list[dict[str, Any]]:
+def evaluate_checkpoints(paths: list[str], tasks: list[str], episodes: int, online: bool = False,
+                         backend: str = "highway") -> list[dict[str, Any]]:
     """Every checkpoint on every task, one progress line per cell on stderr (a highway-env cell of 300 episodes
     takes minutes)."""
     cells, todo, t0 = [], [(p, t) for p in paths for t in tasks], time.perf_counter()
     for i, (path, task) in enumerate(todo, 1):
-        cells.append(evaluate_checkpoint(path, task, episodes))
+        cells.append(evaluate_checkpoint(path, task, episodes, online, backend))
         print(f"[{i}/{len(todo)}] {path} on {task}: success {cells[-1]['success_rate']:.2f} "
               f"({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr, flush=True)
     return cells
@@ -67,11 +68,14 @@ def main(argv: list[str] | None = None) -> None:
         prog="python -m trl_torchrl.evaluate",
         description="Greedy evaluation of checkpoints on driving tasks, or the source x target transfer matrix.")
     parser.add_argument("--checkpoint", nargs="*", default=[], help="checkpoints (.pt) to evaluate")
+    parser.add_argument("--online", action="store_true",
+                        help="with --checkpoint: an algo.average run's online network (last.pt) instead of its average")
     parser.add_argument("--tasks", nargs="*", default=list(TASKS), help="target tasks (default: all three)")
     parser.add_argument("--matrix", metavar="RUNS_DIR", help="build the transfer matrix from the runs in RUNS_DIR")
     parser.add_argument("--zoo", action="store_true", help="list the shipped agents and evaluate each on its task")
     parser.add_argument("--backend", choices=("highway", "batched"), default="highway",
-                        help="simulator of --zoo's evaluation (highway: the reference; batched: all scenes at once)")
+                        help="simulator of --checkpoint's and --zoo's evaluation (highway: the reference; batched: all "
+                             "scenes at once, those of a batched run's eval.json)")
     parser.add_argument("--episodes", type=int, default=50,
                         help="evaluation episodes per cell, fixed scenes (paper: 10; default 50)")
     parser.add_argument("--out", default="results/evaluation", help="output directory")
@@ -82,6 +86,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"unknown task(s) {bad}: valid tasks are {', '.join(TASKS)}" if bad else
                      "--episodes must be positive" if args.episodes <= 0 else
                      "give --checkpoint PATH..., --matrix RUNS_DIR or --zoo")
+    if args.online and not args.checkpoint:
+        parser.error("--online plays a checkpoint's online network: give --checkpoint runs/.../checkpoints/last.pt")
     if args.zoo and not zoo.entries():
         parser.error(f"the zoo at {zoo.ZOO_DIR} lists no agents: publish some with "
                      "python -m trl_torchrl.reproduce --publish-zoo")
@@ -93,7 +99,7 @@ def main(argv: list[str] | None = None) -> None:
             if not cells:
                 parser.error(f"no finished runs under {args.matrix}: train some with python -m trl_torchrl.train")
         else:
-            cells = evaluate_checkpoints(args.checkpoint, args.tasks, args.episodes)
+            cells = evaluate_checkpoints(args.checkpoint, args.tasks, args.episodes, args.online, args.backend)
     except (CheckpointError, ExpertError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)

@@ -235,25 +235,30 @@ class Simulator:
         return out
 
     # -- observation, reward ----------------------------------------------------------------------------------------
-    def observe(self, st: State | None = None) -> dict[str, torch.Tensor]:
-        """Kinematics observation (presence, x, y, vx, vy of the ego and the 14 vehicles nearest along the ego's
-        lane, none more than 10 m behind it or 200 m away, normalised and clipped to [-1, 1]), reward and flags."""
+    def observed(self, st: State | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The slots of the vehicles in the observation's rows after the ego's, [B, k], and which rows hold one: the
+        14 nearest along the ego's lane, none more than 10 m behind it (by its lane's coordinate) or 200 m away."""
         st = self.state if st is None else st
-        c = self.cfg
-        bsz, n = st.x.shape
         ego_lane = self.lanes.take(st.lane[:, 0]).unsqueeze()
         s, _ = geo.local_coordinates(ego_lane, st.x, st.y)
         lane_dist = s - s[:, :1]
         d2 = (st.x - st.x[:, :1]) ** 2 + (st.y - st.y[:, :1]) ** 2
         valid = st.alive & (d2 < PERCEPTION_DISTANCE**2) & (lane_dist > -2 * dyn.LENGTH)
         valid[:, 0] = False
-        k = min(c.vehicles_count - 1, n - 1)
+        k = min(self.cfg.vehicles_count - 1, st.x.shape[1] - 1)
         sort_key = torch.where(valid, lane_dist.abs(), torch.full_like(lane_dist, math.inf))
         # a stable sort in highway-env's list order: vehicles on a crossing road share one lane distance
         by_order = st.order.argsort(dim=1)
         by_key = sort_key.gather(1, by_order).sort(dim=1, stable=True)
-        vals, idx = by_key.values[:, :k], by_order.gather(1, by_key.indices[:, :k])
-        present = torch.isfinite(vals)
+        return by_order.gather(1, by_key.indices[:, :k]), torch.isfinite(by_key.values[:, :k])
+
+    def observe(self, st: State | None = None) -> dict[str, torch.Tensor]:
+        """Kinematics observation (presence, x, y, vx, vy of the ego and the vehicles `observed` picks, normalised
+        and clipped to [-1, 1]), reward and flags."""
+        st = self.state if st is None else st
+        c = self.cfg
+        bsz = st.x.shape[0]
+        idx, present = self.observed(st)
         vx, vy = st.speed * torch.cos(st.heading), st.speed * torch.sin(st.heading)
         feats = torch.stack([st.x, st.y, vx, vy], -1)  # [B, N, 4]
         ego = feats[:, 0]

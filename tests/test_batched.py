@@ -360,6 +360,43 @@ def test_auto_reset_keeps_each_episodes_last_transition():
     assert (auto["reward"][crashed] <= -4.0).all() and (auto["distance"][auto["done"]] > 0).all()
 
 
+def episodes_played(env, steps: int, seed: int = 3) -> list[list[list]]:
+    """Each scene's episodes under always-accelerate: [first observation, success] per episode."""
+    accelerate = lambda td: td.set("action", torch.full(td.batch_size, 2))  # noqa: E731
+    env.set_seed(seed)
+    td, n = env.reset(), env.batch_size[0]
+    played = [[[td["observation"][b].clone(), None]] for b in range(n)]
+    for _ in range(steps):
+        td = env.step(accelerate(td))["next"]
+        done = td["done"].view(-1)
+        for b in done.nonzero().view(-1).tolist():
+            played[b][-1][1] = bool(td["success"][b])
+        if done.any():
+            td = env.reset(td.clone().set("_reset", td["done"]))
+            for b in done.nonzero().view(-1).tolist():
+                played[b].append([td["observation"][b].clone(), None])
+    return played
+
+
+def test_retry_failed_replays_failed_scenes_and_only_those():
+    plain = episodes_played(make_env("left", backend="batched", batch_size=16, duration=5), 40)
+    env = make_env("left", backend="batched", batch_size=16, duration=5)
+    env.base_env.retry_failed = 0.5
+    retried, again = episodes_played(env, 40), episodes_played(env, 40)
+    replays = 0
+    for p, r, a in zip(plain, retried, again):
+        assert all(torch.equal(x[0], y[0]) and x[1] == y[1] for x, y in zip(r, a))  # reproducible
+        # the scenes played are the plain stream's, in order, each failed one possibly more than once
+        distinct = [r[0]] + [e for prev, e in zip(r, r[1:]) if not torch.equal(prev[0], e[0])]
+        assert all(torch.equal(x[0], y[0]) for x, y in zip(distinct, p))
+        for prev, e in zip(r, r[1:]):
+            if torch.equal(prev[0], e[0]):
+                replays += 1
+                assert prev[1] is False  # only a failure is replayed (always-accelerate fails it again)
+    assert replays > 5
+    assert env.base_env.episodes_started < sum(len(r) for r in retried)  # replays leave the stream position
+
+
 def test_batched_evaluation_plays_one_episode_per_scene():
     from trl_torchrl.evaluation import run_episodes, summarize
 

@@ -97,6 +97,8 @@ def test_good_configs_validate(overrides):
     (["algo.priority_alpha=1.5"], "algo.priority_alpha must be in [0, 1], got 1.5"),
     (["algo.average=1"], "algo.average must be in (0, 1), got 1.0: e.g. algo.average=null (the default)"),
     (["algo.lr_end=-1"], "e.g. algo.lr_end=null (the default)"),
+    (["train.retry_failed=1"], "train.retry_failed must be in [0, 1), got 1.0"),
+    (["env.backend=highway", "train.retry_failed=0.5"], "train.retry_failed replays scenes of the batched backend"),
 ])
 def test_bad_values_are_one_line_naming_the_field(overrides, message):
     assert message in rejected(*overrides)

@@ -122,6 +122,7 @@ class TrainConfig:
     resume: bool = False  # continue the run in run_dir from checkpoints/last.pt
     progress: bool = True  # show a progress bar
     seeds: Optional[list[int]] = None  # train these seeds as K members of one process (batched backend); null: `seed`
+    retry_failed: float = 0.0  # batched training: chance a scene whose episode failed is played again (evaluation: never)
 
 
 @dataclass
@@ -193,7 +194,7 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "transfer.beta0": _PROBABILITY, "transfer.steps": _AT_LEAST_ONE,
     "train.eval_every": _NON_NEGATIVE, "train.eval_episodes": _AT_LEAST_ONE, "train.final_eval_episodes": _AT_LEAST_ONE,
     "train.video_every": _NON_NEGATIVE, "train.final_eval_workers": _AT_LEAST_ONE,
-    "train.checkpoint_every": _AT_LEAST_ONE,
+    "train.checkpoint_every": _AT_LEAST_ONE, "train.retry_failed": (lambda v: 0 <= v < 1, "in [0, 1)"),
     "experiment.scale": _POSITIVE,
 }
 
@@ -265,6 +266,9 @@ def validate(cfg: Any) -> None:
     if cfg.env.backend == "highway" and cfg.algo.replay != "uniform":
         raise ConfigError("algo.replay=prioritized trains on the batched backend: add env.backend=batched, or drop "
                           "algo.replay")
+    if cfg.env.backend == "highway" and cfg.train.retry_failed:
+        raise ConfigError("train.retry_failed replays scenes of the batched backend: add env.backend=batched, or drop "
+                          "train.retry_failed")
     _one_of(cfg.env.collector, ("sync", "async"), "collector", "env.collector")
     if cfg.env.collector == "async" and (cfg.env.backend != "highway" or cfg.env.num_workers < 2):
         raise ConfigError("env.collector=async steps env.num_workers >= 2 highway-env processes on their own: set "

@@ -321,6 +321,7 @@ class MemberJob:
         K, B = len(members), scenes(cfg.env)
         self.cfg, self.members = cfg, members
         env = build_env(cfg, 0, K * B, "batched")
+        env.base_env.retry_failed = cfg.train.retry_failed  # the training scenes only: evaluation envs never replay
         self.specs = specs = env_specs(env, cfg.env.action)
         self.gens = [member_generators(m.seed, device) for m in members]
         experts, init = member_experts(cfg, members, env, device)

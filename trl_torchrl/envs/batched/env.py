@@ -4,6 +4,10 @@ Seeding: `set_seed(s)` gives scene b the stream key `mix(s, b)`; its k-th episod
 `mix(stream_b, k)`. A scene's episodes depend only on (s, b, k) and its own actions, not on the batch size or on
 when the other scenes reset. `seed_scenes` gives chosen scenes the streams of seeds of their own (scene 0's
 stream of each seed), as Gymnasium seeds sub-envs. `episodes_started` counts the episodes begun per scene.
+
+`retry_failed = p` (a training curriculum; 0, the default, everywhere else): a scene whose episode ends without
+success plays the same scene again with probability p (a counter-based draw, so a run stays reproducible), before
+its stream goes on; the replays are not counted in the stream position (`episodes_started`).
 """
 
 from __future__ import annotations
@@ -93,6 +97,9 @@ class BatchedIntersectionEnv(IntersectionContract):
         # cost is mostly per call, so stale entries are rebuilt together only when a resetting scene needs its own
         self._pool: State | None = None
         self._ready = torch.zeros(batch_size, dtype=torch.bool, device=dev)
+        self.retry_failed = 0.0
+        self._retry = torch.zeros(batch_size, dtype=torch.bool, device=dev)  # the next episode replays the last one
+        self._tries = torch.zeros(batch_size, dtype=torch.int64, device=dev)  # replays of the scene being played
         self._set_seed(seed)
 
     # -- seeding -----------------------------------------------------------------------------------------------
@@ -102,6 +109,7 @@ class BatchedIntersectionEnv(IntersectionContract):
         self._stream = _stream_key(scenes, _seed_key(seed))
         self._episodes = torch.zeros_like(self._episodes)
         self._ready = torch.zeros_like(self._ready)
+        self._retry, self._tries = torch.zeros_like(self._retry), torch.zeros_like(self._tries)
 
     def seed_scenes(self, scenes: torch.Tensor, seeds: list[int | None]) -> None:
         """Give scene `scenes[j]` the stream of scene 0 of an env seeded `seeds[j]` (None: a fresh random seed) and
@@ -115,6 +123,7 @@ class BatchedIntersectionEnv(IntersectionContract):
         self._stream[scenes] = _stream_key(torch.zeros_like(scenes), keys_t)
         self._episodes[scenes] = 0
         self._ready[scenes] = False
+        self._retry[scenes], self._tries[scenes] = False, 0
 
     def set_seeds(self, seeds: list[int]) -> None:
         """Split the scenes into len(seeds) equal groups, group k seeded as a whole env of that size with seeds[k]:
@@ -127,6 +136,7 @@ class BatchedIntersectionEnv(IntersectionContract):
         self._stream = mix32(mix32(local + 0x51ED270B).repeat(k) ^ keys.repeat_interleave(bsz // k))
         self._episodes = torch.zeros_like(self._episodes)
         self._ready = torch.zeros_like(self._ready)
+        self._retry, self._tries = torch.zeros_like(self._retry), torch.zeros_like(self._tries)
 
     @property
     def episodes_started(self) -> int:
@@ -151,7 +161,8 @@ class BatchedIntersectionEnv(IntersectionContract):
         return {"sim": {f.name: getattr(self.sim.state, f.name)[scenes].clone() for f in fields},
                 "pool": {f.name: getattr(self._pool, f.name)[scenes].clone() for f in fields},
                 "ready": self._ready[scenes].clone(), "stream": self._stream[scenes].clone(),
-                "episodes": self._episodes[scenes].clone(),
+                "episodes": self._episodes[scenes].clone(), "retry": self._retry[scenes].clone(),
+                "tries": self._tries[scenes].clone(),
                 "last": {k: v[scenes].clone() for k, v in self._last.items()}}
 
     def load_scene_state(self, scenes: torch.Tensor, state: dict[str, Any]) -> None:
@@ -165,12 +176,15 @@ class BatchedIntersectionEnv(IntersectionContract):
         self._ready[scenes] = state["ready"].to(dev)
         self._stream[scenes] = state["stream"].to(dev)
         self._episodes[scenes] = state["episodes"].to(dev)
+        if "retry" in state:  # saved before retry_failed: no replay pending
+            self._retry[scenes], self._tries[scenes] = state["retry"].to(dev), state["tries"].to(dev)
         for k, v in state["last"].items():
             self._last[k][scenes] = v.to(dev)
 
     def scene_keys(self, scenes: torch.Tensor) -> torch.Tensor:
-        """The scene key of the next episode of each scene in `scenes`."""
-        return mix32(mix32(self._stream[scenes]) ^ mix32(self._episodes[scenes] * 2 + 1))
+        """The scene key of the next episode of each scene in `scenes` (the last one's again where it is replayed)."""
+        position = self._episodes[scenes] - self._retry[scenes].long()
+        return mix32(mix32(self._stream[scenes]) ^ mix32(position * 2 + 1))
 
     def _start_episodes(self, scenes: torch.Tensor) -> None:
         """Start the next episode of `scenes` from the pool, first rebuilding every stale entry if one of theirs is."""
@@ -184,7 +198,17 @@ class BatchedIntersectionEnv(IntersectionContract):
             self._ready[stale] = True
         self.sim.state.assign(scenes, self._pool.index(scenes))
         self._ready[scenes] = False
-        self._episodes[scenes] += 1
+        retry = self._retry[scenes]
+        self._episodes[scenes] += (~retry).long()
+        self._tries[scenes] = torch.where(retry, self._tries[scenes] + 1, 0)
+        self._retry[scenes] = False
+
+    def _mark_retries(self, ended: torch.Tensor, success: torch.Tensor) -> None:
+        """Decide, for the scenes whose episode just ended, whether their next episode replays it."""
+        draw = mix32(mix32(self._stream ^ 0x3E7A1) ^ mix32(self._episodes * 2 + 1) ^ mix32(self._tries + 0x5D))
+        again = ended & ~success & (draw.double() / 2**32 < self.retry_failed)
+        self._retry = torch.where(ended, again, self._retry)
+        self._ready[again] = False  # its entry in the pool is the stream's next scene: rebuilt as this one
 
     # -- EnvBase API -------------------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -209,5 +233,7 @@ class BatchedIntersectionEnv(IntersectionContract):
         out = self.sim.step(tensordict.get("action").reshape(-1))
         self._last = {k: out[k] for k in ("observation", "reward", *INFO_KEYS)}
         term, trunc = out["terminated"], out["truncated"]
+        if self.retry_failed > 0:
+            self._mark_retries(term | trunc, out["success"])
         return self._output(out["observation"], out, done=term | trunc, terminated=term, truncated=trunc,
                             reward=out["reward"])

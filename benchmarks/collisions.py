@@ -13,9 +13,10 @@ ego's last decision, and if not, why not (more than 10 m behind the ego along th
 `see_behind=False`; or beyond the 14 nearest); and when the collision became unavoidable: from the state at each
 earlier decision of the episode, whether some plan of `oracle.py`'s family (hold brake or keep speed for up to
 `--wait` decisions, then accelerate; clairvoyant: the scene's own future) still reaches the exit, and where the ego
-was at the last decision from which one did (`last_chance`: 1 = the decision just before the collision). With `--ensemble` (ensemble.py's <task>.json, the same networks and
-scenes) and `--planner`, the collisions are also counted in the scenes most networks fail and the planner solves:
-the failures a fair planner shows avoidable. Writes <out>/<task>.json.
+was at the last decision from which one did (`last_chance`: 1 = the decision just before the collision). With
+`--ensemble` (ensemble.py's <task>.json, the same networks and scenes) and `--planner`, the collisions are also
+counted in the scenes most networks fail and the planner solves: the failures a fair planner shows avoidable.
+Writes <out>/<task>.json.
 """
 
 from __future__ import annotations
@@ -116,8 +117,9 @@ def collisions(policy: TensorDictModuleBase, env, wait: int = 6, back: int = 15
                 rel = int((st.route[b, p, 0] // 5 - st.route[b, 0, 0] // 5) % 4)
                 found[b] = {"decision": t + 1, "approach": APPROACHES[rel], "turn": TURNS[int(st.route[b, p, 1] % 5)],
                             "ego_place": PLACES[int(ego_place[b])],
-                            "other_place": PLACES[int(place(st, torch.tensor([p] * n))[b])],
-                            "seen": bool(seen[b, p]), "other_ahead": bool(ahead[b, p] > 0), "hidden_behind": bool(hidden_behind[b, p] & ~seen[b, p]),
+                            "other_place": PLACES[int(place(st.index(torch.tensor([b])), torch.tensor([p]))[0])],
+                            "seen": bool(seen[b, p]), "other_ahead": bool(ahead[b, p] > 0),
+                            "hidden_behind": bool(hidden_behind[b, p] & ~seen[b, p]),
                             "ego_speed": float(st.speed[b, 0]), "other_speed": float(st.speed[b, p]),
                             "other_yielding": bool(st.yielding[b, p])}
             ended |= nxt["done"].view(-1)

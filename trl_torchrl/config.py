@@ -122,7 +122,7 @@ class TrainConfig:
     resume: bool = False  # continue the run in run_dir from checkpoints/last.pt
     progress: bool = True  # show a progress bar
     seeds: Optional[list[int]] = None  # train these seeds as K members of one process (batched backend); null: `seed`
-    retry_failed: float = 0.0  # batched training: chance a scene whose episode failed is played again (evaluation: never)
+    retry_failed: float = 0.0  # batched training: chance that a failed scene is played again (evaluation: never)
 
 
 @dataclass

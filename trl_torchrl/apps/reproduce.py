@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=None, help="report directory (default results/paper[_scaleS])")
     parser.add_argument("--crosseval-seeds", type=seed_list, default=[0, 1, 2], help="IV.A seeds cross-evaluated")
     parser.add_argument("--crosseval-episodes", type=int, default=400,
-                        help="highway-env scenes per cross-evaluation (at 200 the pooled interval is too wide for +-0.03)")
+                        help="highway-env scenes per cross-evaluation (at 200, too few for the +-0.03 rule)")
     parser.add_argument("--crosseval-batched-episodes", type=int, default=2000,
                         help="batched scenes per cross-evaluation (cheap: they narrow the difference's interval)")
     parser.add_argument("--publish-zoo", action="store_true",

@@ -30,15 +30,14 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 from oracle import play_out, plans
-from transfer_agreement import PLACES
+from transfer_agreement import PLACES, place_of, place_of_ego
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import make_env
-from trl_torchrl.envs.batched import dynamics as dyn
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
-from trl_torchrl.envs.batched.sim import Simulator
+from trl_torchrl.envs.batched.sim import SEE_BEHIND, Simulator
 from trl_torchrl.evaluation import EVAL_SEED
 from trl_torchrl.transfer import load_expert
 
@@ -46,19 +45,6 @@ from trl_torchrl.transfer import load_expert
 # from corner c exits on corner c + 1's road (geo.destination_corner), which is the ego's left
 APPROACHES = ("same road", "from the left", "oncoming", "from the right")
 TURNS = {geo.RIGHT: "right", geo.LEFT: "left", geo.STRAIGHT: "straight"}
-
-
-def place(state, slot: torch.Tensor) -> torch.Tensor:
-    """0 before the junction, 1 in it, 2 after it, for vehicle `slot` of each scene (as place_of_ego)."""
-    lane = state.lane.gather(1, slot[:, None]).squeeze(1)
-    route = state.route.gather(1, slot[:, None, None].expand(-1, 1, 3)).squeeze(1)
-    return torch.where(lane == route[:, 0], 0, torch.where(lane == route[:, 1], 1, 2))
-
-
-def along_ego_lane(sim, state) -> torch.Tensor:
-    """[B, N] each vehicle's longitudinal distance ahead of the ego along the ego's lane (the observation's key)."""
-    s, _ = geo.local_coordinates(sim.lanes.take(state.lane[:, 0]).unsqueeze(), state.x, state.y)
-    return s - s[:, :1]
 
 
 def last_chance(sim, history: list[State], found: list[dict | None], wait: int, back: int) -> None:
@@ -76,7 +62,7 @@ def last_chance(sim, history: list[State], found: list[dict | None], wait: int, 
         planner = Simulator(sim.cfg, len(todo) * len(family))
         steps = horizon - min(r["decision"] - k for _, r in todo)
         can = play_out(planner, start, family, steps)["success"].any(0)
-        places = place(start, torch.zeros(len(todo), dtype=torch.long))
+        places = place_of_ego(start)
         for (b, r), ok, where in zip(todo, can.tolist(), places.tolist()):
             r["reachable_k_before"].append(ok)
             if ok and r["last_chance"] is None:
@@ -98,10 +84,10 @@ def collisions(policy: TensorDictModuleBase, env, wait: int = 6, back: int = 15
             st = sim.state
             slots, present = sim.observed(st)
             seen = torch.zeros_like(st.alive).scatter_(1, slots, present)  # [B, N] in the observation's rows
-            ahead = along_ego_lane(sim, st)
-            hidden_behind, was_crashed = (ahead <= -2 * dyn.LENGTH) & st.alive, st.crashed.clone()
+            ahead = sim.along_ego_lane(st)
+            hidden_behind, was_crashed = (ahead <= -SEE_BEHIND) & st.alive, st.crashed.clone()
             history.append(st.clone())
-            ego_place = place(st, torch.zeros(n, dtype=torch.long))
+            ego_place = place_of_ego(st)
             td = env.step(policy(td))
             nxt, st = td["next"], sim.state
             for b in ((nxt["done"].view(-1)) & ~ended).nonzero().view(-1).tolist():
@@ -117,7 +103,7 @@ def collisions(policy: TensorDictModuleBase, env, wait: int = 6, back: int = 15
                 rel = int((st.route[b, p, 0] // 5 - st.route[b, 0, 0] // 5) % 4)
                 found[b] = {"decision": t + 1, "approach": APPROACHES[rel], "turn": TURNS[int(st.route[b, p, 1] % 5)],
                             "ego_place": PLACES[int(ego_place[b])],
-                            "other_place": PLACES[int(place(st.index(torch.tensor([b])), torch.tensor([p]))[0])],
+                            "other_place": PLACES[int(place_of(st.index(torch.tensor([b])), torch.tensor([p]))[0])],
                             "seen": bool(seen[b, p]), "other_ahead": bool(ahead[b, p] > 0),
                             "hidden_behind": bool(hidden_behind[b, p] & ~seen[b, p]),
                             "ego_speed": float(st.speed[b, 0]), "other_speed": float(st.speed[b, p]),

@@ -53,10 +53,15 @@ def experts(runs: Path, algos: list[str], seeds: list[int]) -> dict[tuple[str, s
     return found
 
 
-def place_of_ego(state) -> torch.Tensor:
-    """0 before the junction, 1 in it, 2 after it: which lane of the ego's route it is closest to."""
-    lane, route = state.lane[:, 0], state.route[:, 0]
+def place_of(state, slot: torch.Tensor) -> torch.Tensor:
+    """0 before the junction, 1 in it, 2 after it: which lane of its route vehicle `slot` of each scene is on."""
+    lane = state.lane.gather(1, slot[:, None]).squeeze(1)
+    route = state.route.gather(1, slot[:, None, None].expand(-1, 1, 3)).squeeze(1)
     return torch.where(lane == route[:, 0], 0, torch.where(lane == route[:, 1], 1, 2))
+
+
+def place_of_ego(state) -> torch.Tensor:
+    return place_of(state, torch.zeros(state.lane.shape[0], dtype=torch.long, device=state.lane.device))
 
 
 def action_values(stepper: Simulator, planner: Simulator, start: State, family, steps: int

@@ -314,9 +314,7 @@ def test_weight_average_is_what_evaluates_and_is_saved_while_the_online_net_lear
     online = summarize(checkpoint_episodes(last, "left", 4, "batched", online=True)[0])
     assert online == {k: v for k, v in averaged[0]["online"].items() if k in online}
     assert summarize(checkpoint_episodes(last, "left", 4, "batched")[0])["success_rate"] == averaged[0]["success_rate"]
-    assert same_tensors(a["qnet_online"], p["qnet"])  # training is that of the run without the average
-    legacy = {k: v for k, v in a.items() if k != "qnet_online"}  # a last.pt from before qnet_online was saved
-    assert same_tensors(online_weights(legacy, last), p["qnet"])
+    assert same_tensors(online_weights(a, last), p["qnet"])  # training is that of the run without the average
     with pytest.raises(ExpertError, match="drop --online"):
         checkpoint_episodes(tmp_path / "plain" / name / "checkpoints" / "last.pt", "left", 4, "batched", online=True)
 

@@ -400,8 +400,7 @@ class MemberJob:
         return summarize(self.envs.episodes(self.greedy, n, final=True))
 
     def last_payload(self, m: Member) -> dict[str, Any]:
-        online = {} if self.learner.average is None else {"qnet_online": member_state(self.learner.params, m.k)}
-        return {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]), **online,
+        return {**member_payload(m, self.learner, self.specs, m.meta["transfer"]["expert"]),
                 "learner": self.learner.member_state_dict(m.k), "replay": self.replay.member_state_dict(m.k),
                 "exploration": self.explore[m.k].state_dict(), "explore_rng": self.gens[m.k][0].get_state(),
                 "counters": dict(m.c), "logger": logger_state(self.cfg, m.logger), "started_at": m.meta["started_at"],

@@ -29,11 +29,12 @@ def env_specs(env: EnvBase, action: str) -> dict[str, Any]:
 
 
 def online_weights(ckpt: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
-    """The online network of an `algo.average` run, whose `qnet` is the weights' moving average."""
+    """The online network of an `algo.average` run's last.pt, whose `qnet` is the weights' moving average: a single
+    run saves it as `qnet_online`, a member of a stacked run holds it flat in its learner state."""
     if "qnet_online" in ckpt:
         return ckpt["qnet_online"]
     learner = ckpt.get("learner", {})
-    if "average" not in learner:  # a stacked-learner last.pt from before `qnet_online` still holds them, flat
+    if "average" not in learner:
         raise ExpertError(f"{path} holds no online network beside its qnet (only an algo.average run's last.pt does; "
                           "elsewhere the qnet is the online network): drop --online")
     sizes = [ckpt["qnet"][n].numel() for n in learner["names"]]

@@ -51,6 +51,7 @@ class SimConfig:
 # Draw-number blocks: 8 numbers per spawn attempt; reset uses attempts 0..15, decision t attempt 16 + t.
 _EGO_ATTEMPT, _CHALLENGER_ATTEMPT, _FIRST_STEP_ATTEMPT = 14, 15, 16
 PERCEPTION_DISTANCE = 200.0  # AbstractEnv.PERCEPTION_DISTANCE = 5 * MAX_SPEED
+SEE_BEHIND = 2 * dyn.LENGTH  # close_vehicles_to(see_behind=False): vehicles further behind are not observed
 
 
 class Simulator:
@@ -235,15 +236,19 @@ class Simulator:
         return out
 
     # -- observation, reward ----------------------------------------------------------------------------------------
+    def along_ego_lane(self, st: State) -> torch.Tensor:
+        """[B, N] how far each vehicle is ahead of the ego along the ego's lane (the observation's sort key)."""
+        s, _ = geo.local_coordinates(self.lanes.take(st.lane[:, 0]).unsqueeze(), st.x, st.y)
+        return s - s[:, :1]
+
     def observed(self, st: State | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The slots of the vehicles in the observation's rows after the ego's, [B, k], and which rows hold one: the
-        14 nearest along the ego's lane, none more than 10 m behind it (by its lane's coordinate) or 200 m away."""
+        14 nearest along the ego's lane, none more than SEE_BEHIND behind it (by its lane's coordinate) or 200 m
+        away."""
         st = self.state if st is None else st
-        ego_lane = self.lanes.take(st.lane[:, 0]).unsqueeze()
-        s, _ = geo.local_coordinates(ego_lane, st.x, st.y)
-        lane_dist = s - s[:, :1]
+        lane_dist = self.along_ego_lane(st)
         d2 = (st.x - st.x[:, :1]) ** 2 + (st.y - st.y[:, :1]) ** 2
-        valid = st.alive & (d2 < PERCEPTION_DISTANCE**2) & (lane_dist > -2 * dyn.LENGTH)
+        valid = st.alive & (d2 < PERCEPTION_DISTANCE**2) & (lane_dist > -SEE_BEHIND)
         valid[:, 0] = False
         k = min(self.cfg.vehicles_count - 1, st.x.shape[1] - 1)
         sort_key = torch.where(valid, lane_dist.abs(), torch.full_like(lane_dist, math.inf))

@@ -60,7 +60,8 @@ def same_tensors(a, b) -> bool:
 
 @pytest.mark.parametrize("algo,encoder,embed,heads", [("dqn", "mlp", 64, 2), ("dqn", "attention", 64, 2),
                                                       ("dueling", "mlp", 64, 2), ("dueling", "attention", 64, 2),
-                                                      ("dueling", "attention", 32, 4)])
+                                                      ("dueling", "attention", 32, 4),
+                                                      ("dueling", "pair_attention", 32, 2)])
 def test_functional_forward_is_the_modules_forward(algo, encoder, embed, heads):
     torch.manual_seed(0)
     qnets = [make_qnet(algo, (15, 6), 3, [32, 32], encoder, embed, heads) for _ in range(3)]

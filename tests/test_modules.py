@@ -156,8 +156,9 @@ def test_epsilon_schedules():
         epsilon(0, 1.0, 0.05, 100, "cosine")
 
 
-def test_ego_attention_ignores_row_order_and_absent_rows():
-    qnet = make_qnet("dueling", (15, 5), 3, [32, 32], encoder="attention")
+@pytest.mark.parametrize("encoder", ["attention", "pair_attention"])
+def test_ego_attention_ignores_row_order_and_absent_rows(encoder):
+    qnet = make_qnet("dueling", (15, 5), 3, [32, 32], encoder=encoder)
     obs = torch.rand(6, 15, 5)
     obs[..., 0] = (torch.rand(6, 15) > 0.4).float()
     obs[:, 0, 0] = 1.0
@@ -175,5 +176,5 @@ def test_ego_attention_ignores_row_order_and_absent_rows():
 
 
 def test_unknown_encoder_is_rejected():
-    with pytest.raises(ValueError, match="valid encoders are mlp, attention"):
+    with pytest.raises(ValueError, match="valid encoders are mlp, attention, pair_attention"):
         make_qnet("dqn", (15, 5), 3, encoder="transformer")

@@ -20,7 +20,7 @@ from torchrl.record.loggers import Logger, get_logger
 from trl_torchrl.config import ConfigError, env_overrides_from
 from trl_torchrl.envs import make_env, worker_env_fns
 from trl_torchrl.learn.video import EvalVideo, video_env
-from trl_torchrl.modules import TransferExploration, make_greedy_policy, make_qnet
+from trl_torchrl.modules import ATTENTION_ENCODERS, TransferExploration, make_greedy_policy, make_qnet
 from trl_torchrl import zoo
 from trl_torchrl.runs import ExpertError, find_expert, recipe_of
 from trl_torchrl.transfer import load_expert
@@ -90,8 +90,8 @@ def check_init(cfg: DictConfig, expert, expert_record) -> None:
         raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
     a = cfg.algo
     net = (expert_record["algo"], expert_record["num_cells"], expert_record["encoder"],
-           *((expert_record.get("embed", 64), expert_record.get("heads", 2)) if a.encoder == "attention" else ()))
-    student = (a.name, list(a.num_cells), a.encoder, *((a.embed, a.heads) if a.encoder == "attention" else ()))
+           *((expert_record.get("embed", 64), expert_record.get("heads", 2)) if a.encoder in ATTENTION_ENCODERS else ()))
+    student = (a.name, list(a.num_cells), a.encoder, *((a.embed, a.heads) if a.encoder in ATTENTION_ENCODERS else ()))
     if net != student:
         raise ExpertError(f"transfer.init=expert needs the same network: expert is {' '.join(map(str, net))}, "
                           f"student is {' '.join(map(str, student))}; use transfer.init=scratch or a matching algo")

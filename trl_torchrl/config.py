@@ -15,7 +15,7 @@ from omegaconf import OmegaConf
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
 from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS, VERSIONS
-from trl_torchrl.modules import ALGOS, ENCODERS, SCHEDULES
+from trl_torchrl.modules import ALGOS, ATTENTION_ENCODERS, ENCODERS, SCHEDULES
 
 
 class ConfigError(ValueError):
@@ -59,7 +59,7 @@ class ExplorationConfig:
 class AlgoConfig:
     name: str = "dueling"  # dqn (MLP Q-net) or dueling (value + mean-subtracted advantage heads)
     num_cells: list[int] = field(default_factory=lambda: [128, 128])  # hidden layer widths
-    encoder: str = "mlp"  # observation encoder: mlp (flattened rows) or attention (ego over rows; recipe=attention)
+    encoder: str = "mlp"  # observation encoder: mlp (flattened rows), attention (ego over rows; recipe=attention), pair_attention (rows embedded with the ego's)
     embed: int = 64  # attention encoder: features each vehicle row is embedded in
     heads: int = 2  # attention encoder: attention heads (they split `embed`)
     gamma: float = 0.95  # discount factor
@@ -275,7 +275,7 @@ def validate(cfg: Any) -> None:
                           "env.num_workers=2 (or more) on env.backend=highway, or drop env.collector")
     _one_of(cfg.train.eval_backend, tuple(BACKENDS), "evaluation backend", "train.eval_backend")
     _one_of(cfg.algo.encoder, ENCODERS, "encoder", "algo.encoder")
-    if cfg.algo.encoder == "attention" and cfg.algo.embed % cfg.algo.heads:
+    if cfg.algo.encoder in ATTENTION_ENCODERS and cfg.algo.embed % cfg.algo.heads:
         raise ConfigError(f"algo.embed ({cfg.algo.embed}) must split evenly over algo.heads ({cfg.algo.heads}): "
                           "e.g. algo.embed=64 algo.heads=2")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")

@@ -16,7 +16,8 @@ from torchrl.data import TensorSpec
 from torchrl.modules import MLP, QValueModule
 
 ALGOS = ("dqn", "dueling")
-ENCODERS = ("mlp", "attention")
+ENCODERS = ("mlp", "attention", "pair_attention")
+ATTENTION_ENCODERS = ("attention", "pair_attention")
 
 
 class DuelingCombine(nn.Module):
@@ -36,16 +37,27 @@ def _trunk(obs_shape: Sequence[int], num_cells: Sequence[int]) -> nn.Module:
     )
 
 
+def with_ego(rows: torch.Tensor) -> torch.Tensor:
+    """[..., vehicles, f] -> [..., vehicles, 2f]: every row followed by the ego's (row 0)."""
+    return torch.cat([rows, rows[..., :1, :].expand_as(rows)], -1)
+
+
 class EgoAttention(nn.Module):
     """Ego-attention encoder (after Leurent & Mercat, "Social attention for autonomous decision-making in dense
     traffic", 2019): every vehicle row is embedded by a shared MLP, and the ego's embedding attends over the rows of
     the vehicles present (feature 0 is `presence`). Unlike a flat MLP it does not depend on which row a vehicle lands
     in, and the observation sorts vehicles by distance, so rows swap vehicles as traffic moves.
-    [..., vehicles, features] -> [..., out_features]."""
+    [..., vehicles, features] -> [..., out_features].
 
-    def __init__(self, n_features: int, out_features: int, embed: int = 64, heads: int = 2) -> None:
+    `pair=True` embeds each row together with the ego's row ([row, ego] -> MLP), so that what a vehicle contributes
+    can depend on how it stands to the ego (closing in on the ego's path or not), not only on where the attention
+    looks; otherwise each row is embedded alone and the ego meets the others only in the attention's scores."""
+
+    def __init__(self, n_features: int, out_features: int, embed: int = 64, heads: int = 2,
+                 pair: bool = False) -> None:
         super().__init__()
-        self.embed = MLP(in_features=n_features, out_features=embed, num_cells=[embed], activation_class=nn.ReLU,
+        self.pair = pair
+        self.embed = MLP(in_features=n_features * (2 if pair else 1), out_features=embed, num_cells=[embed], activation_class=nn.ReLU,
                          activate_last_layer=True)
         self.attention = nn.MultiheadAttention(embed, heads, batch_first=True)
         self.out = nn.Sequential(nn.Linear(embed, out_features), nn.ReLU())
@@ -53,7 +65,7 @@ class EgoAttention(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         lead, (n, f) = obs.shape[:-2], obs.shape[-2:]
         x = obs.reshape(-1, n, f)
-        e = self.embed(x)
+        e = self.embed(with_ego(x) if self.pair else x)
         absent = x[..., 0] < 0.5
         absent[:, 0] = False  # the ego row is always there
         mixed, _ = self.attention(e[:, :1], e, e, key_padding_mask=absent, need_weights=False)
@@ -65,8 +77,8 @@ def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Se
     """The Q-network for `algo` ("dqn" or "dueling"): `observation` -> `action_value` (+ `state_value`, `advantage`).
 
     `encoder` turns the [vehicles, features] observation into `hidden`: "mlp" (flattened, hidden layers
-    `num_cells`; the paper's network) or "attention" (`EgoAttention` with `num_cells[-1]` outputs, rows embedded in
-    `embed` features, `heads` attention heads)."""
+    `num_cells`; the paper's network), "attention" (`EgoAttention` with `num_cells[-1]` outputs, rows embedded in
+    `embed` features, `heads` attention heads) or "pair_attention" (the same, each row embedded with the ego's)."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}: valid algos are {', '.join(ALGOS)}")
     if encoder not in ENCODERS:
@@ -74,10 +86,10 @@ def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Se
     if not num_cells:
         raise ValueError("num_cells needs at least one hidden layer")
     hidden = num_cells[-1]
-    if encoder == "attention" and embed % heads:
+    if encoder in ATTENTION_ENCODERS and embed % heads:
         raise ValueError(f"the attention's embedding ({embed}) must split evenly over its {heads} heads")
     body = (_trunk(obs_shape, num_cells) if encoder == "mlp" else
-            EgoAttention(int(obs_shape[-1]), hidden, embed=embed, heads=heads))
+            EgoAttention(int(obs_shape[-1]), hidden, embed=embed, heads=heads, pair=encoder == "pair_attention"))
     trunk = TensorDictModule(body, in_keys=["observation"], out_keys=["hidden"])
     if algo == "dqn":
         head = TensorDictModule(nn.Linear(hidden, n_actions), in_keys=["hidden"], out_keys=["action_value"])

@@ -17,6 +17,8 @@ import torch
 import torch.nn.functional as F
 from torch.func import stack_module_state
 
+from trl_torchrl.modules.qnets import with_ego
+
 Params = dict[str, torch.Tensor]
 
 TRUNK, HEAD1, HEAD2 = "module.0.module.", "module.1.module.", "module.2.module."
@@ -46,10 +48,10 @@ def _mlp_trunk(params: Params, obs: torch.Tensor) -> torch.Tensor:
     return x
 
 
-def _attention_trunk(params: Params, obs: torch.Tensor, heads: int) -> torch.Tensor:
-    # EgoAttention: e = embed(rows); the ego's embedding attends over the present rows (nn.MultiheadAttention);
-    # out(mixed + e_ego).
-    e = torch.relu(_linear(params, f"{TRUNK}embed.0.", obs))
+def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool = False) -> torch.Tensor:
+    # EgoAttention: e = embed(rows) (rows with the ego's row appended if pair); the ego's embedding attends over the
+    # present rows (nn.MultiheadAttention); out(mixed + e_ego).
+    e = torch.relu(_linear(params, f"{TRUNK}embed.0.", with_ego(obs) if pair else obs))
     e = torch.relu(_linear(params, f"{TRUNK}embed.2.", e))  # [..., n, E]
     w, b = params[f"{TRUNK}attention.in_proj_weight"], params[f"{TRUNK}attention.in_proj_bias"]
     dim = e.shape[-1]
@@ -79,7 +81,8 @@ def functional_qnet(algo: str, encoder: str, heads: int = 2) -> Callable[[Params
     """`f(params, observation) -> action_value` of one member of `make_qnet(algo, ..., encoder=encoder)`."""
 
     def f(params: Params, obs: torch.Tensor) -> torch.Tensor:
-        h = _mlp_trunk(params, obs) if encoder == "mlp" else _attention_trunk(params, obs, heads)
+        h = (_mlp_trunk(params, obs) if encoder == "mlp" else
+             _attention_trunk(params, obs, heads, pair=encoder == "pair_attention"))
         if algo == "dqn":
             return _linear(params, HEAD1, h)
         value, advantage = _linear(params, HEAD1, h), _linear(params, HEAD2, h)

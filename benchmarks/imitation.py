@@ -1,0 +1,155 @@
+"""Can the default recipe's network drive like the fair planner? DAgger from the planner, on the batched backend.
+
+    python benchmarks/imitation.py --task left --scenes 512 --rounds 5 --out results/ceiling/imitation
+
+The question it answers: is the gap between the DQN agent and the fair planner (`oracle.py --hypotheses 8`: it knows
+the traffic model, not the future) one of what the network and its observation can represent, or one of what
+Q-learning finds? The default recipe's Q-network (dueling, ego attention, the clock; the composed config's `algo`
+and `env`) is trained by supervised learning to pick the planner's action, reading its `action_value` as logits
+(cross-entropy), with DAgger (Ross et al., 2011): round 0 records the planner driving `--scenes` training scenes
+(stream `--seed`, one episode per scene, disjoint from the evaluation stream); each later round the student drives
+`--scenes` new scenes greedily, the planner labels every state the student visits, and the student trains on all
+the states gathered so far. After each round the student plays the first `--eval-episodes` fixed batched
+evaluation scenes greedily (`ensemble/` and `oracle/` use the same ones). The planner cannot see the future: its
+labels are what the traffic model and the observable state decide, so a student that matches it shows what the
+observation and the network can carry.
+
+Writes <out>/<task>.json: per round the states gathered, the planner's (round 0) or student's success on the
+round's training scenes, the student's training accuracy, and its evaluation (success, collisions, time-outs);
+and <out>/<task>_student.pt, the final student's `state_dict`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from hydra import compose, initialize_config_dir
+from oracle import best_actions, plans
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+from trl_torchrl.config import env_overrides_from, register
+from trl_torchrl.envs import make_env
+from trl_torchrl.envs.batched.sim import Simulator
+from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
+from trl_torchrl.modules import make_greedy_policy, make_qnet
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def gather(env, student, planner_drives: bool, wait: int, m: int) -> tuple[torch.Tensor, torch.Tensor, float]:
+    """One episode per scene of `env`: every live state's observation and the fair planner's action there, with
+    the planner (round 0) or the student driving; and the driver's success rate."""
+    sim, family = env.base_env.sim, plans(wait)
+    horizon, n = int(env.base_env.cfg.duration), env.batch_size.numel()
+    td = env.reset()
+    ended = torch.zeros(n, dtype=torch.bool)
+    success = torch.zeros(n, dtype=torch.bool)
+    observations, labels = [], []
+    with torch.no_grad():
+        for t in range(horizon):
+            live = (~ended).nonzero().view(-1)
+            start = sim.state.index(live)
+            planner = Simulator(sim.cfg, len(live) * len(family) * m)
+            label = best_actions(planner, start, family, horizon - t, m, t)
+            observations.append(td["observation"][live])
+            labels.append(label)
+            if planner_drives:
+                action = torch.full((n,), 2, dtype=torch.long)  # ended scenes: any action (they are not kept)
+                action[live] = label
+            else:
+                action = student(td)["action"]
+            td["action"] = action
+            td = env.step(td)
+            nxt = td["next"]
+            done = nxt["done"].view(-1) & ~ended
+            success |= done & nxt["success"].view(-1)
+            ended |= done
+            if ended.all():
+                break
+            td = step_mdp(td)
+    return torch.cat(observations), torch.cat(labels), float(success.float().mean())
+
+
+def fit(qnet, observations: torch.Tensor, labels: torch.Tensor, epochs: int, batch: int, lr: float,
+        generator: torch.Generator) -> float:
+    """`epochs` passes of cross-entropy between `action_value` (as logits) and the labels; the training accuracy."""
+    optim = torch.optim.Adam(qnet.parameters(), lr=lr)
+    for _ in range(epochs):
+        for idx in torch.randperm(len(labels), generator=generator).split(batch):
+            logits = qnet(TensorDict(observation=observations[idx], batch_size=[len(idx)]))["action_value"]
+            loss = F.cross_entropy(logits, labels[idx])
+            optim.zero_grad()
+            loss.backward()
+            optim.step()
+    with torch.no_grad():
+        logits = qnet(TensorDict(observation=observations, batch_size=[len(labels)]))["action_value"]
+    return float((logits.argmax(-1) == labels).float().mean())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="left")
+    parser.add_argument("--scenes", type=int, default=512, help="training scenes per round")
+    parser.add_argument("--rounds", type=int, default=5, help="round 0: the planner drives; then the student")
+    parser.add_argument("--hypotheses", type=int, default=8, help="the fair planner's futures per plan (oracle.py)")
+    parser.add_argument("--wait", type=int, default=6, help="the planner's longest wait (oracle.py)")
+    parser.add_argument("--epochs", type=int, default=20, help="passes over the gathered states per round")
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--seed", type=int, default=100, help="first training stream (round r: seed + r)")
+    parser.add_argument("--eval-episodes", type=int, default=300)
+    parser.add_argument("--out", default="results/ceiling/imitation")
+    args = parser.parse_args()
+    out = Path(args.out) / f"{args.task}.json"
+    if out.exists():
+        parser.error(f"{out} exists: move it away or pick another --out")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    register()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched"])
+    overrides = env_overrides_from(dict(cfg.env))
+    eval_env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.eval_episodes, **overrides)
+    obs_shape = eval_env.observation_spec["observation"].shape[1:]
+    a = cfg.algo
+    qnet = make_qnet(a.name, obs_shape, int(eval_env.action_spec.space.n), a.num_cells, a.encoder, a.embed, a.heads)
+    student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
+    generator = torch.Generator().manual_seed(0)
+    observations, labels, rounds = [], [], []
+    for r in range(args.rounds):
+        t0 = time.perf_counter()
+        env = make_env(args.task, seed=args.seed + r, backend="batched", batch_size=args.scenes, **overrides)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            obs, lab, driver_success = gather(env, student, r == 0, args.wait, args.hypotheses)
+        env.close()
+        observations.append(obs)
+        labels.append(lab)
+        t1 = time.perf_counter()
+        accuracy = fit(qnet, torch.cat(observations), torch.cat(labels), args.epochs, args.batch, args.lr, generator)
+        t2 = time.perf_counter()
+        episodes = run_episodes(eval_env, student, args.eval_episodes)
+        evaluation = summarize(episodes)
+        row = {"round": r, "driver": "planner" if r == 0 else "student", "states": len(lab),
+               "states_total": sum(len(x) for x in labels), "driver_success": driver_success,
+               "label_share": torch.bincount(lab, minlength=3).div(len(lab)).tolist(), "train_accuracy": accuracy,
+               "eval_success": evaluation["success_rate"], "eval_collision": evaluation["collision_rate"],
+               "eval_timeout": sum(not e["success"] and not e["crashed"] for e in episodes) / len(episodes),
+               "eval_return": evaluation["return"], "gather_s": round(t1 - t0, 1),
+               "fit_s": round(t2 - t1, 1)}
+        rounds.append(row)
+        print(json.dumps(row), flush=True)
+    eval_env.close()
+    out.write_text(json.dumps({"task": args.task, "args": vars(args), "eval_episodes": args.eval_episodes,
+                               "rounds": rounds}, indent=1) + "\n")
+    torch.save(qnet.state_dict(), out.with_name(f"{args.task}_student.pt"))
+
+
+if __name__ == "__main__":
+    main()

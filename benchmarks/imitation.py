@@ -14,9 +14,11 @@ evaluation scenes greedily (`ensemble/` and `oracle/` use the same ones). The pl
 labels are what the traffic model and the observable state decide, so a student that matches it shows what the
 observation and the network can carry.
 
-Writes <out>/<task>.json: per round the states gathered, the planner's (round 0) or student's success on the
+Writes, after every round, <out>/<task>.json: per round the states gathered, the planner's (round 0) or student's success on the
 round's training scenes, the student's training accuracy, and its evaluation (success, collisions, time-outs);
-and <out>/<task>_student.pt, the final student's `state_dict`.
+and <out>/<task>_student.pt, the last round's student (`state_dict`); `--states` (a path) also saves every gathered
+observation with its label and round (`torch.save`; tens of MB: keep it out of results/), to refit other networks
+on the same states.
 """
 
 from __future__ import annotations
@@ -105,6 +107,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=100, help="first training stream (round r: seed + r)")
     parser.add_argument("--eval-episodes", type=int, default=300)
     parser.add_argument("--out", default="results/ceiling/imitation")
+    parser.add_argument("--states", default=None, help="also save the gathered states and labels here")
     args = parser.parse_args()
     out = Path(args.out) / f"{args.task}.json"
     if out.exists():
@@ -145,10 +148,15 @@ def main() -> None:
                "fit_s": round(t2 - t1, 1)}
         rounds.append(row)
         print(json.dumps(row), flush=True)
+        # after every round, so that a long run's rounds so far are kept
+        out.write_text(json.dumps({"task": args.task, "args": vars(args), "eval_episodes": args.eval_episodes,
+                                   "rounds": rounds}, indent=1) + "\n")
+        torch.save(qnet.state_dict(), out.with_name(f"{args.task}_student.pt"))
+        if args.states:
+            Path(args.states).parent.mkdir(parents=True, exist_ok=True)
+            torch.save({"observation": torch.cat(observations), "label": torch.cat(labels),
+                        "round": torch.cat([torch.full((len(x),), i) for i, x in enumerate(labels)])}, args.states)
     eval_env.close()
-    out.write_text(json.dumps({"task": args.task, "args": vars(args), "eval_episodes": args.eval_episodes,
-                               "rounds": rounds}, indent=1) + "\n")
-    torch.save(qnet.state_dict(), out.with_name(f"{args.task}_student.pt"))
 
 
 if __name__ == "__main__":

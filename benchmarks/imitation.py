@@ -14,11 +14,11 @@ evaluation scenes greedily (`ensemble/` and `oracle/` use the same ones). The pl
 labels are what the traffic model and the observable state decide, so a student that matches it shows what the
 observation and the network can carry.
 
-Writes, after every round, <out>/<task>.json: per round the states gathered, the planner's (round 0) or student's success on the
-round's training scenes, the student's training accuracy, and its evaluation (success, collisions, time-outs);
-and <out>/<task>_student.pt, the last round's student (`state_dict`); `--states` (a path) also saves every gathered
-observation with its label and round (`torch.save`; tens of MB: keep it out of results/), to refit other networks
-on the same states.
+Writes, after every round, <out>/<task>.json: per round the states gathered, the planner's (round 0) or the
+student's success on the round's training scenes, the student's training accuracy, and its evaluation (success,
+collisions, time-outs); and <out>/<task>_student.pt, the last round's student (`state_dict`). `--states` (a path)
+also saves every gathered observation with its label and round (`torch.save`; tens of MB: keep it out of results/),
+to refit other networks on the same states.
 """
 
 from __future__ import annotations

@@ -1,0 +1,39 @@
+"""`benchmarks/imitation.py`: the planner that labels only the live scenes drives as `oracle.py`'s planner does on
+all of them, every label is one of a live state's, and a fit learns labels it can."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_planner_labels_on_live_scenes_drive_as_the_oracle(monkeypatch):
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))  # scripts, imported as the script imports its directory
+    from imitation import fit, gather
+    from oracle import run
+
+    from trl_torchrl.envs import make_env
+    from trl_torchrl.evaluation import EVAL_SEED
+    from trl_torchrl.modules import make_greedy_policy, make_qnet
+
+    torch.set_num_threads(1)
+    n, wait = 6, 2
+    env = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=n, time_feature=True)
+    student = make_greedy_policy(make_qnet("dueling", (15, 6), 3, [16], "attention", 16, 2), env.action_spec_unbatched)
+    observations, labels, success = gather(env, student, True, wait, 1)
+    reference = run("left", n, wait, m=1)
+    assert success == pytest.approx(reference["planner_success"])
+    assert observations.shape[1:] == (15, 6) and len(observations) == len(labels)
+    assert len(labels) > n and set(labels.tolist()) <= {0, 1, 2}
+    # the student driving; the fit learns a target that is a function of the observation
+    observations, labels, _ = gather(env, student, False, wait, 1)
+    env.close()
+    qnet = student[0]
+    torch.manual_seed(0)
+    target = (observations[:, 0, 1] > observations[:, 0, 1].median()).long() * 2
+    accuracy = fit(qnet, observations, target, 200, 64, 1e-2, torch.Generator().manual_seed(0))
+    assert accuracy > 0.9

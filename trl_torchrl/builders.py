@@ -89,9 +89,10 @@ def check_init(cfg: DictConfig, expert, expert_record) -> None:
     if expert is None:
         raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
     a = cfg.algo
+    attention = a.encoder in ATTENTION_ENCODERS
     net = (expert_record["algo"], expert_record["num_cells"], expert_record["encoder"],
-           *((expert_record.get("embed", 64), expert_record.get("heads", 2)) if a.encoder in ATTENTION_ENCODERS else ()))
-    student = (a.name, list(a.num_cells), a.encoder, *((a.embed, a.heads) if a.encoder in ATTENTION_ENCODERS else ()))
+           *((expert_record.get("embed", 64), expert_record.get("heads", 2)) if attention else ()))
+    student = (a.name, list(a.num_cells), a.encoder, *((a.embed, a.heads) if attention else ()))
     if net != student:
         raise ExpertError(f"transfer.init=expert needs the same network: expert is {' '.join(map(str, net))}, "
                           f"student is {' '.join(map(str, student))}; use transfer.init=scratch or a matching algo")

@@ -4,5 +4,5 @@ from trl_torchrl.modules.exploration import RULES, SCHEDULES, TransferExploratio
 from trl_torchrl.modules.qnets import (ALGOS, ATTENTION_ENCODERS, ENCODERS, DuelingCombine, EgoAttention,
                                        make_greedy_policy, make_qnet)
 
-__all__ = ["ALGOS", "ATTENTION_ENCODERS", "ENCODERS", "RULES", "SCHEDULES", "DuelingCombine", "EgoAttention", "TransferExploration", "epsilon",
-           "make_greedy_policy", "make_qnet"]
+__all__ = ["ALGOS", "ATTENTION_ENCODERS", "ENCODERS", "RULES", "SCHEDULES", "DuelingCombine", "EgoAttention",
+           "TransferExploration", "epsilon", "make_greedy_policy", "make_qnet"]

@@ -57,8 +57,8 @@ class EgoAttention(nn.Module):
                  pair: bool = False) -> None:
         super().__init__()
         self.pair = pair
-        self.embed = MLP(in_features=n_features * (2 if pair else 1), out_features=embed, num_cells=[embed], activation_class=nn.ReLU,
-                         activate_last_layer=True)
+        self.embed = MLP(in_features=n_features * (2 if pair else 1), out_features=embed, num_cells=[embed],
+                         activation_class=nn.ReLU, activate_last_layer=True)
         self.attention = nn.MultiheadAttention(embed, heads, batch_first=True)
         self.out = nn.Sequential(nn.Linear(embed, out_features), nn.ReLU())
 

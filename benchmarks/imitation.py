@@ -94,6 +94,26 @@ def fit(qnet, observations: torch.Tensor, labels: torch.Tensor, epochs: int, bat
     return float((logits.argmax(-1) == labels).float().mean())
 
 
+def evaluate(env, student, episodes: int) -> dict[str, float]:
+    """The student's greedy play of the fixed evaluation scenes: success, collision, time-out rates, mean return."""
+    played = run_episodes(env, student, episodes)
+    summary = summarize(played)
+    return {"eval_success": summary["success_rate"], "eval_collision": summary["collision_rate"],
+            "eval_timeout": sum(not e["success"] and not e["crashed"] for e in played) / len(played),
+            "eval_return": summary["return"]}
+
+
+def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) -> None:
+    """`--refit`: the fresh student fitted on every state a DAgger run gathered, and evaluated."""
+    data = torch.load(args.refit)
+    t0 = time.perf_counter()
+    accuracy = fit(qnet, data["observation"], data["label"], args.epochs, args.batch, args.lr, generator)
+    row = {"refit": str(args.refit), "set": args.set, "states_total": len(data["label"]), "train_accuracy": accuracy,
+           **evaluate(eval_env, student, args.eval_episodes), "fit_s": round(time.perf_counter() - t0, 1)}
+    print(json.dumps(row), flush=True)
+    out.write_text(json.dumps({"task": args.task, "args": vars(args), **row}, indent=1) + "\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left")
@@ -108,6 +128,10 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=300)
     parser.add_argument("--out", default="results/ceiling/imitation")
     parser.add_argument("--states", default=None, help="also save the gathered states and labels here")
+    parser.add_argument("--refit", default=None, metavar="STATES",
+                        help="no rounds: fit a fresh student on the states a run saved (--states), then evaluate it")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="config overrides for the student's network, e.g. algo.embed=128")
     args = parser.parse_args()
     out = Path(args.out) / f"{args.task}.json"
     if out.exists():
@@ -117,7 +141,7 @@ def main() -> None:
     torch.manual_seed(0)
     register()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched"])
+        cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched", *args.set])
     overrides = env_overrides_from(dict(cfg.env))
     eval_env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.eval_episodes, **overrides)
     obs_shape = eval_env.observation_spec["observation"].shape[1:]
@@ -125,6 +149,9 @@ def main() -> None:
     qnet = make_qnet(a.name, obs_shape, int(eval_env.action_spec.space.n), a.num_cells, a.encoder, a.embed, a.heads)
     student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
     generator = torch.Generator().manual_seed(0)
+    if args.refit:
+        refit(args, qnet, student, eval_env, generator, out)
+        return
     observations, labels, rounds = [], [], []
     for r in range(args.rounds):
         t0 = time.perf_counter()
@@ -137,14 +164,10 @@ def main() -> None:
         t1 = time.perf_counter()
         accuracy = fit(qnet, torch.cat(observations), torch.cat(labels), args.epochs, args.batch, args.lr, generator)
         t2 = time.perf_counter()
-        episodes = run_episodes(eval_env, student, args.eval_episodes)
-        evaluation = summarize(episodes)
         row = {"round": r, "driver": "planner" if r == 0 else "student", "states": len(lab),
                "states_total": sum(len(x) for x in labels), "driver_success": driver_success,
                "label_share": torch.bincount(lab, minlength=3).div(len(lab)).tolist(), "train_accuracy": accuracy,
-               "eval_success": evaluation["success_rate"], "eval_collision": evaluation["collision_rate"],
-               "eval_timeout": sum(not e["success"] and not e["crashed"] for e in episodes) / len(episodes),
-               "eval_return": evaluation["return"], "gather_s": round(t1 - t0, 1),
+               **evaluate(eval_env, student, args.eval_episodes), "gather_s": round(t1 - t0, 1),
                "fit_s": round(t2 - t1, 1)}
         rounds.append(row)
         print(json.dumps(row), flush=True)

@@ -16,7 +16,8 @@ observation and the network can carry.
 
 Writes, after every round, <out>/<task>.json: per round the states gathered, the planner's (round 0) or the
 student's success on the round's training scenes, the student's training accuracy, and its evaluation (success,
-collisions, time-outs); and <out>/<task>_student.pt, the last round's student (`state_dict`). `--states` (a path)
+collisions, time-outs); and <out>/<task>_student.pt, the last round's student as a trl-torchrl checkpoint (the
+composed config, the env specs, `qnet`), which `python -m trl_torchrl.evaluate --checkpoint` plays in highway-env. `--states` (a path)
 also saves every gathered observation with its label and round (`torch.save`; tens of MB: keep it out of results/),
 to refit other networks on the same states.
 """
@@ -31,15 +32,18 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 from oracle import best_actions, plans
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from, register
 from trl_torchrl.envs import make_env
 from trl_torchrl.envs.batched.sim import Simulator
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import make_greedy_policy, make_qnet
+from trl_torchrl.transfer import env_specs
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -92,6 +96,14 @@ def fit(qnet, observations: torch.Tensor, labels: torch.Tensor, epochs: int, bat
     with torch.no_grad():
         logits = qnet(TensorDict(observation=observations, batch_size=[len(labels)]))["action_value"]
     return float((logits.argmax(-1) == labels).float().mean())
+
+
+def save_student(path: Path, cfg, env, qnet_state: dict) -> None:
+    """The student as a checkpoint `load_expert` reads: the config its network and env were built from, the env
+    specs, the weights."""
+    checkpoint.save(path, {"config": OmegaConf.to_container(cfg, resolve=True),
+                           "specs": env_specs(env, cfg.env.action), "qnet": qnet_state,
+                           "trained_by": "benchmarks/imitation.py (DAgger from the fair planner)"})
 
 
 def evaluate(env, student, episodes: int) -> dict[str, float]:
@@ -174,7 +186,7 @@ def main() -> None:
         # after every round, so that a long run's rounds so far are kept
         out.write_text(json.dumps({"task": args.task, "args": vars(args), "eval_episodes": args.eval_episodes,
                                    "rounds": rounds}, indent=1) + "\n")
-        torch.save(qnet.state_dict(), out.with_name(f"{args.task}_student.pt"))
+        save_student(out.with_name(f"{args.task}_student.pt"), cfg, eval_env, qnet.state_dict())
         if args.states:
             Path(args.states).parent.mkdir(parents=True, exist_ok=True)
             torch.save({"observation": torch.cat(observations), "label": torch.cat(labels),

@@ -18,8 +18,8 @@ Writes, after every round, <out>/<task>.json: per round the states gathered, the
 student's success on the round's training scenes, the student's training accuracy, and its evaluation (success,
 collisions, time-outs); and <out>/<task>_student.pt, the last round's student as a trl-torchrl checkpoint (the
 composed config, the env specs, `qnet`), which `python -m trl_torchrl.evaluate --checkpoint` plays in highway-env.
-`--states` (a path) also saves every gathered observation with its label and round (`torch.save`; tens of MB: keep it out of results/),
-to refit other networks on the same states.
+`--states` (a path) also saves every gathered observation with its label and round (`torch.save`; tens of MB: keep
+it out of results/), to refit other networks on the same states.
 """
 
 from __future__ import annotations

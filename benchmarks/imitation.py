@@ -43,7 +43,7 @@ from trl_torchrl.envs import make_env
 from trl_torchrl.envs.batched.sim import Simulator
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import make_greedy_policy, make_qnet
-from trl_torchrl.transfer import env_specs
+from trl_torchrl.transfer import env_specs, load_expert
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -126,6 +126,27 @@ def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) 
     out.write_text(json.dumps({"task": args.task, "args": vars(args), **row}, indent=1) + "\n")
 
 
+def score(args, env, out: Path) -> None:
+    """`--refit STATES --score CHECKPOINT...`: each network's agreement with the planner's labels on the states,
+    over all of them and per label (brake, keep speed, accelerate)."""
+    data = torch.load(args.refit)
+    rows = []
+    for path in args.score:
+        policy = load_expert(path, env, checkpoint.load(path)["config"]["env"]["action"], torch.device("cpu"))[0]
+        with torch.no_grad():
+            action = policy(TensorDict(observation=data["observation"], batch_size=[len(data["label"])]))["action"]
+        same = action == data["label"]
+        rows.append({"checkpoint": str(path), "agreement": float(same.float().mean()),
+                     "agreement_by_label": [float(same[data["label"] == a].float().mean()) if (data["label"] == a).any()
+                                            else None for a in range(3)],
+                     "action_share": torch.bincount(action, minlength=3).div(len(action)).tolist()})
+        print(json.dumps(rows[-1]), flush=True)
+    labels = data["label"]
+    out.write_text(json.dumps({"task": args.task, "states": str(args.refit), "states_total": len(labels),
+                               "label_share": torch.bincount(labels, minlength=3).div(len(labels)).tolist(),
+                               "networks": rows}, indent=1) + "\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left")
@@ -142,6 +163,9 @@ def main() -> None:
     parser.add_argument("--states", default=None, help="also save the gathered states and labels here")
     parser.add_argument("--refit", default=None, metavar="STATES",
                         help="no rounds: fit a fresh student on the states a run saved (--states), then evaluate it")
+    parser.add_argument("--score", nargs="*", default=[], metavar="CHECKPOINT",
+                        help="with --refit STATES: instead of fitting, how often each network's greedy action is the "
+                             "planner's on those states")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="config overrides for the student's network, e.g. algo.embed=128")
     args = parser.parse_args()
@@ -161,6 +185,9 @@ def main() -> None:
     qnet = make_qnet(a.name, obs_shape, int(eval_env.action_spec.space.n), a.num_cells, a.encoder, a.embed, a.heads)
     student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
     generator = torch.Generator().manual_seed(0)
+    if args.refit and args.score:
+        score(args, eval_env, out)
+        return
     if args.refit:
         refit(args, qnet, student, eval_env, generator, out)
         return

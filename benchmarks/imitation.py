@@ -33,7 +33,7 @@ import torch
 import torch.nn.functional as F
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
-from oracle import best_actions, plans
+from oracle import ACCELERATE, best_actions, plans
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
@@ -66,7 +66,7 @@ def gather(env, student, planner_drives: bool, wait: int, m: int) -> tuple[torch
             observations.append(td["observation"][live])
             labels.append(label)
             if planner_drives:
-                action = torch.full((n,), 2, dtype=torch.long)  # ended scenes: any action (they are not kept)
+                action = torch.full((n,), ACCELERATE)  # ended scenes: any action (they are not kept)
                 action[live] = label
             else:
                 action = student(td)["action"]

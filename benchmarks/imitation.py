@@ -48,9 +48,10 @@ from trl_torchrl.transfer import env_specs, load_expert
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
-def gather(env, student, planner_drives: bool, wait: int, m: int) -> tuple[torch.Tensor, torch.Tensor, float]:
+def gather(env, student, planner_drives: bool, wait: int, m: int
+           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """One episode per scene of `env`: every live state's observation and the fair planner's action there, with
-    the planner (round 0) or the student driving; and the driver's success rate."""
+    the planner (round 0) or the student driving; and whether the driver succeeded, scene by scene."""
     sim, family = env.base_env.sim, plans(wait)
     horizon, n = int(env.base_env.cfg.duration), env.batch_size.numel()
     td = env.reset()
@@ -79,7 +80,7 @@ def gather(env, student, planner_drives: bool, wait: int, m: int) -> tuple[torch
             if ended.all():
                 break
             td = step_mdp(td)
-    return torch.cat(observations), torch.cat(labels), float(success.float().mean())
+    return torch.cat(observations), torch.cat(labels), success
 
 
 def fit(qnet, observations: torch.Tensor, labels: torch.Tensor, epochs: int, batch: int, lr: float,
@@ -197,6 +198,7 @@ def main() -> None:
         env = make_env(args.task, seed=args.seed + r, backend="batched", batch_size=args.scenes, **overrides)
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             obs, lab, driver_success = gather(env, student, r == 0, args.wait, args.hypotheses)
+            driver_success = float(driver_success.float().mean())
         env.close()
         observations.append(obs)
         labels.append(lab)

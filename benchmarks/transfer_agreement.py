@@ -61,6 +61,7 @@ def place_of(state, slot: torch.Tensor) -> torch.Tensor:
 
 
 def place_of_ego(state) -> torch.Tensor:
+    """`place_of` the ego (slot 0) of each scene."""
     return place_of(state, torch.zeros(state.lane.shape[0], dtype=torch.long, device=state.lane.device))
 
 

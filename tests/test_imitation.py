@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
@@ -21,12 +20,12 @@ def test_planner_labels_on_live_scenes_drive_as_the_oracle(monkeypatch):
     from trl_torchrl.modules import make_greedy_policy, make_qnet
 
     torch.set_num_threads(1)
-    n, wait = 6, 2
+    n, wait = 12, 2
     env = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=n, time_feature=True)
     student = make_greedy_policy(make_qnet("dueling", (15, 6), 3, [16], "attention", 16, 2), env.action_spec_unbatched)
     observations, labels, success = gather(env, student, True, wait, 1)
     reference = run("left", n, wait, m=1)
-    assert success == pytest.approx(reference["planner_success"])
+    assert success.int().tolist() == reference["scene_success"]  # scene by scene
     assert observations.shape[1:] == (15, 6) and len(observations) == len(labels)
     assert len(labels) > n and set(labels.tolist()) <= {0, 1, 2}
     # the student driving; the fit learns a target that is a function of the observation

@@ -59,9 +59,7 @@ class ExplorationConfig:
 class AlgoConfig:
     name: str = "dueling"  # dqn (MLP Q-net) or dueling (value + mean-subtracted advantage heads)
     num_cells: list[int] = field(default_factory=lambda: [128, 128])  # hidden layer widths
-    # observation encoder: mlp (flattened rows), attention (ego over rows; recipe=attention), pair_attention
-    # (the same, each row embedded together with the ego's)
-    encoder: str = "mlp"
+    encoder: str = "mlp"  # mlp (flat rows), attention (ego over rows; recipe=attention), pair_attention (+ ego row)
     embed: int = 64  # attention encoder: features each vehicle row is embedded in
     heads: int = 2  # attention encoder: attention heads (they split `embed`)
     gamma: float = 0.95  # discount factor

@@ -101,18 +101,20 @@ def test_route_geometry_matches_the_ego_route(task):
 # Each kernel at the precision the env gives it (test_state_precision_follows_the_kernel): numba float64 on the three
 # tasks and both action types, torch float32. The torch frames in float64 equal the numba ones frame by frame
 # (test_compiled_frames_match_the_torch_frames), so they match highway-env through them.
-@pytest.mark.parametrize("task,action,dtype,kernel", [
-    ("left", "accel", F64, "numba"), ("straight", "accel", F64, "numba"), ("right", "meta", F64, "numba"),
-    ("right", "accel", torch.float32, "torch")])
-def test_each_decision_matches_highway_from_injected_scenes(task, action, dtype, kernel):
+@pytest.mark.parametrize("task,action,dtype,kernel,see_behind", [
+    ("left", "accel", F64, "numba", False), ("straight", "accel", F64, "numba", False),
+    ("right", "meta", F64, "numba", False), ("right", "accel", torch.float32, "torch", False),
+    ("straight", "accel", F64, "numba", True)])
+def test_each_decision_matches_highway_from_injected_scenes(task, action, dtype, kernel, see_behind):
     """Every decision of whole episodes: copy the highway-env scenes in (one batch), step both with the same
     actions, compare every vehicle, the observation, reward and flags. highway-env spawns; its new vehicles are
-    copied in with the rest at the next decision."""
-    envs = [highway(task, action) for _ in range(3)]
+    copied in with the rest at the next decision. `see_behind`: the observation option, set on both."""
+    envs = [highway(task, action, observation={"see_behind": see_behind}) for _ in range(3)]
     for seed, env in enumerate(envs):
         env.reset(seed=seed)
     actions = np.random.default_rng(0).integers(0, 3, size=(15, len(envs)))
-    sim = sim_for(task, action, batch=len(envs), dtype=dtype, kernel=kernel, spawn_probability=0.0)
+    sim = sim_for(task, action, batch=len(envs), dtype=dtype, kernel=kernel, spawn_probability=0.0,
+                  see_behind=see_behind)
     tol = 1e-6 if dtype == F64 else 1e-3
     # float32 state: a yielding vehicle (target 0 -> IDM divides by 0.01 m/s) hovers near 0.01 m/s, where IDM is
     # ill-conditioned; its speed may differ by about that much

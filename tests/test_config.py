@@ -154,3 +154,16 @@ def test_warmstart_is_the_three_rules_from_the_experts_weights():
     assert composed("transfer=warmstart", "algo=dqn").algo.exploration.eps_init == 0.2
     assert composed("transfer=warmstart", "algo.exploration.eps_init=0.3").algo.exploration.eps_init == 0.3
     validate(warm)
+
+
+def test_observation_switches_and_extra_observation_keys_combine():
+    """env.relative, env.see_behind and env.extra.observation each set their key; none drops another's."""
+    from trl_torchrl.envs.intersection import highway_config
+    from trl_torchrl.envs.paper import PAPER_CONFIG
+
+    cfg = composed("env.relative=true", "env.see_behind=true", "+env.extra.observation.vehicles_count=10").env
+    overrides = config.env_overrides_from(cfg)
+    assert overrides["observation"] == {"absolute": False, "see_behind": True, "vehicles_count": 10}
+    observation = highway_config("left", observation=overrides["observation"])["observation"]
+    assert observation == {**PAPER_CONFIG["observation"], "absolute": False, "see_behind": True, "vehicles_count": 10}
+    assert "observation" not in config.env_overrides_from(composed().env)

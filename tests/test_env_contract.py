@@ -11,6 +11,7 @@ from trl_torchrl.config import EnvConfig
 from trl_torchrl.envs import BACKENDS, make_env
 from trl_torchrl.envs.batched.sim import SimConfig
 from trl_torchrl.envs.contract import DONE_KEYS, INFO_KEYS
+from trl_torchrl.envs.intersection import highway_config
 from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS, features_range
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,8 +55,12 @@ def test_paper_settings_are_stated_once():
     assert list(sim.accelerations) == PAPER_CONFIG["accelerations"]
 
 
-def test_a_replaced_observation_dict_is_named_not_a_key_error():
+def test_an_observation_override_changes_only_its_keys():
     from trl_torchrl.envs.batched.env import sim_config
 
+    config = highway_config("left", observation={"see_behind": True})
+    assert config["observation"] == {**PAPER_CONFIG["observation"], "see_behind": True}
+    assert sim_config("left", "accel", observation={"see_behind": True}).see_behind
+    assert not sim_config("left", "accel").see_behind
     with pytest.raises(ValueError, match="does not model observation.features"):
-        sim_config("left", "accel", observation={"type": "Kinematics"})
+        sim_config("left", "accel", observation={"features": ["presence", "x", "y"]})

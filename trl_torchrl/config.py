@@ -42,9 +42,10 @@ class EnvConfig:
     spawn_probability: float = PAPER_CONFIG["spawn_probability"]  # chance per second that a new vehicle enters
     initial_vehicle_count: int = PAPER_CONFIG["initial_vehicle_count"]  # surrounding vehicles placed at reset
     relative: bool = False  # observe other vehicles' x, y, vx, vy relative to the ego (ego row stays absolute)
+    see_behind: bool = False  # observe vehicles more than two lengths behind the ego too (highway-env's see_behind)
     time_feature: bool = False  # observe the fraction of the episode left (a 6th feature; recipe=attention sets it)
     velocity_change: bool = False  # observe each vehicle's change of velocity since the last decision (2 features)
-    extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {vehicles_count: 10}
+    extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {observation: {vehicles_count: 10}}
 
 
 @dataclass
@@ -150,13 +151,19 @@ def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
     """The highway-env overrides of an `env` config node (a plain dict, as saved in checkpoints)."""
     overrides = {k: env_cfg[k] for k in SCHEMA_KEYS}
     overrides["version"] = env_cfg.get("version", "v0")  # a make_env switch; runs saved before it are v0
-    if env_cfg.get("relative"):
-        overrides["observation"] = {**PAPER_CONFIG["observation"], "absolute": False}
+    extra = dict(env_cfg["extra"])
+    # observation keys only: highway_config merges them into the paper's observation
+    observation = {"absolute": False} if env_cfg.get("relative") else {}
+    if env_cfg.get("see_behind"):
+        observation["see_behind"] = True
+    observation |= extra.pop("observation", {})
+    if observation:
+        overrides["observation"] = observation
     if env_cfg.get("time_feature"):
         overrides["time_feature"] = True  # a make_env switch (TimeLeft), not a highway-env key
     if env_cfg.get("velocity_change"):
         overrides["velocity_change"] = True  # a make_env switch (VelocityChange)
-    return {**overrides, **env_cfg["extra"]}
+    return {**overrides, **extra}
 
 
 def register() -> None:

@@ -2,7 +2,7 @@
 # 10 initial surrounding vehicles, a new one with probability 0.6 each second, N = 15 observed vehicles) are stated
 # once, in trl_torchrl/envs/paper.py; the schema (trl_torchrl/config.py) takes env.duration,
 # env.simulation_frequency, env.spawn_probability and env.initial_vehicle_count from there. Any other highway-env key
-# goes under extra, e.g. env.extra={vehicles_count: 10}.
+# goes under extra, e.g. env.extra={observation: {vehicles_count: 10}}.
 action: accel
 version: v0  # highway-env's intersection-v0, the paper's; v2: other vehicles also find front vehicles on connected lanes
 num_workers: 1
@@ -11,4 +11,5 @@ batch_size: null  # null: 64 scenes on the batched backend; highway-env batches 
 kernel: auto  # batched only: numba (compiled frames, CPU), torch (tensor ops, any device); auto: numba on CPU
 collector: sync  # or async: num_workers highway-env processes step without waiting for each other (MultiAsyncCollector)
 relative: false
+see_behind: false  # true: observe vehicles more than two lengths behind the ego too (highway-env's see_behind)
 extra: {}

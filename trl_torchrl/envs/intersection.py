@@ -43,7 +43,10 @@ def highway_config(task: str, action: str = "accel", version: str = "v0", **over
     if clash:
         raise ValueError(f"config key {clash[0]!r} is set by the intersection version: pass version='v2' (or 'v0') "
                          "instead")
-    config.update(copy.deepcopy(overrides))
+    overrides = copy.deepcopy(overrides)
+    if "observation" in overrides:  # merged into the paper's, so that one key (e.g. see_behind) can change alone
+        overrides["observation"] = {**config["observation"], **overrides["observation"]}
+    config.update(overrides)
     config.update(VERSIONS[version])
     config["destination"] = TASKS[task]
     config["action"] = dict(ACTION_CONFIGS[action])

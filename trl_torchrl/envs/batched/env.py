@@ -36,16 +36,17 @@ def sim_config(task: str, action: str, **overrides: Any) -> SimConfig:
     config = highway_config(task, action, **overrides)
     default = highway_config(task, action)
     obs, obs0 = dict(config["observation"]), dict(default["observation"])
-    # an override may replace the whole observation dict: what it leaves out is the paper's
+    # highway_config merges an observation override into the paper's; see_behind is highway-env's default there
     absolute = obs.pop("absolute", obs0.pop("absolute"))
     vehicles_count = obs.pop("vehicles_count", obs0.pop("vehicles_count"))
+    see_behind = obs.pop("see_behind", obs0.pop("see_behind", False))
     versioned = {k for keys in VERSIONS.values() for k in keys}  # set by `version`, which the simulator follows
     unsupported = [k for k in config if k not in (*SUPPORTED, *versioned, "observation") and config[k] != default[k]]
     unsupported += [f"observation.{k}" for k in set(obs) | set(obs0) if obs.get(k) != obs0.get(k)]
     if unsupported:
         raise ValueError(f"the batched backend does not model {', '.join(sorted(unsupported))}: use "
-                         f"backend='highway' for these (it follows {', '.join(SUPPORTED)}, observation.absolute "
-                         "and observation.vehicles_count)")
+                         f"backend='highway' for these (it follows {', '.join(SUPPORTED)}, observation.absolute, "
+                         "observation.vehicles_count and observation.see_behind)")
     if config["policy_frequency"] != 1:
         raise ValueError("the batched backend makes one decision per second (policy_frequency 1)")
     version = next(v for v, keys in VERSIONS.items() if all(config[k] == x for k, x in keys.items()))
@@ -54,7 +55,8 @@ def sim_config(task: str, action: str, **overrides: Any) -> SimConfig:
         simulation_frequency=int(config["simulation_frequency"]),
         spawn_probability=float(config["spawn_probability"]),
         initial_vehicle_count=int(config["initial_vehicle_count"]), vehicles_count=int(vehicles_count),
-        absolute=bool(absolute), features_range=features_range(config["observation"]["features_range"]),
+        see_behind=bool(see_behind), absolute=bool(absolute),
+        features_range=features_range(config["observation"]["features_range"]),
         accelerations=tuple(config["accelerations"]), speed_range=tuple(config["speed_range"]),
         target_speeds=tuple(config["action"].get("target_speeds", SimConfig.target_speeds)),
         collision_reward=float(config["collision_reward"]), high_speed_reward=float(config["high_speed_reward"]),

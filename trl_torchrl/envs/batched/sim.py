@@ -36,6 +36,7 @@ class SimConfig:
     spawn_probability: float = _PAPER["spawn_probability"]
     initial_vehicle_count: int = _PAPER["initial_vehicle_count"]
     vehicles_count: int = _OBS["vehicles_count"]  # observed rows: the ego + the nearest others
+    see_behind: bool = _OBS.get("see_behind", False)  # observe vehicles more than two lengths behind the ego too
     absolute: bool = _OBS["absolute"]
     features_range: tuple = features_range(_OBS["features_range"])  # x, y, vx, vy
     accelerations: tuple = tuple(_PAPER["accelerations"])
@@ -243,12 +244,14 @@ class Simulator:
 
     def observed(self, st: State | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The slots of the vehicles in the observation's rows after the ego's, [B, k], and which rows hold one: the
-        14 nearest along the ego's lane, none more than SEE_BEHIND behind it (by its lane's coordinate) or 200 m
-        away."""
+        14 nearest along the ego's lane, none more than 200 m away nor, unless `see_behind`, more than SEE_BEHIND
+        behind it (by its lane's coordinate)."""
         st = self.state if st is None else st
         lane_dist = self.along_ego_lane(st)
         d2 = (st.x - st.x[:, :1]) ** 2 + (st.y - st.y[:, :1]) ** 2
-        valid = st.alive & (d2 < PERCEPTION_DISTANCE**2) & (lane_dist > -SEE_BEHIND)
+        valid = st.alive & (d2 < PERCEPTION_DISTANCE**2)
+        if not self.cfg.see_behind:
+            valid &= lane_dist > -SEE_BEHIND
         valid[:, 0] = False
         k = min(self.cfg.vehicles_count - 1, st.x.shape[1] - 1)
         sort_key = torch.where(valid, lane_dist.abs(), torch.full_like(lane_dist, math.inf))

@@ -1,0 +1,83 @@
+"""What the fair planner loses when it knows less: each arm's success against a base planner's on the same scenes.
+
+    python benchmarks/planner_information.py --base results/oracle/fair_m8 \
+        --arm "15 rows=results/oracle/observed/rows15" [--arm LABEL=DIR ...] --out results/oracle/observed
+
+Every directory is an `oracle.py` output (summary.json, <task>_scenes.json) on the same scenes. Writes
+<out>/summary.md: per arm and task, success / collision / time-out rates and the success difference from the base
+with a 95% percentile-bootstrap interval over scenes (paired: the scene-by-scene differences are resampled); and
+<out>/information.png, each arm's success with its interval over scenes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from trl_torchrl.report.stats import bootstrap_ci  # noqa: E402
+
+
+def load(directory: Path) -> dict[str, dict]:
+    """task -> its summary row with `scene_success` (per scene, 0/1) added."""
+    rows = {r["task"]: r for r in json.loads((directory / "summary.json").read_text())}
+    for task, row in rows.items():
+        row["scene_success"] = np.asarray(json.loads((directory / f"{task}_scenes.json").read_text())["scene_success"])
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--base", type=Path, required=True, help="the planner the arms are compared with")
+    parser.add_argument("--arm", action="append", default=[], metavar="LABEL=DIR", help="an arm: its label and outputs")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    arms = [("base: " + args.base.name, args.base)]
+    for spec in args.arm:
+        label, sep, directory = spec.partition("=")
+        if not sep or not Path(directory, "summary.json").is_file():
+            parser.error(f"--arm {spec!r}: give LABEL=DIR, DIR an oracle.py output (with summary.json)")
+        arms.append((label, Path(directory)))
+    loaded = [(label, load(d)) for label, d in arms]
+    base = loaded[0][1]
+    tasks = [t for t in base if all(t in rows for _, rows in loaded)]
+    lines = ["| arm | task | success [95% CI over scenes] | collision | time-out | success - base [95% CI, paired] |",
+             "|---|---|---|---|---|---|"]
+    plotted: dict[str, list[tuple[str, float, float, float]]] = {t: [] for t in tasks}
+    for label, rows in loaded:
+        for task in tasks:
+            row, ref = rows[task], base[task]["scene_success"]
+            if len(row["scene_success"]) != len(ref):
+                raise SystemExit(f"{label}: {task} has {len(row['scene_success'])} scenes, the base {len(ref)}")
+            mean, lo, hi = bootstrap_ci(row["scene_success"])
+            d, dlo, dhi = bootstrap_ci(row["scene_success"] - ref)
+            diff = "-" if rows is base else f"{d:+.3f} [{dlo:+.3f}, {dhi:+.3f}]"
+            lines.append(f"| {label} | {task} | {mean:.3f} [{lo:.3f}, {hi:.3f}] | {row['planner_collision']:.3f} | "
+                         f"{row['planner_timeout']:.3f} | {diff} |")
+            plotted[task].append((label, mean, lo, hi))
+    args.out.mkdir(parents=True, exist_ok=True)
+    n = len(next(iter(base.values()))["scene_success"])
+    (args.out / "summary.md").write_text(f"{n} scenes per task, the same for every arm.\n\n" + "\n".join(lines) + "\n")
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 0.5 * len(arms) + 1.5), sharey=True, squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        labels, means, lows, highs = zip(*plotted[task])
+        y = np.arange(len(labels))[::-1]
+        ax.barh(y, means, xerr=[np.subtract(means, lows), np.subtract(highs, means)], color="tab:blue", alpha=0.7)
+        ax.axvline(means[0], color="black", lw=0.8, ls="--")
+        ax.set_yticks(y, labels)
+        ax.set_xlim(0.5, 1.0)
+        ax.set_title(task)
+        ax.set_xlabel("planner success (95% CI over scenes)")
+    fig.tight_layout()
+    fig.savefig(args.out / "information.png", dpi=120)
+    print((args.out / "summary.md").read_text())
+
+
+if __name__ == "__main__":
+    main()

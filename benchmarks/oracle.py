@@ -20,10 +20,10 @@ position and speed, and replans every second, as an agent does.
 `--observed` and `--targets` (with `--hypotheses`) take away what the agent's observation does not show of the
 present too. With `--observed` the planner knows only the vehicles in the observation's rows (the ego's 14
 nearest by default; `--rows N`, `--see-behind` as the observation options `vehicles_count`, `see_behind`), the
-rest left off the road in its copies; with `--targets spawn` the other drivers' target speeds (8 m/s or so at
-spawn, 0 while yielding, the speed limit after) are drawn anew as at spawn, with `--targets speed` taken to be
-each vehicle's speed (a belief that reads them off the observation). Whether it still drives as well says whether the observation holds what the fair
-planner's decisions need.
+rest left off the road in its copies. With `--targets spawn` the other drivers' target speeds (8 m/s or so at
+spawn, 0 while yielding, the speed limit after) are drawn anew as at spawn; with `--targets speed` each is taken
+to be the vehicle's speed (a belief that reads them off the observation). Whether the planner still drives as
+well says whether the observation holds what its decisions need (`results/oracle/observed/`).
 
 `--rank-by-return GAMMA` ranks the plans by their return discounted by GAMMA instead (the paper's reward, which
 also pays for speed): what a Q-learner with that discount maximises, so the success such a planner reaches is what

@@ -45,7 +45,7 @@ class EnvConfig:
     see_behind: bool = False  # observe vehicles more than two lengths behind the ego too (highway-env's see_behind)
     time_feature: bool = False  # observe the fraction of the episode left (a 6th feature; recipe=attention sets it)
     velocity_change: bool = False  # observe each vehicle's change of velocity since the last decision (2 features)
-    extra: dict[str, Any] = field(default_factory=dict)  # any other highway-env config key, e.g. {observation: {vehicles_count: 10}}
+    extra: dict[str, Any] = field(default_factory=dict)  # other highway-env keys ({observation: {vehicles_count: 9}})
 
 
 @dataclass

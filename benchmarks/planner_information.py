@@ -15,13 +15,10 @@ import argparse
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from trl_torchrl.report.stats import bootstrap_ci  # noqa: E402
+from trl_torchrl.report.stats import bootstrap_ci
 
 
 def load(directory: Path) -> dict[str, dict]:
@@ -64,7 +61,8 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     n = len(next(iter(base.values()))["scene_success"])
     (args.out / "summary.md").write_text(f"{n} scenes per task, the same for every arm.\n\n" + "\n".join(lines) + "\n")
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 0.5 * len(arms) + 1.5), sharey=True, squeeze=False)
+    fig = Figure(figsize=(5 * len(tasks), 0.5 * len(arms) + 1.5), layout="constrained")
+    axes = fig.subplots(1, len(tasks), sharey=True, squeeze=False)
     for ax, task in zip(axes[0], tasks):
         labels, means, lows, highs = zip(*plotted[task])
         y = np.arange(len(labels))[::-1]
@@ -74,7 +72,6 @@ def main() -> None:
         ax.set_xlim(0.5, 1.0)
         ax.set_title(task)
         ax.set_xlabel("planner success (95% CI over scenes)")
-    fig.tight_layout()
     fig.savefig(args.out / "information.png", dpi=120)
     print((args.out / "summary.md").read_text())
 

@@ -127,13 +127,13 @@ def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) 
     out.write_text(json.dumps({"task": args.task, "args": vars(args), **row}, indent=1) + "\n")
 
 
-def score(args, env, out: Path) -> None:
+def score(args, env, action: str, out: Path) -> None:
     """`--refit STATES --score CHECKPOINT...`: each network's agreement with the planner's labels on the states,
-    over all of them and per label (brake, keep speed, accelerate)."""
+    over all of them and per label (brake, keep speed, accelerate); a network whose env does not fit `env` fails."""
     data = torch.load(args.refit)
     rows = []
     for path in args.score:
-        policy = load_expert(path, env, checkpoint.load(path)["config"]["env"]["action"], torch.device("cpu"))[0]
+        policy = load_expert(path, env, action, torch.device("cpu"))[0]
         with torch.no_grad():
             action = policy(TensorDict(observation=data["observation"], batch_size=[len(data["label"])]))["action"]
         same = action == data["label"]
@@ -187,7 +187,7 @@ def main() -> None:
     student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
     generator = torch.Generator().manual_seed(0)
     if args.refit and args.score:
-        score(args, eval_env, out)
+        score(args, eval_env, cfg.env.action, out)
         return
     if args.refit:
         refit(args, qnet, student, eval_env, generator, out)

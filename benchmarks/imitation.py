@@ -12,7 +12,9 @@ and `env`) is trained by supervised learning to pick the planner's action, readi
 the states gathered so far. After each round the student plays the first `--eval-episodes` fixed batched
 evaluation scenes greedily (`ensemble/` and `oracle/` use the same ones). The planner cannot see the future: its
 labels are what the traffic model and the observable state decide, so a student that matches it shows what the
-observation and the network can carry.
+observation and the network can carry. With `--observed --targets speed` the planner knows no more of the present
+than the student's observation holds either (the vehicles in its rows, each driver's target read off its speed:
+`oracle.py`), so its labels are, up to its sampled futures, a function of what the student sees.
 
 Writes, after every round, <out>/<task>.json: per round the states gathered, the planner's (round 0) or the
 student's success on the round's training scenes, the student's training accuracy, and its evaluation (success,
@@ -48,11 +50,14 @@ from trl_torchrl.transfer import env_specs, load_expert
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
-def gather(env, student, planner_drives: bool, wait: int, m: int
+def gather(env, student, planner_drives: bool, wait: int, m: int, observed: bool = False, targets: str = "known"
            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """One episode per scene of `env`: every live state's observation and the fair planner's action there, with
-    the planner (round 0) or the student driving; and whether the driver succeeded, scene by scene."""
+    the planner (round 0) or the student driving; and whether the driver succeeded, scene by scene. `observed`,
+    `targets`: the planner knows only the vehicles of `env`'s own observation, and what it takes the drivers'
+    target speeds for (`oracle.hypotheses`)."""
     sim, family = env.base_env.sim, plans(wait)
+    observer = Simulator(sim.cfg, 1) if observed else None
     horizon, n = int(env.base_env.cfg.duration), env.batch_size.numel()
     td = env.reset()
     ended = torch.zeros(n, dtype=torch.bool)
@@ -63,7 +68,7 @@ def gather(env, student, planner_drives: bool, wait: int, m: int
             live = (~ended).nonzero().view(-1)
             start = sim.state.index(live)
             planner = Simulator(sim.cfg, len(live) * len(family) * m)
-            label = best_actions(planner, start, family, horizon - t, m, t)
+            label = best_actions(planner, start, family, horizon - t, m, t, observer=observer, targets=targets)
             observations.append(td["observation"][live])
             labels.append(label)
             if planner_drives:
@@ -155,6 +160,10 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="round 0: the planner drives; then the student")
     parser.add_argument("--hypotheses", type=int, default=8, help="the fair planner's futures per plan (oracle.py)")
     parser.add_argument("--wait", type=int, default=6, help="the planner's longest wait (oracle.py)")
+    parser.add_argument("--observed", action="store_true",
+                        help="the planner knows only the vehicles the student's observation holds (oracle.py)")
+    parser.add_argument("--targets", choices=("known", "spawn", "speed"), default="known",
+                        help="what the planner takes the drivers' target speeds for (oracle.py)")
     parser.add_argument("--epochs", type=int, default=20, help="passes over the gathered states per round")
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--lr", type=float, default=1e-3)
@@ -197,7 +206,8 @@ def main() -> None:
         t0 = time.perf_counter()
         env = make_env(args.task, seed=args.seed + r, backend="batched", batch_size=args.scenes, **overrides)
         with set_exploration_type(ExplorationType.DETERMINISTIC):
-            obs, lab, driver_success = gather(env, student, r == 0, args.wait, args.hypotheses)
+            obs, lab, driver_success = gather(env, student, r == 0, args.wait, args.hypotheses, args.observed,
+                                              args.targets)
             driver_success = float(driver_success.float().mean())
         env.close()
         observations.append(obs)

@@ -28,6 +28,13 @@ def test_planner_labels_on_live_scenes_drive_as_the_oracle(monkeypatch):
     assert success.int().tolist() == reference["scene_success"]  # scene by scene
     assert observations.shape[1:] == (15, 6) and len(observations) == len(labels)
     assert len(labels) > n and set(labels.tolist()) <= {0, 1, 2}
+    # the planner that knows only what the observation holds drives as oracle.py's does too (and, on these scenes,
+    # otherwise than the one that knows the drivers' targets)
+    env_observed = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=n, time_feature=True)
+    _, _, success = gather(env_observed, student, True, wait, 1, observed=True, targets="spawn")
+    env_observed.close()
+    assert success.int().tolist() == run("left", n, wait, m=1, observation={}, targets="spawn")["scene_success"]
+    assert success.int().tolist() != reference["scene_success"]
     # the student driving; the fit learns a target that is a function of the observation
     observations, labels, _ = gather(env, student, False, wait, 1)
     env.close()

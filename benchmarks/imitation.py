@@ -21,7 +21,9 @@ student's success on the round's training scenes, the student's training accurac
 collisions, time-outs); and <out>/<task>_student.pt, the last round's student as a trl-torchrl checkpoint (the
 composed config, the env specs, `qnet`), which `python -m trl_torchrl.evaluate --checkpoint` plays in highway-env.
 `--states` (a path) also saves every gathered observation with its label and round (`torch.save`; tens of MB: keep
-it out of results/), to refit other networks on the same states.
+it out of results/), to refit other networks on the same states. `--repeat` (no student) writes
+<out>/<task>_repeat.json: how often the planner's label at a state is the same under a second, independent draw of
+its futures, which bounds the share of its labels that any function of the state can fit.
 """
 
 from __future__ import annotations
@@ -50,12 +52,13 @@ from trl_torchrl.transfer import env_specs, load_expert
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
-def gather(env, student, planner_drives: bool, wait: int, m: int, observed: bool = False, targets: str = "known"
-           ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def gather(env, student, planner_drives: bool, wait: int, m: int, observed: bool = False, targets: str = "known",
+           draws: int = 1) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """One episode per scene of `env`: every live state's observation and the fair planner's action there, with
     the planner (round 0) or the student driving; and whether the driver succeeded, scene by scene. `observed`,
     `targets`: the planner knows only the vehicles of `env`'s own observation, and what it takes the drivers'
-    target speeds for (`oracle.hypotheses`)."""
+    target speeds for (`oracle.hypotheses`). `draws` > 1: the labels are [states, draws], the planner's action
+    under that many independent draws of its `m` futures (the first is the one that drives)."""
     sim, family = env.base_env.sim, plans(wait)
     observer = Simulator(sim.cfg, 1) if observed else None
     horizon, n = int(env.base_env.cfg.duration), env.batch_size.numel()
@@ -67,13 +70,14 @@ def gather(env, student, planner_drives: bool, wait: int, m: int, observed: bool
         for t in range(horizon):
             live = (~ended).nonzero().view(-1)
             start = sim.state.index(live)
-            planner = Simulator(sim.cfg, len(live) * len(family) * m)
-            label = best_actions(planner, start, family, horizon - t, m, t, observer=observer, targets=targets)
+            planner = Simulator(sim.cfg, len(live) * len(family) * max(m, 1))  # m = 0: the clairvoyant one
+            label = torch.stack([best_actions(planner, start, family, horizon - t, m, t + 100 * d, observer=observer,
+                                              targets=targets) for d in range(draws)], -1)  # 100 d: a fresh salt
             observations.append(td["observation"][live])
-            labels.append(label)
+            labels.append(label if draws > 1 else label[:, 0])
             if planner_drives:
                 action = torch.full((n,), ACCELERATE)  # ended scenes: any action (they are not kept)
-                action[live] = label
+                action[live] = label[:, 0]
             else:
                 action = student(td)["action"]
             td["action"] = action
@@ -153,6 +157,23 @@ def score(args, env, action: str, out: Path) -> None:
                                "networks": rows}, indent=1) + "\n")
 
 
+def repeat(args, overrides: dict, out: Path) -> None:
+    """`--repeat`: the planner drives `--scenes` scenes, labelling every state under two independent draws of its
+    futures; how often the two labels agree bounds what any function of the state, a student's included, can fit."""
+    env = make_env(args.task, seed=args.seed, backend="batched", batch_size=args.scenes, **overrides)
+    _, labels, success = gather(env, None, True, args.wait, args.hypotheses, args.observed, args.targets, draws=2)
+    env.close()
+    same = labels[:, 0] == labels[:, 1]
+    row = {"task": args.task, "args": vars(args),
+           "states": len(labels), "driver_success": float(success.float().mean()),
+           "agreement": float(same.float().mean()),
+           "agreement_by_label": [float(same[labels[:, 0] == a].float().mean()) if (labels[:, 0] == a).any() else None
+                                  for a in range(3)],
+           "label_share": torch.bincount(labels[:, 0], minlength=3).div(len(labels)).tolist()}
+    print(json.dumps(row), flush=True)
+    out.write_text(json.dumps(row, indent=1) + "\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left")
@@ -176,10 +197,12 @@ def main() -> None:
     parser.add_argument("--score", nargs="*", default=[], metavar="CHECKPOINT",
                         help="with --refit STATES: instead of fitting, how often each network's greedy action is the "
                              "planner's on those states")
+    parser.add_argument("--repeat", action="store_true",
+                        help="no student: how often the planner's label repeats under a second draw of its futures")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="config overrides for the student's network, e.g. algo.embed=128")
     args = parser.parse_args()
-    out = Path(args.out) / f"{args.task}.json"
+    out = Path(args.out) / f"{args.task}{'_repeat' if args.repeat else ''}.json"
     if out.exists():
         parser.error(f"{out} exists: move it away or pick another --out")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -189,6 +212,9 @@ def main() -> None:
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched", *args.set])
     overrides = env_overrides_from(dict(cfg.env))
+    if args.repeat:
+        repeat(args, overrides, out)
+        return
     eval_env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.eval_episodes, **overrides)
     obs_shape = eval_env.observation_spec["observation"].shape[1:]
     a = cfg.algo

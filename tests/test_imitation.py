@@ -35,6 +35,14 @@ def test_planner_labels_on_live_scenes_drive_as_the_oracle(monkeypatch):
     env_observed.close()
     assert success.int().tolist() == run("left", n, wait, m=1, observation={}, targets="spawn")["scene_success"]
     assert success.int().tolist() != reference["scene_success"]
+    # a second draw of the futures labels the same states; the clairvoyant planner (m = 0) has none to draw
+    env_twice = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=n, time_feature=True)
+    _, twice, success_twice = gather(env_twice, student, True, wait, 1, draws=2)
+    assert torch.equal(twice[:, 0], labels) and success_twice.int().tolist() == reference["scene_success"]
+    assert not torch.equal(twice[:, 1], labels)  # one future per plan: the draws differ somewhere
+    _, exact, _ = gather(env_twice, student, True, wait, 0, draws=2)
+    env_twice.close()
+    assert torch.equal(exact[:, 0], exact[:, 1])
     # the student driving; the fit learns a target that is a function of the observation
     observations, labels, _ = gather(env, student, False, wait, 1)
     env.close()

@@ -126,12 +126,22 @@ def evaluate(env, student, episodes: int) -> dict[str, float]:
 
 
 def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) -> None:
-    """`--refit`: the fresh student fitted on every state a DAgger run gathered, and evaluated."""
+    """`--refit`: the fresh student fitted on every state a DAgger run gathered (`--holdout R`: but round R's, on
+    which it is then scored: scenes it never saw, in the states a student visits), and evaluated."""
     data = torch.load(args.refit)
+    keep = torch.ones(len(data["label"]), dtype=torch.bool) if args.holdout is None else data["round"] != args.holdout
+    if keep.all() and args.holdout is not None:
+        raise SystemExit(f"{args.refit} has no round {args.holdout}: its rounds are 0-{int(data['round'].max())}")
     t0 = time.perf_counter()
-    accuracy = fit(qnet, data["observation"], data["label"], args.epochs, args.batch, args.lr, generator)
-    row = {"refit": str(args.refit), "set": args.set, "states_total": len(data["label"]), "train_accuracy": accuracy,
-           **evaluate(eval_env, student, args.eval_episodes), "fit_s": round(time.perf_counter() - t0, 1)}
+    accuracy = fit(qnet, data["observation"][keep], data["label"][keep], args.epochs, args.batch, args.lr, generator)
+    held = {}
+    if not keep.all():
+        with torch.no_grad():
+            logits = qnet(TensorDict(observation=data["observation"][~keep], batch_size=[int((~keep).sum())]))
+        held = {"holdout_states": int((~keep).sum()),
+                "holdout_accuracy": float((logits["action_value"].argmax(-1) == data["label"][~keep]).float().mean())}
+    row = {"refit": str(args.refit), "set": args.set, "states_total": int(keep.sum()), "train_accuracy": accuracy,
+           **held, **evaluate(eval_env, student, args.eval_episodes), "fit_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(row), flush=True)
     out.write_text(json.dumps({"task": args.task, "args": vars(args), **row}, indent=1) + "\n")
 
@@ -194,6 +204,8 @@ def main() -> None:
     parser.add_argument("--states", default=None, help="also save the gathered states and labels here")
     parser.add_argument("--refit", default=None, metavar="STATES",
                         help="no rounds: fit a fresh student on the states a run saved (--states), then evaluate it")
+    parser.add_argument("--holdout", type=int, default=None, metavar="R",
+                        help="with --refit: leave round R's states out of the fit and score the fit on them")
     parser.add_argument("--score", nargs="*", default=[], metavar="CHECKPOINT",
                         help="with --refit STATES: instead of fitting, how often each network's greedy action is the "
                              "planner's on those states")

@@ -103,6 +103,11 @@ def fit(qnet, observations: torch.Tensor, labels: torch.Tensor, epochs: int, bat
             optim.zero_grad()
             loss.backward()
             optim.step()
+    return accuracy(qnet, observations, labels)
+
+
+def accuracy(qnet, observations: torch.Tensor, labels: torch.Tensor) -> float:
+    """The share of states where the network's greedy action (argmax of `action_value`) is the label."""
     with torch.no_grad():
         logits = qnet(TensorDict(observation=observations, batch_size=[len(labels)]))["action_value"]
     return float((logits.argmax(-1) == labels).float().mean())
@@ -133,14 +138,10 @@ def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) 
     if keep.all() and args.holdout is not None:
         raise SystemExit(f"{args.refit} has no round {args.holdout}: its rounds are 0-{int(data['round'].max())}")
     t0 = time.perf_counter()
-    accuracy = fit(qnet, data["observation"][keep], data["label"][keep], args.epochs, args.batch, args.lr, generator)
-    held = {}
-    if not keep.all():
-        with torch.no_grad():
-            logits = qnet(TensorDict(observation=data["observation"][~keep], batch_size=[int((~keep).sum())]))
-        held = {"holdout_states": int((~keep).sum()),
-                "holdout_accuracy": float((logits["action_value"].argmax(-1) == data["label"][~keep]).float().mean())}
-    row = {"refit": str(args.refit), "set": args.set, "states_total": int(keep.sum()), "train_accuracy": accuracy,
+    fitted = fit(qnet, data["observation"][keep], data["label"][keep], args.epochs, args.batch, args.lr, generator)
+    held = {} if keep.all() else {"holdout_states": int((~keep).sum()),
+                                  "holdout_accuracy": accuracy(qnet, data["observation"][~keep], data["label"][~keep])}
+    row = {"refit": str(args.refit), "set": args.set, "states_total": int(keep.sum()), "train_accuracy": fitted,
            **held, **evaluate(eval_env, student, args.eval_episodes), "fit_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(row), flush=True)
     out.write_text(json.dumps({"task": args.task, "args": vars(args), **row}, indent=1) + "\n")
@@ -253,11 +254,11 @@ def main() -> None:
         observations.append(obs)
         labels.append(lab)
         t1 = time.perf_counter()
-        accuracy = fit(qnet, torch.cat(observations), torch.cat(labels), args.epochs, args.batch, args.lr, generator)
+        fitted = fit(qnet, torch.cat(observations), torch.cat(labels), args.epochs, args.batch, args.lr, generator)
         t2 = time.perf_counter()
         row = {"round": r, "driver": "planner" if r == 0 else "student", "states": len(lab),
                "states_total": sum(len(x) for x in labels), "driver_success": driver_success,
-               "label_share": torch.bincount(lab, minlength=3).div(len(lab)).tolist(), "train_accuracy": accuracy,
+               "label_share": torch.bincount(lab, minlength=3).div(len(lab)).tolist(), "train_accuracy": fitted,
                **evaluate(eval_env, student, args.eval_episodes), "gather_s": round(t1 - t0, 1),
                "fit_s": round(t2 - t1, 1)}
         rounds.append(row)

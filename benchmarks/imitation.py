@@ -215,7 +215,7 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="config overrides for the student's network, e.g. algo.embed=128")
     args = parser.parse_args()
-    if args.holdout is not None and not args.refit or args.repeat and (args.refit or args.score):
+    if (args.holdout is not None and not args.refit) or (args.repeat and (args.refit or args.score)):
         parser.error("--holdout goes with --refit STATES, and --repeat with neither --refit nor --score")
     out = Path(args.out) / f"{args.task}{'_repeat' if args.repeat else ''}.json"
     if out.exists():

@@ -1,10 +1,15 @@
 """`benchmarks/imitation.py`: the planner that labels only the live scenes drives as `oracle.py`'s planner does on
-all of them, every label is one of a live state's, and a fit learns labels it can."""
+all of them, every label is one of a live state's, and a fit learns labels it can; `--refit --holdout R` fits
+without round R and scores the fit on it."""
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
 from pathlib import Path
 
+import pytest
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
@@ -51,3 +56,38 @@ def test_planner_labels_on_live_scenes_drive_as_the_oracle(monkeypatch):
     target = (observations[:, 0, 1] > observations[:, 0, 1].median()).long() * 2
     accuracy = fit(qnet, observations, target, 200, 64, 1e-2, torch.Generator().manual_seed(0))
     assert accuracy > 0.9
+
+
+def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path):
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    import imitation
+
+    from trl_torchrl.envs import make_env
+    from trl_torchrl.evaluation import EVAL_SEED
+    from trl_torchrl.modules import make_greedy_policy, make_qnet
+
+    torch.set_num_threads(1)
+    env = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=4, time_feature=True)
+    qnet = make_qnet("dueling", (15, 6), 3, [16], "attention", 16, 2)
+    student = make_greedy_policy(qnet, env.action_spec_unbatched)
+    g = torch.Generator().manual_seed(0)
+    obs, label = torch.rand(60, 15, 6, generator=g), torch.randint(0, 3, (60,), generator=g)
+    rounds = torch.arange(60) % 3
+    torch.save({"observation": obs, "label": label, "round": rounds}, tmp_path / "states.pt")
+    args = argparse.Namespace(refit=str(tmp_path / "states.pt"), holdout=2, epochs=2, batch=16, lr=1e-3, set=[],
+                              eval_episodes=4, task="left")
+    imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "left.json")
+    row = json.loads((tmp_path / "left.json").read_text())
+    assert row["states_total"] == 40 and row["holdout_states"] == 20  # round 2 left out of the fit
+    assert row["train_accuracy"] == imitation.accuracy(qnet, obs[rounds != 2], label[rounds != 2])
+    assert row["holdout_accuracy"] == imitation.accuracy(qnet, obs[rounds == 2], label[rounds == 2])
+    args.holdout = 3
+    with pytest.raises(SystemExit, match="has no round 3: its rounds are 0-2"):
+        imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "again.json")
+    env.close()
+    # misuse is a one-line error before anything is built
+    for argv in (["--holdout", "1"], ["--repeat", "--refit", "x.pt"]):
+        monkeypatch.setattr(sys, "argv", ["imitation.py", *argv, "--out", str(tmp_path)])
+        with pytest.raises(SystemExit) as err:
+            imitation.main()
+        assert err.value.code == 2

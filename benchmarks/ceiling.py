@@ -9,7 +9,9 @@ one variant per directory, each trained as the default recipe with a few setting
 What each variant changed is read off its runs' configs (the settings that differ from the baseline's), not from
 its name. Per variant and task: the final greedy success of each seed (eval.json, the same fixed scenes for every
 run), its mean and IQM with 95% bootstrap intervals over seeds, and the difference of the means to the baseline
-with its interval (the two groups resampled apart). Writes <out>/variants.json and variants.md.
+with its interval (the two groups resampled apart); and for a variant run on every task of the baseline, an
+`all` row: the mean over tasks of those differences, seeds resampled within each task and group (the rule for a
+new default: this interval above 0, and no task's difference below 0). Writes <out>/variants.json and variants.md.
 
 --summary reads `python -m trl_torchrl.evaluate` results (evaluation.json; highway-env, fixed scenes) of one
 recipe's networks, one cell per network and task, and writes <out>/summary.json: per task the IQM of the seeds' success with its stratified
@@ -25,6 +27,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
@@ -109,6 +112,30 @@ def summary(tables: list[Path], out: Path) -> None:
     print(f"wrote {out / 'summary.json'}")
 
 
+def pooled(rows: list[dict[str, Any]], baseline: str) -> list[dict[str, Any]]:
+    """One `all` row per variant that ran every task the baseline ran (two or more): the mean over tasks of its
+    success and of its difference to the baseline, with seeds resampled within each task (and each group)."""
+    by_variant: dict[str, dict[str, dict[str, Any]]] = {}
+    for r in rows:
+        by_variant.setdefault(r["variant"], {})[r["task"]] = r
+    tasks = sorted(by_variant.get(baseline, {}))
+    out = []
+    for name, cells in by_variant.items():
+        if name == baseline or len(tasks) < 2 or not set(tasks) <= set(cells):
+            continue
+        per_task = [cells[t]["success"] for t in tasks]
+        mean, lo, hi = stats.stratified_ci(per_task, lambda *xs: np.mean([x.mean(-1) for x in xs], axis=0))
+        iqm, iqm_lo, iqm_hi = stats.iqm_ci(per_task)
+        d, dlo, dhi = stats.pooled_diff_ci([(cells[t]["success"], by_variant[baseline][t]["success"]) for t in tasks])
+        out.append({"variant": name, "task": "all", "tasks": tasks, "seeds": [cells[t]["seeds"] for t in tasks],
+                    "scenes": sorted({n for t in tasks for n in cells[t]["scenes"]}),
+                    "budget_episodes": cells[tasks[0]]["budget_episodes"], "changed": cells[tasks[0]]["changed"],
+                    "success": [x for t in tasks for x in cells[t]["success"]],
+                    "mean": float(mean), "ci_low": float(lo), "ci_high": float(hi), "iqm": iqm, "iqm_low": iqm_lo,
+                    "iqm_high": iqm_hi, "diff": d, "diff_low": dlo, "diff_high": dhi})
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=Path("runs/ceiling"))
@@ -138,6 +165,7 @@ def main() -> None:
                          "changed": changed(runs[0][2]["config"], base_cfg), "success": success,
                          "mean": mean, "ci_low": lo, "ci_high": hi, "iqm": iqm, "iqm_low": iqm_lo,
                          "iqm_high": iqm_hi, "diff": d, "diff_low": dlo, "diff_high": dhi})
+    rows += pooled(rows, args.baseline)
     args.out.mkdir(parents=True, exist_ok=True)
     strict = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()} for r in rows]  # NaN
     (args.out / "variants.json").write_text(json.dumps(strict, indent=1) + "\n")
@@ -147,7 +175,8 @@ def main() -> None:
         setting = ", ".join(f"`{k}={v}`" for k, v in r["changed"].items()) or "-"
         diff = ("-" if r["variant"] == args.baseline else
                 f"{r['diff']:+.3f} [{r['diff_low']:+.3f}, {r['diff_high']:+.3f}]")
-        lines.append(f"| {r['variant']} | {setting} | {r['task']} | {len(r['seeds'])} | {r['mean']:.3f} "
+        seeds = ("/".join(str(len(s)) for s in r["seeds"]) if r["task"] == "all" else len(r["seeds"]))
+        lines.append(f"| {r['variant']} | {setting} | {r['task']} | {seeds} | {r['mean']:.3f} "
                      f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}] | {r['iqm']:.3f} | {diff} |")
     (args.out / "variants.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from torchrl.data import ReplayBuffer
 
 from trl_torchrl import checkpoint
 
@@ -30,9 +31,24 @@ class Checkpointer:
         self.path, self.components, self.fixed = Path(path), components, fixed
 
     def save(self, **extra: Any) -> None:
-        checkpoint.save(self.path, {**self.fixed, **{k: c.state_dict() for k, c in self.components.items()},
-                                    **extra})
+        checkpoint.save(self.path, {**self.fixed, **{k: state(c) for k, c in self.components.items()}, **extra})
 
     def restore(self, ckpt: dict[str, Any]) -> None:
         for name, component in self.components.items():
-            component.load_state_dict(ckpt[name])
+            load_state(component, ckpt[name])
+
+
+def state(component: Any) -> dict[str, Any]:
+    """`component.state_dict()`; of a replay buffer not yet full, only its stored rows: TorchRL's state holds the
+    whole capacity, zeros included (tens of MB in every early checkpoint of a large buffer)."""
+    if isinstance(component, ReplayBuffer) and len(component) < component.storage.max_size:
+        n = len(component)  # a copy of the rows: a view would save the storage it views, all of it
+        return {"rows": component.storage[:n].clone() if n else None}
+    return component.state_dict()
+
+
+def load_state(component: Any, saved: dict[str, Any]) -> None:
+    if "rows" not in saved:
+        return component.load_state_dict(saved)
+    if saved["rows"] is not None:  # written in order from the start, so the writer's cursor lands where it was
+        component.extend(saved["rows"])

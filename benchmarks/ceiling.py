@@ -2,6 +2,7 @@
 
     python benchmarks/ceiling.py --root runs/ceiling [--baseline default] [--out results/ceiling]
     python benchmarks/ceiling.py --summary results/ceiling/highway/*/evaluation.json [--out results/ceiling]
+    python benchmarks/ceiling.py --compare <variant's evaluation.json ...> --against <baseline's ...> --out DIR
 
 Reads the finished runs under <root>/<variant>/ (any depth below it; a symlink to another study's runs counts),
 one variant per directory, each trained as the default recipe with a few settings changed:
@@ -18,6 +19,11 @@ recipe's networks, one cell per network and task, and writes <out>/summary.json:
 bootstrap interval, the seeds, the scenes per network and the training budget (read off each network's run); and
 the lowest seed's network of each task, trimmed to what `evaluate` needs (under 1 MB), into <out>/checkpoints/ with
 its evaluation as <task>_seed<n>.eval.json.
+
+--compare / --against read the same kind of tables for two recipes (each network once, by its checkpoint) and write
+<out>/compare.json: per task both recipes' mean success over networks and the difference with its interval (the two
+groups resampled apart), and over the tasks both have, the mean of those differences (seeds resampled within each
+task and group), the statistic of the rule for a new default.
 """
 
 from __future__ import annotations
@@ -136,6 +142,41 @@ def pooled(rows: list[dict[str, Any]], baseline: str) -> list[dict[str, Any]]:
     return out
 
 
+def network_success(tables: list[Path]) -> dict[str, dict[str, float]]:
+    """task -> checkpoint -> success, from evaluate's evaluation.json tables (a network listed twice counts once)."""
+    out: dict[str, dict[str, float]] = {}
+    for table in tables:
+        for row in json.loads(table.read_text()):
+            if row["task"] != row["trained_on"]:
+                raise SystemExit(f"error: {table} evaluates a {row['trained_on']} network on {row['task']}: "
+                                 "compare each network on its own task")
+            out.setdefault(row["task"], {})[row["checkpoint"]] = row["success_rate"]
+    return out
+
+
+def compare(tables: list[Path], against: list[Path], out: Path) -> None:
+    """<out>/compare.json: per task and over the tasks, a recipe's networks against a baseline's."""
+    a, b = network_success(tables), network_success(against)
+    tasks = sorted(a.keys() & b.keys())
+    if not tasks:
+        raise SystemExit("error: --compare and --against share no task: evaluate both recipes on the same task")
+    result: dict[str, Any] = {"tasks": {}}
+    for t in tasks:
+        x, y = list(a[t].values()), list(b[t].values())
+        d, lo, hi = stats.diff_ci(x, y)
+        result["tasks"][t] = {"networks": len(x), "baseline_networks": len(y), "mean": float(np.mean(x)),
+                              "baseline_mean": float(np.mean(y)), "diff": d, "diff_low": lo, "diff_high": hi}
+        print(f"{t:>8}: {np.mean(x):.3f} ({len(x)} networks) - {np.mean(y):.3f} ({len(y)}) = {d:+.3f} "
+              f"[{lo:+.3f}, {hi:+.3f}]")
+    d, lo, hi = stats.pooled_diff_ci([(list(a[t].values()), list(b[t].values())) for t in tasks])
+    result["all"] = {"tasks": tasks, "diff": d, "diff_low": lo, "diff_high": hi,
+                     "no_task_below_0": all(result["tasks"][t]["diff"] >= 0 for t in tasks)}
+    print(f"     all: mean over {len(tasks)} tasks of the differences {d:+.3f} [{lo:+.3f}, {hi:+.3f}]")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "compare.json").write_text(json.dumps(result, indent=1) + "\n")
+    print(f"wrote {out / 'compare.json'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=Path("runs/ceiling"))
@@ -143,7 +184,14 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("results/ceiling"))
     ap.add_argument("--summary", type=Path, nargs="+", metavar="JSON",
                     help="evaluate's evaluation.json of the recipe's networks: write <out>/summary.json instead")
+    ap.add_argument("--compare", type=Path, nargs="+", metavar="JSON",
+                    help="evaluate's evaluation.json of a recipe's networks, compared with --against's")
+    ap.add_argument("--against", type=Path, nargs="+", metavar="JSON", help="the baseline recipe's evaluation.json")
     args = ap.parse_args()
+    if bool(args.compare) != bool(args.against):
+        raise SystemExit("error: --compare and --against go together: give both recipes' evaluation.json")
+    if args.compare:
+        return compare(args.compare, args.against, args.out)
     if args.summary:
         return summary(args.summary, args.out)
     found = variants(args.root)

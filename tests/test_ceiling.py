@@ -29,3 +29,26 @@ def test_the_all_row_is_the_mean_over_tasks_of_the_differences(monkeypatch):
     assert all_row["mean"] == pytest.approx((0.85 + 0.95) / 2)
     assert all_row["diff_low"] <= all_row["diff"] <= all_row["diff_high"]
     assert all_row["seeds"] == [[0, 1, 2], [0, 1, 2]] and len(all_row["success"]) == 6
+
+
+def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path):
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    import json
+
+    from ceiling import compare
+
+    def table(name, cells):
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps([{"checkpoint": f"{name}/{t}{i}.pt", "task": t, "trained_on": t,
+                                     "success_rate": s} for t, rates in cells.items() for i, s in enumerate(rates)]))
+        return path
+
+    new = table("new", {"left": [0.8, 0.9], "right": [0.95, 0.97]})
+    old = table("old", {"left": [0.7, 0.8], "right": [0.94, 0.96], "straight": [0.5, 0.6]})
+    compare([new, new], [old], tmp_path / "out")  # a table given twice counts each network once
+    result = json.loads((tmp_path / "out" / "compare.json").read_text())
+    assert sorted(result["tasks"]) == ["left", "right"] and result["tasks"]["left"]["networks"] == 2
+    assert result["tasks"]["left"]["diff"] == pytest.approx(0.1)
+    assert result["all"]["diff"] == pytest.approx((0.1 + 0.01) / 2) and result["all"]["no_task_below_0"]
+    with pytest.raises(SystemExit, match="share no task"):
+        compare([table("s", {"straight": [0.5]})], [table("l", {"left": [0.5]})], tmp_path / "out")

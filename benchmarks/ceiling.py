@@ -11,8 +11,8 @@ What each variant changed is read off its runs' configs (the settings that diffe
 its name. Per variant and task: the final greedy success of each seed (eval.json, the same fixed scenes for every
 run), its mean and IQM with 95% bootstrap intervals over seeds, and the difference of the means to the baseline
 with its interval (the two groups resampled apart); and for a variant run on every task of the baseline, an
-`all` row: the mean over tasks of those differences, seeds resampled within each task and group (the rule for a
-new default: this interval above 0, and no task's difference below 0). Writes <out>/variants.json and variants.md.
+`all` row: the mean over tasks of those differences, seeds resampled within each task and group. Writes
+<out>/variants.json and variants.md.
 
 --summary reads `python -m trl_torchrl.evaluate` results (evaluation.json; highway-env, fixed scenes) of one
 recipe's networks, one cell per network and task, and writes <out>/summary.json: per task the IQM of the seeds' success with its stratified
@@ -23,7 +23,7 @@ its evaluation as <task>_seed<n>.eval.json.
 --compare / --against read the same kind of tables for two recipes (each network once, by its checkpoint) and write
 <out>/compare.json: per task both recipes' mean success over networks and the difference with its interval (the two
 groups resampled apart), and over the tasks both have, the mean of those differences (seeds resampled within each
-task and group), the statistic of the rule for a new default.
+task and group): the statistic of the rule for a new default (results/ceiling/README.md).
 """
 
 from __future__ import annotations

@@ -136,11 +136,13 @@ def test_help_lists_the_groups():
 def test_terminal_timeouts_reach_the_replay_buffer(tmp_path):
     from torchrl.data import LazyTensorStorage, ReplayBuffer
 
+    from trl_torchrl.learn.checkpointer import load_state
+
     def stored(name, *overrides):
         out = train(tmp_path, f"run_name={name}", "env.backend=highway", "env.duration=3", *overrides)
         assert out.returncode == 0, out.stderr[-2000:]
         buffer = ReplayBuffer(storage=LazyTensorStorage(15000))
-        buffer.load_state_dict(torch.load(tmp_path / name / "checkpoints/last.pt", weights_only=False)["buffer"])
+        load_state(buffer, torch.load(tmp_path / name / "checkpoints/last.pt", weights_only=False)["buffer"])
         return buffer[:]
 
     default = stored("bootstrap", "recipe=paper")

@@ -1,8 +1,9 @@
 """`benchmarks/ceiling.py`: the `all` row pools a variant's per-task differences to the baseline, and only for a
-variant that ran every task the baseline ran."""
+variant that ran every task the baseline ran; `--compare` does the same for two recipes' evaluation tables."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -33,8 +34,6 @@ def test_the_all_row_is_the_mean_over_tasks_of_the_differences(monkeypatch):
 
 def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path):
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
-    import json
-
     from ceiling import compare
 
     def table(name, cells):

@@ -83,18 +83,24 @@ def variants(root: Path) -> dict[str, dict[str, list[tuple[int, Path, dict]]]]:
     return out
 
 
+def own_task_rows(tables: list[Path]):
+    """The rows of evaluate's evaluation.json tables, each a network on the task it was trained on."""
+    for table in tables:
+        for row in json.loads(table.read_text()):
+            if row["task"] != row["trained_on"]:
+                raise SystemExit(f"error: {table} evaluates a {row['trained_on']} network on {row['task']}: "
+                                 "evaluate each network on its own task")
+            yield row
+
+
 def summary(tables: list[Path], out: Path) -> None:
     """summary.json from evaluation tables: task -> IQM of the seeds' success [95% CI], seeds, scenes, budget."""
     per_task: dict[str, list[dict[str, Any]]] = {}
-    for table in tables:
-        for row in json.loads(table.read_text()):
-            run = json.loads((Path(row["checkpoint"]).parents[1] / "run.json").read_text())
-            if row["task"] != row["trained_on"]:
-                raise SystemExit(f"error: {table} evaluates a {row['trained_on']} network on {row['task']}: "
-                                 "summarise each network on its own task")
-            per_task.setdefault(row["task"], []).append({"seed": run["seed"], "success": row["success_rate"],
-                                                         "scenes": row["episodes"], "row": row,
-                                                         "budget": run["config"]["train"]["episodes"]})
+    for row in own_task_rows(tables):
+        run = json.loads((Path(row["checkpoint"]).parents[1] / "run.json").read_text())
+        per_task.setdefault(row["task"], []).append({"seed": run["seed"], "success": row["success_rate"],
+                                                     "scenes": row["episodes"], "row": row,
+                                                     "budget": run["config"]["train"]["episodes"]})
     result = {}
     for task, rows in sorted(per_task.items()):
         rows.sort(key=lambda r: r["seed"])
@@ -145,12 +151,8 @@ def pooled(rows: list[dict[str, Any]], baseline: str) -> list[dict[str, Any]]:
 def network_success(tables: list[Path]) -> dict[str, dict[str, float]]:
     """task -> checkpoint -> success, from evaluate's evaluation.json tables (a network listed twice counts once)."""
     out: dict[str, dict[str, float]] = {}
-    for table in tables:
-        for row in json.loads(table.read_text()):
-            if row["task"] != row["trained_on"]:
-                raise SystemExit(f"error: {table} evaluates a {row['trained_on']} network on {row['task']}: "
-                                 "compare each network on its own task")
-            out.setdefault(row["task"], {})[row["checkpoint"]] = row["success_rate"]
+    for row in own_task_rows(tables):
+        out.setdefault(row["task"], {})[row["checkpoint"]] = row["success_rate"]
     return out
 
 

@@ -51,3 +51,7 @@ def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path):
     assert result["all"]["diff"] == pytest.approx((0.1 + 0.01) / 2) and result["all"]["no_task_below_0"]
     with pytest.raises(SystemExit, match="share no task"):
         compare([table("s", {"straight": [0.5]})], [table("l", {"left": [0.5]})], tmp_path / "out")
+    crossed = tmp_path / "crossed.json"  # a network on another task than its own is not a recipe's score
+    crossed.write_text(json.dumps([{"checkpoint": "x.pt", "task": "left", "trained_on": "right", "success_rate": 1}]))
+    with pytest.raises(SystemExit, match="evaluates a right network on left"):
+        compare([crossed], [old], tmp_path / "out")

@@ -46,7 +46,7 @@ from trl_torchrl.config import env_overrides_from, register
 from trl_torchrl.envs import make_env
 from trl_torchrl.envs.batched.sim import Simulator
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
-from trl_torchrl.modules import make_greedy_policy, make_qnet
+from trl_torchrl.modules import make_greedy_policy, make_qnet, net_config
 from trl_torchrl.transfer import env_specs, load_expert
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -233,7 +233,7 @@ def main() -> None:
     eval_env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.eval_episodes, **overrides)
     obs_shape = eval_env.observation_spec["observation"].shape[1:]
     a = cfg.algo
-    qnet = make_qnet(a.name, obs_shape, int(eval_env.action_spec.space.n), a.num_cells, a.encoder, a.embed, a.heads)
+    qnet = make_qnet(obs_shape=obs_shape, n_actions=int(eval_env.action_spec.space.n), **net_config(a))
     student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
     generator = torch.Generator().manual_seed(0)
     if args.refit and args.score:

@@ -99,6 +99,9 @@ def test_good_configs_validate(overrides):
     (["algo.lr_end=-1"], "e.g. algo.lr_end=null (the default)"),
     (["train.retry_failed=1"], "train.retry_failed must be in [0, 1), got 1.0"),
     (["env.backend=highway", "train.retry_failed=0.5"], "train.retry_failed replays scenes of the batched backend"),
+    (["algo.fourier=-1"], "algo.fourier must be >= 0, got -1"),
+    (["algo.out_layers=0"], "algo.out_layers must be >= 1, got 0"),
+    (["recipe=paper", "algo.fourier=4"], "algo.fourier and algo.out_layers shape the attention encoder: add recipe=attention"),
 ])
 def test_bad_values_are_one_line_naming_the_field(overrides, message):
     assert message in rejected(*overrides)

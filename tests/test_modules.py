@@ -12,7 +12,8 @@ from torchrl.data import Categorical
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import DQNLoss, HardUpdate
 
-from trl_torchrl.modules import TransferExploration, epsilon, make_greedy_policy, make_qnet
+from trl_torchrl.modules import TransferExploration, epsilon, make_greedy_policy, make_qnet, net_config
+from trl_torchrl.modules.qnets import fourier_rows
 from trl_torchrl.modules.exploration import EXPERT, RANDOM, STUDENT
 
 OBS = (15, 5)
@@ -156,9 +157,10 @@ def test_epsilon_schedules():
         epsilon(0, 1.0, 0.05, 100, "cosine")
 
 
-@pytest.mark.parametrize("encoder", ["attention", "pair_attention"])
-def test_ego_attention_ignores_row_order_and_absent_rows(encoder):
-    qnet = make_qnet("dueling", (15, 5), 3, [32, 32], encoder=encoder)
+@pytest.mark.parametrize("encoder,fourier,out_layers", [("attention", 0, 1), ("pair_attention", 0, 1),
+                                                        ("attention", 4, 2)])
+def test_ego_attention_ignores_row_order_and_absent_rows(encoder, fourier, out_layers):
+    qnet = make_qnet("dueling", (15, 5), 3, [32, 32], encoder=encoder, fourier=fourier, out_layers=out_layers)
     obs = torch.rand(6, 15, 5)
     obs[..., 0] = (torch.rand(6, 15) > 0.4).float()
     obs[:, 0, 0] = 1.0
@@ -173,6 +175,25 @@ def test_ego_attention_ignores_row_order_and_absent_rows(encoder):
     present = obs.clone()
     present[:, 1:, 1:] += 0.5 * obs[:, 1:, :1]  # move every present vehicle: the values change
     assert not torch.allclose(qnet(TensorDict({"observation": present}, [6]))["action_value"], q)
+
+
+def test_fourier_rows_keep_the_row_and_add_octaves_of_each_feature_but_presence():
+    rows = torch.tensor([[[1.0, 0.25, -0.5]]])
+    got = fourier_rows(rows, 2)
+    assert got.shape == (1, 1, 3 + 2 * 2 * 2)
+    torch.testing.assert_close(got[..., :3], rows)
+    angles = torch.tensor([0.25 * math.pi, 0.5 * math.pi, -0.5 * math.pi, -math.pi])  # feature-major, octave-minor
+    torch.testing.assert_close(got[0, 0, 3:], torch.cat([torch.sin(angles), torch.cos(angles)]))
+    assert fourier_rows(rows, 0) is rows
+
+
+def test_net_config_reads_older_checkpoints_with_the_defaults():
+    old = {"name": "dueling", "num_cells": [64], "encoder": "attention"}  # before embed, heads, fourier, out_layers
+    assert net_config(old) == {"algo": "dueling", "num_cells": [64], "encoder": "attention", "embed": 64, "heads": 2,
+                               "fourier": 0, "out_layers": 1}
+    default = make_qnet(obs_shape=(15, 6), n_actions=3, **net_config(old))
+    assert [n for n, _ in default.named_parameters()] == [
+        n for n, _ in make_qnet("dueling", (15, 6), 3, [64], "attention").named_parameters()]
 
 
 def test_unknown_encoder_is_rejected():

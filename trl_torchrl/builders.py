@@ -20,7 +20,7 @@ from torchrl.record.loggers import Logger, get_logger
 from trl_torchrl.config import ConfigError, env_overrides_from
 from trl_torchrl.envs import make_env, worker_env_fns
 from trl_torchrl.learn.video import EvalVideo, video_env
-from trl_torchrl.modules import ATTENTION_ENCODERS, TransferExploration, make_greedy_policy, make_qnet
+from trl_torchrl.modules import ATTENTION_ENCODERS, TransferExploration, make_greedy_policy, make_qnet, net_config
 from trl_torchrl import zoo
 from trl_torchrl.runs import ExpertError, find_expert, recipe_of
 from trl_torchrl.transfer import load_expert
@@ -88,11 +88,12 @@ def check_init(cfg: DictConfig, expert, expert_record) -> None:
     """transfer.init=expert needs an expert with the student's network."""
     if expert is None:
         raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
-    a = cfg.algo
-    attention = a.encoder in ATTENTION_ENCODERS
-    net = (expert_record["algo"], expert_record["num_cells"], expert_record["encoder"],
-           *((expert_record.get("embed", 64), expert_record.get("heads", 2)) if attention else ()))
-    student = (a.name, list(a.num_cells), a.encoder, *((a.embed, a.heads) if attention else ()))
+    # the attention's settings shape nothing in an MLP
+    shape = ("algo", "num_cells", "encoder", *(("embed", "heads", "fourier", "out_layers")
+                                               if cfg.algo.encoder in ATTENTION_ENCODERS else ()))
+    student_net = net_config(cfg.algo)
+    net = tuple(expert_record[k] for k in shape)
+    student = tuple(student_net[k] for k in shape)
     if net != student:
         raise ExpertError(f"transfer.init=expert needs the same network: expert is {' '.join(map(str, net))}, "
                           f"student is {' '.join(map(str, student))}; use transfer.init=scratch or a matching algo")
@@ -100,8 +101,7 @@ def check_init(cfg: DictConfig, expert, expert_record) -> None:
 
 def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.device):
     obs_shape = env.observation_spec["observation"].shape[len(env.batch_size):]
-    qnet = make_qnet(cfg.algo.name, obs_shape, int(env.action_spec.space.n), cfg.algo.num_cells,
-                     cfg.algo.encoder, cfg.algo.embed, cfg.algo.heads).to(device)
+    qnet = make_qnet(obs_shape=obs_shape, n_actions=int(env.action_spec.space.n), **net_config(cfg.algo)).to(device)
     if cfg.transfer.init == "expert":
         check_init(cfg, expert, expert_record)
         qnet.load_state_dict(expert[0].state_dict())

@@ -18,7 +18,7 @@ from tensordict.nn import TensorDictSequential
 from torchrl.envs import EnvBase
 
 from trl_torchrl import checkpoint
-from trl_torchrl.modules import make_greedy_policy, make_qnet
+from trl_torchrl.modules import make_greedy_policy, make_qnet, net_config
 from trl_torchrl.runs import ExpertError
 
 
@@ -54,16 +54,13 @@ def load_expert(path: str | Path, env: EnvBase, action: str, device: torch.devic
         diff = ", ".join(f"{k}: expert {have.get(k)} vs target {want[k]}" for k in want if have.get(k) != want[k])
         raise ExpertError(f"expert {path} does not fit the target env ({diff}): train the expert with the same "
                           "env settings (env.action, recipe, observation config) or pick a matching checkpoint")
-    algo_cfg = ckpt["config"]["algo"]
-    encoder = algo_cfg.get("encoder", "mlp")  # checkpoints from before the option are MLPs
-    qnet = make_qnet(algo_cfg["name"], have["observation_shape"], have["n_actions"], algo_cfg["num_cells"], encoder,
-                     algo_cfg.get("embed", 64), algo_cfg.get("heads", 2))  # older checkpoints: the defaults
+    net = net_config(ckpt["config"]["algo"])  # older checkpoints: the defaults of the keys they predate
+    qnet = make_qnet(obs_shape=have["observation_shape"], n_actions=have["n_actions"], **net)
     qnet.load_state_dict(online_weights(ckpt, path) if online else ckpt["qnet"])
     qnet.to(device)
     policy = make_greedy_policy(qnet, env.action_spec_unbatched.to(device))  # any batch of scenes
     policy.requires_grad_(False)
     policy.eval()
-    record = {"path": str(path.resolve()), "sha256": checkpoint.sha256(path), "algo": algo_cfg["name"],
-              "num_cells": list(algo_cfg["num_cells"]), "encoder": encoder, "embed": algo_cfg.get("embed", 64),
-              "heads": algo_cfg.get("heads", 2), "task": ckpt["config"]["task"]["name"]}
+    record = {"path": str(path.resolve()), "sha256": checkpoint.sha256(path), **net,
+              "task": ckpt["config"]["task"]["name"]}
     return policy, record

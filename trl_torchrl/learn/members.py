@@ -14,7 +14,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from trl_torchrl.learn.stacked import StackedDQN, UpdateConfig
-from trl_torchrl.modules import TransferExploration, make_qnet
+from trl_torchrl.modules import TransferExploration, make_qnet, net_config
 from trl_torchrl.modules.stacked import functional_qnet, stack_qnets
 
 
@@ -22,8 +22,7 @@ def member_qnet(cfg, obs_shape: Sequence[int], n_actions: int, seed: int, device
     """Member `seed`'s freshly initialised Q-net: its weights depend on its seed only."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return make_qnet(cfg.algo.name, obs_shape, n_actions, cfg.algo.num_cells, cfg.algo.encoder, cfg.algo.embed,
-                         cfg.algo.heads).to(device)
+        return make_qnet(obs_shape=obs_shape, n_actions=n_actions, **net_config(cfg.algo)).to(device)
 
 
 def build_stacked_learner(cfg, env, seeds: Sequence[int], device: torch.device, compile: bool = False,
@@ -40,7 +39,7 @@ def build_stacked_learner(cfg, env, seeds: Sequence[int], device: torch.device, 
     ucfg = UpdateConfig(gamma=a.gamma, lr=a.lr, lr_end=a.lr_end, lr_decay_updates=a.lr_decay_updates, loss=a.loss,
                         double_dqn=a.double_dqn, grad_clip=a.grad_clip, target_update=a.target_update,
                         target_period=a.target_period, tau=a.tau, average=a.average)
-    return StackedDQN(functional_qnet(a.name, a.encoder, a.heads), stack_qnets(qnets), ucfg, compile=compile)
+    return StackedDQN(functional_qnet(a.name, a.encoder, a.heads, a.fourier), stack_qnets(qnets), ucfg, compile=compile)
 
 
 class StackedPolicy(TensorDictModuleBase):

@@ -7,7 +7,9 @@ Both read `observation` and write `action_value`; the dueling net also writes `s
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -18,6 +20,15 @@ from torchrl.modules import MLP, QValueModule
 ALGOS = ("dqn", "dueling")
 ENCODERS = ("mlp", "attention", "pair_attention")
 ATTENTION_ENCODERS = ("attention", "pair_attention")
+# The network's shape in an algo config, with the value a checkpoint from before each key was added was built with.
+NET_DEFAULTS: dict[str, Any] = {"num_cells": [128, 128], "encoder": "mlp", "embed": 64, "heads": 2, "fourier": 0,
+                                "out_layers": 1}
+
+
+def net_config(algo_cfg: Mapping) -> dict[str, Any]:
+    """`make_qnet`'s keyword arguments read off an algo config (a run's, or an older checkpoint's)."""
+    net = {k: algo_cfg.get(k, default) for k, default in NET_DEFAULTS.items()}
+    return {"algo": algo_cfg["name"], **net, "num_cells": list(net["num_cells"])}
 
 
 class DuelingCombine(nn.Module):
@@ -37,6 +48,17 @@ def _trunk(obs_shape: Sequence[int], num_cells: Sequence[int]) -> nn.Module:
     )
 
 
+def fourier_rows(rows: torch.Tensor, frequencies: int) -> torch.Tensor:
+    """[..., vehicles, f] -> [..., vehicles, f + 2 k (f - 1)]: each feature but presence (column 0) followed by
+    sin and cos of pi 2^i times it, i < k (Tancik et al., 2020): the features are scaled to [-1, 1], and a gap
+    accepted or refused turns on metres and fractions of a second, finer than a ReLU layer resolves quickly."""
+    if not frequencies:
+        return rows
+    scales = math.pi * 2.0 ** torch.arange(frequencies, dtype=rows.dtype, device=rows.device)
+    angles = (rows[..., 1:, None] * scales).flatten(-2)  # [..., vehicles, (f - 1) k]
+    return torch.cat([rows, torch.sin(angles), torch.cos(angles)], -1)
+
+
 def with_ego(rows: torch.Tensor) -> torch.Tensor:
     """[..., vehicles, f] -> [..., vehicles, 2f]: every row followed by the ego's (row 0)."""
     return torch.cat([rows, rows[..., :1, :].expand_as(rows)], -1)
@@ -51,21 +73,26 @@ class EgoAttention(nn.Module):
 
     `pair=True` embeds each row together with the ego's row ([row, ego] -> MLP), so that what a vehicle contributes
     can depend on how it stands to the ego (closing in on the ego's path or not), not only on where the attention
-    looks; otherwise each row is embedded alone and the ego meets the others only in the attention's scores."""
+    looks; otherwise each row is embedded alone and the ego meets the others only in the attention's scores.
+    `fourier=k` feeds the rows through `fourier_rows` first; `out_layers` is the number of ReLU layers (width
+    `out_features`) after the attention."""
 
     def __init__(self, n_features: int, out_features: int, embed: int = 64, heads: int = 2,
-                 pair: bool = False) -> None:
+                 pair: bool = False, fourier: int = 0, out_layers: int = 1) -> None:
         super().__init__()
-        self.pair = pair
-        self.embed = MLP(in_features=n_features * (2 if pair else 1), out_features=embed, num_cells=[embed],
+        self.pair, self.fourier = pair, fourier
+        rows = n_features + 2 * fourier * (n_features - 1)
+        self.embed = MLP(in_features=rows * (2 if pair else 1), out_features=embed, num_cells=[embed],
                          activation_class=nn.ReLU, activate_last_layer=True)
         self.attention = nn.MultiheadAttention(embed, heads, batch_first=True)
-        self.out = nn.Sequential(nn.Linear(embed, out_features), nn.ReLU())
+        widths = [embed] + [out_features] * out_layers
+        self.out = nn.Sequential(*(m for a, b in zip(widths, widths[1:]) for m in (nn.Linear(a, b), nn.ReLU())))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         lead, (n, f) = obs.shape[:-2], obs.shape[-2:]
         x = obs.reshape(-1, n, f)
-        e = self.embed(with_ego(x) if self.pair else x)
+        rows = fourier_rows(x, self.fourier)
+        e = self.embed(with_ego(rows) if self.pair else rows)
         absent = x[..., 0] < 0.5
         absent[:, 0] = False  # the ego row is always there
         mixed, _ = self.attention(e[:, :1], e, e, key_padding_mask=absent, need_weights=False)
@@ -73,12 +100,14 @@ class EgoAttention(nn.Module):
 
 
 def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Sequence[int] = (128, 128),
-              encoder: str = "mlp", embed: int = 64, heads: int = 2) -> TensorDictSequential:
+              encoder: str = "mlp", embed: int = 64, heads: int = 2, fourier: int = 0,
+              out_layers: int = 1) -> TensorDictSequential:
     """The Q-network for `algo` ("dqn" or "dueling"): `observation` -> `action_value` (+ `state_value`, `advantage`).
 
     `encoder` turns the [vehicles, features] observation into `hidden`: "mlp" (flattened, hidden layers
     `num_cells`; the paper's network), "attention" (`EgoAttention` with `num_cells[-1]` outputs, rows embedded in
-    `embed` features, `heads` attention heads) or "pair_attention" (the same, each row embedded with the ego's)."""
+    `embed` features, `heads` attention heads, `fourier` frequencies, `out_layers` layers after the attention) or
+    "pair_attention" (the same, each row embedded with the ego's)."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}: valid algos are {', '.join(ALGOS)}")
     if encoder not in ENCODERS:
@@ -88,8 +117,11 @@ def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Se
     hidden = num_cells[-1]
     if encoder in ATTENTION_ENCODERS and embed % heads:
         raise ValueError(f"the attention's embedding ({embed}) must split evenly over its {heads} heads")
+    if encoder == "mlp" and (fourier or out_layers != 1):
+        raise ValueError("fourier and out_layers shape the attention encoders: use encoder='attention'")
     body = (_trunk(obs_shape, num_cells) if encoder == "mlp" else
-            EgoAttention(int(obs_shape[-1]), hidden, embed=embed, heads=heads, pair=encoder == "pair_attention"))
+            EgoAttention(int(obs_shape[-1]), hidden, embed=embed, heads=heads, pair=encoder == "pair_attention",
+                         fourier=fourier, out_layers=out_layers))
     trunk = TensorDictModule(body, in_keys=["observation"], out_keys=["hidden"])
     if algo == "dqn":
         head = TensorDictModule(nn.Linear(hidden, n_actions), in_keys=["hidden"], out_keys=["action_value"])

@@ -1,7 +1,7 @@
 """K Q-networks of one architecture as stacked parameters, and a functional forward to vmap over them.
 
 `stack_qnets` stacks the parameters of K `make_qnet` networks (`torch.func.stack_module_state`): each tensor gains a
-leading member dimension. `functional_qnet(algo, encoder)` returns `f(params, observation) -> action_value` for ONE
+leading member dimension. `functional_qnet(algo, encoder, ...)` returns `f(params, observation) -> action_value` for ONE
 member's parameters (the same names as the module's), written in plain tensor ops so that `torch.vmap` maps it over
 members and `torch.compile` fuses it. It computes the function `make_qnet` computes; the ego attention is rewritten
 algebraically (one query, so the key and value projections fold into the query and the weighted sum), which cuts
@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch.func import stack_module_state
 
-from trl_torchrl.modules.qnets import with_ego
+from trl_torchrl.modules.qnets import fourier_rows, with_ego
 
 Params = dict[str, torch.Tensor]
 
@@ -48,10 +48,12 @@ def _mlp_trunk(params: Params, obs: torch.Tensor) -> torch.Tensor:
     return x
 
 
-def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool = False) -> torch.Tensor:
+def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool = False, fourier: int = 0
+                     ) -> torch.Tensor:
     # EgoAttention: e = embed(rows) (rows with the ego's row appended if pair); the ego's embedding attends over the
     # present rows (nn.MultiheadAttention); out(mixed + e_ego).
-    e = torch.relu(_linear(params, f"{TRUNK}embed.0.", with_ego(obs) if pair else obs))
+    rows = fourier_rows(obs, fourier)
+    e = torch.relu(_linear(params, f"{TRUNK}embed.0.", with_ego(rows) if pair else rows))
     e = torch.relu(_linear(params, f"{TRUNK}embed.2.", e))  # [..., n, E]
     w, b = params[f"{TRUNK}attention.in_proj_weight"], params[f"{TRUNK}attention.in_proj_bias"]
     dim = e.shape[-1]
@@ -73,16 +75,22 @@ def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool =
         mixed_rows.append((weights.unsqueeze(-1) * e).sum(-2))
     m = torch.stack(mixed_rows, -2)  # [..., H, E]
     o = torch.einsum("...he,hde->...hd", m, wv.unflatten(0, (heads, d))).flatten(-2) + bv
-    mixed = _linear(params, f"{TRUNK}attention.out_proj.", o)
-    return torch.relu(_linear(params, f"{TRUNK}out.0.", mixed + e[..., 0, :]))
+    x = _linear(params, f"{TRUNK}attention.out_proj.", o) + e[..., 0, :]
+    i = 0
+    while f"{TRUNK}out.{i}.weight" in params:  # out: (Linear, ReLU) x out_layers
+        x = torch.relu(_linear(params, f"{TRUNK}out.{i}.", x))
+        i += 2
+    return x
 
 
-def functional_qnet(algo: str, encoder: str, heads: int = 2) -> Callable[[Params, torch.Tensor], torch.Tensor]:
-    """`f(params, observation) -> action_value` of one member of `make_qnet(algo, ..., encoder=encoder)`."""
+def functional_qnet(algo: str, encoder: str, heads: int = 2, fourier: int = 0
+                    ) -> Callable[[Params, torch.Tensor], torch.Tensor]:
+    """`f(params, observation) -> action_value` of one member of `make_qnet(algo, ..., encoder=encoder, heads=heads,
+    fourier=fourier)` (any `num_cells`, `embed` and `out_layers`: they are the parameters' shapes)."""
 
     def f(params: Params, obs: torch.Tensor) -> torch.Tensor:
         h = (_mlp_trunk(params, obs) if encoder == "mlp" else
-             _attention_trunk(params, obs, heads, pair=encoder == "pair_attention"))
+             _attention_trunk(params, obs, heads, pair=encoder == "pair_attention", fourier=fourier))
         if algo == "dqn":
             return _linear(params, HEAD1, h)
         value, advantage = _linear(params, HEAD1, h), _linear(params, HEAD2, h)

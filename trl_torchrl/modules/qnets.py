@@ -50,8 +50,8 @@ def _trunk(obs_shape: Sequence[int], num_cells: Sequence[int]) -> nn.Module:
 
 def fourier_rows(rows: torch.Tensor, frequencies: int) -> torch.Tensor:
     """[..., vehicles, f] -> [..., vehicles, f + 2 k (f - 1)]: each feature but presence (column 0) followed by
-    sin and cos of pi 2^i times it, i < k (Tancik et al., 2020): the features are scaled to [-1, 1], and a gap
-    accepted or refused turns on metres and fractions of a second, finer than a ReLU layer resolves quickly."""
+    sin and cos of pi 2^i times it, i < k (Fourier features, Tancik et al., 2020): on features scaled to [-1, 1],
+    a gap accepted or refused turns on metres and fractions of a second, which the octaves spell out."""
     if not frequencies:
         return rows
     scales = math.pi * 2.0 ** torch.arange(frequencies, dtype=rows.dtype, device=rows.device)

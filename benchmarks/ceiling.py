@@ -3,6 +3,7 @@
     python benchmarks/ceiling.py --root runs/ceiling [--baseline default] [--out results/ceiling]
     python benchmarks/ceiling.py --summary results/ceiling/highway/*/evaluation.json [--out results/ceiling]
     python benchmarks/ceiling.py --compare <variant's evaluation.json ...> --against <baseline's ...> --out DIR
+    python benchmarks/ceiling.py --compare <evaluation.json ...> --planner <oracle.py's <task>_scenes.json ...> --out DIR
 
 Reads the finished runs under <root>/<variant>/ (any depth below it; a symlink to another study's runs counts),
 one variant per directory, each trained as the default recipe with a few settings changed:
@@ -23,7 +24,9 @@ its evaluation as <task>_seed<n>.eval.json.
 --compare / --against read the same kind of tables for two recipes (each network once, by its checkpoint) and write
 <out>/compare.json: per task both recipes' mean success over networks and the difference with its interval (the two
 groups resampled apart), and over the tasks both have, the mean of those differences (seeds resampled within each
-task and group): the statistic of the rule for a new default (results/ceiling/README.md).
+task and group): the statistic of the rule for a new default (results/ceiling/README.md). With --planner instead of
+--against, the baseline is `benchmarks/oracle.py`'s planner, scene by scene (its <task>_scenes.json, task read off
+the name): its success rate, resampled over scenes, in place of the baseline networks' mean.
 """
 
 from __future__ import annotations
@@ -148,29 +151,42 @@ def pooled(rows: list[dict[str, Any]], baseline: str) -> list[dict[str, Any]]:
     return out
 
 
-def network_success(tables: list[Path]) -> dict[str, dict[str, float]]:
-    """task -> checkpoint -> success, from evaluate's evaluation.json tables (a network listed twice counts once)."""
+def network_success(tables: list[Path]) -> dict[str, list[float]]:
+    """task -> each network's success, from evaluate's evaluation.json tables (a network listed twice counts once)."""
     out: dict[str, dict[str, float]] = {}
     for row in own_task_rows(tables):
         out.setdefault(row["task"], {})[row["checkpoint"]] = row["success_rate"]
+    return {task: list(by_checkpoint.values()) for task, by_checkpoint in out.items()}
+
+
+def planner_success(scene_files: list[Path]) -> dict[str, list[float]]:
+    """task -> the planner's success scene by scene, from oracle.py's <task>_scenes.json files."""
+    out = {}
+    for path in scene_files:
+        task = path.name.removesuffix("_scenes.json")
+        if task == path.name:
+            raise SystemExit(f"error: {path} is not an oracle.py <task>_scenes.json: give those files to --planner")
+        out[task] = [float(s) for s in json.loads(path.read_text())["scene_success"]]
     return out
 
 
-def compare(tables: list[Path], against: list[Path], out: Path) -> None:
-    """<out>/compare.json: per task and over the tasks, a recipe's networks against a baseline's."""
-    a, b = network_success(tables), network_success(against)
+def compare(a: dict[str, list[float]], b: dict[str, list[float]], out: Path, baseline: str = "networks") -> None:
+    """<out>/compare.json: per task and over the tasks, a recipe's networks' success (`a`: task -> one value per
+    network) against a baseline's (`b`: per network, or the planner's per scene: `baseline` says which)."""
     tasks = sorted(a.keys() & b.keys())
     if not tasks:
-        raise SystemExit("error: --compare and --against share no task: evaluate both recipes on the same task")
+        raise SystemExit("error: the two sides share no task: evaluate the recipe on the baseline's tasks")
     result: dict[str, Any] = {"tasks": {}}
     for t in tasks:
-        x, y = list(a[t].values()), list(b[t].values())
+        x, y = a[t], b[t]
         d, lo, hi = stats.diff_ci(x, y)
-        result["tasks"][t] = {"networks": len(x), "baseline_networks": len(y), "mean": float(np.mean(x)),
-                              "baseline_mean": float(np.mean(y)), "diff": d, "diff_low": lo, "diff_high": hi}
-        print(f"{t:>8}: {np.mean(x):.3f} ({len(x)} networks) - {np.mean(y):.3f} ({len(y)}) = {d:+.3f} "
+        iqm, iqm_lo, iqm_hi = stats.iqm_ci([x])
+        result["tasks"][t] = {"networks": len(x), f"baseline_{baseline}": len(y), "mean": float(np.mean(x)),
+                              "iqm": iqm, "iqm_low": iqm_lo, "iqm_high": iqm_hi, "baseline_mean": float(np.mean(y)),
+                              "diff": d, "diff_low": lo, "diff_high": hi}
+        print(f"{t:>8}: {np.mean(x):.3f} ({len(x)} networks) - {np.mean(y):.3f} ({len(y)} {baseline}) = {d:+.3f} "
               f"[{lo:+.3f}, {hi:+.3f}]")
-    d, lo, hi = stats.pooled_diff_ci([(list(a[t].values()), list(b[t].values())) for t in tasks])
+    d, lo, hi = stats.pooled_diff_ci([(a[t], b[t]) for t in tasks])
     result["all"] = {"tasks": tasks, "diff": d, "diff_low": lo, "diff_high": hi,
                      "no_task_below_0": all(result["tasks"][t]["diff"] >= 0 for t in tasks)}
     print(f"     all: mean over {len(tasks)} tasks of the differences {d:+.3f} [{lo:+.3f}, {hi:+.3f}]")
@@ -189,11 +205,16 @@ def main() -> None:
     ap.add_argument("--compare", type=Path, nargs="+", metavar="JSON",
                     help="evaluate's evaluation.json of a recipe's networks, compared with --against's")
     ap.add_argument("--against", type=Path, nargs="+", metavar="JSON", help="the baseline recipe's evaluation.json")
+    ap.add_argument("--planner", type=Path, nargs="+", metavar="JSON",
+                    help="with --compare, instead of --against: oracle.py's <task>_scenes.json, the planner's scenes")
     args = ap.parse_args()
-    if bool(args.compare) != bool(args.against):
-        raise SystemExit("error: --compare and --against go together: give both recipes' evaluation.json")
+    if bool(args.compare) != (bool(args.against) != bool(args.planner)):
+        raise SystemExit("error: --compare goes with one of --against (a baseline recipe's evaluation.json) or "
+                         "--planner (oracle.py's <task>_scenes.json)")
     if args.compare:
-        return compare(args.compare, args.against, args.out)
+        if args.planner:
+            return compare(network_success(args.compare), planner_success(args.planner), args.out, baseline="scenes")
+        return compare(network_success(args.compare), network_success(args.against), args.out)
     if args.summary:
         return summary(args.summary, args.out)
     found = variants(args.root)

@@ -1,5 +1,6 @@
 """`benchmarks/ceiling.py`: the `all` row pools a variant's per-task differences to the baseline, and only for a
-variant that ran every task the baseline ran; `--compare` does the same for two recipes' evaluation tables."""
+variant that ran every task the baseline ran; `--compare` does the same for two recipes' evaluation tables, or for
+a recipe's networks and the planner's scenes (`--planner`)."""
 
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ def test_the_all_row_is_the_mean_over_tasks_of_the_differences(monkeypatch):
 
 def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path):
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
-    from ceiling import compare
+    from ceiling import compare, network_success
 
     def table(name, cells):
         path = tmp_path / f"{name}.json"
@@ -44,14 +45,32 @@ def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path):
 
     new = table("new", {"left": [0.8, 0.9], "right": [0.95, 0.97]})
     old = table("old", {"left": [0.7, 0.8], "right": [0.94, 0.96], "straight": [0.5, 0.6]})
-    compare([new, new], [old], tmp_path / "out")  # a table given twice counts each network once
+    compare(network_success([new, new]), network_success([old]), tmp_path / "out")  # a network given twice counts once
     result = json.loads((tmp_path / "out" / "compare.json").read_text())
     assert sorted(result["tasks"]) == ["left", "right"] and result["tasks"]["left"]["networks"] == 2
     assert result["tasks"]["left"]["diff"] == pytest.approx(0.1)
     assert result["all"]["diff"] == pytest.approx((0.1 + 0.01) / 2) and result["all"]["no_task_below_0"]
     with pytest.raises(SystemExit, match="share no task"):
-        compare([table("s", {"straight": [0.5]})], [table("l", {"left": [0.5]})], tmp_path / "out")
+        compare(network_success([table("s", {"straight": [0.5]})]), network_success([table("l", {"left": [0.5]})]),
+                tmp_path / "out")
     crossed = tmp_path / "crossed.json"  # a network on another task than its own is not a recipe's score
     crossed.write_text(json.dumps([{"checkpoint": "x.pt", "task": "left", "trained_on": "right", "success_rate": 1}]))
     with pytest.raises(SystemExit, match="evaluates a right network on left"):
-        compare([crossed], [old], tmp_path / "out")
+        network_success([crossed])
+
+
+def test_compare_with_the_planner_resamples_its_scenes(monkeypatch, tmp_path):
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    from ceiling import compare, planner_success
+
+    scenes = tmp_path / "left_scenes.json"  # oracle.py's file: the planner's outcome scene by scene
+    scenes.write_text(json.dumps({"scene_success": [True] * 8 + [False] * 2, "scene_crashed": [False] * 10}))
+    planner = planner_success([scenes])
+    assert planner == {"left": [1.0] * 8 + [0.0] * 2}
+    compare({"left": [0.70, 0.74, 0.78]}, planner, tmp_path / "out", baseline="scenes")
+    left = json.loads((tmp_path / "out" / "compare.json").read_text())["tasks"]["left"]
+    assert left["baseline_scenes"] == 10 and left["baseline_mean"] == pytest.approx(0.8)
+    assert left["diff"] == pytest.approx(-0.06) and left["diff_low"] < -0.06 < left["diff_high"]
+    assert left["iqm"] == pytest.approx(0.74)
+    with pytest.raises(SystemExit, match="is not an oracle.py <task>_scenes.json"):
+        planner_success([tmp_path / "out" / "compare.json"])

@@ -58,13 +58,16 @@ def same_tensors(a, b) -> bool:
     return True  # non-tensor entries (config, paths, times) are compared elsewhere
 
 
-@pytest.mark.parametrize("algo,encoder,embed,heads,fourier,out_layers", [
-    ("dqn", "mlp", 64, 2, 0, 1), ("dqn", "attention", 64, 2, 0, 1), ("dueling", "mlp", 64, 2, 0, 1),
-    ("dueling", "attention", 64, 2, 0, 1), ("dueling", "attention", 32, 4, 0, 1), ("dueling", "pair_attention", 32, 2, 0, 1),
-    ("dueling", "attention", 32, 2, 3, 1), ("dqn", "attention", 32, 2, 0, 3), ("dueling", "pair_attention", 32, 2, 2, 2)])
-def test_functional_forward_is_the_modules_forward(algo, encoder, embed, heads, fourier, out_layers):
+@pytest.mark.parametrize("algo,encoder,embed,heads,fourier,out_layers,interactions", [
+    ("dqn", "mlp", 64, 2, 0, 1, 0), ("dqn", "attention", 64, 2, 0, 1, 0), ("dueling", "mlp", 64, 2, 0, 1, 0),
+    ("dueling", "attention", 64, 2, 0, 1, 0), ("dueling", "attention", 32, 4, 0, 1, 0),
+    ("dueling", "pair_attention", 32, 2, 0, 1, 0), ("dueling", "attention", 32, 2, 3, 1, 0),
+    ("dqn", "attention", 32, 2, 0, 3, 0), ("dueling", "pair_attention", 32, 2, 2, 2, 0),
+    ("dueling", "attention", 32, 2, 0, 1, 2), ("dqn", "pair_attention", 32, 4, 2, 2, 1)])
+def test_functional_forward_is_the_modules_forward(algo, encoder, embed, heads, fourier, out_layers, interactions):
     torch.manual_seed(0)
-    qnets = [make_qnet(algo, (15, 6), 3, [32, 32], encoder, embed, heads, fourier, out_layers) for _ in range(3)]
+    qnets = [make_qnet(algo, (15, 6), 3, [32, 32], encoder, embed, heads, fourier, out_layers, interactions)
+             for _ in range(3)]
     obs = torch.randn(3, 7, 15, 6)
     obs[..., 0] = (torch.rand(3, 7, 15) > 0.4).float()
     want = torch.stack([q(TensorDict(observation=obs[i], batch_size=[7]))["action_value"] for i, q in enumerate(qnets)])

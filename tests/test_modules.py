@@ -157,10 +157,11 @@ def test_epsilon_schedules():
         epsilon(0, 1.0, 0.05, 100, "cosine")
 
 
-@pytest.mark.parametrize("encoder,fourier,out_layers", [("attention", 0, 1), ("pair_attention", 0, 1),
-                                                        ("attention", 4, 2)])
-def test_ego_attention_ignores_row_order_and_absent_rows(encoder, fourier, out_layers):
-    qnet = make_qnet("dueling", (15, 5), 3, [32, 32], encoder=encoder, fourier=fourier, out_layers=out_layers)
+@pytest.mark.parametrize("encoder,fourier,out_layers,interactions", [
+    ("attention", 0, 1, 0), ("pair_attention", 0, 1, 0), ("attention", 4, 2, 0), ("attention", 0, 1, 2)])
+def test_ego_attention_ignores_row_order_and_absent_rows(encoder, fourier, out_layers, interactions):
+    qnet = make_qnet("dueling", (15, 5), 3, [32, 32], encoder=encoder, fourier=fourier, out_layers=out_layers,
+                     interactions=interactions)
     obs = torch.rand(6, 15, 5)
     obs[..., 0] = (torch.rand(6, 15) > 0.4).float()
     obs[:, 0, 0] = 1.0
@@ -190,7 +191,7 @@ def test_fourier_rows_keep_the_row_and_add_octaves_of_each_feature_but_presence(
 def test_net_config_reads_older_checkpoints_with_the_defaults():
     old = {"name": "dueling", "num_cells": [64], "encoder": "attention"}  # before embed, heads, fourier, out_layers
     assert net_config(old) == {"algo": "dueling", "num_cells": [64], "encoder": "attention", "embed": 64, "heads": 2,
-                               "fourier": 0, "out_layers": 1}
+                               "fourier": 0, "out_layers": 1, "interactions": 0}
     default = make_qnet(obs_shape=(15, 6), n_actions=3, **net_config(old))
     assert [n for n, _ in default.named_parameters()] == [
         n for n, _ in make_qnet("dueling", (15, 6), 3, [64], "attention").named_parameters()]

@@ -89,7 +89,7 @@ def check_init(cfg: DictConfig, expert, expert_record) -> None:
     if expert is None:
         raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
     # the attention's settings shape nothing in an MLP
-    shape = ("algo", "num_cells", "encoder", *(("embed", "heads", "fourier", "out_layers")
+    shape = ("algo", "num_cells", "encoder", *(("embed", "heads", "fourier", "out_layers", "interactions")
                                                if cfg.algo.encoder in ATTENTION_ENCODERS else ()))
     student_net = net_config(cfg.algo)
     net = tuple(expert_record[k] for k in shape)

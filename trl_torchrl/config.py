@@ -65,6 +65,7 @@ class AlgoConfig:
     heads: int = 2  # attention encoder: attention heads (they split `embed`)
     fourier: int = 0  # attention encoder: sin/cos of each feature at this many octaves appended to its rows (0: none)
     out_layers: int = 1  # attention encoder: ReLU layers (width num_cells[-1]) after the attention
+    interactions: int = 0  # attention encoder: layers in which the vehicles attend over each other, before the ego
     gamma: float = 0.95  # discount factor
     lr: float = 5e-4  # Adam learning rate
     lr_end: Optional[float] = None  # learning rate reached linearly from lr over lr_decay_updates (null: constant)
@@ -195,7 +196,7 @@ BOUNDS: dict[str, tuple[Any, str]] = {
     "algo.lr_decay_updates": _AT_LEAST_ONE, "algo.batch_size": _AT_LEAST_ONE,
     "algo.buffer_size": _AT_LEAST_ONE, "algo.warmup_steps": _NON_NEGATIVE, "algo.updates_per_step": _AT_LEAST_ONE,
     "algo.n_steps": _AT_LEAST_ONE, "algo.embed": _AT_LEAST_ONE, "algo.heads": _AT_LEAST_ONE,
-    "algo.fourier": _NON_NEGATIVE, "algo.out_layers": _AT_LEAST_ONE,
+    "algo.fourier": _NON_NEGATIVE, "algo.out_layers": _AT_LEAST_ONE, "algo.interactions": _NON_NEGATIVE,
     "algo.target_period": _AT_LEAST_ONE, "algo.tau": _RATE, "algo.grad_clip": _POSITIVE,
     "algo.priority_alpha": _PROBABILITY, "algo.priority_beta": _PROBABILITY,
     "algo.priority_beta_updates": _AT_LEAST_ONE, "algo.average": (lambda v: 0 < v < 1, "in (0, 1)"),
@@ -288,9 +289,10 @@ def validate(cfg: Any) -> None:
     if cfg.algo.encoder in ATTENTION_ENCODERS and cfg.algo.embed % cfg.algo.heads:
         raise ConfigError(f"algo.embed ({cfg.algo.embed}) must split evenly over algo.heads ({cfg.algo.heads}): "
                           "e.g. algo.embed=64 algo.heads=2")
-    if cfg.algo.encoder not in ATTENTION_ENCODERS and (cfg.algo.fourier or cfg.algo.out_layers != 1):
-        raise ConfigError("algo.fourier and algo.out_layers shape the attention encoder: add recipe=attention "
-                          "(or algo.encoder=attention), or drop them")
+    if cfg.algo.encoder not in ATTENTION_ENCODERS and (cfg.algo.fourier or cfg.algo.out_layers != 1
+                                                       or cfg.algo.interactions):
+        raise ConfigError("algo.fourier, algo.out_layers and algo.interactions shape the attention encoder: add "
+                          "recipe=attention (or algo.encoder=attention), or drop them")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
     _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")
     _one_of(cfg.algo.exploration.schedule, SCHEDULES, "schedule", "algo.exploration.schedule")

@@ -12,6 +12,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
+import torch.nn.functional as F
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import TensorSpec
@@ -22,7 +23,7 @@ ENCODERS = ("mlp", "attention", "pair_attention")
 ATTENTION_ENCODERS = ("attention", "pair_attention")
 # The network's shape in an algo config, with the value a checkpoint from before each key was added was built with.
 NET_DEFAULTS: dict[str, Any] = {"num_cells": [128, 128], "encoder": "mlp", "embed": 64, "heads": 2, "fourier": 0,
-                                "out_layers": 1}
+                                "out_layers": 1, "interactions": 0}
 
 
 def net_config(algo_cfg: Mapping) -> dict[str, Any]:
@@ -64,6 +65,32 @@ def with_ego(rows: torch.Tensor) -> torch.Tensor:
     return torch.cat([rows, rows[..., :1, :].expand_as(rows)], -1)
 
 
+def interaction(x: torch.Tensor, absent: torch.Tensor, qkv_weight: torch.Tensor, qkv_bias: torch.Tensor,
+                out_weight: torch.Tensor, out_bias: torch.Tensor, heads: int) -> torch.Tensor:
+    """[..., vehicles, E] -> the same: every row attends over the rows of the vehicles present (`absent` [...,
+    vehicles] masks the others as keys), x + ReLU(out(mixed)). One function for the module and the stacked learner."""
+    d = x.shape[-1] // heads
+    q, k, v = F.linear(x, qkv_weight, qkv_bias).unflatten(-1, (3, heads, d)).unbind(-3)  # [..., n, H, d] each
+    scores = torch.einsum("...ihd,...jhd->...hij", q, k) / math.sqrt(d)
+    weights = torch.softmax(scores.masked_fill(absent[..., None, None, :], float("-inf")), -1)
+    mixed = torch.einsum("...hij,...jhd->...ihd", weights, v).flatten(-2)
+    return x + torch.relu(F.linear(mixed, out_weight, out_bias))
+
+
+class Interaction(nn.Module):
+    """One `interaction` layer's parameters: every vehicle's embedding updated by what it attends to in the others
+    (who is about to yield to whom), before the ego's attention reads them."""
+
+    def __init__(self, embed: int, heads: int) -> None:
+        super().__init__()
+        self.heads = heads
+        self.qkv = nn.Linear(embed, 3 * embed)
+        self.out = nn.Linear(embed, embed)
+
+    def forward(self, x: torch.Tensor, absent: torch.Tensor) -> torch.Tensor:
+        return interaction(x, absent, self.qkv.weight, self.qkv.bias, self.out.weight, self.out.bias, self.heads)
+
+
 class EgoAttention(nn.Module):
     """Ego-attention encoder (after Leurent & Mercat, "Social attention for autonomous decision-making in dense
     traffic", 2019): every vehicle row is embedded by a shared MLP, and the ego's embedding attends over the rows of
@@ -74,16 +101,18 @@ class EgoAttention(nn.Module):
     `pair=True` embeds each row together with the ego's row ([row, ego] -> MLP), so that what a vehicle contributes
     can depend on how it stands to the ego (closing in on the ego's path or not), not only on where the attention
     looks; otherwise each row is embedded alone and the ego meets the others only in the attention's scores.
-    `fourier=k` feeds the rows through `fourier_rows` first; `out_layers` is the number of ReLU layers (width
-    `out_features`) after the attention."""
+    `fourier=k` feeds the rows through `fourier_rows` first; `interactions` `Interaction` layers let the vehicles'
+    embeddings attend over each other before the ego's attention; `out_layers` is the number of ReLU layers (width
+    `out_features`) after it."""
 
     def __init__(self, n_features: int, out_features: int, embed: int = 64, heads: int = 2,
-                 pair: bool = False, fourier: int = 0, out_layers: int = 1) -> None:
+                 pair: bool = False, fourier: int = 0, out_layers: int = 1, interactions: int = 0) -> None:
         super().__init__()
         self.pair, self.fourier = pair, fourier
         rows = n_features + 2 * fourier * (n_features - 1)
         self.embed = MLP(in_features=rows * (2 if pair else 1), out_features=embed, num_cells=[embed],
                          activation_class=nn.ReLU, activate_last_layer=True)
+        self.interactions = nn.ModuleList(Interaction(embed, heads) for _ in range(interactions))
         self.attention = nn.MultiheadAttention(embed, heads, batch_first=True)
         widths = [embed] + [out_features] * out_layers
         self.out = nn.Sequential(*(m for a, b in zip(widths, widths[1:]) for m in (nn.Linear(a, b), nn.ReLU())))
@@ -95,18 +124,21 @@ class EgoAttention(nn.Module):
         e = self.embed(with_ego(rows) if self.pair else rows)
         absent = x[..., 0] < 0.5
         absent[:, 0] = False  # the ego row is always there
+        for layer in self.interactions:
+            e = layer(e, absent)
         mixed, _ = self.attention(e[:, :1], e, e, key_padding_mask=absent, need_weights=False)
         return self.out(mixed[:, 0] + e[:, 0]).reshape(*lead, -1)
 
 
 def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Sequence[int] = (128, 128),
               encoder: str = "mlp", embed: int = 64, heads: int = 2, fourier: int = 0,
-              out_layers: int = 1) -> TensorDictSequential:
+              out_layers: int = 1, interactions: int = 0) -> TensorDictSequential:
     """The Q-network for `algo` ("dqn" or "dueling"): `observation` -> `action_value` (+ `state_value`, `advantage`).
 
     `encoder` turns the [vehicles, features] observation into `hidden`: "mlp" (flattened, hidden layers
     `num_cells`; the paper's network), "attention" (`EgoAttention` with `num_cells[-1]` outputs, rows embedded in
-    `embed` features, `heads` attention heads, `fourier` frequencies, `out_layers` layers after the attention) or
+    `embed` features, `heads` attention heads, `fourier` frequencies, `interactions` layers of the vehicles attending
+    over each other, `out_layers` layers after the attention) or
     "pair_attention" (the same, each row embedded with the ego's)."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algo {algo!r}: valid algos are {', '.join(ALGOS)}")
@@ -117,11 +149,11 @@ def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Se
     hidden = num_cells[-1]
     if encoder in ATTENTION_ENCODERS and embed % heads:
         raise ValueError(f"the attention's embedding ({embed}) must split evenly over its {heads} heads")
-    if encoder == "mlp" and (fourier or out_layers != 1):
-        raise ValueError("fourier and out_layers shape the attention encoders: use encoder='attention'")
+    if encoder == "mlp" and (fourier or out_layers != 1 or interactions):
+        raise ValueError("fourier, out_layers and interactions shape the attention encoders: use encoder='attention'")
     body = (_trunk(obs_shape, num_cells) if encoder == "mlp" else
             EgoAttention(int(obs_shape[-1]), hidden, embed=embed, heads=heads, pair=encoder == "pair_attention",
-                         fourier=fourier, out_layers=out_layers))
+                         fourier=fourier, out_layers=out_layers, interactions=interactions))
     trunk = TensorDictModule(body, in_keys=["observation"], out_keys=["hidden"])
     if algo == "dqn":
         head = TensorDictModule(nn.Linear(hidden, n_actions), in_keys=["hidden"], out_keys=["action_value"])

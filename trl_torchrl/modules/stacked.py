@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch.func import stack_module_state
 
-from trl_torchrl.modules.qnets import fourier_rows, with_ego
+from trl_torchrl.modules.qnets import fourier_rows, interaction, with_ego
 
 Params = dict[str, torch.Tensor]
 
@@ -50,11 +50,18 @@ def _mlp_trunk(params: Params, obs: torch.Tensor) -> torch.Tensor:
 
 def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool = False, fourier: int = 0
                      ) -> torch.Tensor:
-    # EgoAttention: e = embed(rows) (rows with the ego's row appended if pair); the ego's embedding attends over the
-    # present rows (nn.MultiheadAttention); out(mixed + e_ego).
+    # EgoAttention: e = embed(rows) (rows with the ego's row appended if pair), then its interaction layers; the
+    # ego's embedding attends over the present rows (nn.MultiheadAttention); out(mixed + e_ego).
     rows = fourier_rows(obs, fourier)
     e = torch.relu(_linear(params, f"{TRUNK}embed.0.", with_ego(rows) if pair else rows))
     e = torch.relu(_linear(params, f"{TRUNK}embed.2.", e))  # [..., n, E]
+    absent = obs[..., 0] < 0.5
+    absent = torch.cat([torch.zeros_like(absent[..., :1]), absent[..., 1:]], -1)  # the ego row is always there
+    i = 0
+    while (p := f"{TRUNK}interactions.{i}.") + "qkv.weight" in params:
+        e = interaction(e, absent, params[p + "qkv.weight"], params[p + "qkv.bias"], params[p + "out.weight"],
+                        params[p + "out.bias"], heads)
+        i += 1
     w, b = params[f"{TRUNK}attention.in_proj_weight"], params[f"{TRUNK}attention.in_proj_bias"]
     dim = e.shape[-1]
     d = dim // heads
@@ -65,8 +72,6 @@ def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool =
     # One head at a time, as products and sums over the rows: these fuse, where a batched matmul would run one
     # tiny product per sample.
     u = torch.einsum("...hd,hde->...he", q, wk.unflatten(0, (heads, d))) / math.sqrt(d)  # [..., H, E]
-    absent = obs[..., 0] < 0.5
-    absent = torch.cat([torch.zeros_like(absent[..., :1]), absent[..., 1:]], -1)  # the ego row is always there
     mixed_rows = []
     for h in range(heads):
         scores = (e * u[..., h:h + 1, :]).sum(-1).masked_fill(absent, float("-inf"))  # [..., n]
@@ -86,7 +91,7 @@ def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool =
 def functional_qnet(algo: str, encoder: str, heads: int = 2, fourier: int = 0
                     ) -> Callable[[Params, torch.Tensor], torch.Tensor]:
     """`f(params, observation) -> action_value` of one member of `make_qnet(algo, ..., encoder=encoder, heads=heads,
-    fourier=fourier)` (any `num_cells`, `embed` and `out_layers`: they are the parameters' shapes)."""
+    fourier=fourier)` (any `num_cells`, `embed`, `interactions` and `out_layers`: the parameters hold them)."""
 
     def f(params: Params, obs: torch.Tensor) -> torch.Tensor:
         h = (_mlp_trunk(params, obs) if encoder == "mlp" else

@@ -164,10 +164,21 @@ def planner_success(scene_files: list[Path]) -> dict[str, list[float]]:
     out = {}
     for path in scene_files:
         task = path.name.removesuffix("_scenes.json")
-        if task == path.name:
+        scenes = json.loads(path.read_text()).get("scene_success") if task != path.name else None
+        if scenes is None:
             raise SystemExit(f"error: {path} is not an oracle.py <task>_scenes.json: give those files to --planner")
-        out[task] = [float(s) for s in json.loads(path.read_text())["scene_success"]]
+        if task in out:
+            raise SystemExit(f"error: two planner files for {task}: give --planner one <task>_scenes.json per task")
+        out[task] = [float(s) for s in scenes]
     return out
+
+
+def check_same_scenes(tables: list[Path], planner: dict[str, list[float]]) -> None:
+    """Each network played the planner's scenes: as many from scene 0 (the evaluation stream's first are easier)."""
+    for row in own_task_rows(tables):
+        if row["task"] in planner and row["episodes"] != len(planner[row["task"]]):
+            raise SystemExit(f"error: {row['checkpoint']} played {row['episodes']} {row['task']} scenes, the planner "
+                             f"{len(planner[row['task']])}: evaluate it with --episodes {len(planner[row['task']])}")
 
 
 def compare(a: dict[str, list[float]], b: dict[str, list[float]], out: Path, baseline: str = "networks") -> None:
@@ -208,12 +219,14 @@ def main() -> None:
     ap.add_argument("--planner", type=Path, nargs="+", metavar="JSON",
                     help="with --compare, instead of --against: oracle.py's <task>_scenes.json, the planner's scenes")
     args = ap.parse_args()
-    if bool(args.compare) != (bool(args.against) != bool(args.planner)):
+    if (args.against and args.planner) or bool(args.compare) != bool(args.against or args.planner):
         raise SystemExit("error: --compare goes with one of --against (a baseline recipe's evaluation.json) or "
                          "--planner (oracle.py's <task>_scenes.json)")
     if args.compare:
         if args.planner:
-            return compare(network_success(args.compare), planner_success(args.planner), args.out, baseline="scenes")
+            planner = planner_success(args.planner)
+            check_same_scenes(args.compare, planner)
+            return compare(network_success(args.compare), planner, args.out, baseline="scenes")
         return compare(network_success(args.compare), network_success(args.against), args.out)
     if args.summary:
         return summary(args.summary, args.out)

@@ -61,16 +61,23 @@ def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path):
 
 def test_compare_with_the_planner_resamples_its_scenes(monkeypatch, tmp_path):
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
-    from ceiling import compare, planner_success
+    from ceiling import check_same_scenes, compare, planner_success
 
     scenes = tmp_path / "left_scenes.json"  # oracle.py's file: the planner's outcome scene by scene
     scenes.write_text(json.dumps({"scene_success": [True] * 8 + [False] * 2, "scene_crashed": [False] * 10}))
     planner = planner_success([scenes])
     assert planner == {"left": [1.0] * 8 + [0.0] * 2}
-    compare({"left": [0.70, 0.74, 0.78]}, planner, tmp_path / "out", baseline="scenes")
+    compare({"left": [0.10, 0.70, 0.74, 0.78]}, planner, tmp_path / "out", baseline="scenes")
     left = json.loads((tmp_path / "out" / "compare.json").read_text())["tasks"]["left"]
     assert left["baseline_scenes"] == 10 and left["baseline_mean"] == pytest.approx(0.8)
-    assert left["diff"] == pytest.approx(-0.06) and left["diff_low"] < -0.06 < left["diff_high"]
-    assert left["iqm"] == pytest.approx(0.74)
+    assert left["diff"] == pytest.approx(0.58 - 0.8) and left["diff_low"] < 0.58 - 0.8 < left["diff_high"]
+    assert left["iqm"] == pytest.approx(0.72)  # the middle two of four: not the mean (0.58)
     with pytest.raises(SystemExit, match="is not an oracle.py <task>_scenes.json"):
         planner_success([tmp_path / "out" / "compare.json"])
+    with pytest.raises(SystemExit, match="two planner files for left"):
+        planner_success([scenes, scenes])
+    table = tmp_path / "evaluation.json"  # 200 scenes are not the planner's 10
+    table.write_text(json.dumps([{"checkpoint": "a.pt", "task": "left", "trained_on": "left", "episodes": 200,
+                                  "success_rate": 0.7}]))
+    with pytest.raises(SystemExit, match="played 200 left scenes, the planner 10: evaluate it with --episodes 10"):
+        check_same_scenes([table], planner)

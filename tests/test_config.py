@@ -101,7 +101,8 @@ def test_good_configs_validate(overrides):
     (["env.backend=highway", "train.retry_failed=0.5"], "train.retry_failed replays scenes of the batched backend"),
     (["algo.fourier=-1"], "algo.fourier must be >= 0, got -1"),
     (["algo.out_layers=0"], "algo.out_layers must be >= 1, got 0"),
-    (["recipe=paper", "algo.fourier=4"], "algo.fourier, algo.out_layers and algo.interactions shape the attention encoder"),
+    (["recipe=paper", "algo.fourier=4"], "algo.fourier set for the attention encoder, but algo.encoder=mlp: add recipe=attention"),
+    (["recipe=paper", "algo.embed=32", "algo.interactions=1"], "algo.embed, algo.interactions set for the attention"),
     (["algo.interactions=-1"], "algo.interactions must be >= 0, got -1"),
 ])
 def test_bad_values_are_one_line_naming_the_field(overrides, message):

@@ -71,7 +71,7 @@ def test_functional_forward_is_the_modules_forward(algo, encoder, embed, heads, 
     obs = torch.randn(3, 7, 15, 6)
     obs[..., 0] = (torch.rand(3, 7, 15) > 0.4).float()
     want = torch.stack([q(TensorDict(observation=obs[i], batch_size=[7]))["action_value"] for i, q in enumerate(qnets)])
-    got = torch.vmap(functional_qnet(algo, encoder, heads, fourier))(stack_qnets(qnets), obs)
+    got = torch.vmap(functional_qnet(algo, encoder, heads))(stack_qnets(qnets), obs)  # fourier: read off the weights
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
 
 

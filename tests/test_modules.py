@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from conftest import REPO
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -192,9 +193,12 @@ def test_net_config_reads_older_checkpoints_with_the_defaults():
     old = {"name": "dueling", "num_cells": [64], "encoder": "attention"}  # before embed, heads, fourier, out_layers
     assert net_config(old) == {"algo": "dueling", "num_cells": [64], "encoder": "attention", "embed": 64, "heads": 2,
                                "fourier": 0, "out_layers": 1, "interactions": 0}
-    default = make_qnet(obs_shape=(15, 6), n_actions=3, **net_config(old))
-    assert [n for n, _ in default.named_parameters()] == [
-        n for n, _ in make_qnet("dueling", (15, 6), 3, [64], "attention").named_parameters()]
+    # the zoo's agents were saved before any of those keys: they load into the network net_config builds
+    zoo = torch.load(REPO / "trl_torchrl" / "zoo" / "left_dueling_attention.pt", weights_only=False)
+    assert "fourier" not in zoo["config"]["algo"]
+    qnet = make_qnet(obs_shape=zoo["specs"]["observation_shape"], n_actions=zoo["specs"]["n_actions"],
+                     **net_config(zoo["config"]["algo"]))
+    qnet.load_state_dict(zoo["qnet"])  # strict: every name and shape as saved
 
 
 def test_unknown_encoder_is_rejected():

@@ -133,6 +133,7 @@ def test_recipes_train_and_weights_are_reused_only_by_the_same_network(expert_ru
     assert guided.returncode == 0, guided.stderr[-2000:]
     reuse = train(tmp_path, *common, "transfer.init=expert", "run_name=reuse")
     assert reuse.returncode != 0 and "transfer.init=expert needs the same network" in reuse.stderr
+    assert "algo.encoder: expert attention vs student mlp; set algo.encoder=attention (the expert's)" in reuse.stderr
     assert not (tmp_path / "reuse" / "episodes.csv").exists()
     mismatch = train(tmp_path, "task=left", "recipe=paper", "transfer.source=straight",
                      f"transfer.experts_dir={expert_runs}", "run_name=mismatch")
@@ -150,3 +151,20 @@ def test_an_expert_acts_on_a_batch_of_scenes(expert_runs):
     td = env.rollout(3, policy, break_when_any_done=False)
     assert td["action"].shape[:2] == (4, 3) and record["task"] == "straight"
     assert env.action_spec_unbatched.is_in(td["action"][0, 0])
+
+
+def test_warm_start_checks_every_key_of_the_network_shape():
+    from omegaconf import OmegaConf
+
+    from trl_torchrl.builders import check_init
+    from trl_torchrl.config import Config
+    from trl_torchrl.modules import net_config
+    from trl_torchrl.runs import ExpertError
+
+    student = OmegaConf.structured(Config)
+    student.algo.encoder = "attention"
+    old_expert = {"name": "dueling", "num_cells": [128, 128], "encoder": "attention"}  # before embed, fourier, ...
+    check_init(student, object(), net_config(old_expert))  # an older checkpoint's defaults are today's
+    student.algo.fourier = 4
+    with pytest.raises(ExpertError, match=r"algo.fourier: expert 0 vs student 4; set algo.fourier=0 \(the expert's\)"):
+        check_init(student, object(), net_config(old_expert))

@@ -20,7 +20,8 @@ from torchrl.record.loggers import Logger, get_logger
 from trl_torchrl.config import ConfigError, env_overrides_from
 from trl_torchrl.envs import make_env, worker_env_fns
 from trl_torchrl.learn.video import EvalVideo, video_env
-from trl_torchrl.modules import ATTENTION_ENCODERS, TransferExploration, make_greedy_policy, make_qnet, net_config
+from trl_torchrl.modules import (ATTENTION_ENCODERS, ATTENTION_KEYS, TransferExploration, make_greedy_policy, make_qnet,
+                                 net_config)
 from trl_torchrl import zoo
 from trl_torchrl.runs import ExpertError, find_expert, recipe_of
 from trl_torchrl.transfer import load_expert
@@ -88,15 +89,16 @@ def check_init(cfg: DictConfig, expert, expert_record) -> None:
     """transfer.init=expert needs an expert with the student's network."""
     if expert is None:
         raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
-    # the attention's settings shape nothing in an MLP
-    shape = ("algo", "num_cells", "encoder", *(("embed", "heads", "fourier", "out_layers", "interactions")
-                                               if cfg.algo.encoder in ATTENTION_ENCODERS else ()))
-    student_net = net_config(cfg.algo)
-    net = tuple(expert_record[k] for k in shape)
-    student = tuple(student_net[k] for k in shape)
-    if net != student:
-        raise ExpertError(f"transfer.init=expert needs the same network: expert is {' '.join(map(str, net))}, "
-                          f"student is {' '.join(map(str, student))}; use transfer.init=scratch or a matching algo")
+    shape = ("algo", "num_cells", "encoder", *(ATTENTION_KEYS if cfg.algo.encoder in ATTENTION_ENCODERS else ()))
+    student = net_config(cfg.algo)
+    differ = [k for k in shape if expert_record[k] != student[k]]
+    if differ:
+        keys = {k: k if k == "algo" else f"algo.{k}" for k in differ}  # the algo's name is the `algo` group
+        values = {k: str(expert_record[k]).replace(" ", "") for k in differ}
+        raise ExpertError("transfer.init=expert needs the same network: "
+                          + ", ".join(f"{keys[k]}: expert {expert_record[k]} vs student {student[k]}" for k in differ)
+                          + f"; set {' '.join(f'{keys[k]}={values[k]}' for k in differ)} (the expert's), "
+                          "or use transfer.init=scratch")
 
 
 def build_policy(cfg: DictConfig, env, expert, expert_record, device: torch.device):

@@ -15,7 +15,8 @@ from omegaconf import OmegaConf
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
 from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS, VERSIONS
-from trl_torchrl.modules import ALGOS, ATTENTION_ENCODERS, ENCODERS, SCHEDULES
+from trl_torchrl.modules import ALGOS, ATTENTION_ENCODERS, ATTENTION_KEYS, ENCODERS, SCHEDULES
+from trl_torchrl.modules.qnets import NET_DEFAULTS
 
 
 class ConfigError(ValueError):
@@ -63,7 +64,7 @@ class AlgoConfig:
     encoder: str = "mlp"  # mlp (flat rows), attention (ego over rows; recipe=attention), pair_attention (+ ego row)
     embed: int = 64  # attention encoder: features each vehicle row is embedded in
     heads: int = 2  # attention encoder: attention heads (they split `embed`)
-    fourier: int = 0  # attention encoder: sin/cos of each feature at this many octaves appended to its rows (0: none)
+    fourier: int = 0  # attention encoder: sin/cos of each feature but presence at this many octaves, appended (0: none)
     out_layers: int = 1  # attention encoder: ReLU layers (width num_cells[-1]) after the attention
     interactions: int = 0  # attention encoder: layers in which the vehicles attend over each other, before the ego
     gamma: float = 0.95  # discount factor
@@ -289,10 +290,10 @@ def validate(cfg: Any) -> None:
     if cfg.algo.encoder in ATTENTION_ENCODERS and cfg.algo.embed % cfg.algo.heads:
         raise ConfigError(f"algo.embed ({cfg.algo.embed}) must split evenly over algo.heads ({cfg.algo.heads}): "
                           "e.g. algo.embed=64 algo.heads=2")
-    if cfg.algo.encoder not in ATTENTION_ENCODERS and (cfg.algo.fourier or cfg.algo.out_layers != 1
-                                                       or cfg.algo.interactions):
-        raise ConfigError("algo.fourier, algo.out_layers and algo.interactions shape the attention encoder: add "
-                          "recipe=attention (or algo.encoder=attention), or drop them")
+    ignored = [f"algo.{k}" for k in ATTENTION_KEYS if cfg.algo[k] != NET_DEFAULTS[k]]
+    if cfg.algo.encoder not in ATTENTION_ENCODERS and ignored:
+        raise ConfigError(f"{', '.join(ignored)} set for the attention encoder, but algo.encoder={cfg.algo.encoder}: "
+                          "add recipe=attention (or algo.encoder=attention), or drop them")
     _one_of(cfg.algo.target_update, ("hard", "soft"), "target update", "algo.target_update")
     _one_of(cfg.algo.loss, ("l2", "smooth_l1"), "loss", "algo.loss")
     _one_of(cfg.algo.exploration.schedule, SCHEDULES, "schedule", "algo.exploration.schedule")

@@ -39,7 +39,7 @@ def build_stacked_learner(cfg, env, seeds: Sequence[int], device: torch.device, 
     ucfg = UpdateConfig(gamma=a.gamma, lr=a.lr, lr_end=a.lr_end, lr_decay_updates=a.lr_decay_updates, loss=a.loss,
                         double_dqn=a.double_dqn, grad_clip=a.grad_clip, target_update=a.target_update,
                         target_period=a.target_period, tau=a.tau, average=a.average)
-    return StackedDQN(functional_qnet(a.name, a.encoder, a.heads, a.fourier), stack_qnets(qnets), ucfg, compile=compile)
+    return StackedDQN(functional_qnet(a.name, a.encoder, a.heads), stack_qnets(qnets), ucfg, compile=compile)
 
 
 class StackedPolicy(TensorDictModuleBase):

@@ -21,6 +21,8 @@ from torchrl.modules import MLP, QValueModule
 ALGOS = ("dqn", "dueling")
 ENCODERS = ("mlp", "attention", "pair_attention")
 ATTENTION_ENCODERS = ("attention", "pair_attention")
+# The algo keys that shape only the attention encoders (an MLP ignores them).
+ATTENTION_KEYS = ("embed", "heads", "fourier", "out_layers", "interactions")
 # The network's shape in an algo config, with the value a checkpoint from before each key was added was built with.
 NET_DEFAULTS: dict[str, Any] = {"num_cells": [128, 128], "encoder": "mlp", "embed": 64, "heads": 2, "fourier": 0,
                                 "out_layers": 1, "interactions": 0}
@@ -58,6 +60,18 @@ def fourier_rows(rows: torch.Tensor, frequencies: int) -> torch.Tensor:
     scales = math.pi * 2.0 ** torch.arange(frequencies, dtype=rows.dtype, device=rows.device)
     angles = (rows[..., 1:, None] * scales).flatten(-2)  # [..., vehicles, (f - 1) k]
     return torch.cat([rows, torch.sin(angles), torch.cos(angles)], -1)
+
+
+def fourier_octaves(embed_in: int, n_features: int, pair: bool) -> int:
+    """The `fourier` an attention encoder was built with, from its row MLP's input width (`embed.0`)."""
+    return (embed_in // (2 if pair else 1) - n_features) // (2 * (n_features - 1))
+
+
+def absent_rows(obs: torch.Tensor) -> torch.Tensor:
+    """[..., vehicles, f] -> [..., vehicles] bool: the rows no vehicle fills (presence, feature 0, below 0.5); the
+    ego's row (0) is always there."""
+    absent = obs[..., 0] < 0.5
+    return torch.cat([torch.zeros_like(absent[..., :1]), absent[..., 1:]], -1)
 
 
 def with_ego(rows: torch.Tensor) -> torch.Tensor:
@@ -122,8 +136,7 @@ class EgoAttention(nn.Module):
         x = obs.reshape(-1, n, f)
         rows = fourier_rows(x, self.fourier)
         e = self.embed(with_ego(rows) if self.pair else rows)
-        absent = x[..., 0] < 0.5
-        absent[:, 0] = False  # the ego row is always there
+        absent = absent_rows(x)
         for layer in self.interactions:
             e = layer(e, absent)
         mixed, _ = self.attention(e[:, :1], e, e, key_padding_mask=absent, need_weights=False)
@@ -150,7 +163,8 @@ def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Se
     if encoder in ATTENTION_ENCODERS and embed % heads:
         raise ValueError(f"the attention's embedding ({embed}) must split evenly over its {heads} heads")
     if encoder == "mlp" and (fourier or out_layers != 1 or interactions):
-        raise ValueError("fourier, out_layers and interactions shape the attention encoders: use encoder='attention'")
+        raise ValueError("fourier, out_layers and interactions shape the attention encoders: use encoder='attention', "
+                         "or leave them at 0, 1 and 0")
     body = (_trunk(obs_shape, num_cells) if encoder == "mlp" else
             EgoAttention(int(obs_shape[-1]), hidden, embed=embed, heads=heads, pair=encoder == "pair_attention",
                          fourier=fourier, out_layers=out_layers, interactions=interactions))

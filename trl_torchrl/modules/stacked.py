@@ -1,7 +1,7 @@
 """K Q-networks of one architecture as stacked parameters, and a functional forward to vmap over them.
 
 `stack_qnets` stacks the parameters of K `make_qnet` networks (`torch.func.stack_module_state`): each tensor gains a
-leading member dimension. `functional_qnet(algo, encoder, ...)` returns `f(params, observation) -> action_value` for ONE
+leading member dimension. `functional_qnet(algo, encoder, heads)` returns `f(params, observation) -> action_value` for ONE
 member's parameters (the same names as the module's), written in plain tensor ops so that `torch.vmap` maps it over
 members and `torch.compile` fuses it. It computes the function `make_qnet` computes; the ego attention is rewritten
 algebraically (one query, so the key and value projections fold into the query and the weighted sum), which cuts
@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch.func import stack_module_state
 
-from trl_torchrl.modules.qnets import fourier_rows, interaction, with_ego
+from trl_torchrl.modules.qnets import absent_rows, fourier_octaves, fourier_rows, interaction, with_ego
 
 Params = dict[str, torch.Tensor]
 
@@ -48,15 +48,13 @@ def _mlp_trunk(params: Params, obs: torch.Tensor) -> torch.Tensor:
     return x
 
 
-def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool = False, fourier: int = 0
-                     ) -> torch.Tensor:
+def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool = False) -> torch.Tensor:
     # EgoAttention: e = embed(rows) (rows with the ego's row appended if pair), then its interaction layers; the
     # ego's embedding attends over the present rows (nn.MultiheadAttention); out(mixed + e_ego).
-    rows = fourier_rows(obs, fourier)
+    rows = fourier_rows(obs, fourier_octaves(params[f"{TRUNK}embed.0.weight"].shape[-1], obs.shape[-1], pair))
     e = torch.relu(_linear(params, f"{TRUNK}embed.0.", with_ego(rows) if pair else rows))
     e = torch.relu(_linear(params, f"{TRUNK}embed.2.", e))  # [..., n, E]
-    absent = obs[..., 0] < 0.5
-    absent = torch.cat([torch.zeros_like(absent[..., :1]), absent[..., 1:]], -1)  # the ego row is always there
+    absent = absent_rows(obs)
     i = 0
     while (p := f"{TRUNK}interactions.{i}.") + "qkv.weight" in params:
         e = interaction(e, absent, params[p + "qkv.weight"], params[p + "qkv.bias"], params[p + "out.weight"],
@@ -88,14 +86,13 @@ def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool =
     return x
 
 
-def functional_qnet(algo: str, encoder: str, heads: int = 2, fourier: int = 0
-                    ) -> Callable[[Params, torch.Tensor], torch.Tensor]:
-    """`f(params, observation) -> action_value` of one member of `make_qnet(algo, ..., encoder=encoder, heads=heads,
-    fourier=fourier)` (any `num_cells`, `embed`, `interactions` and `out_layers`: the parameters hold them)."""
+def functional_qnet(algo: str, encoder: str, heads: int = 2) -> Callable[[Params, torch.Tensor], torch.Tensor]:
+    """`f(params, observation) -> action_value` of one member of `make_qnet(algo, ..., encoder=encoder, heads=heads)`
+    (any `num_cells`, `embed`, `fourier`, `interactions` and `out_layers`: the parameters' names and shapes hold them)."""
 
     def f(params: Params, obs: torch.Tensor) -> torch.Tensor:
         h = (_mlp_trunk(params, obs) if encoder == "mlp" else
-             _attention_trunk(params, obs, heads, pair=encoder == "pair_attention", fourier=fourier))
+             _attention_trunk(params, obs, heads, pair=encoder == "pair_attention"))
         if algo == "dqn":
             return _linear(params, HEAD1, h)
         value, advantage = _linear(params, HEAD1, h), _linear(params, HEAD2, h)

@@ -20,6 +20,8 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
         assert (run / name).exists(), name
     meta = json.loads((run / "run.json").read_text())
     assert meta["status"] == "finished" and meta["task"] == "left" and meta["algo"] == "dueling"
+    assert meta["platform"]["packages"]["torch"] == torch.__version__  # what a bit-for-bit replay needs
+    assert meta["platform"]["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
     ev = json.loads((run / "eval.json").read_text())
     episodes = rows(run / "episodes.csv")  # 4 scenes: the batch that reaches the budget may finish more than 4
     assert [int(r["episode"]) for r in episodes] == list(range(1, len(episodes) + 1)) and len(episodes) >= 4

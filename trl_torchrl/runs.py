@@ -1,7 +1,8 @@
 """The run directory: its files, their formats, the skip / resume / refuse policy, and lookups over many runs.
 
     <runs_dir>/<task>[-<version>]_<algo>_<scratch | tl-<source>[-init]>_seed<seed>/   (version: v2; none for v0)
-        run.json            status (running / finished), task, algo, seed, transfer record, the resolved config
+        run.json            status (running / finished), task, algo, seed, transfer record, the resolved config,
+                            the platform (`platform_record`: runs agree bit for bit only where it does)
         config.yaml         the resolved config, for people
         episodes.csv        one row per finished training episode (EPISODE_FIELDS)
         eval.json           the final greedy evaluation
@@ -19,6 +20,8 @@ from __future__ import annotations
 import csv
 import json
 import os
+import platform
+from importlib import metadata
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -26,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
@@ -203,6 +207,22 @@ class RunDir:
         write_json(self.path / "run.json", {**meta, "status": "finished",
                                             "finished_at": datetime.now(timezone.utc).isoformat(),
                                             "episodes": counters["episodes"], "frames": counters["frames"]})
+
+
+PACKAGES = ("torch", "torchrl", "tensordict", "numpy", "numba", "highway-env", "gymnasium")
+
+
+def platform_record() -> dict[str, Any]:
+    """The machine and the package versions a run's arithmetic depends on: the same code and seed give the same run
+    bit for bit only on the same CPU capability (the kernels torch picks) and versions."""
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {"machine": platform.machine(), "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "python": platform.python_version(), "packages": versions}
 
 
 # -- the policy: skip, resume, refuse ---------------------------------------------------------------------------

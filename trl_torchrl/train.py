@@ -45,8 +45,8 @@ from trl_torchrl.learn.update import Learner, replay_batch, scheduled_lr
 from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
-from trl_torchrl.runs import (ExpertError, RunDir, common_resume_point, member_run_name, plan, read_eval,
-                              register_resolvers, resumed_stream_seed, write_group)
+from trl_torchrl.runs import (ExpertError, RunDir, common_resume_point, member_run_name, plan, platform_record,
+                              read_eval, register_resolvers, resumed_stream_seed, write_group)
 from trl_torchrl.transfer import env_specs
 
 register_resolvers()
@@ -90,7 +90,7 @@ def run_meta(cfg: DictConfig, source: str | None, expert_record: dict | None, ck
     return {"task": cfg.task.name, "algo": cfg.algo.name, "seed": cfg.seed,
             "transfer": {"source": source, "init": cfg.transfer.init, "expert": expert_record},
             "started_at": (ckpt or {}).get("started_at", datetime.now(timezone.utc).isoformat()),
-            "config": OmegaConf.to_container(cfg, resolve=True)}
+            "platform": platform_record(), "config": OmegaConf.to_container(cfg, resolve=True)}
 
 
 def eval_line(episodes: int, m: dict[str, Any]) -> str:

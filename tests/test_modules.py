@@ -201,6 +201,11 @@ def test_net_config_reads_older_checkpoints_with_the_defaults():
     qnet.load_state_dict(zoo["qnet"])  # strict: every name and shape as saved
 
 
+def test_the_mlp_refuses_the_attention_encoders_settings():
+    with pytest.raises(ValueError, match="embed, interactions shape the attention encoders"):
+        make_qnet("dqn", (15, 5), 3, encoder="mlp", embed=32, interactions=1)
+
+
 def test_unknown_encoder_is_rejected():
     with pytest.raises(ValueError, match="valid encoders are mlp, attention, pair_attention"):
         make_qnet("dqn", (15, 5), 3, encoder="transformer")

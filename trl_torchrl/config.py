@@ -15,8 +15,7 @@ from omegaconf import OmegaConf
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
 from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS, VERSIONS
-from trl_torchrl.modules import ALGOS, ATTENTION_ENCODERS, ATTENTION_KEYS, ENCODERS, SCHEDULES
-from trl_torchrl.modules.qnets import NET_DEFAULTS
+from trl_torchrl.modules import ALGOS, ATTENTION_ENCODERS, ENCODERS, SCHEDULES, attention_only
 
 
 class ConfigError(ValueError):
@@ -290,7 +289,7 @@ def validate(cfg: Any) -> None:
     if cfg.algo.encoder in ATTENTION_ENCODERS and cfg.algo.embed % cfg.algo.heads:
         raise ConfigError(f"algo.embed ({cfg.algo.embed}) must split evenly over algo.heads ({cfg.algo.heads}): "
                           "e.g. algo.embed=64 algo.heads=2")
-    ignored = [f"algo.{k}" for k in ATTENTION_KEYS if cfg.algo[k] != NET_DEFAULTS[k]]
+    ignored = [f"algo.{k}" for k in attention_only(cfg.algo)]
     if cfg.algo.encoder not in ATTENTION_ENCODERS and ignored:
         raise ConfigError(f"{', '.join(ignored)} set for the attention encoder, but algo.encoder={cfg.algo.encoder}: "
                           "add recipe=attention (or algo.encoder=attention), or drop them")

@@ -2,7 +2,8 @@
 
 from trl_torchrl.modules.exploration import RULES, SCHEDULES, TransferExploration, epsilon
 from trl_torchrl.modules.qnets import (ALGOS, ATTENTION_ENCODERS, ATTENTION_KEYS, ENCODERS, DuelingCombine,
-                                       EgoAttention, make_greedy_policy, make_qnet, net_config)
+                                       EgoAttention, attention_only, make_greedy_policy, make_qnet, net_config)
 
 __all__ = ["ALGOS", "ATTENTION_ENCODERS", "ATTENTION_KEYS", "ENCODERS", "RULES", "SCHEDULES", "DuelingCombine",
-           "EgoAttention", "TransferExploration", "epsilon", "make_greedy_policy", "make_qnet", "net_config"]
+           "EgoAttention", "TransferExploration", "attention_only", "epsilon", "make_greedy_policy", "make_qnet",
+           "net_config"]

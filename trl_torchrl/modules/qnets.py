@@ -7,6 +7,7 @@ Both read `observation` and write `action_value`; the dueling net also writes `s
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -23,15 +24,25 @@ ENCODERS = ("mlp", "attention", "pair_attention")
 ATTENTION_ENCODERS = ("attention", "pair_attention")
 # The algo keys that shape only the attention encoders (an MLP ignores them).
 ATTENTION_KEYS = ("embed", "heads", "fourier", "out_layers", "interactions")
-# The network's shape in an algo config, with the value a checkpoint from before each key was added was built with.
-NET_DEFAULTS: dict[str, Any] = {"num_cells": [128, 128], "encoder": "mlp", "embed": 64, "heads": 2, "fourier": 0,
-                                "out_layers": 1, "interactions": 0}
 
 
 def net_config(algo_cfg: Mapping) -> dict[str, Any]:
-    """`make_qnet`'s keyword arguments read off an algo config (a run's, or an older checkpoint's)."""
-    net = {k: algo_cfg.get(k, default) for k, default in NET_DEFAULTS.items()}
+    """`make_qnet`'s keyword arguments read off an algo config (a run's, or an older checkpoint's: a key it predates
+    takes `make_qnet`'s default, the network it was built with)."""
+    net = {k: algo_cfg.get(k, default) for k, default in net_defaults().items()}
     return {"algo": algo_cfg["name"], **net, "num_cells": list(net["num_cells"])}
+
+
+def net_defaults() -> dict[str, Any]:
+    """`make_qnet`'s defaults for the network's shape (its signature is their one place)."""
+    return {k: p.default for k, p in inspect.signature(make_qnet).parameters.items() if p.default is not p.empty}
+
+
+def attention_only(net: Mapping) -> list[str]:
+    """The attention-only keys that `net` (an algo config, or `make_qnet`'s arguments) sets away from their
+    defaults: an MLP would ignore them."""
+    defaults = net_defaults()
+    return [k for k in ATTENTION_KEYS if net[k] != defaults[k]]
 
 
 class DuelingCombine(nn.Module):
@@ -162,9 +173,11 @@ def make_qnet(algo: str, obs_shape: Sequence[int], n_actions: int, num_cells: Se
     hidden = num_cells[-1]
     if encoder in ATTENTION_ENCODERS and embed % heads:
         raise ValueError(f"the attention's embedding ({embed}) must split evenly over its {heads} heads")
-    if encoder == "mlp" and (fourier or out_layers != 1 or interactions):
-        raise ValueError("fourier, out_layers and interactions shape the attention encoders: use encoder='attention', "
-                         "or leave them at 0, 1 and 0")
+    ignored = attention_only({"embed": embed, "heads": heads, "fourier": fourier, "out_layers": out_layers,
+                              "interactions": interactions})
+    if encoder == "mlp" and ignored:
+        raise ValueError(f"{', '.join(ignored)} shape the attention encoders: use encoder='attention', or leave them "
+                         "at their defaults")
     body = (_trunk(obs_shape, num_cells) if encoder == "mlp" else
             EgoAttention(int(obs_shape[-1]), hidden, embed=embed, heads=heads, pair=encoder == "pair_attention",
                          fourier=fourier, out_layers=out_layers, interactions=interactions))

@@ -2,7 +2,7 @@
 
 The launcher configs in conf/hydra/launcher/ compose without their plugin installed, so that this check, not a
 Hydra stack trace, tells the user which extra to install. A Ray address that does not answer is caught here too
-(Ray itself retries a dead address for many minutes), and a SLURM launcher on a machine without sbatch.
+(Ray itself keeps retrying a dead address rather than failing), and a SLURM launcher on a machine without sbatch.
 """
 
 from __future__ import annotations

@@ -56,8 +56,8 @@ def highway_config(task: str, action: str = "accel", version: str = "v0", **over
 class ScenePrefetcher:
     """Builds the next episode's scene in a second highway-env instance, on a thread that runs only while the
     owner waits for work (it pauses at every simulation frame while the owner steps). A highway-env reset
-    simulates 3 s of traffic, about three decisions' work; in a parallel env's lock step a worker that resets
-    stalls the others, unless its scene was built while it waited for them."""
+    simulates 3 s of traffic before the first decision; in a parallel env's lock step a worker that resets stalls
+    the others, unless its scene was built while it waited for them."""
 
     def __init__(self, config: dict) -> None:
         self.env = TaskIntersectionEnv(config=config)

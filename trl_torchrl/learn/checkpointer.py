@@ -40,7 +40,7 @@ class Checkpointer:
 
 def state(component: Any) -> dict[str, Any]:
     """`component.state_dict()`; of a replay buffer not yet full, only its stored rows: TorchRL's state holds the
-    whole capacity, zeros included (tens of MB in every early checkpoint of a large buffer)."""
+    whole capacity, zeros included, which every early checkpoint of a large buffer would otherwise carry."""
     if isinstance(component, ReplayBuffer) and len(component) < component.storage.max_size:
         n = len(component)  # a copy of the rows: a view would save the storage it views, all of it
         return {"rows": component.storage[:n].clone() if n else None}

@@ -32,7 +32,8 @@ class EvalEnvs:
     def episodes(self, policy: TensorDictModuleBase, n: int, final: bool = False) -> list[dict]:
         """`n` greedy episodes of `policy` on the fixed evaluation scenes."""
         env = self(n, final)
-        workers = min(self.final_workers, n // 10)  # a spawned worker spends seconds importing: ten episodes each
+        # a spawned worker first pays a fresh interpreter's imports: give each ten episodes at least
+        workers = min(self.final_workers, n // 10)
         if final and self.final == "highway" and workers > 1:
             return split_episodes(env, self._make(1, "highway"), policy, n, workers)
         return run_episodes(env, policy, n)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -201,6 +202,28 @@ def test_compile_failure_falls_back_to_eager_with_one_warning(monkeypatch, capsy
     assert torch.isfinite(loss).all() and learner.compile_seconds is None
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "algo.compile=false" in err[0] and "no compiler here" in err[0]
+
+
+@pytest.mark.parametrize("chosen", [None, "default", "mine"])
+def test_a_forced_cpu_capability_compiles_into_its_own_cache(monkeypatch, tmp_path, chosen):
+    from torch._inductor.runtime.cache_dir_utils import default_cache_dir
+
+    from trl_torchrl.learn.stacked import _cache_per_capability
+
+    default = os.path.abspath(default_cache_dir())
+    given = {None: None, "default": default, "mine": str(tmp_path)}[chosen]
+    monkeypatch.setenv("ATEN_CPU_CAPABILITY", "AVX2")
+    if given is None:
+        monkeypatch.delenv("TORCHINDUCTOR_CACHE_DIR", raising=False)
+    else:
+        monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", given)
+    _cache_per_capability()
+    # the default (what importing torch._inductor sets) gives way; a directory the user chose stays
+    assert os.environ["TORCHINDUCTOR_CACHE_DIR"] == (str(tmp_path) if chosen == "mine" else default + "_avx2")
+    monkeypatch.delenv("ATEN_CPU_CAPABILITY")
+    monkeypatch.setenv("TORCHINDUCTOR_CACHE_DIR", default)
+    _cache_per_capability()
+    assert os.environ["TORCHINDUCTOR_CACHE_DIR"] == default
 
 
 def test_members_are_independent_bit_for_bit(tmp_path):

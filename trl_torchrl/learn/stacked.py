@@ -11,6 +11,7 @@ members and `torch.compile` fuses the step. Hard target copies, rare, are made o
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -107,6 +108,20 @@ def _compile_warning(err: Exception, fallback: str = "training eagerly") -> None
     first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
     print(f"warning: algo.compile=true failed ({type(err).__name__}: {first}); {fallback}: "
           "set algo.compile=false to skip the attempt", file=sys.stderr)
+
+
+def _cache_per_capability() -> None:
+    """Give each ATEN_CPU_CAPABILITY its own compile cache, unless one was chosen.
+
+    Torch's compile caches do not key on the variable: a graph cached under the machine's own capability, loaded
+    in a process that forces another (`ATEN_CPU_CAPABILITY=avx2`, to replay runs made on an AVX2 machine), crashes
+    it with a segmentation fault."""
+    from torch._inductor.runtime.cache_dir_utils import default_cache_dir
+
+    cap, default = os.environ.get("ATEN_CPU_CAPABILITY"), os.path.abspath(default_cache_dir())
+    # importing torch._inductor (tensordict does) already sets the variable to the default directory
+    if cap and os.environ.get("TORCHINDUCTOR_CACHE_DIR", default) == default:
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = f"{default}_{cap.lower()}"
 
 
 class StackedDQN:
@@ -228,6 +243,7 @@ class StackedDQN:
         # learner, shape and grad mode: past the default limit of 8 (several learners in one process, as in the
         # tests and the learner benchmark), it would quietly run them eagerly.
         torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 64)
+        _cache_per_capability()
         t0 = time.perf_counter()
         try:
             fn = torch.compile(self._eager, dynamic=False)

@@ -11,8 +11,9 @@
 
 A run's summary (what a committed study keeps: no checkpoints) holds run.json, the eval files and episodes.csv.gz.
 
-Everything that reads or writes these files goes through this module: the trainer, the expert lookup, the report,
-evaluation and the benchmarks.
+The formats are defined here, and the trainer, the expert lookup and evaluation go through these helpers; some
+readers open the files themselves (report/runs.py, apps/reproduce.py's summaries, benchmarks/ceiling.py,
+learning.py, train_cost.py and crosseval_bias.py), so a format change must be followed there too.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import torch
 from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
-from trl_torchrl.config import Config, ConfigError
+from trl_torchrl.config import ConfigError, _schema
 
 EPISODE_FIELDS = ["episode", "frames", "return", "length", "distance", "speed", "crashed", "arrived", "success",
                   "epsilon", "p_expert", "frac_expert", "frac_random", "frac_student", "td_loss", "max_q",
@@ -236,7 +237,7 @@ def differing_settings(saved: dict[str, Any], now: dict[str, Any], budget: bool 
     keys = ["task", "algo", "env", "seed", "transfer"] + (["train"] if budget else [])
     ignore = {"transfer": {"experts_dir", "zoo"}, "train": set(now.get("train", {})) - {"episodes", "frames"},
               "algo": {"compile"}}
-    schema = _schema_defaults()
+    schema = _schema()  # an OmegaConf node, which OmegaConf.select walks
 
     def same(old: Any, new: Any, path: str, skip: set = frozenset()) -> bool:
         if isinstance(old, dict) and isinstance(new, dict):
@@ -255,10 +256,6 @@ _ABSENT = object()
 
 def _plain(value: Any) -> Any:
     return OmegaConf.to_container(value) if OmegaConf.is_config(value) else value
-
-
-def _schema_defaults():
-    return OmegaConf.structured(Config)  # an OmegaConf node, which OmegaConf.select walks
 
 
 @dataclass

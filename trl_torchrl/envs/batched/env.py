@@ -145,14 +145,6 @@ class BatchedIntersectionEnv(IntersectionContract):
         """Episodes begun since the last `set_seed`, over all scenes."""
         return int(self._episodes.sum())
 
-    @episodes_started.setter
-    def episodes_started(self, value: int) -> None:
-        # exact resume is defined for one scene (the trainer sets it when the env is not parallel)
-        if self.batch_size[0] != 1:
-            raise ValueError("episodes_started can be set only with batch_size 1; reseed a batched env instead")
-        self._episodes.fill_(int(value))
-        self._ready = torch.zeros_like(self._ready)
-
     def scene_state(self, scenes: torch.Tensor) -> dict[str, Any]:
         """Everything the next steps of `scenes` depend on (their vehicles, the episodes built ahead, their seed
         streams and the last observation), as tensors: with `load_scene_state`, a stopped run goes on exactly."""

@@ -110,6 +110,39 @@ def test_bad_values_are_one_line_naming_the_field(overrides, message):
 
 
 @pytest.mark.parametrize("overrides,message", [
+    (["+env.extra.foo=1"], "env.extra: unknown highway-env config key(s) foo: valid keys are "),
+    (["env.backend=highway", "+env.extra.foo=1"], "env.extra: unknown highway-env config key(s) foo"),
+    (["+env.extra.destination=o2"], "env.extra: config key 'destination' is set by make_env"),
+    (["+env.extra.policy_frequency=2"], "env.backend=batched with env.extra: the batched backend does not model "
+                                        "policy_frequency"),
+    (["+env.extra.observation.features=[x,y]"], "does not model observation.features"),
+    (["env.backend=highway", "+env.extra.policy_frequency=2", "train.eval_backend=batched"],
+     "(here: train.eval_backend=highway, or drop them from env.extra)"),
+])
+def test_env_extra_is_checked_before_anything_runs(overrides, message):
+    assert message in rejected(*overrides)
+
+
+def test_env_extra_the_backends_model_validates():
+    validate(composed("env.backend=highway", "+env.extra.policy_frequency=2"))  # highway-env takes any of its keys
+    validate(composed("+env.extra.observation.vehicles_count=10", "+env.extra.collision_reward=-2"))  # batched too
+    validate(composed("recipe=attention"))  # time_feature: a make_env switch, not a simulator setting
+
+
+def test_every_schema_class_and_field_says_what_it_is():
+    import inspect
+
+    for cls in (config.Config, *{type(f.default_factory()) for f in dataclasses.fields(config.Config)
+                                  if f.default_factory is not dataclasses.MISSING}, config.ExplorationConfig):
+        assert cls.__doc__ and not cls.__doc__.startswith(f"{cls.__name__}("), f"{cls.__name__}: add a docstring"
+        assert "\n" not in cls.__doc__.strip(), f"{cls.__name__}: one line"
+        lines = inspect.getsource(cls).splitlines()
+        for f in dataclasses.fields(cls):
+            line = next(line for line in lines if line.lstrip().startswith(f"{f.name}: "))
+            assert "  # " in line, f"{cls.__name__}.{f.name}: add a one-line comment"
+
+
+@pytest.mark.parametrize("overrides,message", [
     (["task=uturn"], "Could not find 'task/uturn'"),
     (["algo=ppo"], "Could not find 'algo/ppo'"),
     (["logger=mlflow"], "Could not find 'logger/mlflow'"),

@@ -14,6 +14,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
+from trl_torchrl.envs.intersection import highway_config
 from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS, VERSIONS
 from trl_torchrl.modules import ALGOS, ATTENTION_ENCODERS, ENCODERS, SCHEDULES, attention_only
 
@@ -24,15 +25,19 @@ class ConfigError(ValueError):
 
 @dataclass
 class TaskConfig:
+    """The driving task the agent learns (`task/` group)."""
+
     name: str = "left"  # driving task: left, straight or right (ego from the south arm to exit o1, o2, o3)
 
 
 @dataclass
 class EnvConfig:
+    """The simulator and its scene settings (`env/` group)."""
+
     action: str = "accel"  # action space: accel (paper eq. 21, {-5, 0, +5} m/s^2) or meta (SLOWER/IDLE/FASTER)
     version: str = "v0"  # highway-env's intersection: v0 (the paper's) or v2 (front vehicles on connected lanes too)
     num_workers: int = 1  # env processes stepped in parallel by the collector (1: exact stop-and-resume)
-    backend: str = "batched"  # simulator: batched (many scenes at once, fidelity-proven) or highway (the reference)
+    backend: str = "batched"  # simulator: batched (many scenes at once; results/fidelity/) or highway (the reference)
     batch_size: Optional[int] = None  # scenes the batched backend steps at once (null: 64); highway: use num_workers
     kernel: str = "auto"  # batched backend's frame loop: numba (compiled, CPU), torch (tensor ops, any device), auto
     collector: str = "sync"  # num_workers > 1: sync (lock step, reproducible) or async (no barrier, faster; not exact)
@@ -50,6 +55,8 @@ class EnvConfig:
 
 @dataclass
 class ExplorationConfig:
+    """The epsilon-greedy schedule of the learner's own exploration."""
+
     eps_init: float = 1.0  # epsilon at step 0
     eps_end: float = 0.05  # epsilon after the exploration period
     steps: int = 6000  # T_exp: env steps over which epsilon decays
@@ -58,6 +65,8 @@ class ExplorationConfig:
 
 @dataclass
 class AlgoConfig:
+    """The Q-network, its DQN update and its replay (`algo/` group)."""
+
     name: str = "dueling"  # dqn (MLP Q-net) or dueling (value + mean-subtracted advantage heads)
     num_cells: list[int] = field(default_factory=lambda: [128, 128])  # hidden layer widths
     encoder: str = "mlp"  # mlp (flat rows), attention (ego over rows; recipe=attention), pair_attention (+ ego row)
@@ -69,7 +78,7 @@ class AlgoConfig:
     gamma: float = 0.95  # discount factor
     lr: float = 5e-4  # Adam learning rate
     lr_end: Optional[float] = None  # learning rate reached linearly from lr over lr_decay_updates (null: constant)
-    lr_decay_updates: int = 40000  # updates over which lr decays to lr_end (4000 episodes: ~38k updates)
+    lr_decay_updates: int = 40000  # updates over which lr decays to lr_end (a run's count: results/speed/main_job.txt)
     batch_size: int = 64  # transitions per gradient step
     buffer_size: int = 15000  # replay buffer capacity (transitions)
     warmup_steps: int = 256  # env steps collected before the first update
@@ -85,14 +94,16 @@ class AlgoConfig:
     replay: str = "uniform"  # uniform, or prioritized by TD error (Schaul et al. 2016; batched backend)
     priority_alpha: float = 0.6  # prioritized: sampling probability proportional to priority^alpha
     priority_beta: float = 0.4  # prioritized: importance-weight exponent at the first update, annealed to 1
-    priority_beta_updates: int = 40000  # prioritized: updates over which beta reaches 1 (4000 episodes: ~38k)
+    priority_beta_updates: int = 40000  # prioritized: updates over which beta reaches 1 (as lr_decay_updates)
     average: Optional[float] = None  # EMA decay of the weights evaluated and saved as qnet (null: the online ones)
     compile: bool = True  # train.seeds runs: torch.compile the stacked update (eager, with a warning, if it fails)
-    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)  # epsilon-greedy schedule
 
 
 @dataclass
 class TransferConfig:
+    """Guidance by another task's expert (`transfer/` group; paper eq. 13)."""
+
     source: str | None = None  # source task whose expert guides learning (null: no transfer)
     checkpoint: str | None = None  # explicit expert checkpoint (overrides the lookup by source)
     experts_dir: str | None = None  # where the lookup by source searches (null: runs_dir); a shared path on clusters
@@ -104,6 +115,8 @@ class TransferConfig:
 
 @dataclass
 class LoggerConfig:
+    """Where training metrics go besides episodes.csv (`logger/` group)."""
+
     backend: str = "csv"  # csv, tensorboard or wandb (episodes.csv is always written)
     project: str = "trl-torchrl"  # W&B project
     group: str | None = None  # W&B group (default: the experiment name)
@@ -113,14 +126,15 @@ class LoggerConfig:
 
 @dataclass
 class TrainConfig:
+    """The training budget, evaluations, checkpoints and seeds of a run."""
+
     episodes: int = 4000  # training budget in episodes (paper: 4000); ignored when frames > 0
     frames: int = 0  # training budget in env steps (0: use episodes)
     eval_every: int = 250  # greedy evaluation every this many training episodes (0: only at the end)
     eval_episodes: int = 50  # evaluation episodes during training
     video_every: int = 0  # a video of one greedy highway-env episode every this many evaluations and the last (0: off)
     final_eval_episodes: int = 100  # evaluation episodes at the end (eval.json)
-    eval_backend: str = "highway"  # simulator of the final evaluation: highway (the reference) or batched (all at once);
-    # the evaluations during training run on env.backend
+    eval_backend: str = "highway"  # final evaluation's simulator: highway (reference) or batched; others: env.backend
     final_eval_workers: int = 2  # processes sharing a highway-env final evaluation (10+ scenes each; same metrics)
     checkpoint_every: int = 100  # write checkpoints/last.pt every this many episodes
     resume: bool = False  # continue the run in run_dir from checkpoints/last.pt
@@ -131,19 +145,23 @@ class TrainConfig:
 
 @dataclass
 class ExperimentConfig:
+    """The sweep a run belongs to (`+experiment=<name>`)."""
+
     name: str = ""  # set by +experiment=<name>: the W&B group, and the sweep directory runs_dir/<name>
     scale: float = 1.0  # multiplies the experiment's training budget (0.1 for a quick look; own sweep directory)
 
 
 @dataclass
 class Config:
-    task: TaskConfig = field(default_factory=TaskConfig)
-    algo: AlgoConfig = field(default_factory=AlgoConfig)
-    transfer: TransferConfig = field(default_factory=TransferConfig)
-    env: EnvConfig = field(default_factory=EnvConfig)
-    logger: LoggerConfig = field(default_factory=LoggerConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
-    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+    """The whole trainer config: `python -m trl_torchrl.train key=value ...` sets its fields."""
+
+    task: TaskConfig = field(default_factory=TaskConfig)  # the driving task
+    algo: AlgoConfig = field(default_factory=AlgoConfig)  # network, update and replay
+    transfer: TransferConfig = field(default_factory=TransferConfig)  # expert guidance (null source: none)
+    env: EnvConfig = field(default_factory=EnvConfig)  # simulator and scene settings
+    logger: LoggerConfig = field(default_factory=LoggerConfig)  # csv, tensorboard or wandb
+    train: TrainConfig = field(default_factory=TrainConfig)  # budget, evaluations, checkpoints, seeds
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)  # the sweep this run belongs to
     seed: int = 0  # seeds torch, the env's episode stream and the replay sampler
     device: str = "auto"  # learner device: auto (cuda when present), cpu or cuda; the env stays on CPU
     runs_dir: str = "runs"  # where runs live (and where transfer looks for experts)
@@ -167,6 +185,36 @@ def env_overrides_from(env_cfg: dict[str, Any]) -> dict[str, Any]:
     if env_cfg.get("velocity_change"):
         overrides["velocity_change"] = True  # a make_env switch (VelocityChange)
     return {**overrides, **extra}
+
+
+def check_env_settings(task: str, action: str, env_cfg: dict[str, Any], backend: str) -> None:
+    """Build the simulator config `backend` would build from the `env` node `env_cfg` (a plain dict, as saved in
+    checkpoints), so that an unknown highway-env key, or one the batched backend does not model, raises its
+    ValueError here, by name, before any env or worker starts."""
+    overrides = env_overrides_from(env_cfg)
+    for switch in ("time_feature", "velocity_change"):  # make_env's observation wrappers, not simulator settings
+        overrides.pop(switch, None)
+    if backend == "batched":
+        from trl_torchrl.envs.batched.env import sim_config  # torch-only; imported when asked for
+
+        sim_config(task, action, **overrides)  # highway_config's checks first, then the batched backend's
+    else:
+        highway_config(task, action, **overrides)
+
+
+def _check_env_extra(cfg: Any) -> None:
+    env_cfg = OmegaConf.to_container(cfg.env, resolve=True)
+    try:
+        check_env_settings(cfg.task.name, cfg.env.action, env_cfg, "highway")
+    except ValueError as err:
+        raise ConfigError(f"env.extra: {err}") from None
+    for key in ("env.backend", "train.eval_backend"):
+        if OmegaConf.select(cfg, key) == "batched":
+            try:
+                check_env_settings(cfg.task.name, cfg.env.action, env_cfg, "batched")
+            except ValueError as err:
+                raise ConfigError(f"{key}=batched with env.extra: {err} (here: {key}=highway, or drop them from "
+                                  "env.extra)") from None
 
 
 def register() -> None:
@@ -309,3 +357,4 @@ def validate(cfg: Any) -> None:
         )
     _check_bounds(cfg)
     _check_seeds(cfg)
+    _check_env_extra(cfg)

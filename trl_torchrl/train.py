@@ -6,7 +6,8 @@
 
 Builders (`builders.py`) turn the config into components; `train` is the one explicit loop where they meet:
 collector -> replay buffer -> DQN loss -> Adam -> target update -> exploration schedule -> metrics / checkpoints.
-With `train.seeds`, `train_members` (`members.py`) runs the same loop for K seeds at once on stacked networks.
+With `train.seeds`, `train_members` (below; its stacked networks in `learn/members.py`) runs the same loop for K
+seeds at once.
 """
 
 from __future__ import annotations

@@ -130,7 +130,8 @@ def main() -> None:
             continue
         final_level = np.mean([stats.asymptotic(read_episodes(d)["success"].to_numpy(float), WINDOW)
                                for d in scratch_dirs])
-        threshold = thresholds[target] = round(float(args.threshold or 0.9 * final_level), 4)
+        threshold = 0.9 * final_level if args.threshold is None else args.threshold
+        threshold = thresholds[target] = round(float(threshold), 4)
         scratch = measures(scratch_dirs, threshold)
         for source in [s for s in TASKS if s != target]:
             row = {"source": source, "target": target}
@@ -147,6 +148,9 @@ def main() -> None:
                                  + f" | {'yes' if r['helps'] else 'no'} |")
             row["threshold"] = threshold
             pairs.append(row)
+    if not lines:
+        raise SystemExit(f"error: no source -> target pair has finished {args.algo} runs of a transfer arm and of "
+                         f"scratch (two seeds or more) under {', '.join(map(str, roots))}: pass --root, or train them")
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {"algo": args.algo, "roots": [str(r) for r in roots], "arms": arms, "scratch": args.scratch,
                "thresholds": thresholds, "first": FIRST,

@@ -7,7 +7,13 @@ import imageio.v2 as imageio
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import IMAGES, EventAccumulator
 
+import pytest
 from conftest import rows, train
+from omegaconf import OmegaConf
+
+from trl_torchrl import checkpoint
+from trl_torchrl.apps.video import main as video_main
+from trl_torchrl.config import EnvConfig
 from trl_torchrl.learn.video import VIDEO_SIZE, record_episode
 
 # highway-env's loop, one scene: evaluations land on distinct frame counts, so the schedule is exact; 2 s episodes
@@ -20,6 +26,36 @@ def test_render_and_gif(tmp_path):
     assert out["frames"] == 61  # 3 decisions x 20 frames + the first
     assert len(frames) > 20 and frames[0].shape == (600, 600, 3)  # GIF merges only identical frames
     assert len(np.unique(frames[0].reshape(-1, 3), axis=0)) > 3  # road, lines, vehicles: not a blank canvas
+
+
+def one_line_error(argv: list[str], capsys) -> str:
+    """The video command's error for `argv`: exit status 2, one line on stderr, no traceback."""
+    with pytest.raises(SystemExit) as exit_:
+        video_main(argv)
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and "\n" not in err and "Traceback" not in err, err
+    return err
+
+
+def test_video_bad_task_and_checkpoints_are_one_line(tmp_path, capsys):
+    out = tmp_path / "episode.gif"
+    with pytest.raises(SystemExit) as exit_:  # argparse's usage, then its one error line
+        video_main(["--task", "lefty", "--out", str(out)])
+    assert exit_.value.code == 2
+    assert "invalid choice: 'lefty' (choose from 'left', 'straight', 'right')" in capsys.readouterr().err
+    missing = tmp_path / "none.pt"
+    assert one_line_error(["--checkpoint", str(missing), "--out", str(out)], capsys) == (
+        f"error: no checkpoint at {missing}: check the path, or train one first")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    assert "is corrupt or not a torch file" in one_line_error(["--checkpoint", str(corrupt), "--out", str(out)],
+                                                               capsys)
+    env = OmegaConf.to_container(OmegaConf.structured(EnvConfig))
+    odd = tmp_path / "odd.pt"
+    checkpoint.save(odd, {"config": {"env": {**env, "extra": {"foo": 1}}}})  # a setting highway-env does not take
+    assert "unknown highway-env config key(s) foo" in one_line_error(["--checkpoint", str(odd), "--out", str(out)],
+                                                                      capsys)
+    assert not out.exists()
 
 
 def test_csv_videos_at_every_second_evaluation_and_the_end(tmp_path):

@@ -8,32 +8,45 @@ yield and turn.
 from __future__ import annotations
 
 import argparse
+import sys
 
 import torch
 
 from trl_torchrl import checkpoint
+from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.config import env_overrides_from
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.learn.video import record_episode
+from trl_torchrl.runs import ExpertError
 from trl_torchrl.transfer import load_expert
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m trl_torchrl.apps.video",
                                      description="Write one intersection episode to a GIF.")
-    parser.add_argument("--task", default="left")
+    parser.add_argument("--task", default="left", choices=tuple(TASKS), help="driving task (default: left)")
     parser.add_argument("--checkpoint", help="a trl-torchrl checkpoint (default: always accelerate)")
     parser.add_argument("--seed", type=int, default=0, help="scene stream seed (episode 0 of it is played)")
-    parser.add_argument("--out", default="episode.gif")
+    parser.add_argument("--out", default="episode.gif", help="where to write (.gif; .mp4 where imageio has ffmpeg)")
     args = parser.parse_args(argv)
+    try:
+        print(record(args.task, args.out, args.checkpoint, args.seed))
+    except (CheckpointError, ExpertError, ValueError) as err:  # these name their own fix: one line, no traceback
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+
+
+def record(task: str, out: str, path: str | None, seed: int) -> dict:
+    """`record_episode` of the network in checkpoint `path` (None: always accelerate), in the env settings it was
+    trained with."""
     policy, action, overrides = None, "accel", {}
-    if args.checkpoint:
-        env_cfg = checkpoint.load(args.checkpoint)["config"]["env"]
+    if path:
+        env_cfg = checkpoint.load(path)["config"]["env"]
         action, overrides = env_cfg["action"], env_overrides_from(env_cfg)  # the scene the agent was trained on
-        probe = make_env(args.task, action=action, **overrides)
-        policy, _ = load_expert(args.checkpoint, probe, action, torch.device("cpu"))
+        probe = make_env(task, action=action, **overrides)
+        policy, _ = load_expert(path, probe, action, torch.device("cpu"))
         probe.close()
-    print(record_episode(args.task, args.out, policy, seed=args.seed, action=action, **overrides))
+    return record_episode(task, out, policy, seed=seed, action=action, **overrides)
 
 
 if __name__ == "__main__":

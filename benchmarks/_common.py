@@ -1,15 +1,31 @@
-"""Helpers shared by the benchmark scripts: running CLI jobs a few at a time, writing their summaries."""
+"""Helpers shared by the benchmark scripts: running CLI jobs a few at a time, writing their summaries, refusing
+to replace results."""
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import subprocess
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 from trl_torchrl.runs import finished_runs, read_run
+
+
+def add_overwrite(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--overwrite", action="store_true", help="replace output files that exist (default: stop)")
+
+
+def refuse_overwrite(paths: Iterable[str | Path], overwrite: bool) -> None:
+    """Stops before any work where a file the run would write exists, unless --overwrite: a rerun must not replace
+    committed results by accident."""
+    existing = [str(p) for p in paths if Path(p).exists()]
+    if existing and not overwrite:
+        raise SystemExit(f"error: {', '.join(existing)} exist{'s' if len(existing) == 1 else ''}: pass --overwrite "
+                         "to replace, or pick another --out")
 
 
 def run_grid(jobs: list[list[str]], parallel: int) -> None:
@@ -36,12 +52,17 @@ def train_command(runs_dir: Path, run_name: str, overrides: list[str]) -> list[s
             "train.progress=false", f"train.resume={str(resume).lower()}", *overrides]
 
 
+def summary_files(out: str | Path) -> list[Path]:
+    """The files write_summary writes."""
+    return [Path(out) / "summary.json", Path(out) / "summary.csv"]
+
+
 def write_summary(out: str | Path, rows: list[dict]) -> None:
     """<out>/summary.json and summary.csv: one row per measured setting."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(rows, indent=2))
-    with (out / "summary.csv").open("w", newline="") as f:
+    as_json, as_csv = summary_files(out)
+    as_json.parent.mkdir(parents=True, exist_ok=True)
+    as_json.write_text(json.dumps(rows, indent=2))
+    with as_csv.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)

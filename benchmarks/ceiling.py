@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _common import add_overwrite, refuse_overwrite
 from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
@@ -96,7 +97,7 @@ def own_task_rows(tables: list[Path]):
             yield row
 
 
-def summary(tables: list[Path], out: Path) -> None:
+def summary(tables: list[Path], out: Path, overwrite: bool) -> None:
     """summary.json from evaluation tables: task -> IQM of the seeds' success [95% CI], seeds, scenes, budget."""
     per_task: dict[str, list[dict[str, Any]]] = {}
     for row in own_task_rows(tables):
@@ -104,9 +105,13 @@ def summary(tables: list[Path], out: Path) -> None:
         per_task.setdefault(row["task"], []).append({"seed": run["seed"], "success": row["success_rate"],
                                                      "scenes": row["episodes"], "row": row,
                                                      "budget": run["config"]["train"]["episodes"]})
+    for rows in per_task.values():
+        rows.sort(key=lambda r: r["seed"])
+    names = {task: f"{task}_seed{rows[0]['seed']}" for task, rows in per_task.items()}  # the lowest seed's network
+    kept_files = [out / "checkpoints" / f"{n}{ext}" for n in names.values() for ext in (".pt", ".eval.json")]
+    refuse_overwrite([out / "summary.json", *kept_files], overwrite)
     result = {}
     for task, rows in sorted(per_task.items()):
-        rows.sort(key=lambda r: r["seed"])
         success = [r["success"] for r in rows]
         iqm, lo, hi = stats.iqm_ci([success])
         result[task] = {"success_iqm": iqm, "ci_low": lo, "ci_high": hi, "seeds": [r["seed"] for r in rows],
@@ -114,7 +119,7 @@ def summary(tables: list[Path], out: Path) -> None:
                         "budget_episodes": sorted({r["budget"] for r in rows}), "backend": "highway"}
         first = rows[0]
         kept = checkpoint.load(first["row"]["checkpoint"])
-        name = f"{task}_seed{first['seed']}"
+        name = names[task]
         (out / "checkpoints").mkdir(parents=True, exist_ok=True)
         checkpoint.save(out / "checkpoints" / f"{name}.pt", {k: kept[k] for k in KEPT if k in kept})
         evaluation = {**first["row"], "checkpoint": f"{name}.pt", "trained_from": first["row"]["checkpoint"]}
@@ -218,18 +223,21 @@ def main() -> None:
     ap.add_argument("--against", type=Path, nargs="+", metavar="JSON", help="the baseline recipe's evaluation.json")
     ap.add_argument("--planner", type=Path, nargs="+", metavar="JSON",
                     help="with --compare, instead of --against: oracle.py's <task>_scenes.json, the planner's scenes")
+    add_overwrite(ap)
     args = ap.parse_args()
     if (args.against and args.planner) or bool(args.compare) != bool(args.against or args.planner):
         raise SystemExit("error: --compare goes with one of --against (a baseline recipe's evaluation.json) or "
                          "--planner (oracle.py's <task>_scenes.json)")
     if args.compare:
+        refuse_overwrite([args.out / "compare.json"], args.overwrite)
         if args.planner:
             planner = planner_success(args.planner)
             check_same_scenes(args.compare, planner)
             return compare(network_success(args.compare), planner, args.out, baseline="scenes")
         return compare(network_success(args.compare), network_success(args.against), args.out)
     if args.summary:
-        return summary(args.summary, args.out)
+        return summary(args.summary, args.out, args.overwrite)
+    refuse_overwrite([args.out / "variants.json", args.out / "variants.md"], args.overwrite)
     found = variants(args.root)
     if args.baseline not in found:
         raise SystemExit(f"error: no finished runs under {args.root / args.baseline}: train the baseline there first, "

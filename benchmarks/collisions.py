@@ -27,9 +27,10 @@ from collections import Counter
 from pathlib import Path
 
 import torch
+from _common import add_overwrite, refuse_overwrite
+from oracle import play_out, plans
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
-from oracle import play_out, plans
 from transfer_agreement import PLACES, place_of, place_of_ego
 
 from trl_torchrl import checkpoint
@@ -145,12 +146,12 @@ def main() -> None:
     parser.add_argument("--planner", help="with --ensemble: a planner's <task>_scenes.json (benchmarks/oracle.py)")
     parser.add_argument("--wait", type=int, default=6, help="the planner's longest hold, in decisions (oracle.py's)")
     parser.add_argument("--out", default="results/ceiling/collisions")
+    add_overwrite(parser)
     args = parser.parse_args()
     if args.planner and not args.ensemble:
         parser.error("--planner needs --ensemble (which scenes most networks fail)")
     out_path = Path(args.out) / f"{args.task}.json"
-    if out_path.exists():
-        parser.error(f"{out_path} exists: move it away or pick another --out")
+    refuse_overwrite([out_path], args.overwrite)
     torch.set_num_threads(1)
     env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
     env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes,

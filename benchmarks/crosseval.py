@@ -16,6 +16,7 @@ import json
 from pathlib import Path
 
 import pandas as pd
+from _common import add_overwrite, refuse_overwrite
 
 from trl_torchrl.report import stats
 
@@ -35,10 +36,10 @@ def main() -> None:
     parser.add_argument("--task", default="left")
     parser.add_argument("--algo", default="dueling")
     parser.add_argument("--margin", type=float, default=0.05, help="the issue's 5 points")
-    parser.add_argument("--out", default="", help="also write the result as JSON here (an existing file is kept)")
+    parser.add_argument("--out", default="", help="also write the result as JSON here")
+    add_overwrite(parser)
     args = parser.parse_args()
-    if args.out and Path(args.out).exists():
-        parser.error(f"{args.out} exists: pick another --out or move it away")
+    refuse_overwrite([args.out] if args.out else [], args.overwrite)
 
     b, h = arm(args.batched, args.task, args.algo), arm(args.highway, args.task, args.algo)
     if set(b["eval_episodes"]) != set(h["eval_episodes"]) or set(b["frames"]) != set(h["frames"]):

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _common import add_overwrite, refuse_overwrite
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
@@ -265,13 +266,15 @@ def main() -> None:
     parser.add_argument("--analyze", nargs="+", default=[], help="combine these reports into the analysis")
     parser.add_argument("--eval-scenes", type=int, default=200, help="batched scenes of eval.json")
     parser.add_argument("--crosseval-scenes", type=int, default=50, help="highway-env scenes of eval_highway.json")
-    parser.add_argument("--out", default="", help="write the report as JSON here (--analyze: + .txt, .png)")
+    parser.add_argument("--out", default="", help="write the report as JSON here (--analyze: and its .png)")
+    add_overwrite(parser)
     args = parser.parse_args()
+    out = Path(args.out)
+    refuse_overwrite([out, *([out.with_suffix(".png")] if args.analyze else [])] if args.out else [], args.overwrite)
     if args.analyze:
         a = analyze(args.analyze, Path(args.runs), args.eval_scenes, args.crosseval_scenes)
         print_analysis(a)
         if args.out:
-            out = Path(args.out)
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(json.dumps(a, indent=1))
             plot(a, out.with_suffix(".png"))
@@ -297,8 +300,8 @@ def main() -> None:
             print(f"{net}: batched success, eval scenes {b['eval_scenes_success']:.3f}, fresh "
                   f"{b['fresh_scenes_success']:.3f}, all {b['all_success']:.3f} of {b['scenes']}", flush=True)
         if args.out:  # after every network: a long run stopped early keeps the networks it finished
-            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.out).write_text(json.dumps(report, indent=1))
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(report, indent=1))
 
 
 if __name__ == "__main__":

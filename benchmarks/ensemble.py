@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 
 import torch
+from _common import add_overwrite, refuse_overwrite
 from tensordict.nn import TensorDictModuleBase
 from transfer_agreement import PLACES, place_of_ego
 
@@ -74,7 +75,10 @@ def main() -> None:
                         "(benchmarks/oracle.py's <task>_scenes.json), to set beside the scenes the networks fail; "
                         "repeat it for several")
     parser.add_argument("--out", default="results/ceiling/ensemble")
+    add_overwrite(parser)
     args = parser.parse_args()
+    out_path = Path(args.out) / f"{args.task}.json"
+    refuse_overwrite([out_path], args.overwrite)
     torch.set_num_threads(1)
     solved = {path: torch.tensor(json.loads(Path(path).read_text())["scene_success"][: args.episodes]) == 1
               for path in args.planner}
@@ -137,11 +141,10 @@ def main() -> None:
          "of_which_collisions": int(crashes[:, v].sum()), "collisions_by_last_place": collisions_by_place(v)}
         for k, v in sorted(groups.items())]
     Path(args.out).mkdir(parents=True, exist_ok=True)
-    path = Path(args.out) / f"{args.task}.json"
-    path.write_text(json.dumps(out, indent=1) + "\n")
+    out_path.write_text(json.dumps(out, indent=1) + "\n")
     print(f"{args.task}: networks {out['network_success_mean']:.3f} on average, their mean Q {out['mean_q_success']:.3f}; "
           f"failures in scenes most networks fail: {out['failures_in_scenes_most_fail']:.2f} (independent: "
-          f"{independent:.2f}) -> {path}")
+          f"{independent:.2f}) -> {out_path}")
 
 
 if __name__ == "__main__":

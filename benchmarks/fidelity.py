@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _common import add_overwrite, refuse_overwrite
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS, episode_seed
@@ -190,12 +191,13 @@ def main() -> None:
                         help="highway-env's intersection, in both backends (the agent plays its checkpoint's)")
     parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
     parser.add_argument("--merge", nargs="+", default=[], help="combine these reports (of separate jobs) into --out")
-    parser.add_argument("--out", default="", help="write the numbers as JSON here (an existing file is kept)")
+    parser.add_argument("--out", default="", help="write the numbers as JSON here (+ .csv, _differences.png)")
+    add_overwrite(parser)
     args = parser.parse_args()
-    if args.out and Path(args.out).exists():
-        parser.error(f"{args.out} exists: pick another --out or move it away")
     if args.merge:
         report = merge([json.loads(Path(p).read_text()) for p in args.merge])
+        refuse_overwrite(report_files(Path(args.out), bool(report["distribution"])) if args.out else [],
+                         args.overwrite)
         report["pooled"] = pooled(report)
         print_agreement(report)
         if args.out:
@@ -208,6 +210,7 @@ def main() -> None:
     if "agent" in policies and "{task}" not in args.agent:
         parser.error("the agent policy needs --agent PATH with {task} in it, e.g. "
                      "runs/G/{task}_dueling_scratch_seed0/checkpoints/last.pt")
+    refuse_overwrite(report_files(Path(args.out), bool(policies)) if args.out else [], args.overwrite)
     torch.set_num_threads(1)
     tasks = args.tasks.split(",")
     report: dict = {"step_level": {}, "distribution": {}, "settings": vars(args)}
@@ -259,9 +262,15 @@ def main() -> None:
         write_report(report, Path(args.out))
 
 
+def report_files(out: Path, distribution: bool) -> list[Path]:
+    """What write_report writes: the JSON, and with distribution cells its table and plot."""
+    return [out, *([out.with_suffix(".csv"), out.with_name(out.stem + "_differences.png")] if distribution else [])]
+
+
 def write_report(report: dict, out: Path) -> None:
     """<out> (JSON), and beside it, when there are distribution cells, a table (.csv) and a plot of the differences
     with their 95% intervals (_differences.png)."""
+    _, table, plot = report_files(out, True)
     out.write_text(json.dumps(report, indent=2))
     cells = report["distribution"]
     if not cells:
@@ -270,7 +279,7 @@ def write_report(report: dict, out: Path) -> None:
              "difference": m["difference"], "ci_low": m["difference_ci"][0], "ci_high": m["difference_ci"][1],
              "agree": m["agree"]}
             for name, c in cells.items() for metric, m in c.items() if isinstance(m, dict)]
-    with out.with_suffix(".csv").open("w", newline="") as f:
+    with table.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
@@ -292,7 +301,7 @@ def write_report(report: dict, out: Path) -> None:
     axes[0].set_yticks(range(len(names)), names)
     axes[0].invert_yaxis()  # shared: the first cell on top
     fig.suptitle("Batched backend vs highway-env: differences with 95% bootstrap intervals (red: 0 outside)")
-    fig.savefig(out.with_name(out.stem + "_differences.png"), dpi=110)
+    fig.savefig(plot, dpi=110)
 
 
 def merge(reports: list[dict]) -> dict:

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
+from _common import add_overwrite, refuse_overwrite
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from oracle import ACCELERATE, best_actions, plans
@@ -214,12 +215,15 @@ def main() -> None:
                         help="no student: how often the planner's label repeats under a second draw of its futures")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                         help="config overrides for the student's network, e.g. algo.embed=128")
+    add_overwrite(parser)
     args = parser.parse_args()
     if (args.holdout is not None and not args.refit) or (args.repeat and (args.refit or args.score)):
         parser.error("--holdout goes with --refit STATES, and --repeat with neither --refit nor --score")
     out = Path(args.out) / f"{args.task}{'_repeat' if args.repeat else ''}.json"
-    if out.exists():
-        parser.error(f"{out} exists: move it away or pick another --out")
+    written = [out]
+    if not (args.repeat or args.refit):  # DAgger's rounds: also the student and the gathered states
+        written += [out.with_name(f"{args.task}_student.pt"), *([args.states] if args.states else [])]
+    refuse_overwrite(written, args.overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     torch.manual_seed(0)

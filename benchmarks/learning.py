@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 import torch
-from _common import run_grid, train_command, write_summary
+from _common import add_overwrite, refuse_overwrite, run_grid, summary_files, train_command, write_summary
 
 from trl_torchrl.envs import make_env
 from trl_torchrl.evaluation import run_episodes, summarize
@@ -52,7 +52,9 @@ def main() -> None:
                         help="also train Stable-Baselines3's DQN with these seeds on every task of the grid, e.g. "
                              "0,1,2 (benchmarks/sb3_dqn.py; pip install 'trl-torchrl[bench]')")
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run")
+    add_overwrite(parser)
     args = parser.parse_args()
+    refuse_overwrite(summary_files(args.out), args.overwrite)
 
     runs_dir = Path(args.runs_dir)
     cells, jobs = [], []

@@ -19,7 +19,7 @@ import json
 import sys
 from pathlib import Path
 
-from _common import run_grid, train_command, write_summary
+from _common import add_overwrite, refuse_overwrite, run_grid, summary_files, train_command, write_summary
 
 from trl_torchrl.report import stats
 from trl_torchrl.runs import is_finished, read_eval
@@ -45,7 +45,10 @@ def main() -> None:
     ap.add_argument("--runs-dir", default="runs/members_vs_single")
     ap.add_argument("--out", default="results/members_vs_single")
     ap.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run")
+    add_overwrite(ap)
     args = ap.parse_args()
+    out = Path(args.out)
+    refuse_overwrite([*summary_files(out), out / "verdict.json"], args.overwrite)
 
     seeds = seed_list(args.seeds)
     runs = Path(args.runs_dir)
@@ -75,7 +78,6 @@ def main() -> None:
     members = [r["success_rate"] for r in rows if r["arm"] == "members"]
     diff, lo, hi = stats.diff_ci(members, single)
     verdict = "same" if abs(diff) <= args.tolerance and lo <= 0 <= hi else "differ"
-    out = Path(args.out)
     write_summary(out, rows)
     (out / "verdict.json").write_text(json.dumps({
         "members_minus_single": diff, "ci_low": lo, "ci_high": hi, "seeds": seeds, "tolerance": args.tolerance,

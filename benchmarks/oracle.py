@@ -43,7 +43,7 @@ import time
 from pathlib import Path
 
 import torch
-from _common import write_summary
+from _common import add_overwrite, refuse_overwrite, summary_files, write_summary
 
 from trl_torchrl.envs.batched import dynamics as dyn
 from trl_torchrl.envs.batched import geometry as geo
@@ -200,10 +200,13 @@ def main() -> None:
     parser.add_argument("--targets", choices=("known", "spawn", "speed"), default="known",
                         help="with --hypotheses: what the planner takes the drivers' target speeds for (see above)")
     parser.add_argument("--out", default="results/oracle")
+    add_overwrite(parser)
     args = parser.parse_args()
     hidden = args.observed or args.targets != "known"
     if (args.rows or args.see_behind) and not args.observed or hidden and not args.hypotheses:
         parser.error("--rows and --see-behind need --observed, and --observed and --targets need --hypotheses M")
+    out = Path(args.out)
+    refuse_overwrite([*summary_files(out), *(out / f"{t}_scenes.json" for t in args.tasks.split(","))], args.overwrite)
     observation = None
     if args.observed:
         observation = {"see_behind": args.see_behind} | ({"vehicles_count": args.rows} if args.rows else {})
@@ -219,7 +222,7 @@ def main() -> None:
     scenes = {r["task"]: {k: r.pop(k) for k in ("scene_success", "scene_crashed")} for r in rows}
     write_summary(args.out, rows)
     for task, outcome in scenes.items():  # scene by scene, for comparisons with agents on the same scenes
-        (Path(args.out) / f"{task}_scenes.json").write_text(json.dumps(outcome) + "\n")
+        (out / f"{task}_scenes.json").write_text(json.dumps(outcome) + "\n")
 
 
 if __name__ == "__main__":

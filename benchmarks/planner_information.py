@@ -16,6 +16,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from _common import add_overwrite, refuse_overwrite
 from matplotlib.figure import Figure
 
 from trl_torchrl.report.stats import bootstrap_ci
@@ -34,7 +35,9 @@ def main() -> None:
     parser.add_argument("--base", type=Path, required=True, help="the planner the arms are compared with")
     parser.add_argument("--arm", action="append", default=[], metavar="LABEL=DIR", help="an arm: its label and outputs")
     parser.add_argument("--out", type=Path, required=True)
+    add_overwrite(parser)
     args = parser.parse_args()
+    refuse_overwrite([args.out / "summary.md", args.out / "information.png"], args.overwrite)
     arms = [("base: " + args.base.name, args.base)]
     for spec in args.arm:
         label, sep, directory = spec.partition("=")

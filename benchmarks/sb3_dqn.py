@@ -18,6 +18,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
+from _common import add_overwrite, refuse_overwrite
 
 from trl_torchrl.envs import make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
@@ -109,7 +110,9 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=32)
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--out", help="also write the result to this JSON file (written when finished)")
+    add_overwrite(parser)
     args = parser.parse_args()
+    refuse_overwrite([args.out] if args.out else [], args.overwrite)
     result = json.dumps(train_and_evaluate(args.task, args.seed, args.frames, args.num_envs, args.eval_episodes),
                         indent=2)
     if args.out:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _common import add_overwrite, refuse_overwrite
 from highway_env.road.regulation import RegulatedRoad
 from scipy import stats
 
@@ -105,10 +106,10 @@ def main() -> None:
     parser.add_argument("--highway-scenes", type=int, default=2000)
     parser.add_argument("--batched-scenes", type=int, default=20000)
     parser.add_argument("--tie-episodes", type=int, default=150)
-    parser.add_argument("--out", default="", help="write the numbers as JSON here (an existing file is kept)")
+    parser.add_argument("--out", default="", help="write the numbers as JSON here")
+    add_overwrite(parser)
     args = parser.parse_args()
-    if args.out and Path(args.out).exists():
-        parser.error(f"{args.out} exists: pick another --out or move it away")
+    refuse_overwrite([args.out] if args.out else [], args.overwrite)
     torch.set_num_threads(1)
     report = {"settings": vars(args), "initial_scenes": compare_scenes(args.task, args.highway_scenes,
                                                                       args.batched_scenes)}

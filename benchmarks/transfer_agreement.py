@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import torch
+from _common import add_overwrite, refuse_overwrite
 from oracle import play_out, plans
 
 from trl_torchrl import checkpoint
@@ -127,7 +128,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200, help="target scenes the planner drives")
     parser.add_argument("--wait", type=int, default=6, help="the planner's longest hold, in decisions")
     parser.add_argument("--out", type=Path, default=Path("results/transfer_agreement"))
+    add_overwrite(parser)
     args = parser.parse_args()
+    refuse_overwrite([args.out / n for n in ("agreement.csv", "zero_shot.csv", "summary.json")], args.overwrite)
     torch.set_num_threads(1)
     lo, _, hi = args.seeds.partition("-")
     seeds = list(range(int(lo), int(hi) + 1)) if hi else [int(s) for s in args.seeds.split(",")]

@@ -29,7 +29,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _common import runs_of
+from _common import add_overwrite, refuse_overwrite, runs_of
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS
@@ -112,7 +112,9 @@ def main() -> None:
     parser.add_argument("--drop", action="append", default=[], choices=sorted(ARMS), help="leave a default arm out")
     parser.add_argument("--scratch", default=SCRATCH, metavar="EXPERIMENT",
                         help=f"the from-scratch arm's experiment (default {SCRATCH})")
+    add_overwrite(parser)
     args = parser.parse_args()
+    refuse_overwrite([args.out / n for n in ("summary.json", "summary.md", "curves.png")], args.overwrite)
     roots = args.root or [Path("runs/paper")]
     arms = {k: v for k, v in ARMS.items() if k not in args.drop}
     for text in args.arm:

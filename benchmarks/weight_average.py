@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _common import runs_of
+from _common import add_overwrite, refuse_overwrite, runs_of
 
 from trl_torchrl.report import stats
 from trl_torchrl.runs import read_eval
@@ -48,7 +48,9 @@ def main() -> None:
     parser.add_argument("--experiment", action="append", required=True, help="an experiment directory (repeatable)")
     parser.add_argument("--algo", default="dueling")
     parser.add_argument("--out", type=Path, default=Path("results/weight_average"))
+    add_overwrite(parser)
     args = parser.parse_args()
+    refuse_overwrite([args.out / "summary.json", args.out / "summary.md"], args.overwrite)
     roots = args.root or [Path("runs/paper")]
     summary, lines = {"roots": [str(r) for r in roots], "algo": args.algo, "experiments": {}}, []
     for experiment in args.experiment:

@@ -3,12 +3,14 @@
     python benchmarks/members_vs_single.py --seeds 0-9 --frames 20000 --jobs 2 --runs-dir runs/members_vs_single \
         [-- extra Hydra overrides for every run]
 
-Both arms train the default recipe on the batched backend (`env.batch_size` scenes per seed) through the real CLI:
-the single runs one seed per process (`seed=s`, TorchRL's DQNLoss path), the members in one process
-(`train.seeds=[...]`, the stacked learner). Each run's greedy success on the fixed evaluation scenes (eval.json)
-is one sample. Verdict rule: the members learn the same when the difference of mean success (members - single)
-is within --tolerance and its 95% bootstrap interval contains 0. A finished run is skipped and a stopped one
-resumed, so the script can be rerun until done. Writes <out>/summary.json / summary.csv; last line:
+Both arms train the default recipe on the batched backend (`env.batch_size` scenes per seed) through the real CLI
+and the stacked learner: the single runs one seed per process (`seed=s`, the learner's one-member case), the members
+all seeds in one process (`train.seeds=[...]`, one update vmapped over K members). So it tests whether sharing a
+process and a learner changes what each member learns (results/members_vs_single/ predates commit 3a31112: its
+single runs took TorchRL's DQNLoss path). Each run's greedy success on the fixed evaluation scenes
+(eval.json) is one sample. Verdict rule: the members learn the same when the difference of mean success (members -
+single) is within --tolerance and its 95% bootstrap interval contains 0. A finished run is skipped and a stopped one
+resumed, so the script can be rerun until done. Writes <out>/summary.json / summary.csv and verdict.json; last line:
 `members_minus_single=... ci_low=... ci_high=... seeds=... verdict=...`.
 """
 

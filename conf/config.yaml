@@ -1,7 +1,8 @@
 # trl-torchrl trainer config. The schema (trl_torchrl/config.py) documents every field and rejects unknown keys.
 #   python -m trl_torchrl.train task=left algo=dueling
 #   python -m trl_torchrl.train task=left transfer.source=straight
-#   python -m trl_torchrl.train task=left recipe=paper   (the paper's agent as stated: MLP, no clock)
+#   python -m trl_torchrl.train task=left recipe=paper run_name=left_dueling_paper_seed0   (the paper's agent as
+#     stated: MLP, no clock; its own run_name, as the default name does not tell the recipes apart)
 #   python -m trl_torchrl.train -m +experiment=paper_training experiment.scale=0.1   (conf/experiment/)
 defaults:
   - schema
@@ -16,20 +17,21 @@ defaults:
   - override hydra/launcher: joblib
   - _self_
 
-seed: 0
-device: auto
-runs_dir: runs
-run_name: ""
+seed: 0  # seeds torch, the env's scene stream and the replay sampler; part of the run's directory name
+device: auto  # learner device: cuda when present, else cpu (the env stays on CPU)
+runs_dir: runs  # where runs are written, and where transfer.source looks for its expert
+run_name: ""  # the run's directory name; "": <task>[-v2]_<algo>_<scratch | tl-<source>>_seed<seed>
 
 hydra:
   run:
     # Deterministic per (task, algo, transfer, seed): a rerun finds its own directory (resume, or a clear error).
     dir: ${runs_dir}/${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds},${env.version}}
   sweep:
-    dir: ${runs_dir}
+    dir: ${runs_dir}  # -m: jobs beside single runs (+experiment=...: under runs_dir/<experiment>)
+    # each job's directory is named as its single run's: a sweep skips or resumes the runs already there
     subdir: ${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds},${env.version}}
   job:
-    chdir: false
+    chdir: false  # stay in the launch directory, so relative paths (runs_dir, transfer.checkpoint) keep their meaning
   callbacks:
     # -m: a launcher whose extra is not installed, or a Ray address that does not answer, stops the sweep
     # with a one-line error before any job starts (trl_torchrl/launchers.py).

@@ -12,10 +12,10 @@ defaults:
   - override /transfer: warmstart
   - _self_
 experiment:
-  name: transfer_variant_avg
+  name: transfer_variant_avg  # the students that end with their weights' average (above)
 hydra:
   sweeper:
-    params:
-      transfer.source: left,straight,right
-      task: left,straight,right
-      algo: dueling
+    params:  # the grid: one job per combination
+      transfer.source: left,straight,right  # every source task
+      task: left,straight,right  # every target task
+      algo: dueling  # the paper's transfer algorithm

@@ -10,8 +10,8 @@ defaults:
   - default@transfer
   - _self_
 transfer:
-  init: expert
+  init: expert  # the student starts from the expert's weights
 algo:
-  average: 0.9995
+  average: 0.9995  # EMA decay of the weights evaluated and kept: the average, not the last weights
   exploration:
-    eps_init: 0.2
+    eps_init: 0.2  # the warm student already acts as the expert: less random exploration

@@ -1,7 +1,7 @@
 # Sweep jobs as a SLURM job array: `python -m trl_torchrl.train -m hydra/launcher=submitit_slurm ...`
 # (pip install 'trl-torchrl[slurm]'). Same name as hydra-submitit-launcher's config, its schema here; every other
 # field of that schema (qos, account, constraint, gres, additional_parameters, ...) can be set from the command line.
-_target_: hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher
+_target_: hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher  # the plugin's SLURM launcher
 # submitit's pickled jobs and their stdout/stderr, one folder per SLURM job id, beside the runs.
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j
 # Wall-clock limit of one job, minutes (how long runs take: results/README.md).

@@ -1,9 +1,11 @@
-"""Training cost: env steps/s of the full training loop against the env alone, in one process, and peak memory.
+"""Training cost in highway-env: env steps/s of the training loop against the env alone in one process, peak memory.
 
     python benchmarks/train_cost.py [--frames 1500] [--rounds 2]
 
-Rounds alternate: the TorchRL env alone under random actions, then `train` (collector, replay, one DQN update per
-step, target updates, logging) for the same number of steps on the same task. Last line:
+Rounds alternate: the TorchRL highway-env env alone under random actions, then `train` with `env.backend=highway`
+(collector, replay, one DQN update per step, target updates, logging) for the same number of steps on the same
+task. Both arms step highway-env, so the ratio is what the loop adds to it; the batched backend's learner is
+benchmarks/learner.py's. Last line:
 `ratio_train=<training steps/s / env-alone steps/s> peak_rss_mb=<max resident memory of this process>`.
 """
 
@@ -37,7 +39,7 @@ def training(task: str, frames: int, seed: int, runs_dir: Path) -> float:
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"task={task}", f"seed={seed}", f"train.frames={frames}",
                                            "train.eval_every=0", "train.final_eval_episodes=1",
-                                           "train.progress=false", "algo.warmup_steps=64"])
+                                           "train.progress=false", "algo.warmup_steps=64", "env.backend=highway"])
     run_dir = runs_dir / f"cost_seed{seed}"
     train(cfg, run_dir)
     df = pd.read_csv(run_dir / "episodes.csv")

@@ -1,14 +1,15 @@
 """Learning benchmark: DQN and dueling DQN at a fixed budget of env steps, against always-accelerate.
 
-    python benchmarks/learning.py --frames 20000 --jobs 2 --runs-dir runs/learning \
+    python benchmarks/learning.py --frames 20000 --jobs 2 --runs-dir runs/learning --out DIR \
         --grid left:dueling:0,1,2 straight:dueling:0 right:dueling:0 left:dqn:0
 
 Each grid cell is `task:algo:seeds`. Runs go `--jobs` at a time through the real CLI (`python -m
 trl_torchrl.train`); a finished run is skipped and an interrupted one resumed, so the script can be rerun until
 done. Every trained agent's greedy success comes from its eval.json (100 fixed evaluation scenes); the baselines
 are always-accelerate on the same scenes and, with `--sb3-seeds`, Stable-Baselines3's DQN (benchmarks/sb3_dqn.py).
-Extra Hydra overrides after `--` go to every run, e.g. `-- env.backend=batched env.batch_size=32` to train on the
-batched backend (evaluation stays in highway-env). Writes <out>/summary.json and summary.csv and prints a table.
+Extra Hydra overrides after `--` go to every run: the runs train on the config's backend, the batched one
+(`-- env.batch_size=32`: its scenes), or with `-- env.backend=highway` in highway-env; the final evaluation is in
+highway-env either way (`train.eval_backend`). Writes <out>/summary.json and summary.csv and prints a table.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=20000)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--runs-dir", default="runs/learning")
-    parser.add_argument("--out", default="results/learning")
+    parser.add_argument("--out", required=True, help="where summary.json and summary.csv go")
     parser.add_argument("--grid", nargs="+",
                         default=["left:dueling:0,1,2", "straight:dueling:0", "right:dueling:0", "left:dqn:0",
                                  "straight:dqn:0", "right:dqn:0"])

@@ -1,5 +1,5 @@
 """Helpers shared by the benchmark scripts: running CLI jobs a few at a time, writing their summaries, refusing
-to replace results."""
+to replace results, turning the project's input errors into one line."""
 
 from __future__ import annotations
 
@@ -9,10 +9,13 @@ import json
 import subprocess
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-from trl_torchrl.runs import finished_runs, read_run
+from trl_torchrl.checkpoint import CheckpointError
+from trl_torchrl.envs import TASKS
+from trl_torchrl.runs import ExpertError, finished_runs, read_run
 
 
 def add_overwrite(parser: argparse.ArgumentParser) -> None:
@@ -26,6 +29,24 @@ def refuse_overwrite(paths: Iterable[str | Path], overwrite: bool) -> None:
     if existing and not overwrite:
         raise SystemExit(f"error: {', '.join(existing)} exist{'s' if len(existing) == 1 else ''}: pass --overwrite "
                          "to replace, or pick another --out")
+
+
+def task_list(text: str) -> list[str]:
+    """argparse type of --tasks: comma-separated task names."""
+    tasks = text.split(",")
+    unknown = [t for t in tasks if t not in TASKS]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown task {', '.join(unknown)}: give some of {','.join(TASKS)}")
+    return tasks
+
+
+@contextmanager
+def one_line_errors() -> Iterator[None]:
+    """A checkpoint that is missing, corrupt or does not fit the env: the project's one-line error, no traceback."""
+    try:
+        yield
+    except (CheckpointError, ExpertError) as err:
+        raise SystemExit(f"error: {err}") from None
 
 
 def run_grid(jobs: list[list[str]], parallel: int) -> None:

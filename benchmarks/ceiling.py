@@ -238,6 +238,8 @@ def main() -> None:
     if args.summary:
         return summary(args.summary, args.out, args.overwrite)
     refuse_overwrite([args.out / "variants.json", args.out / "variants.md"], args.overwrite)
+    if not args.root.is_dir():
+        raise SystemExit(f"error: no directory {args.root}: pass --root, the directory of the variants' runs")
     found = variants(args.root)
     if args.baseline not in found:
         raise SystemExit(f"error: no finished runs under {args.root / args.baseline}: train the baseline there first, "

@@ -27,7 +27,7 @@ from collections import Counter
 from pathlib import Path
 
 import torch
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, one_line_errors, refuse_overwrite
 from oracle import play_out, plans
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
@@ -35,7 +35,7 @@ from transfer_agreement import PLACES, place_of, place_of_ego
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.sim import SEE_BEHIND, Simulator
@@ -140,7 +140,7 @@ def tally(records: list[dict]) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+")
-    parser.add_argument("--task", required=True)
+    parser.add_argument("--task", required=True, choices=list(TASKS))
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--ensemble", help="ensemble.py's <task>.json for the same networks and scenes")
     parser.add_argument("--planner", help="with --ensemble: a planner's <task>_scenes.json (benchmarks/oracle.py)")
@@ -153,12 +153,13 @@ def main() -> None:
     out_path = Path(args.out) / f"{args.task}.json"
     refuse_overwrite([out_path], args.overwrite)
     torch.set_num_threads(1)
-    env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
-    env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes,
-                   **env_overrides_from(env_cfg))
+    with one_line_errors():  # every network loaded before the first one plays
+        env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
+        env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes,
+                       **env_overrides_from(env_cfg))
+        policies = [load_expert(path, env, env_cfg["action"], torch.device("cpu"))[0] for path in args.checkpoints]
     per_net = []
-    for path in args.checkpoints:
-        policy = load_expert(path, env, env_cfg["action"], torch.device("cpu"))[0]
+    for path, policy in zip(args.checkpoints, policies):
         found, success = collisions(policy, env, args.wait, int(env.base_env.cfg.duration))
         per_net.append((found, success))
         print(f"{path}: success {sum(success) / args.episodes:.3f}, collisions {sum(f is not None for f in found)}",

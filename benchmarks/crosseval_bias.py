@@ -28,13 +28,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, one_line_errors, refuse_overwrite
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.env import sim_config
 from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import Simulator
@@ -279,12 +279,19 @@ def main() -> None:
             out.write_text(json.dumps(a, indent=1))
             plot(a, out.with_suffix(".png"))
         return
+    paths = {}
+    for net in args.nets:
+        name, sep, seed = net.partition(":")
+        if not (sep and seed.isdigit() and name.split("_")[0] in TASKS):
+            parser.error(f"--nets {net}: give task_algo:seed, e.g. left_dueling:0")
+        paths[net] = Path(args.runs) / f"{name}_scratch_seed{seed}" / "checkpoints" / "last.pt"
+    with one_line_errors():  # every network, before the first one's long shadow
+        for path in paths.values():
+            checkpoint.load(path)
     torch.set_num_threads(1)
     report = {"settings": vars(args), "nets": {}}
-    for net in args.nets:
-        name, seed = net.split(":")
-        task = name.split("_")[0]
-        path = Path(args.runs) / f"{name}_scratch_seed{seed}" / "checkpoints" / "last.pt"
+    for net, path in paths.items():
+        task = net.split("_")[0]
         t0 = time.perf_counter()
         print(f"{net}: {path}", flush=True)
         r = shadow(path, task, args.scenes, args.first_scene) if args.scenes else {}

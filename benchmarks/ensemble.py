@@ -19,13 +19,13 @@ import json
 from pathlib import Path
 
 import torch
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, one_line_errors, refuse_overwrite
 from tensordict.nn import TensorDictModuleBase
 from transfer_agreement import PLACES, place_of_ego
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.transfer import load_expert
 
@@ -69,7 +69,7 @@ class MeanQ(TensorDictModuleBase):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+")
-    parser.add_argument("--task", required=True)
+    parser.add_argument("--task", required=True, choices=list(TASKS))
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--planner", action="append", default=[], help="a planner's outcomes on the same scenes "
                         "(benchmarks/oracle.py's <task>_scenes.json), to set beside the scenes the networks fail; "
@@ -86,11 +86,12 @@ def main() -> None:
         if len(s) < args.episodes:
             parser.error(f"{path} has {len(s)} scenes, fewer than --episodes {args.episodes}: run oracle.py with "
                          f"--episodes {args.episodes} or lower --episodes")
-    env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
-
-    # one env for every policy: run_episodes seeds it back to the first scene each time
-    env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes, **env_overrides_from(env_cfg))
-    policies = [load_expert(p, env, env_cfg["action"], torch.device("cpu"))[0] for p in args.checkpoints]
+    with one_line_errors():
+        env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
+        # one env for every policy: run_episodes seeds it back to the first scene each time
+        env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes,
+                       **env_overrides_from(env_cfg))
+        policies = [load_expert(p, env, env_cfg["action"], torch.device("cpu"))[0] for p in args.checkpoints]
     played = [play(p, env, args.episodes) for p in policies]
     per_net = [[e["success"] for e in eps] for eps, _ in played]
     crashes = torch.tensor([[e["crashed"] for e in eps] for eps, _ in played])  # [networks, scenes]

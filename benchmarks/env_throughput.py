@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torchrl.collectors import MultiAsyncCollector
 
-from trl_torchrl.envs import episode_seed, make_env, worker_env_fns
+from trl_torchrl.envs import TASKS, episode_seed, make_env, worker_env_fns
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
 
@@ -85,7 +85,7 @@ def batched_steps_per_s(env, steps: int, seed: int) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="left")
+    parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--steps", type=int, default=300, help="decisions per variant and round")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--batched", default="", help="batch sizes of the batched backend, e.g. 1,64,1024,4096")

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, one_line_errors, refuse_overwrite
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from oracle import ACCELERATE, best_actions, plans
@@ -44,7 +44,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from, register
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.sim import Simulator
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import make_greedy_policy, make_qnet, net_config
@@ -188,7 +188,7 @@ def repeat(args, overrides: dict, out: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="left")
+    parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--scenes", type=int, default=512, help="training scenes per round")
     parser.add_argument("--rounds", type=int, default=5, help="round 0: the planner drives; then the student")
     parser.add_argument("--hypotheses", type=int, default=8, help="the fair planner's futures per plan (oracle.py)")
@@ -219,6 +219,8 @@ def main() -> None:
     args = parser.parse_args()
     if (args.holdout is not None and not args.refit) or (args.repeat and (args.refit or args.score)):
         parser.error("--holdout goes with --refit STATES, and --repeat with neither --refit nor --score")
+    if args.refit and not Path(args.refit).is_file():
+        parser.error(f"--refit {args.refit}: no such file: give the states a run saved with --states")
     out = Path(args.out) / f"{args.task}{'_repeat' if args.repeat else ''}.json"
     written = [out]
     if not (args.repeat or args.refit):  # DAgger's rounds: also the student and the gathered states
@@ -241,7 +243,8 @@ def main() -> None:
     student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
     generator = torch.Generator().manual_seed(0)
     if args.refit and args.score:
-        score(args, eval_env, cfg.env.action, out)
+        with one_line_errors():
+            score(args, eval_env, cfg.env.action, out)
         return
     if args.refit:
         refit(args, qnet, student, eval_env, generator, out)

@@ -77,6 +77,11 @@ def main() -> None:
              for task, seed, path in sb3 if not path.is_file()]
     runs_dir.mkdir(parents=True, exist_ok=True)
     run_grid(jobs, args.jobs)
+    missing = [str(d / "eval.json") for *_, d in cells if not (d / "eval.json").is_file()]
+    missing += [str(path) for _, _, path in sb3 if not path.is_file()]
+    if missing:
+        raise SystemExit(f"error: no result in {', '.join(missing)}: those jobs failed (their errors above); run the "
+                         "same command again to resume them")
 
     rows = []
     for task, algo, seed, run_dir in cells:

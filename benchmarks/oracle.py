@@ -43,7 +43,7 @@ import time
 from pathlib import Path
 
 import torch
-from _common import add_overwrite, refuse_overwrite, summary_files, write_summary
+from _common import add_overwrite, refuse_overwrite, summary_files, task_list, write_summary
 
 from trl_torchrl.envs.batched import dynamics as dyn
 from trl_torchrl.envs.batched import geometry as geo
@@ -183,7 +183,7 @@ def run(task: str, episodes: int, wait: int, m: int = 0, gamma: float | None = N
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tasks", default="left,straight,right")
+    parser.add_argument("--tasks", type=task_list, default="left,straight,right")
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--wait", type=int, default=6, help="longest hold of a plan, in decisions")
     parser.add_argument("--hypotheses", type=int, default=0,
@@ -206,13 +206,13 @@ def main() -> None:
     if (args.rows or args.see_behind) and not args.observed or hidden and not args.hypotheses:
         parser.error("--rows and --see-behind need --observed, and --observed and --targets need --hypotheses M")
     out = Path(args.out)
-    refuse_overwrite([*summary_files(out), *(out / f"{t}_scenes.json" for t in args.tasks.split(","))], args.overwrite)
+    refuse_overwrite([*summary_files(out), *(out / f"{t}_scenes.json" for t in args.tasks)], args.overwrite)
     observation = None
     if args.observed:
         observation = {"see_behind": args.see_behind} | ({"vehicles_count": args.rows} if args.rows else {})
     torch.set_num_threads(1)
     rows = []
-    for task in args.tasks.split(","):
+    for task in args.tasks:
         rows.append(run(task, args.episodes, args.wait, args.hypotheses, args.rank_by_return, observation,
                         args.targets))
         r = rows[-1]

@@ -60,3 +60,37 @@ def test_only_the_files_a_run_writes_are_checked(run_main, tmp_path):
     assert run_main("ceiling", *argv).startswith("error: no finished runs under")
     (tmp_path / "variants.md").write_text("kept")
     assert "variants.md exists: pass --overwrite" in run_main("ceiling", *argv)
+
+
+@pytest.mark.parametrize("script, argv", [("oracle", ["--tasks", "left,lft", "--out", "{out}"]),
+                                          ("collisions", ["--task", "lft", "--out", "{out}", "x.pt"]),
+                                          ("ensemble", ["--task", "lft", "--out", "{out}", "x.pt"]),
+                                          ("imitation", ["--task", "lft", "--out", "{out}"]),
+                                          ("env_throughput", ["--task", "lft"])])
+def test_an_unknown_task_is_a_usage_error(run_main, capsys, tmp_path, script, argv):
+    assert run_main(script, *(a.format(out=tmp_path) for a in argv)) == "2"
+    last = capsys.readouterr().err.splitlines()[-1]  # argparse: the usage, then the one-line error
+    assert "error: argument --task" in last and "lft" in last and "left" in last
+    assert not any(tmp_path.iterdir())
+
+
+def test_missing_inputs_are_one_line_errors(run_main, capsys, tmp_path):
+    missing = tmp_path / "missing.pt"
+    message = run_main("collisions", "--task", "left", "--out", str(tmp_path / "out"), str(missing))
+    assert message == f"error: no checkpoint at {missing}: check the path, or train one first"
+    message = run_main("ceiling", "--root", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out"))
+    assert message.startswith(f"error: no directory {tmp_path / 'nowhere'}: pass --root")
+    assert run_main("crosseval_bias", "--nets", "left_dueling") == "2"
+    assert "give task_algo:seed" in capsys.readouterr().err
+    message = run_main("crosseval_bias", "--runs", str(tmp_path), "--nets", "left_dueling:0")
+    assert message.startswith("error: no checkpoint at") and "left_dueling_scratch_seed0" in message
+
+
+def test_learning_names_the_cells_whose_jobs_left_no_result(run_main, tmp_path):
+    run = tmp_path / "runs" / "left_dueling_scratch_seed0"  # finished by its run.json, its eval.json missing
+    run.mkdir(parents=True)
+    (run / "run.json").write_text('{"status": "finished"}')
+    message = run_main("learning", "--runs-dir", str(tmp_path / "runs"), "--out", str(tmp_path / "out"),
+                       "--grid", "left:dueling:0")
+    assert message.startswith(f"error: no result in {run / 'eval.json'}: those jobs failed")
+    assert not (tmp_path / "out").exists()

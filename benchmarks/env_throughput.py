@@ -90,7 +90,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--batched", default="", help="batch sizes of the batched backend, e.g. 1,64,1024,4096")
     parser.add_argument("--batched-steps", type=int, default=20,
-                        help="env steps per batch size and round (episodes last about 9: fewer understate the resets)")
+                        help="env steps per batch size and round (fewer than an episode's length understate the "
+                             "resets)")
     parser.add_argument("--device", default="cpu", help="device of the batched backend")
     parser.add_argument("--batched-threads", type=int, default=1,
                         help="threads while the batched backend steps (highway-env runs use one per process)")

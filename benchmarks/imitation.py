@@ -20,8 +20,8 @@ Writes, after every round, <out>/<task>.json: per round the states gathered, the
 student's success on the round's training scenes, the student's training accuracy, and its evaluation (success,
 collisions, time-outs); and <out>/<task>_student.pt, the last round's student as a trl-torchrl checkpoint (the
 composed config, the env specs, `qnet`), which `python -m trl_torchrl.evaluate --checkpoint` plays in highway-env.
-`--states` (a path) also saves every gathered observation with its label and round (`torch.save`; tens of MB: keep
-it out of results/), to refit other networks on the same states. `--repeat` (no student) writes
+`--states` (a path) also saves every gathered observation with its label and round (`torch.save`; large: keep it
+out of results/), to refit other networks on the same states. `--repeat` (no student) writes
 <out>/<task>_repeat.json: how often the planner's label at a state is the same under a second, independent draw of
 its futures, which bounds the share of its labels that any function of the state can fit.
 """

@@ -15,8 +15,8 @@ each against scratch, with 95% percentile-bootstrap intervals over seeds (the tw
   threshold ratio episodes until the 100-episode training success reaches the target's threshold, median TL /
                   median scratch (a run that never reaches it counts as the budget: in the ratio's favour of
                   scratch). The threshold is 0.9 x the scratch arm's training success over its last 100 episodes
-                  (mean over seeds), so it asks the same of every target (a fixed 0.5 is reached by both arms in
-                  the first 100 episodes of the right turn); `--threshold` fixes one instead.
+                  (mean over seeds), so it asks the same of every target (a fixed one that an easy target's
+                  scratch runs meet at once cannot tell the arms apart); `--threshold` fixes one instead.
 The verdict rule (issue "make transfer help"): an arm helps on a pair when final success TL - scratch >= 0 with the
 interval's low end >= -0.02, the jumpstart is > 0 and the threshold ratio is <= 0.5.
 Writes <out>/summary.json, summary.md and curves.png (training success, mean over seeds, 100-episode average).

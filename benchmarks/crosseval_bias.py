@@ -38,7 +38,7 @@ from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.env import sim_config
 from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import Simulator
-from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
+from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes
 from trl_torchrl.report import stats
 from trl_torchrl.transfer import load_expert
 

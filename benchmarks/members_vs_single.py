@@ -23,20 +23,14 @@ from pathlib import Path
 
 from _common import add_overwrite, refuse_overwrite, run_grid, summary_files, train_command, write_summary
 
+from trl_torchrl.apps.reproduce import seed_list
 from trl_torchrl.report import stats
 from trl_torchrl.runs import is_finished, read_eval
 
 
-def seed_list(text: str) -> list[int]:
-    if "-" in text:
-        lo, hi = map(int, text.split("-"))
-        return list(range(lo, hi + 1))
-    return [int(s) for s in text.split(",")]
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="0-9")
+    ap.add_argument("--seeds", type=seed_list, default="0-9", help="'0-9' or '0,1,2'")
     ap.add_argument("--task", default="left")
     ap.add_argument("--algo", default="dueling")
     ap.add_argument("--frames", type=int, default=20000)
@@ -52,7 +46,7 @@ def main() -> None:
     out = Path(args.out)
     refuse_overwrite([*summary_files(out), out / "verdict.json"], args.overwrite)
 
-    seeds = seed_list(args.seeds)
+    seeds = args.seeds
     runs = Path(args.runs_dir)
     common = [f"task={args.task}", f"algo={args.algo}", "env.backend=batched", f"env.batch_size={args.batch_size}",
               f"train.frames={args.frames}", "train.eval_backend=batched",

@@ -3,9 +3,10 @@
     pip install 'trl-torchrl[bench]'
     python benchmarks/sb3_dqn.py --task left --seed 0 --frames 20000
 
-SB3 trains on the batched backend (B scenes as an SB3 `VecEnv`, one gradient step per transition, as the
-trainer's `algo.updates_per_step=1`) with the trainer's DQN hyperparameters (`conf/algo/dqn.yaml`), and is
-evaluated greedily in highway-env on the trainer's 100 evaluation scenes, as every agent of the benchmark.
+SB3 trains on the batched backend (B scenes as an SB3 `VecEnv`, `algo.updates_per_step` gradient steps per
+transition) with the trainer's DQN hyperparameters, composed from conf/ as `algo=dqn` (SB3 keeps its own loss,
+Huber), and is evaluated greedily in highway-env on the trainer's evaluation scenes, as every agent of the
+benchmark.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 from _common import add_overwrite, refuse_overwrite
+from hydra import compose, initialize_config_dir
 
+from trl_torchrl.config import register
 from trl_torchrl.envs import make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
@@ -29,6 +32,8 @@ try:
     from stable_baselines3.common.vec_env import VecEnv
 except ImportError as err:  # pragma: no cover - an optional benchmark dependency
     raise SystemExit("the SB3 baseline needs stable-baselines3: pip install 'trl-torchrl[bench]'") from err
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
 class BatchedVecEnv(VecEnv):
@@ -79,13 +84,23 @@ class BatchedVecEnv(VecEnv):
         return [False] * self.num_envs
 
 
+def dqn_config():
+    """The trainer's `algo` for `algo=dqn`, as `python -m trl_torchrl.train` composes it."""
+    register()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("config", overrides=["algo=dqn"]).algo
+
+
 def train_and_evaluate(task: str, seed: int, frames: int, num_envs: int = 32, eval_episodes: int = 100) -> dict:
     torch.set_num_threads(1)
+    a = dqn_config()
     venv = BatchedVecEnv(task, num_envs, seed)
-    model = DQN("MlpPolicy", venv, learning_rate=5e-4, buffer_size=15000, learning_starts=256, batch_size=64,
-                gamma=0.95, train_freq=1, gradient_steps=num_envs, target_update_interval=512,
-                exploration_initial_eps=1.0, exploration_final_eps=0.05, exploration_fraction=min(1.0, 6000 / frames),
-                max_grad_norm=10.0, policy_kwargs={"net_arch": [128, 128]}, seed=seed, device="cpu")
+    model = DQN("MlpPolicy", venv, learning_rate=a.lr, buffer_size=a.buffer_size, learning_starts=a.warmup_steps,
+                batch_size=a.batch_size, gamma=a.gamma, train_freq=1, gradient_steps=num_envs * a.updates_per_step,
+                target_update_interval=a.target_period, exploration_initial_eps=a.exploration.eps_init,
+                exploration_final_eps=a.exploration.eps_end,
+                exploration_fraction=min(1.0, a.exploration.steps / frames), max_grad_norm=a.grad_clip,
+                policy_kwargs={"net_arch": list(a.num_cells)}, seed=seed, device="cpu")
     t0 = time.perf_counter()
     model.learn(total_timesteps=frames)
     wall = time.perf_counter() - t0

@@ -34,6 +34,7 @@ from _common import add_overwrite, refuse_overwrite
 from oracle import play_out, plans
 
 from trl_torchrl import checkpoint
+from trl_torchrl.apps.reproduce import seed_list
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.dynamics import State
@@ -124,7 +125,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=Path, default=Path("runs/paper/paper_training"), help="IV.A's runs")
     parser.add_argument("--algos", default="dueling,dqn")
-    parser.add_argument("--seeds", default="0-9", help="expert seeds: '0-9' or '0,1,2'")
+    parser.add_argument("--seeds", type=seed_list, default="0-9", help="expert seeds: '0-9' or '0,1,2'")
     parser.add_argument("--episodes", type=int, default=200, help="target scenes the planner drives")
     parser.add_argument("--wait", type=int, default=6, help="the planner's longest hold, in decisions")
     parser.add_argument("--out", type=Path, default=Path("results/transfer_agreement"))
@@ -132,9 +133,7 @@ def main() -> None:
     args = parser.parse_args()
     refuse_overwrite([args.out / n for n in ("agreement.csv", "zero_shot.csv", "summary.json")], args.overwrite)
     torch.set_num_threads(1)
-    lo, _, hi = args.seeds.partition("-")
-    seeds = list(range(int(lo), int(hi) + 1)) if hi else [int(s) for s in args.seeds.split(",")]
-    paths = experts(args.runs, args.algos.split(","), seeds)
+    paths = experts(args.runs, args.algos.split(","), args.seeds)
     if not paths:
         raise SystemExit(f"error: no finished IV.A runs of {args.algos} under {args.runs}: pass --runs")
     keys = list(paths)
@@ -169,8 +168,9 @@ def main() -> None:
             writer = csv.DictWriter(f, fieldnames=list(table[0]))
             writer.writeheader()
             writer.writerows(table)
-    (args.out / "summary.json").write_text(json.dumps({"episodes": args.episodes, "seeds": seeds, "wait": args.wait,
-                                                        "agreement": rows, "zero_shot": zero_shot}, indent=1))
+    (args.out / "summary.json").write_text(json.dumps({"episodes": args.episodes, "seeds": args.seeds,
+                                                        "wait": args.wait, "agreement": rows, "zero_shot": zero_shot},
+                                                       indent=1))
     print(f"wrote {args.out}/agreement.csv, zero_shot.csv, summary.json")
 
 

@@ -1,4 +1,5 @@
-"""Greedy evaluation in-process: one episode record for every way of playing, and the matrix's figures."""
+"""Greedy evaluation in-process: one episode record for every way of playing, the matrix's figures, and the
+command's checks before its first cell."""
 
 from __future__ import annotations
 
@@ -110,3 +111,83 @@ def test_split_episodes_play_the_same_scenes_as_one_env():
     assert split_episodes(env, make, policy, 3, workers=2) == one  # scenes 0-1 here, 2 in a worker
     assert run_episodes(env, policy, 2, first=1) == one[1:]
     env.close()
+
+
+def saved_env(path, **extra):
+    """A checkpoint that holds only the trainer's default `env` node, with `extra` as its env.extra: what the
+    command's checks read before any cell runs."""
+    from omegaconf import OmegaConf
+
+    from trl_torchrl import checkpoint
+    from trl_torchrl.config import EnvConfig
+
+    checkpoint.save(path, {"config": {"env": {**OmegaConf.to_container(OmegaConf.structured(EnvConfig)),
+                                              "extra": extra}}})
+    return str(path)
+
+
+@pytest.fixture
+def cells_run(monkeypatch):
+    """The command's cells, recorded instead of played."""
+    from trl_torchrl.apps import evaluate
+
+    played = []
+
+    def cell(path, task, episodes, online, backend):
+        played.append((path, task, backend))
+        return {"checkpoint": path, "trained_on": "left", "algo": "dqn", "task": task, "backend": backend,
+                "episodes": episodes, "success_rate": 1.0, "no_collision_rate": 1.0, "return": 0.0}
+
+    monkeypatch.setattr(evaluate, "evaluate_checkpoint", cell)
+    return played
+
+
+@pytest.mark.parametrize("sources", [["CHECKPOINT", "--zoo"], ["CHECKPOINT", "--matrix", "runs"],
+                                     ["--matrix", "runs", "--zoo"]])
+def test_evaluate_takes_one_source_of_cells(sources, tmp_path, capsys, cells_run):
+    from trl_torchrl.apps.evaluate import main
+
+    path = saved_env(tmp_path / "a.pt")
+    argv = [a for s in sources for a in (["--checkpoint", path] if s == "CHECKPOINT" else [s])]
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, "--out", str(tmp_path / "out")])
+    assert exit_.value.code == 2 and "not allowed with argument" in capsys.readouterr().err
+    assert not cells_run and not (tmp_path / "out").exists()
+
+
+def test_evaluate_checks_every_checkpoint_before_the_first_cell(tmp_path, capsys, cells_run):
+    from trl_torchrl.apps.evaluate import main
+
+    good, missing, out = saved_env(tmp_path / "a.pt"), tmp_path / "none.pt", tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_:
+        main(["--checkpoint", good, str(missing), "--tasks", "left", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and err == f"error: no checkpoint at {missing}: check the path, or train one first"
+    assert not cells_run and not out.exists()  # the first checkpoint's cells did not run either
+
+    odd = saved_env(tmp_path / "odd.pt", policy_frequency=2)  # highway-env takes it; the batched backend does not
+    with pytest.raises(SystemExit) as exit_:
+        main(["--checkpoint", good, odd, "--backend", "batched", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert exit_.value.code == 2 and "\n" not in err and err.startswith(
+        f"error: {odd} cannot be evaluated on the batched backend: the batched backend does not model "
+        "policy_frequency") and err.endswith("(here: --backend highway)"), err
+    assert not cells_run and not out.exists()
+
+    main(["--checkpoint", good, odd, "--tasks", "right", "--out", str(out)])  # on highway-env both play
+    assert cells_run == [(good, "right", "highway"), (odd, "right", "highway")]
+    assert (out / "evaluation.csv").is_file()
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--zoo", "--tasks", "left"], "--zoo evaluates each shipped agent on its own task: drop --tasks"),
+    (["--matrix", "runs", "--backend", "batched"], "--matrix evaluates every source on every target in highway-env"),
+    (["--checkpoint"], "expected at least one argument"),
+])
+def test_evaluate_options_that_would_be_ignored_are_errors(argv, message, tmp_path, capsys, cells_run):
+    from trl_torchrl.apps.evaluate import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, "--out", str(tmp_path / "out")])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert not cells_run and not (tmp_path / "out").exists()

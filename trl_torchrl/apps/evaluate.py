@@ -11,8 +11,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from trl_torchrl import zoo
+from trl_torchrl import checkpoint, zoo
 from trl_torchrl.checkpoint import CheckpointError
+from trl_torchrl.config import check_env_settings
 from trl_torchrl.envs import TASKS
 from trl_torchrl.evaluation import build_matrix, checkpoint_episodes, evaluate_checkpoint, summarize
 from trl_torchrl.runs import ExpertError
@@ -51,10 +52,22 @@ def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
     return written
 
 
+def check_checkpoints(paths: list[str | Path], task: str, backend: str) -> None:
+    """Every checkpoint in `paths` loads, and the env settings it was trained with build on `backend`: checked for
+    all of them before any cell runs, so that a bad second path does not stop the work after the first's cells.
+    Raises CheckpointError naming the fix."""
+    for path in paths:
+        env_cfg = checkpoint.load(path)["config"]["env"]
+        try:
+            check_env_settings(task, env_cfg["action"], env_cfg, backend)
+        except ValueError as err:
+            fix = " (here: --backend highway)" if backend == "batched" else ""
+            raise CheckpointError(f"{path} cannot be evaluated on the {backend} backend: {err}{fix}") from None
+
+
 def evaluate_checkpoints(paths: list[str], tasks: list[str], episodes: int, online: bool = False,
                          backend: str = "highway") -> list[dict[str, Any]]:
-    """Every checkpoint on every task, one progress line per cell on stderr (a highway-env cell of 300 episodes
-    takes minutes)."""
+    """Every checkpoint on every task, one progress line per cell on stderr."""
     cells, todo, t0 = [], [(p, t) for p in paths for t in tasks], time.perf_counter()
     for i, (path, task) in enumerate(todo, 1):
         cells.append(evaluate_checkpoint(path, task, episodes, online, backend))
@@ -67,20 +80,28 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m trl_torchrl.evaluate",
         description="Greedy evaluation of checkpoints on driving tasks, or the source x target transfer matrix.")
-    parser.add_argument("--checkpoint", nargs="*", default=[], help="checkpoints (.pt) to evaluate")
+    # one source of cells: --checkpoint, --matrix or --zoo
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--checkpoint", nargs="+", default=[], help="checkpoints (.pt) to evaluate")
     parser.add_argument("--online", action="store_true",
                         help="with --checkpoint: an algo.average run's online network (last.pt) instead of its average")
-    parser.add_argument("--tasks", nargs="*", default=list(TASKS), help="target tasks (default: all three)")
-    parser.add_argument("--matrix", metavar="RUNS_DIR", help="build the transfer matrix from the runs in RUNS_DIR")
-    parser.add_argument("--zoo", action="store_true", help="list the shipped agents and evaluate each on its task")
-    parser.add_argument("--backend", choices=("highway", "batched"), default="highway",
+    parser.add_argument("--tasks", nargs="+", default=None,
+                        help="with --checkpoint: target tasks (default: all three)")
+    source.add_argument("--matrix", metavar="RUNS_DIR", help="build the transfer matrix from the runs in RUNS_DIR")
+    source.add_argument("--zoo", action="store_true", help="list the shipped agents and evaluate each on its task")
+    parser.add_argument("--backend", choices=("highway", "batched"), default=None,
                         help="simulator of --checkpoint's and --zoo's evaluation (highway: the reference; batched: all "
-                             "scenes at once, those of a batched run's eval.json)")
+                             "scenes at once, those of a batched run's eval.json); default highway")
     parser.add_argument("--episodes", type=int, default=50,
                         help="evaluation episodes per cell, fixed scenes (paper: 10; default 50)")
     parser.add_argument("--out", default="results/evaluation", help="output directory")
     args = parser.parse_args(argv)
 
+    if args.matrix and (args.tasks or args.backend not in (None, "highway")):
+        parser.error("--matrix evaluates every source on every target in highway-env: drop --tasks and --backend")
+    if args.zoo and args.tasks:
+        parser.error("--zoo evaluates each shipped agent on its own task: drop --tasks")
+    args.tasks, args.backend = args.tasks or list(TASKS), args.backend or "highway"
     bad = [t for t in args.tasks if t not in TASKS]
     if bad or args.episodes <= 0 or not (args.checkpoint or args.matrix or args.zoo):
         parser.error(f"unknown task(s) {bad}: valid tasks are {', '.join(TASKS)}" if bad else
@@ -93,12 +114,15 @@ def main(argv: list[str] | None = None) -> None:
                      "python -m trl_torchrl.reproduce --publish-zoo")
     try:
         if args.zoo:
+            for entry in zoo.entries():
+                check_checkpoints([zoo.ZOO_DIR / entry["file"]], entry["task"], args.backend)
             cells = evaluate_zoo(args.episodes, args.backend)
         elif args.matrix:
             cells = build_matrix(args.matrix, args.episodes)
             if not cells:
                 parser.error(f"no finished runs under {args.matrix}: train some with python -m trl_torchrl.train")
         else:
+            check_checkpoints(args.checkpoint, args.tasks[0], args.backend)
             cells = evaluate_checkpoints(args.checkpoint, args.tasks, args.episodes, args.online, args.backend)
     except (CheckpointError, ExpertError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import inspect
 import os
 import shutil
 
 import pandas as pd
+import pytest
 
+from trl_torchrl import zoo
 from trl_torchrl.apps import reproduce
 from trl_torchrl.report import load_runs
 from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval
@@ -79,3 +82,32 @@ def test_compacted_csv_is_rewritten_only_when_its_rows_change(tmp_path):
     dest.write_bytes(b"not gzip")  # a broken copy is written again, not an error
     reproduce.compact_csv(src, dest)
     assert pd.read_csv(dest)["return"].tolist() == [0.5]
+
+
+def test_publish_zoo_at_a_quick_look_scale_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(reproduce, "publish_zoo", lambda *a: pytest.fail("the zoo was published"))
+    index = (zoo.ZOO_DIR / zoo.INDEX).read_bytes()
+    for argv in (["--dry-run"], ["--stages", "summaries", "--runs-dir", str(tmp_path), "--out", str(tmp_path / "out")]):
+        with pytest.raises(SystemExit) as exit_:
+            reproduce.main(["--scale", "0.05", "--publish-zoo", *argv])
+        assert exit_.value.code == 2
+        assert "--publish-zoo replaces the shipped agents (trl_torchrl/zoo) with the study's: it takes the paper's " \
+               "budgets, --scale 1 (got 0.05)" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists() and (zoo.ZOO_DIR / zoo.INDEX).read_bytes() == index
+    reproduce.main(["--publish-zoo", "--dry-run", "--stages", "iva"])  # the paper's scale: allowed (a dry run)
+
+
+def test_report_without_runs_is_one_line(tmp_path):
+    with pytest.raises(SystemExit) as exit_:
+        reproduce.main(["--stages", "report", "--runs-dir", str(tmp_path / "none"), "--out", str(tmp_path / "out")])
+    assert str(exit_.value.code) == (
+        f"error: no finished runs under {tmp_path / 'none' / 'paper'}, nor their summaries under "
+        f"{tmp_path / 'out' / 'runs'}: run the training stages first, or point --runs-dir and --scale at the study's "
+        "runs")
+
+
+def test_seed_list_reads_ranges_and_lists():
+    # benchmarks import it: its name and its one argument stay as they are
+    assert reproduce.seed_list("0-2") == [0, 1, 2]
+    assert reproduce.seed_list("3,5") == [3, 5] and reproduce.seed_list("4") == [4]
+    assert list(inspect.signature(reproduce.seed_list).parameters) == ["text"]

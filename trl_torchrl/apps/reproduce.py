@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=None, help="report directory (default results/paper[_scaleS])")
     parser.add_argument("--crosseval-seeds", type=seed_list, default=[0, 1, 2], help="IV.A seeds cross-evaluated")
     parser.add_argument("--crosseval-episodes", type=int, default=400,
-                        help="highway-env scenes per cross-evaluation (at 200, too few for the +-0.03 rule)")
+                        help="highway-env scenes per cross-evaluation (why 400: results/README.md, Cross-evaluation)")
     parser.add_argument("--crosseval-batched-episodes", type=int, default=2000,
                         help="batched scenes per cross-evaluation (cheap: they narrow the difference's interval)")
     parser.add_argument("--publish-zoo", action="store_true",
@@ -201,6 +201,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if min(args.scale, args.jobs, args.crosseval_episodes, args.crosseval_batched_episodes) <= 0:
         parser.error("--scale, --jobs, --crosseval-episodes and --crosseval-batched-episodes must be positive")
+    if args.publish_zoo and args.scale != 1:
+        parser.error(f"--publish-zoo replaces the shipped agents (trl_torchrl/zoo) with the study's: it takes the "
+                     f"paper's budgets, --scale 1 (got {args.scale:g}); drop --publish-zoo for a quick look")
     root, out = study_dirs(args.runs_dir, args.out, args.scale)
     started = time.perf_counter()
     for stage in [s for s in STAGES if s in args.stages]:
@@ -216,6 +219,9 @@ def main(argv: list[str] | None = None) -> None:
                       args.jobs)
         elif stage in ("report", "summaries") and not args.dry_run:
             print(f"{copy_summaries(root, out / 'runs')} runs' summaries -> {out / 'runs'}", flush=True)
+            if stage == "report" and not finished_runs(out / "runs"):
+                sys.exit(f"error: no finished runs under {root}, nor their summaries under {out / 'runs'}: run the "
+                         "training stages first, or point --runs-dir and --scale at the study's runs")
             if stage == "report":
                 from trl_torchrl.report import write_report
 

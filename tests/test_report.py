@@ -172,6 +172,17 @@ def test_report_on_a_missing_directory_is_one_line(tmp_path):
     assert out.stderr.strip().count("\n") == 0 and "is not a directory" in out.stderr
 
 
+@pytest.mark.parametrize("argv,message", [
+    (["--task", "lefty"], "argument --task: invalid choice: 'lefty' (choose from 'left', 'straight', 'right')"),
+    (["--algo", "duelling"], "argument --algo: invalid choice: 'duelling' (choose from 'dqn', 'dueling')"),
+])
+def test_report_figure_task_and_algo_are_checked(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:  # before any run is read: no "Not drawn" figures of a typo
+        report_main([str(tmp_path), "--out", str(tmp_path / "report"), *argv])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "report").exists()
+
+
 def test_notebook_executes_on_the_sweep(tiny_sweep):
     path = REPO / "notebooks" / "paper_figures.ipynb"
     nb = nbformat.read(path, as_version=4)

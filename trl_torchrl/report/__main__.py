@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from trl_torchrl.envs import TASKS
+from trl_torchrl.modules import ALGOS
 from trl_torchrl.report import write_report
 
 
@@ -40,8 +42,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--window", type=int, default=100, help="moving-average window of training curves")
     parser.add_argument("--threshold", type=float, default=0.5,
                         help="training success rate (100-episode average) for the time-to-threshold metric")
-    parser.add_argument("--task", default="left", help="target task of Figs. 11-12 (with vs without transfer)")
-    parser.add_argument("--algo", default="dueling", help="algo of Figs. 11-12")
+    parser.add_argument("--task", default="left", choices=tuple(TASKS),
+                        help="target task of Figs. 11-12 (with vs without transfer)")
+    parser.add_argument("--algo", default="dueling", choices=ALGOS, help="algo of Figs. 11-12")
     parser.add_argument("--experiments", nargs="+", default=None,
                         help="only the runs of these experiments (experiment.name; default: every run under root)")
     parser.add_argument("--wandb", action="store_true", help="also log figures and tables to W&B")

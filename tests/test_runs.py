@@ -75,3 +75,27 @@ def test_a_stop_between_the_members_checkpoint_writes_resumes_them_together(tmp_
     checkpoint.save(runs[2].last, at(192))  # no point in common: one line naming the fix
     with pytest.raises(ConfigError, match="resume each group of seeds with its own train.seeds"):
         common_resume_point(runs, loaded())
+
+
+@pytest.mark.parametrize("was", ["OTHER", "SAME", None])
+def test_resuming_on_other_cpu_kernels_says_it_will_not_replay(tmp_path, capsys, was):
+    import json
+
+    import torch
+
+    from trl_torchrl import checkpoint
+
+    run = RunDir(tmp_path / "stopped")
+    run.path.mkdir()
+    config = {"seed": 0, "task": {"name": "left"}}
+    now = torch.backends.cpu.get_cpu_capability()
+    platform = {None: {}, "SAME": {"cpu_capability": now}}.get(was, {"cpu_capability": was})
+    (run.path / "run.json").write_text(json.dumps({"status": "running", "config": config, "platform": platform}))
+    checkpoint.save(run.last, {"config": config, "counters": {"episodes": 3}})
+    assert plan(run, config, resume=True, in_sweep=False).action == "resume"
+    err = capsys.readouterr().err
+    if was != "OTHER":  # the same kernels, or a run from before the record (nothing known): nothing said
+        assert err == ""
+    else:
+        assert err.count("\n") == 1 and f"OTHER kernels and resumes with {now}" in err
+        assert "ATEN_CPU_CAPABILITY=other" in err

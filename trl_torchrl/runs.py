@@ -22,6 +22,7 @@ import csv
 import json
 import os
 import platform
+import sys
 from importlib import metadata
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -294,7 +295,18 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
         raise ConfigError(f"cannot resume {run.path}: its {', '.join(differ)} settings differ from the ones given "
                           "now; resume with the original settings or start a new run_name")
     print(f"{run.path} stopped at episode {ckpt['counters']['episodes']}: resuming it")
+    kernels_warning(run, meta)
     return Plan("resume", ckpt=ckpt)
+
+
+def kernels_warning(run: RunDir, meta: dict[str, Any] | None) -> None:
+    """One line when a run resumes on other CPU kernels than it trained with: it goes on, but no longer as the
+    uninterrupted run would (torch's AVX2 and AVX-512 kernels round differently)."""
+    was = ((meta or {}).get("platform") or {}).get("cpu_capability")
+    now = torch.backends.cpu.get_cpu_capability()
+    if was and was != now:
+        print(f"warning: {run.path} trained with torch's {was} kernels and resumes with {now}: it will not replay "
+              f"bit for bit; set ATEN_CPU_CAPABILITY={was.lower()} to resume on the same kernels", file=sys.stderr)
 
 
 def write_group(runs: list[RunDir], payloads: Iterable[dict[str, Any]]) -> None:

@@ -191,3 +191,18 @@ def test_evaluate_options_that_would_be_ignored_are_errors(argv, message, tmp_pa
         main([*argv, "--out", str(tmp_path / "out")])
     assert exit_.value.code == 2 and message in capsys.readouterr().err
     assert not cells_run and not (tmp_path / "out").exists()
+
+
+def test_evaluate_refuses_to_replace_an_earlier_evaluation(tmp_path, capsys, cells_run):
+    from trl_torchrl.apps.evaluate import main
+
+    good, out = saved_env(tmp_path / "a.pt"), tmp_path / "out"
+    main(["--checkpoint", good, "--tasks", "left", "--out", str(out)])
+    before = (out / "evaluation.json").read_text()
+    cells_run.clear()
+    with pytest.raises(SystemExit) as exit_:
+        main(["--checkpoint", good, "--tasks", "right", "--out", str(out)])
+    assert exit_.value.code == 2 and "pass --overwrite to replace them" in capsys.readouterr().err
+    assert not cells_run and (out / "evaluation.json").read_text() == before  # refused before any cell ran
+    main(["--checkpoint", good, "--tasks", "right", "--out", str(out), "--overwrite"])
+    assert cells_run == [(good, "right", "highway")] and (out / "evaluation.json").read_text() != before

@@ -103,3 +103,12 @@ def test_each_member_of_a_k_run_logs_its_own_video(tmp_path):
     for seed in (0, 1):
         run = f"left_dueling_scratch_seed{seed}"
         assert len(list((tmp_path / run / "logs" / run / "videos" / "eval").glob("video_*.gif"))) == 1, seed
+
+
+def test_video_refuses_to_replace_a_file(tmp_path, capsys):
+    out = tmp_path / "episode.gif"
+    out.write_bytes(b"an earlier episode")
+    with pytest.raises(SystemExit) as exit_:
+        video_main(["--task", "left", "--out", str(out)])
+    assert exit_.value.code == 2 and "pass --overwrite to replace it" in capsys.readouterr().err
+    assert out.read_bytes() == b"an earlier episode"

@@ -95,6 +95,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=50,
                         help="evaluation episodes per cell, fixed scenes (paper: 10; default 50)")
     parser.add_argument("--out", default="results/evaluation", help="output directory")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the tables an earlier evaluation left in --out")
     args = parser.parse_args(argv)
 
     if args.matrix and (args.tasks or args.backend not in (None, "highway")):
@@ -107,6 +109,10 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"unknown task(s) {bad}: valid tasks are {', '.join(TASKS)}" if bad else
                      "--episodes must be positive" if args.episodes <= 0 else
                      "give --checkpoint PATH..., --matrix RUNS_DIR or --zoo")
+    name = "zoo" if args.zoo else "matrix" if args.matrix else "evaluation"
+    there = [str(p) for p in (Path(args.out) / f"{name}.json", Path(args.out) / f"{name}.csv") if p.exists()]
+    if there and not args.overwrite:  # checked before the cells run, which is where the time goes
+        parser.error(f"{', '.join(there)} exist: pass --overwrite to replace them, or pick another --out")
     if args.online and not args.checkpoint:
         parser.error("--online plays a checkpoint's online network: give --checkpoint runs/.../checkpoints/last.pt")
     if args.zoo and not zoo.entries():
@@ -129,7 +135,6 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    name = "zoo" if args.zoo else "matrix" if args.matrix else "evaluation"
     (out / f"{name}.json").write_text(json.dumps(cells, indent=2))
     with (out / f"{name}.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(cells[0]))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import torch
 
@@ -28,7 +29,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--checkpoint", help="a trl-torchrl checkpoint (default: always accelerate)")
     parser.add_argument("--seed", type=int, default=0, help="scene stream seed (episode 0 of it is played)")
     parser.add_argument("--out", default="episode.gif", help="where to write (.gif; .mp4 where imageio has ffmpeg)")
+    parser.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     args = parser.parse_args(argv)
+    if Path(args.out).exists() and not args.overwrite:
+        parser.error(f"{args.out} exists: pass --overwrite to replace it, or pick another --out")
     try:
         print(record(args.task, args.out, args.checkpoint, args.seed))
     except (CheckpointError, ExpertError, ValueError) as err:  # these name their own fix: one line, no traceback

@@ -99,3 +99,30 @@ def test_resuming_on_other_cpu_kernels_says_it_will_not_replay(tmp_path, capsys,
     else:
         assert err.count("\n") == 1 and f"OTHER kernels and resumes with {now}" in err
         assert "ATEN_CPU_CAPABILITY=other" in err
+
+
+def test_the_expert_lookup_prefers_the_students_network_then_its_seed_then_the_newest(tmp_path):
+    import json
+
+    from trl_torchrl.modules import net_config
+    from trl_torchrl.runs import find_expert
+
+    attention = {"name": "dueling", "encoder": "attention", "num_cells": [128, 128]}
+
+    def expert(name, seed, finished_at, algo_cfg):
+        d = tmp_path / name
+        (d / "checkpoints").mkdir(parents=True)
+        (d / "checkpoints" / "best.pt").write_bytes(b"")
+        (d / "run.json").write_text(json.dumps({
+            "status": "finished", "task": "left", "algo": "dueling", "seed": seed, "transfer": {"source": None},
+            "finished_at": finished_at, "config": {"algo": algo_cfg, "env": {"version": "v0"}}}))
+        return d / "checkpoints" / "best.pt"
+
+    mlp_same_seed = expert("mlp_seed1", 1, "2026-12-03", {"name": "dueling", "encoder": "mlp"})
+    att_other_seed = expert("att_seed2", 2, "2026-12-01", attention)
+    assert find_expert(tmp_path, "left", "dueling", 1) == mlp_same_seed  # no network asked: the seed decides
+    assert find_expert(tmp_path, "left", "dueling", 1, net=net_config(attention)) == att_other_seed
+    att_same_seed = expert("att_seed1", 1, "2026-12-02", attention)
+    assert find_expert(tmp_path, "left", "dueling", 1, net=net_config(attention)) == att_same_seed
+    newest = expert("att_seed5", 5, "2026-12-04", attention)
+    assert find_expert(tmp_path, "left", "dueling", 7, net=net_config(attention)) == newest

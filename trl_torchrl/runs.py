@@ -36,6 +36,7 @@ from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import ConfigError, _schema
+from trl_torchrl.modules import net_config
 
 EPISODE_FIELDS = ["episode", "frames", "return", "length", "distance", "speed", "crashed", "arrived", "success",
                   "epsilon", "p_expert", "frac_expert", "frac_random", "frac_student", "td_loss", "max_q",
@@ -377,11 +378,12 @@ def finished_runs(runs_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
     return out
 
 
-def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None = None, version: str | None = None
-                ) -> Path:
+def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None = None, version: str | None = None,
+                net: dict[str, Any] | None = None) -> Path:
     """The best checkpoint of the finished from-scratch run of `source` with `algo` (on intersection `version`, if
-    given) under `runs_dir`: the one with `seed` if any (so a sweep over seeds pairs expert and student seeds), else
-    the newest."""
+    given) under `runs_dir`: of those, one with the network `net` (the student's `net_config`; another recipe's
+    expert guides as well but cannot be a warm start), then the one with `seed` (so a sweep over seeds pairs expert
+    and student seeds), then the newest."""
     runs_dir = Path(runs_dir)
     candidates = []
     for run_dir, meta in finished_runs(runs_dir):
@@ -390,7 +392,8 @@ def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None =
         if meta.get("task") == source and meta.get("algo") == algo and scratch and same_env:
             best = run_dir / "checkpoints" / "best.pt"
             if best.is_file():
-                candidates.append((meta.get("seed") == seed, meta.get("finished_at", ""), str(best)))
+                same_net = net is None or net_config(meta.get("config", {}).get("algo", {"name": algo})) == net
+                candidates.append((same_net, meta.get("seed") == seed, meta.get("finished_at", ""), str(best)))
     if not candidates:
         raise ExpertError(
             f"no finished {algo} run of task {source!r}{'' if version in (None, 'v0') else f' ({version})'} under "

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, refuse_overwrite, task_list
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS, episode_seed
@@ -178,7 +178,7 @@ def agent_episodes(path: str, task: str, backend: str, n: int) -> dict[str, np.n
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--tasks", type=task_list, default=list(TASKS))
     parser.add_argument("--scenes", type=int, default=20, help="step-level scenes per task (0: skip)")
     parser.add_argument("--highway-episodes", type=int, default=200, help="per task and policy")
     parser.add_argument("--batched-episodes", type=int, default=1000, help="per task and policy")
@@ -212,7 +212,7 @@ def main() -> None:
                      "runs/G/{task}_dueling_scratch_seed0/checkpoints/last.pt")
     refuse_overwrite(report_files(Path(args.out), bool(policies)) if args.out else [], args.overwrite)
     torch.set_num_threads(1)
-    tasks = args.tasks.split(",")
+    tasks = args.tasks
     report: dict = {"step_level": {}, "distribution": {}, "settings": vars(args)}
 
     for task in tasks if args.scenes else []:

@@ -15,15 +15,17 @@ import argparse
 
 import numpy as np
 import torch
-from fidelity import POLICIES, batched_episodes, diff_ci
+from _common import task_list
+from fidelity import POLICIES, RESAMPLES, batched_episodes
 
 from trl_torchrl.envs import TASKS
+from trl_torchrl.report import stats
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=1000, help="per task, policy and kernel")
-    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--tasks", type=task_list, default=list(TASKS))
     parser.add_argument("--policies", default="brake,accelerate,random")
     args = parser.parse_args()
     policies = args.policies.split(",")
@@ -33,7 +35,7 @@ def main() -> None:
         parser.error(f"unknown policies {unknown}: choose from {', '.join(fixed)}")
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
-    for task in args.tasks.split(","):
+    for task in args.tasks:
         for policy in policies:
             fast = batched_episodes(task, policy, args.episodes, "numba")
             ref = batched_episodes(task, policy, args.episodes, "torch")
@@ -41,7 +43,7 @@ def main() -> None:
                            & (fast["length"] == ref["length"]))
             parts = []
             for k in ("crashed", "arrived", "length", "speed"):
-                lo, hi = diff_ci(fast[k], ref[k], rng)
+                _, lo, hi = stats.diff_ci(fast[k], ref[k], RESAMPLES, seed=rng)
                 parts.append(f"{k} {fast[k].mean():.3f} vs {ref[k].mean():.3f} [{lo:+.3f}, {hi:+.3f}]")
             print(f"{task:8s} {policy:10s} same outcome {same:.3f} | " + "; ".join(parts), flush=True)
 

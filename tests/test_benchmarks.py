@@ -94,3 +94,16 @@ def test_learning_names_the_cells_whose_jobs_left_no_result(run_main, tmp_path):
                        "--grid", "left:dueling:0")
     assert message.startswith(f"error: no result in {run / 'eval.json'}: those jobs failed")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("script", sorted(p.stem for p in (REPO / "benchmarks").glob("*.py") if p.stem != "_common"))
+def test_every_benchmark_imports(script, monkeypatch):
+    """A script whose import breaks (a helper renamed in another module) fails here, not when someone runs it."""
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    try:
+        importlib.import_module(script)
+    except SystemExit as stop:
+        if "stable-baselines3" not in str(stop.code):  # sb3_dqn.py needs the [bench] extra, and says so
+            raise
+        pytest.skip(str(stop.code))
+    assert callable(importlib.import_module(script).main)

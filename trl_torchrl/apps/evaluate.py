@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> None:
                              "scenes at once, those of a batched run's eval.json); default highway")
     parser.add_argument("--episodes", type=int, default=50,
                         help="evaluation episodes per cell, fixed scenes (paper: 10; default 50)")
-    parser.add_argument("--out", default="results/evaluation", help="output directory")
+    parser.add_argument("--out", default="runs/evaluation", help="output directory (default runs/evaluation)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace the tables an earlier evaluation left in --out")
     args = parser.parse_args(argv)

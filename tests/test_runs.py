@@ -78,12 +78,15 @@ def test_a_stop_between_the_members_checkpoint_writes_resumes_them_together(tmp_
 
 
 @pytest.mark.parametrize("was", ["OTHER", "SAME", None])
-def test_resuming_on_other_cpu_kernels_says_it_will_not_replay(tmp_path, capsys, was):
+def test_resuming_on_other_cpu_kernels_says_it_will_not_replay(tmp_path, capsys, monkeypatch, was):
     import json
 
     import torch
+    from omegaconf import OmegaConf
 
-    from trl_torchrl import checkpoint
+    from trl_torchrl import checkpoint, runs
+
+    monkeypatch.setattr(runs, "_kernels_warned", set())
 
     run = RunDir(tmp_path / "stopped")
     run.path.mkdir()
@@ -99,30 +102,42 @@ def test_resuming_on_other_cpu_kernels_says_it_will_not_replay(tmp_path, capsys,
     else:
         assert err.count("\n") == 1 and f"OTHER kernels and resumes with {now}" in err
         assert "ATEN_CPU_CAPABILITY=other" in err
+        plan(run, config, resume=True, in_sweep=False)  # the next member of the same process: said once
+        assert capsys.readouterr().err == ""
+    # run.json keeps the platform the run started on, and names the one it resumed on
+    meta = {"config": config, "platform": {"cpu_capability": now}}
+    run.start(OmegaConf.create(config), meta, keep_episodes=3).close()
+    saved = json.loads((run.path / "run.json").read_text())
+    if was == "OTHER":
+        assert saved["platform"] == {"cpu_capability": "OTHER"} and saved["platform_resumed"] == {"cpu_capability": now}
+    else:
+        assert saved["platform"] == {"cpu_capability": now} and "platform_resumed" not in saved
 
 
 def test_the_expert_lookup_prefers_the_students_network_then_its_seed_then_the_newest(tmp_path):
     import json
 
-    from trl_torchrl.modules import net_config
     from trl_torchrl.runs import find_expert
 
     attention = {"name": "dueling", "encoder": "attention", "num_cells": [128, 128]}
+    clock = {"version": "v0", "time_feature": True}
+    student = {"algo": attention, "env": clock}
 
-    def expert(name, seed, finished_at, algo_cfg):
+    def expert(name, seed, finished_at, algo_cfg, env_cfg):
         d = tmp_path / name
         (d / "checkpoints").mkdir(parents=True)
         (d / "checkpoints" / "best.pt").write_bytes(b"")
         (d / "run.json").write_text(json.dumps({
             "status": "finished", "task": "left", "algo": "dueling", "seed": seed, "transfer": {"source": None},
-            "finished_at": finished_at, "config": {"algo": algo_cfg, "env": {"version": "v0"}}}))
+            "finished_at": finished_at, "config": {"algo": algo_cfg, "env": env_cfg}}))
         return d / "checkpoints" / "best.pt"
 
-    mlp_same_seed = expert("mlp_seed1", 1, "2026-12-03", {"name": "dueling", "encoder": "mlp"})
-    att_other_seed = expert("att_seed2", 2, "2026-12-01", attention)
-    assert find_expert(tmp_path, "left", "dueling", 1) == mlp_same_seed  # no network asked: the seed decides
-    assert find_expert(tmp_path, "left", "dueling", 1, net=net_config(attention)) == att_other_seed
-    att_same_seed = expert("att_seed1", 1, "2026-12-02", attention)
-    assert find_expert(tmp_path, "left", "dueling", 1, net=net_config(attention)) == att_same_seed
-    newest = expert("att_seed5", 5, "2026-12-04", attention)
-    assert find_expert(tmp_path, "left", "dueling", 7, net=net_config(attention)) == newest
+    expert("mlp_seed1", 1, "2026-12-03", {"name": "dueling", "encoder": "mlp"}, {"version": "v0"})  # never chosen
+    no_clock = expert("att_noclock_seed1", 1, "2026-12-04", attention, {"version": "v0"})
+    alike_other_seed = expert("att_seed2", 2, "2026-12-01", attention, clock)
+    assert find_expert(tmp_path, "left", "dueling", 1) == no_clock  # no student given: the seed, then the newest
+    assert find_expert(tmp_path, "left", "dueling", 1, like=student) == alike_other_seed
+    alike_same_seed = expert("att_seed1", 1, "2026-12-02", attention, clock)
+    assert find_expert(tmp_path, "left", "dueling", 1, like=student) == alike_same_seed
+    newest = expert("att_seed5", 5, "2026-12-05", attention, clock)
+    assert find_expert(tmp_path, "left", "dueling", 7, like=student) == newest

@@ -58,7 +58,7 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
         return load_expert(Path(t.checkpoint), env, cfg.env.action, device)
     try:
         path = find_expert(t.experts_dir or cfg.runs_dir, t.source, cfg.algo.name, cfg.seed if seed is None else seed,
-                           cfg.env.version, net_config(cfg.algo))
+                           cfg.env.version, like=OmegaConf.to_container(cfg, resolve=True))
     except ExpertError:
         path = zoo_expert(cfg) if t.zoo and not t.experts_dir else None  # a named experts dir never falls back
         if path is None:

@@ -199,8 +199,13 @@ class RunDir:
         return self.path.name
 
     def start(self, cfg, meta: dict[str, Any], keep_episodes: int | None) -> EpisodeLog:
-        """Write run.json (running) and config.yaml; open episodes.csv, keeping the rows up to `keep_episodes`."""
+        """Write run.json (running) and config.yaml; open episodes.csv, keeping the rows up to `keep_episodes`. A
+        resumed run keeps the `platform` it started on, and records another one it resumes on as `platform_resumed`
+        (`meta` is updated, for `finish`)."""
         self.path.mkdir(parents=True, exist_ok=True)
+        started_on = (read_run(self.path) or {}).get("platform") if keep_episodes is not None else None
+        if started_on and started_on != meta.get("platform"):
+            meta["platform_resumed"], meta["platform"] = meta.get("platform"), started_on
         write_json(self.path / "run.json", {"status": "running", **meta})
         (self.path / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
         return EpisodeLog(self.path / "episodes.csv", keep_episodes)
@@ -300,12 +305,16 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
     return Plan("resume", ckpt=ckpt)
 
 
+_kernels_warned: set[tuple[str, str]] = set()
+
+
 def kernels_warning(run: RunDir, meta: dict[str, Any] | None) -> None:
     """One line when a run resumes on other CPU kernels than it trained with: it goes on, but no longer as the
     uninterrupted run would (torch's AVX2 and AVX-512 kernels round differently)."""
     was = ((meta or {}).get("platform") or {}).get("cpu_capability")
     now = torch.backends.cpu.get_cpu_capability()
-    if was and was != now:
+    if was and was != now and (was, now) not in _kernels_warned:  # once per process, not once per member
+        _kernels_warned.add((was, now))
         print(f"warning: {run.path} trained with torch's {was} kernels and resumes with {now}: it will not replay "
               f"bit for bit; set ATEN_CPU_CAPABILITY={was.lower()} to resume on the same kernels", file=sys.stderr)
 
@@ -378,22 +387,36 @@ def finished_runs(runs_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
     return out
 
 
+# The env settings that shape what a network sees and does: an expert that differs in one cannot play the student's
+# env (load_expert refuses it) nor be its warm start.
+OBSERVATION_KEYS = ("action", "relative", "see_behind", "time_feature", "velocity_change", "extra")
+
+
+def observation_of(env_cfg: dict[str, Any]) -> dict[str, Any]:
+    """`OBSERVATION_KEYS` of an env config (a key the config predates: its schema default)."""
+    defaults = _schema().env
+    return {k: _plain(env_cfg.get(k, defaults[k])) for k in OBSERVATION_KEYS}
+
+
 def find_expert(runs_dir: str | Path, source: str, algo: str, seed: int | None = None, version: str | None = None,
-                net: dict[str, Any] | None = None) -> Path:
+                like: dict[str, Any] | None = None) -> Path:
     """The best checkpoint of the finished from-scratch run of `source` with `algo` (on intersection `version`, if
-    given) under `runs_dir`: of those, one with the network `net` (the student's `net_config`; another recipe's
-    expert guides as well but cannot be a warm start), then the one with `seed` (so a sweep over seeds pairs expert
-    and student seeds), then the newest."""
+    given) under `runs_dir`: of those, one like the student `like` (its config: the same `net_config` and
+    `observation_of`; another recipe's expert cannot be its warm start), then the one with `seed` (so a sweep over
+    seeds pairs expert and student seeds), then the newest."""
     runs_dir = Path(runs_dir)
+    shape = None if like is None else (net_config(like["algo"]), observation_of(like["env"]))
     candidates = []
     for run_dir, meta in finished_runs(runs_dir):
         scratch = not meta.get("transfer", {}).get("source")
-        same_env = version is None or meta.get("config", {}).get("env", {}).get("version", "v0") == version
+        config = meta.get("config", {})
+        same_env = version is None or config.get("env", {}).get("version", "v0") == version
         if meta.get("task") == source and meta.get("algo") == algo and scratch and same_env:
             best = run_dir / "checkpoints" / "best.pt"
             if best.is_file():
-                same_net = net is None or net_config(meta.get("config", {}).get("algo", {"name": algo})) == net
-                candidates.append((same_net, meta.get("seed") == seed, meta.get("finished_at", ""), str(best)))
+                alike = shape is None or (net_config(config.get("algo", {"name": algo})),
+                                          observation_of(config.get("env", {}))) == shape
+                candidates.append((alike, meta.get("seed") == seed, meta.get("finished_at", ""), str(best)))
     if not candidates:
         raise ExpertError(
             f"no finished {algo} run of task {source!r}{'' if version in (None, 'v0') else f' ({version})'} under "

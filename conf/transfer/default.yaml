@@ -1,6 +1,6 @@
 # Transfer (paper Section II.C, eq. 13). Inactive until an expert is named:
 #   transfer.source=<task>       best checkpoint of the finished from-scratch run of <task> with the same algo and
-#                                env version: the student's network first, then its seed, then the newest
+#                                env version: the student's network and observation first, then its seed, the newest
 #   transfer.checkpoint=<path>   an explicit expert checkpoint
 # (transfer=warmstart: the same rules, the student starting from the expert's weights; conf/transfer/warmstart.yaml)
 # Defaults: beta0 = 0.8 trusts the expert for most early actions but keeps 20% for the student's own

@@ -208,13 +208,13 @@ def _check_env_extra(cfg: Any) -> None:
         check_env_settings(cfg.task.name, cfg.env.action, env_cfg, "highway")
     except ValueError as err:
         raise ConfigError(f"env.extra: {err}") from None
-    for key in ("env.backend", "train.eval_backend"):
-        if OmegaConf.select(cfg, key) == "batched":
-            try:
-                check_env_settings(cfg.task.name, cfg.env.action, env_cfg, "batched")
-            except ValueError as err:
-                raise ConfigError(f"{key}=batched with env.extra: {err} (here: {key}=highway, or drop them from "
-                                  "env.extra)") from None
+    batched = [k for k in ("env.backend", "train.eval_backend") if OmegaConf.select(cfg, k) == "batched"]
+    if batched:  # one check serves both: the same settings on the same backend
+        try:
+            check_env_settings(cfg.task.name, cfg.env.action, env_cfg, "batched")
+        except ValueError as err:
+            raise ConfigError(f"{batched[0]}=batched with env.extra: {err} (here: {'/'.join(batched)}=highway, or "
+                              "drop them from env.extra)") from None
 
 
 def register() -> None:

@@ -63,6 +63,14 @@ def run_grid(jobs: list[list[str]], parallel: int) -> None:
                 print(f"job failed ({p.returncode}): {' '.join(p.args)}", file=sys.stderr)
 
 
+def require_results(paths: Iterable[str | Path]) -> None:
+    """After `run_grid`: stop in one line where a job left no result (its error is above), instead of a traceback."""
+    missing = [str(p) for p in paths if not Path(p).is_file()]
+    if missing:
+        raise SystemExit(f"error: no result in {', '.join(missing)}: those jobs failed (their errors above); run the "
+                         "same command again to resume them")
+
+
 def train_command(runs_dir: Path, run_name: str, overrides: list[str]) -> list[str] | None:
     """The CLI call that brings run `run_name` to completion: None when finished, a resume when interrupted."""
     meta = read_run(runs_dir / run_name)

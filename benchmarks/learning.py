@@ -21,7 +21,8 @@ from pathlib import Path
 
 import pandas as pd
 import torch
-from _common import add_overwrite, refuse_overwrite, run_grid, summary_files, train_command, write_summary
+from _common import (add_overwrite, refuse_overwrite, require_results, run_grid, summary_files, train_command,
+                     write_summary)
 
 from trl_torchrl.envs import make_env
 from trl_torchrl.evaluation import run_episodes, summarize
@@ -77,11 +78,7 @@ def main() -> None:
              for task, seed, path in sb3 if not path.is_file()]
     runs_dir.mkdir(parents=True, exist_ok=True)
     run_grid(jobs, args.jobs)
-    missing = [str(d / "eval.json") for *_, d in cells if not (d / "eval.json").is_file()]
-    missing += [str(path) for _, _, path in sb3 if not path.is_file()]
-    if missing:
-        raise SystemExit(f"error: no result in {', '.join(missing)}: those jobs failed (their errors above); run the "
-                         "same command again to resume them")
+    require_results([d / "eval.json" for *_, d in cells] + [path for _, _, path in sb3])
 
     rows = []
     for task, algo, seed, run_dir in cells:

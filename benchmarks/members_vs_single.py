@@ -21,7 +21,8 @@ import json
 import sys
 from pathlib import Path
 
-from _common import add_overwrite, refuse_overwrite, run_grid, summary_files, train_command, write_summary
+from _common import (add_overwrite, refuse_overwrite, require_results, run_grid, summary_files, train_command,
+                     write_summary)
 
 from trl_torchrl.apps.reproduce import seed_list
 from trl_torchrl.report import stats
@@ -62,6 +63,8 @@ def main() -> None:
                         f"train.seeds=[{','.join(map(str, seeds))}]", "train.progress=false", *common])
     (runs / "members").mkdir(parents=True, exist_ok=True)
     run_grid(jobs, args.jobs)
+    require_results(runs / arm / f"{args.task}_{args.algo}_scratch_seed{s}" / "eval.json"
+                    for arm in ("single", "members") for s in seeds)
 
     rows = []
     for arm in ("single", "members"):

@@ -96,6 +96,18 @@ def test_learning_names_the_cells_whose_jobs_left_no_result(run_main, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_members_vs_single_names_the_runs_that_left_no_result(run_main, tmp_path):
+    for arm in ("single", "members"):  # both finished by their run.json, their eval.json missing: no job to run
+        run = tmp_path / "runs" / arm / "left_dueling_scratch_seed0"
+        run.mkdir(parents=True)
+        (run / "run.json").write_text('{"status": "finished"}')
+    message = run_main("members_vs_single", "--seeds", "0", "--runs-dir", str(tmp_path / "runs"),
+                       "--out", str(tmp_path / "out"))
+    single = tmp_path / "runs" / "single" / "left_dueling_scratch_seed0" / "eval.json"
+    assert message.startswith(f"error: no result in {single}, ") and "those jobs failed" in message
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("script", sorted(p.stem for p in (REPO / "benchmarks").glob("*.py") if p.stem != "_common"))
 def test_every_benchmark_imports(script, monkeypatch):
     """A script whose import breaks (a helper renamed in another module) fails here, not when someone runs it."""

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 import trl_torchrl  # noqa: F401  (registers trl_torchrl/Intersection-v0)
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 
 
 def gym_rate(envs, steps: int, rng: np.random.Generator) -> float:
@@ -44,7 +44,7 @@ def torchrl_rate(env, td, steps: int, gen: torch.Generator):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="left")
+    parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--num-envs", type=int, default=1024, help="sub-envs (scenes stepped at once)")
     parser.add_argument("--steps", type=int, default=20, help="vector steps per variant and round")
     parser.add_argument("--rounds", type=int, default=3)

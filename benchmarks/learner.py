@@ -28,6 +28,7 @@ from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.update import dqn_update
 from trl_torchrl.builders import build_buffer, build_env, build_loss, build_policy
 from trl_torchrl.config import register
+from trl_torchrl.envs import TASKS
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 register()
@@ -106,7 +107,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--task", default="left")
+    ap.add_argument("--task", default="left", choices=list(TASKS))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)

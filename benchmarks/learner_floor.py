@@ -24,6 +24,7 @@ from hydra import compose, initialize_config_dir
 from learner import CONF, stacked, transitions
 from torch.utils.flop_counter import FlopCounterMode
 
+from trl_torchrl.envs import TASKS
 from trl_torchrl.runs import run_files
 
 warnings.filterwarnings("ignore")
@@ -45,7 +46,7 @@ def main() -> None:
     ap.add_argument("--seed-updates", type=int, default=0, help="instead of --runs")
     ap.add_argument("--updates", type=int, default=1024)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--task", default="left")
+    ap.add_argument("--task", default="left", choices=list(TASKS))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):

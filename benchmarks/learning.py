@@ -24,8 +24,9 @@ import torch
 from _common import (add_overwrite, refuse_overwrite, require_results, run_grid, summary_files, train_command,
                      write_summary)
 
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.evaluation import run_episodes, summarize
+from trl_torchrl.modules import ALGOS
 from trl_torchrl.report import stats
 from trl_torchrl.runs import read_run
 
@@ -40,15 +41,28 @@ def always_accelerate(task: str, episodes: int) -> dict:
     return summarize(run_episodes(env, policy, episodes))
 
 
+def grid_cell(text: str) -> tuple[str, str, list[int]]:
+    """argparse type of a --grid cell, `task:algo:seeds`."""
+    try:
+        task, algo, seeds = text.split(":")
+        seed_list = [int(x) for x in seeds.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not task:algo:seeds (e.g. left:dueling:0,1,2)") from None
+    if task not in TASKS or algo not in ALGOS:
+        raise argparse.ArgumentTypeError(f"{text!r}: the task is one of {', '.join(TASKS)}, the algo one of "
+                                         f"{', '.join(ALGOS)}")
+    return task, algo, seed_list
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=20000)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--runs-dir", default="runs/learning")
     parser.add_argument("--out", required=True, help="where summary.json and summary.csv go")
-    parser.add_argument("--grid", nargs="+",
-                        default=["left:dueling:0,1,2", "straight:dueling:0", "right:dueling:0", "left:dqn:0",
-                                 "straight:dqn:0", "right:dqn:0"])
+    parser.add_argument("--grid", nargs="+", type=grid_cell,
+                        default=[grid_cell(c) for c in ("left:dueling:0,1,2", "straight:dueling:0", "right:dueling:0",
+                                                        "left:dqn:0", "straight:dqn:0", "right:dqn:0")])
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--sb3-seeds", default="",
                         help="also train Stable-Baselines3's DQN with these seeds on every task of the grid, e.g. "
@@ -60,9 +74,8 @@ def main() -> None:
 
     runs_dir = Path(args.runs_dir)
     cells, jobs = [], []
-    for cell in args.grid:
-        task, algo, seeds = cell.split(":")
-        for seed in map(int, seeds.split(",")):
+    for task, algo, seeds in args.grid:
+        for seed in seeds:
             name = f"{task}_{algo}_scratch_seed{seed}"
             cells.append((task, algo, seed, runs_dir / name))
             cmd = train_command(runs_dir, name, [f"task={task}", f"algo={algo}", f"seed={seed}",
@@ -71,7 +84,7 @@ def main() -> None:
             if cmd:
                 jobs.append(cmd)
     sb3 = [(task, seed, runs_dir / f"sb3_dqn_{task}_seed{seed}.json")
-           for task in sorted({c.split(":")[0] for c in args.grid})
+           for task in sorted({task for task, _, _ in args.grid})
            for seed in (int(s) for s in args.sb3_seeds.split(",") if s)]
     jobs += [[sys.executable, str(Path(__file__).parent / "sb3_dqn.py"), "--task", task, "--seed", str(seed),
               "--frames", str(args.frames), "--eval-episodes", str(args.eval_episodes), "--out", str(path)]

@@ -25,6 +25,7 @@ from _common import (add_overwrite, refuse_overwrite, require_results, run_grid,
                      write_summary)
 
 from trl_torchrl.apps.reproduce import seed_list
+from trl_torchrl.envs import TASKS
 from trl_torchrl.report import stats
 from trl_torchrl.runs import is_finished, read_eval
 
@@ -32,7 +33,7 @@ from trl_torchrl.runs import is_finished, read_eval
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=seed_list, default="0-9", help="'0-9' or '0,1,2'")
-    ap.add_argument("--task", default="left")
+    ap.add_argument("--task", default="left", choices=list(TASKS))
     ap.add_argument("--algo", default="dueling")
     ap.add_argument("--frames", type=int, default=20000)
     ap.add_argument("--batch-size", type=int, default=64, help="scenes per seed (env.batch_size)")

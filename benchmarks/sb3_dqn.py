@@ -23,7 +23,7 @@ from _common import add_overwrite, refuse_overwrite
 from hydra import compose, initialize_config_dir
 
 from trl_torchrl.config import register
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 
@@ -119,7 +119,7 @@ def train_and_evaluate(task: str, seed: int, frames: int, num_envs: int = 32, ev
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="left")
+    parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--frames", type=int, default=20000)
     parser.add_argument("--num-envs", type=int, default=32)

@@ -26,7 +26,7 @@ from _common import add_overwrite, refuse_overwrite
 from highway_env.road.regulation import RegulatedRoad
 from scipy import stats
 
-from trl_torchrl.envs import episode_seed
+from trl_torchrl.envs import TASKS, episode_seed
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
@@ -102,7 +102,7 @@ def yielding_ties(task: str, episodes: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="left")
+    parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--highway-scenes", type=int, default=2000)
     parser.add_argument("--batched-scenes", type=int, default=20000)
     parser.add_argument("--tie-episodes", type=int, default=150)

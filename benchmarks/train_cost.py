@@ -22,7 +22,7 @@ import pandas as pd
 import torch
 from hydra import compose, initialize_config_dir
 
-from trl_torchrl.envs import make_env
+from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.train import train
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -48,7 +48,7 @@ def training(task: str, frames: int, seed: int, runs_dir: Path) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", default="left")
+    parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--frames", type=int, default=1500)
     parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args()

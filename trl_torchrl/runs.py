@@ -387,8 +387,8 @@ def finished_runs(runs_dir: Path) -> list[tuple[Path, dict[str, Any]]]:
     return out
 
 
-# The env settings that shape what a network sees and does: an expert that differs in one cannot play the student's
-# env (load_expert refuses it) nor be its warm start.
+# The env settings that shape what a network sees and how it acts: an expert that differs in one learned in another
+# observation or action space than the student's, and cannot be its warm start.
 OBSERVATION_KEYS = ("action", "relative", "see_behind", "time_feature", "velocity_change", "extra")
 
 

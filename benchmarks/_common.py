@@ -13,9 +13,22 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from hydra import compose, initialize_config_dir
+
 from trl_torchrl.checkpoint import CheckpointError
+from trl_torchrl.config import register
 from trl_torchrl.envs import TASKS
 from trl_torchrl.runs import ExpertError, finished_runs, read_run
+
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def compose_config(*overrides: str):
+    """The trainer's config for these overrides, as `python -m trl_torchrl.train` composes it."""
+    register()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
 
 
 def add_overwrite(parser: argparse.ArgumentParser) -> None:

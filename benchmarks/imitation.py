@@ -35,23 +35,19 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
-from _common import add_overwrite, one_line_errors, refuse_overwrite
-from hydra import compose, initialize_config_dir
+from _common import add_overwrite, compose_config, one_line_errors, refuse_overwrite
 from omegaconf import OmegaConf
 from oracle import ACCELERATE, best_actions, plans
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from trl_torchrl import checkpoint
-from trl_torchrl.config import env_overrides_from, register
+from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.sim import Simulator
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import make_greedy_policy, make_qnet, net_config
 from trl_torchrl.transfer import env_specs, load_expert
-
-CONF = Path(__file__).resolve().parents[1] / "conf"
-
 
 def gather(env, student, planner_drives: bool, wait: int, m: int, observed: bool = False, targets: str = "known",
            draws: int = 1) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -229,9 +225,7 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    register()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched", *args.set])
+    cfg = compose_config(f"task={args.task}", "env.backend=batched", *args.set)
     overrides = env_overrides_from(dict(cfg.env))
     if args.repeat:
         repeat(args, overrides, out)

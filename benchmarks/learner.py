@@ -18,20 +18,16 @@ import argparse
 import statistics
 import time
 import warnings
-from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
+from _common import compose_config
 
 from trl_torchrl.learn.members import build_stacked_learner
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.update import dqn_update
 from trl_torchrl.builders import build_buffer, build_env, build_loss, build_policy
-from trl_torchrl.config import register
 from trl_torchrl.envs import TASKS
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
-register()
 warnings.filterwarnings("ignore")
 
 
@@ -111,8 +107,7 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched", f"device={args.device}"])
+    cfg = compose_config(f"task={args.task}", "env.backend=batched", f"device={args.device}")
     data = transitions(cfg, cfg.algo.buffer_size)  # a full replay, as for most of a run (its cache is refreshed whole)
     print(f"recipe: {cfg.algo.name} {cfg.algo.encoder} {list(cfg.algo.num_cells)}, batch {cfg.algo.batch_size}, "
           f"{args.threads} thread(s), {device}; {args.rounds} rounds, medians", flush=True)

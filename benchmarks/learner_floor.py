@@ -20,8 +20,8 @@ import warnings
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
-from learner import CONF, stacked, transitions
+from _common import compose_config
+from learner import stacked, transitions
 from torch.utils.flop_counter import FlopCounterMode
 
 from trl_torchrl.envs import TASKS
@@ -49,8 +49,7 @@ def main() -> None:
     ap.add_argument("--task", default="left", choices=list(TASKS))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"task={args.task}", "env.backend=batched"])
+    cfg = compose_config(f"task={args.task}", "env.backend=batched")
     run, _ = stacked(cfg, transitions(cfg, cfg.algo.buffer_size), torch.device("cpu"), 1, False)
     with FlopCounterMode(display=False) as counter:
         run(args.updates)

@@ -19,10 +19,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
-from _common import add_overwrite, refuse_overwrite
-from hydra import compose, initialize_config_dir
+from _common import add_overwrite, compose_config, refuse_overwrite
 
-from trl_torchrl.config import register
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
@@ -32,9 +30,6 @@ try:
     from stable_baselines3.common.vec_env import VecEnv
 except ImportError as err:  # pragma: no cover - an optional benchmark dependency
     raise SystemExit("the SB3 baseline needs stable-baselines3: pip install 'trl-torchrl[bench]'") from err
-
-CONF = Path(__file__).resolve().parents[1] / "conf"
-
 
 class BatchedVecEnv(VecEnv):
     """The batched backend as an SB3 VecEnv: finished scenes reset at once, their last observation in the info."""
@@ -84,16 +79,9 @@ class BatchedVecEnv(VecEnv):
         return [False] * self.num_envs
 
 
-def dqn_config():
-    """The trainer's `algo` for `algo=dqn`, as `python -m trl_torchrl.train` composes it."""
-    register()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose("config", overrides=["algo=dqn"]).algo
-
-
 def train_and_evaluate(task: str, seed: int, frames: int, num_envs: int = 32, eval_episodes: int = 100) -> dict:
     torch.set_num_threads(1)
-    a = dqn_config()
+    a = compose_config("algo=dqn").algo  # the trainer's DQN hyperparameters
     venv = BatchedVecEnv(task, num_envs, seed)
     model = DQN("MlpPolicy", venv, learning_rate=a.lr, buffer_size=a.buffer_size, learning_starts=a.warmup_steps,
                 batch_size=a.batch_size, gamma=a.gamma, train_freq=1, gradient_steps=num_envs * a.updates_per_step,

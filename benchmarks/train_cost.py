@@ -20,13 +20,10 @@ from pathlib import Path
 
 import pandas as pd
 import torch
-from hydra import compose, initialize_config_dir
+from _common import compose_config
 
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.train import train
-
-CONF = Path(__file__).resolve().parents[1] / "conf"
-
 
 def env_alone(task: str, frames: int, seed: int) -> float:
     env = make_env(task, seed=seed)
@@ -36,10 +33,9 @@ def env_alone(task: str, frames: int, seed: int) -> float:
 
 
 def training(task: str, frames: int, seed: int, runs_dir: Path) -> float:
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("config", overrides=[f"task={task}", f"seed={seed}", f"train.frames={frames}",
-                                           "train.eval_every=0", "train.final_eval_episodes=1",
-                                           "train.progress=false", "algo.warmup_steps=64", "env.backend=highway"])
+    cfg = compose_config(f"task={task}", f"seed={seed}", f"train.frames={frames}", "train.eval_every=0",
+                         "train.final_eval_episodes=1", "train.progress=false", "algo.warmup_steps=64",
+                         "env.backend=highway")
     run_dir = runs_dir / f"cost_seed{seed}"
     train(cfg, run_dir)
     df = pd.read_csv(run_dir / "episodes.csv")

@@ -141,8 +141,10 @@ def highway_episodes(task: str, policy: str, n: int, stream: int = 0, version: s
 
 
 def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto", stream: int = 0,
-                     version: str = "v0") -> dict[str, np.ndarray]:
-    """The first episode of each of n scenes (no length bias from a fixed time window)."""
+                     version: str = "v0") -> tuple[dict[str, np.ndarray], int]:
+    """The first episode of each of n scenes (no length bias from a fixed time window); and the arrivals skipped
+    because a scene's slots were full (`Simulator.spawn_overflows`: highway-env has no limit, so any is a
+    difference)."""
     env = BatchedIntersectionEnv(task, batch_size=n, seed=stream, kernel=kernel, version=version)
     sim = env.sim
     scenes = torch.arange(n)
@@ -167,7 +169,7 @@ def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto", strea
     return columns([episode_metrics(total_reward=res["return"][b], length=res["length"][b],
                                     mean_speed=res["speed"][b], distance=res["distance"][b],
                                     crashed=res["crashed"][b], arrived=res["arrived"][b], success=res["success"][b])
-                    for b in range(n)])
+                    for b in range(n)]), sim.spawn_overflows
 
 
 def agent_episodes(path: str, task: str, backend: str, n: int) -> dict[str, np.ndarray]:
@@ -234,11 +236,12 @@ def main() -> None:
                   else highway_episodes(task, policy, args.highway_episodes, args.stream, args.version))
             t_hw = time.perf_counter() - t0
             t0 = time.perf_counter()
-            bt = (agent_episodes(agent, task, "batched", args.batched_episodes) if policy == "agent"
-                  else batched_episodes(task, policy, args.batched_episodes, args.kernel, args.stream,
-                                        args.version))
+            bt, skipped = ((agent_episodes(agent, task, "batched", args.batched_episodes), None) if policy == "agent"
+                           else batched_episodes(task, policy, args.batched_episodes, args.kernel, args.stream,
+                                                 args.version))
             t_bt = time.perf_counter() - t0
-            cell = {"highway_seconds": t_hw, "batched_seconds": t_bt}
+            cell = {"highway_seconds": t_hw, "batched_seconds": t_bt,
+                    **({} if skipped is None else {"batched_spawns_skipped": skipped})}
             line = []
             for metric in METRICS:
                 # one generator across all intervals, drawn in this order: the committed results' draws
@@ -254,8 +257,9 @@ def main() -> None:
                             f"[{lo_b:.3f},{hi_b:.3f}] diff {d:+.3f} [{lo_d:+.3f},{hi_d:+.3f}]"
                             f"{'' if agree else ' *'}")
             report["distribution"][f"{task}/{policy}"] = cell
+            skips = "" if skipped is None else f", {skipped} spawns skipped"
             print(f"dist {task:8s} {policy:10s} (highway {len(hw['crashed'])} eps {t_hw:.0f} s, batched "
-                  f"{len(bt['crashed'])} eps {t_bt:.1f} s): " + "; ".join(line), flush=True)
+                  f"{len(bt['crashed'])} eps {t_bt:.1f} s{skips}): " + "; ".join(line), flush=True)
     report["pooled"] = pooled(report)
     print_agreement(report)
     if args.out:

@@ -37,8 +37,8 @@ def main() -> None:
     rng = np.random.default_rng(0)
     for task in args.tasks:
         for policy in policies:
-            fast = batched_episodes(task, policy, args.episodes, "numba")
-            ref = batched_episodes(task, policy, args.episodes, "torch")
+            fast, _ = batched_episodes(task, policy, args.episodes, "numba")
+            ref, _ = batched_episodes(task, policy, args.episodes, "torch")
             same = np.mean((fast["crashed"] == ref["crashed"]) & (fast["arrived"] == ref["arrived"])
                            & (fast["length"] == ref["length"]))
             parts = []

@@ -313,6 +313,16 @@ def test_seeding_is_reproducible_and_independent_of_the_batch():
     assert not (other["observation"] == small["observation"]).all()
 
 
+def test_spawns_into_a_full_scene_are_skipped_and_counted():
+    # 4 slots: the ego and 3 vehicles; the reset's 10 arrivals cannot all fit, and each one left out is counted
+    small = sim_for(batch=8, max_vehicles=4)
+    small.reset(torch.arange(8), torch.arange(8))
+    assert int(small.state.alive.sum(1).max()) <= 4 and small.spawn_overflows > 0
+    roomy = sim_for(batch=8)
+    roomy.reset(torch.arange(8), torch.arange(8))
+    assert roomy.spawn_overflows == 0 and int(roomy.state.alive.sum(1).max()) > 4
+
+
 def test_partial_reset_leaves_other_scenes_untouched():
     env = make_env("left", backend="batched", batch_size=4, seed=0)
     td = env.reset()

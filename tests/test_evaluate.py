@@ -89,7 +89,8 @@ def test_fidelity_benchmark_cells_are_episode_records(monkeypatch):
     import fidelity
 
     highway = fidelity.highway_episodes("left", "accelerate", 2)
-    batched = fidelity.batched_episodes("left", "accelerate", 8)
+    batched, skipped = fidelity.batched_episodes("left", "accelerate", 8)
+    assert skipped == 0  # 8 scenes never fill their 32 slots
     for cell, n in ((highway, 2), (batched, 8)):
         assert list(cell) == list(fidelity.METRICS) and all(len(v) == n for v in cell.values())
         assert ((1 <= cell["length"]) & (cell["length"] <= 15)).all()

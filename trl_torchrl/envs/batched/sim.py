@@ -93,9 +93,15 @@ class Simulator:
         self.accelerations = torch.tensor(cfg.accelerations, device=self.device, dtype=dtype)
         self.target_speeds = torch.tensor(cfg.target_speeds, device=self.device, dtype=dtype)
         self.state = State.empty(batch_size, cfg.max_vehicles, self.device, dtype)
-        self.spawn_overflows = 0  # spawns skipped because a scene had no free slot
+        # spawns skipped because a scene had no free slot; a tensor on the state's device, so counting costs no sync
+        self._spawn_overflows = torch.zeros((), dtype=torch.long, device=self.device)
         # threads of the numba kernel; None: torch.get_num_threads(), as the torch ops around it use
         self.kernel_threads: int | None = None
+
+    @property
+    def spawn_overflows(self) -> int:
+        """Spawns skipped so far because a scene's `max_vehicles` slots were all taken (highway-env has no limit)."""
+        return int(self._spawn_overflows)
 
     # -- spawning ---------------------------------------------------------------------------------------------------
     def spawn(self, st: State, attempt: torch.Tensor | int, longitudinal: float, position_deviation: float = 1.0,
@@ -121,7 +127,7 @@ class Simulator:
         free = ~st.alive
         free[:, 0] = False  # slot 0 is the ego's
         has_free = free.any(1)
-        self.spawn_overflows += int((ok & ~has_free).sum())
+        self._spawn_overflows += (ok & ~has_free).sum()
         ok = ok & has_free
         slot = free.to(torch.int8).argmax(1)
         b = ok.nonzero(as_tuple=True)[0]

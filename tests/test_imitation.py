@@ -91,3 +91,36 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
         with pytest.raises(SystemExit) as err:
             imitation.main()
         assert err.value.code == 2
+
+
+def test_label_fit_trees_learn_a_function_of_the_observation_and_drive(monkeypatch, tmp_path):
+    """`label_fit.py`: the trees fit labels that a coordinate decides, score them on the held-out round, and drive
+    the evaluation scenes with actions the env takes; without LightGBM, one line names the extra."""
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    import label_fit
+
+    g = torch.Generator().manual_seed(0)
+    obs = torch.rand(300, 15, 6, generator=g)
+    label = (obs[:, 0, 1] > 0.5).long() * 2  # brake or accelerate, decided by one coordinate
+    torch.save({"observation": obs, "label": label, "round": torch.arange(300) % 3}, tmp_path / "states.pt")
+    argv = ["label_fit.py", "--states", str(tmp_path / "states.pt"), "--task", "left", "--holdout", "2",
+            "--rounds", "5,20", "--leaves", "7", "--eval-episodes", "4", "--out", str(tmp_path / "out")]
+    monkeypatch.setattr(sys, "argv", argv)
+    try:
+        import lightgbm  # noqa: F401
+    except (ImportError, OSError):
+        with pytest.raises(SystemExit, match=r"pip install -e '\.\[bench\]'"):
+            label_fit.main()
+        return
+    label_fit.main()
+    row = json.loads((tmp_path / "out" / "left.json").read_text())
+    assert row["states_total"] == 300 and row["holdout_states"] == 100
+    assert [a["boosting_rounds"] for a in row["accuracy"]] == [5, 20]
+    assert row["accuracy"][-1]["holdout_accuracy"] > 0.95
+    assert 0 <= row["eval_success"] <= 1 and row["eval_success"] + row["eval_collision"] + row["eval_timeout"] == 1
+    with pytest.raises(SystemExit, match="exists: pass --overwrite"):  # nothing written is overwritten
+        label_fit.main()
+    monkeypatch.setattr(sys, "argv", [*argv[:5], "--holdout", "7", *argv[7:], "--overwrite"])
+    with pytest.raises(SystemExit) as err:
+        label_fit.main()
+    assert err.value.code == 2

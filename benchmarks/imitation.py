@@ -49,6 +49,7 @@ from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import make_greedy_policy, make_qnet, net_config
 from trl_torchrl.transfer import env_specs, load_expert
 
+
 def gather(env, student, planner_drives: bool, wait: int, m: int, observed: bool = False, targets: str = "known",
            draws: int = 1) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """One episode per scene of `env`: every live state's observation and the fair planner's action there, with
@@ -129,17 +130,20 @@ def evaluate(env, student, episodes: int) -> dict[str, float]:
 
 def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) -> None:
     """`--refit`: the fresh student fitted on every state a DAgger run gathered (`--holdout R`: but round R's, on
-    which it is then scored: scenes it never saw, in the states a student visits), and evaluated."""
+    which it is then scored: scenes it never saw, in the states a student visits; `--fit-rounds N`: only rounds
+    0 to N-1's), and evaluated."""
     data = torch.load(args.refit)
-    keep = torch.ones(len(data["label"]), dtype=torch.bool) if args.holdout is None else data["round"] != args.holdout
-    if keep.all() and args.holdout is not None:
+    held = data["round"] == (-1 if args.holdout is None else args.holdout)  # rounds count from 0
+    if args.holdout is not None and not held.any():
         raise SystemExit(f"{args.refit} has no round {args.holdout}: its rounds are 0-{int(data['round'].max())}")
+    keep = ~held if args.fit_rounds is None else ~held & (data["round"] < args.fit_rounds)
     t0 = time.perf_counter()
     fitted = fit(qnet, data["observation"][keep], data["label"][keep], args.epochs, args.batch, args.lr, generator)
-    held = {} if keep.all() else {"holdout_states": int((~keep).sum()),
-                                  "holdout_accuracy": accuracy(qnet, data["observation"][~keep], data["label"][~keep])}
+    scored = {} if not held.any() else {
+        "holdout_states": int(held.sum()),
+        "holdout_accuracy": accuracy(qnet, data["observation"][held], data["label"][held])}
     row = {"refit": str(args.refit), "set": args.set, "states_total": int(keep.sum()), "train_accuracy": fitted,
-           **held, **evaluate(eval_env, student, args.eval_episodes), "fit_s": round(time.perf_counter() - t0, 1)}
+           **scored, **evaluate(eval_env, student, args.eval_episodes), "fit_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(row), flush=True)
     out.write_text(json.dumps({"task": args.task, "args": vars(args), **row}, indent=1) + "\n")
 
@@ -204,6 +208,8 @@ def main() -> None:
                         help="no rounds: fit a fresh student on the states a run saved (--states), then evaluate it")
     parser.add_argument("--holdout", type=int, default=None, metavar="R",
                         help="with --refit: leave round R's states out of the fit and score the fit on them")
+    parser.add_argument("--fit-rounds", type=int, default=None, metavar="N",
+                        help="with --refit: fit on the states of rounds 0 to N-1 only (but the --holdout round)")
     parser.add_argument("--score", nargs="*", default=[], metavar="CHECKPOINT",
                         help="with --refit STATES: instead of fitting, how often each network's greedy action is the "
                              "planner's on those states")
@@ -213,8 +219,11 @@ def main() -> None:
                         help="config overrides for the student's network, e.g. algo.embed=128")
     add_overwrite(parser)
     args = parser.parse_args()
-    if (args.holdout is not None and not args.refit) or (args.repeat and (args.refit or args.score)):
-        parser.error("--holdout goes with --refit STATES, and --repeat with neither --refit nor --score")
+    if ((args.holdout is not None or args.fit_rounds is not None) and not args.refit) or (
+            args.repeat and (args.refit or args.score)):
+        parser.error("--holdout and --fit-rounds go with --refit STATES, and --repeat with neither --refit nor --score")
+    if args.fit_rounds is not None and args.fit_rounds < 1:
+        parser.error(f"--fit-rounds {args.fit_rounds}: fit on at least one round")
     if args.refit and not Path(args.refit).is_file():
         parser.error(f"--refit {args.refit}: no such file: give the states a run saved with --states")
     out = Path(args.out) / f"{args.task}{'_repeat' if args.repeat else ''}.json"

@@ -3,18 +3,20 @@
     python benchmarks/label_fit.py --states runs/imitation/left_observed_states.pt --task left --holdout 4 \
         --out results/ceiling/imitation/label_fit
 
-`benchmarks/imitation.py` teaches the recipe's network the fair planner's actions (DAgger); the network reproduces
-about 0.87 of them on states it has not trained on, where about 0.95 repeat under a fresh draw of the planner's
-futures (`--repeat`). Here gradient-boosted trees (LightGBM, multiclass, on the flattened observation: every row's
-presence, position, velocity and the clock, as the network reads them) are fitted to the same states and labels
-(all of a DAgger run's rounds but `--holdout`), scored on the held-out round's states, and then drive the fixed
-batched evaluation scenes greedily, as `imitation.py --refit` does with a fresh network. Trees split on single
-coordinates at any resolution, so where they fit the held-out labels much better than the network, the
-observation carries the choice and the network is what misses it.
+`benchmarks/imitation.py` teaches the recipe's network the fair planner's actions (DAgger); on states it has not
+trained on, the network reproduces fewer of them than repeat under a fresh draw of the planner's futures
+(`--repeat`; figures in results/ceiling/README.md). Here gradient-boosted trees (LightGBM, multiclass, on the
+flattened observation: every row's presence, position, velocity and the clock, as the network reads them) are
+fitted to the same states and labels (all of a DAgger run's rounds but `--holdout`), scored on the held-out round's
+states, and then drive the fixed batched evaluation scenes greedily, as `imitation.py --refit` does with a fresh
+network. Trees split on single coordinates at any resolution, so where they fit the held-out labels much better
+than the network, the observation carries the choice and the network is what misses it.
 
-Writes <out>/<task>.json: the states, the held-out round, per number of boosting rounds the training and held-out
-accuracy, and the last model's driving (success, collisions, time-outs). Needs LightGBM (`pip install -e
-'.[bench]'`).
+`--param KEY=VALUE` sets LightGBM's parameters (leaves, leaf size, regularisation, bagging). Writes
+<out>/<task>.json: the states fitted and held out, the parameters, per number of boosting rounds the training and
+held-out accuracy, and the last model's driving (success, collisions, time-outs). Needs LightGBM (`pip install -e
+'.[bench]'`). `--summary` (no fit) gathers every fit under `--out`, the networks' of `imitation.py --refit --holdout
+--out <out>/<arm>` too, into summary.md and fit.png: held-out accuracy against states fitted, per model.
 """
 
 from __future__ import annotations
@@ -34,6 +36,21 @@ from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.evaluation import EVAL_SEED
 
+PARAMS = {"num_leaves": 63, "learning_rate": 0.05, "min_data_in_leaf": 20}
+
+
+def lightgbm_param(text: str) -> tuple[str, float | int | str]:
+    """argparse type of --param: KEY=VALUE, the value a number where it reads as one."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"{text!r}: give KEY=VALUE, e.g. num_leaves=15")
+    for kind in (int, float):
+        try:
+            return key, kind(value)
+        except ValueError:
+            pass
+    return key, value
+
 
 class TreePolicy(torch.nn.Module):
     """The booster's most probable action for each observation, as a TorchRL policy reads it."""
@@ -48,18 +65,89 @@ class TreePolicy(torch.nn.Module):
         return torch.as_tensor(action, dtype=torch.long).reshape(observation.shape[:-2])
 
 
+def fits(root: Path) -> list[dict]:
+    """Every fit under `root` (<arm>/<task>.json: a network's from `imitation.py --refit --holdout`, trees' from
+    this script), as rows: the arm, what it is, the states fitted, the held-out accuracy, the driving."""
+    rows = []
+    for path in sorted(root.glob("*/*.json")):
+        d = json.loads(path.read_text())
+        if "accuracy" in d:  # trees: the last boosting round's model is the one that drove
+            model, held = f"trees {d['params']}", d["accuracy"][-1]["holdout_accuracy"]
+        elif "holdout_accuracy" in d:
+            model = f"network {' '.join(d['set']) or '(default)'}, {d['args']['epochs']} epochs"
+            held = d["holdout_accuracy"]
+        else:
+            continue
+        rows.append({"arm": path.parent.name, "task": d["task"], "model": model, "states": d["states_total"],
+                     "holdout_accuracy": held, "success": d["eval_success"], "collision": d["eval_collision"]})
+    return rows
+
+
+def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
+    """`--summary`: summary.md (a row per arm, held-out accuracy and driving per task) and fit.png (held-out
+    accuracy against states fitted, with the share of the planner's labels that repeat, `imitation.py --repeat`)."""
+    from matplotlib.figure import Figure
+
+    refuse_overwrite([root / "summary.md", root / "fit.png"], overwrite)
+    rows = fits(root)
+    if not rows:
+        raise SystemExit(f"error: no fits under {root}: run imitation.py --refit --holdout or label_fit.py --out there")
+    tasks = [t for t in TASKS if any(r["task"] == t for r in rows)]
+    ceiling = {t: json.loads((repeat / f"{t}_repeat.json").read_text())["agreement"] for t in tasks
+               if (repeat / f"{t}_repeat.json").is_file()}
+    cell = {(r["arm"], r["task"]): r for r in rows}
+    head = " | ".join(f"{t}: states fitted, held out, success / collisions" for t in tasks)
+    lines = [f"| arm | model | {head} |",
+             "|---|---|" + "---|" * len(tasks)]
+    for arm in dict.fromkeys(r["arm"] for r in rows):
+        model = next(r["model"] for r in rows if r["arm"] == arm)
+        lines.append(f"| {arm} | {model} | " + " | ".join(
+            f"{c['states']}, **{c['holdout_accuracy']:.3f}**, {c['success']:.3f} / {c['collision']:.3f}"
+            if (c := cell.get((arm, t))) else "" for t in tasks) + " |")
+    lines.append("")
+    lines.append("Labels that repeat under a second draw of the planner's futures (`--repeat`): " + ", ".join(
+        f"{t} {a:.3f}" for t, a in ceiling.items()))
+    (root / "summary.md").write_text("\n".join(lines) + "\n")
+    fig = Figure(figsize=(5 * len(tasks), 4), layout="constrained")
+    for ax, task in zip(fig.subplots(1, len(tasks), squeeze=False)[0], tasks):
+        curve = sorted((r for r in rows if r["task"] == task and r["model"].startswith("network (default)")),
+                       key=lambda r: r["states"])
+        ax.plot([r["states"] for r in curve], [r["holdout_accuracy"] for r in curve], "o-", color="k",
+                label="network (default), first rounds")
+        for r in rows:
+            if r["task"] == task and not r["model"].startswith("network (default)"):
+                ax.plot(r["states"], r["holdout_accuracy"], "s" if r["model"].startswith("trees") else "^")
+                ax.annotate(r["arm"], (r["states"], r["holdout_accuracy"]), fontsize=7, xytext=(4, -3),
+                            textcoords="offset points")
+        if task in ceiling:
+            ax.axhline(ceiling[task], ls="--", color="gray", label="labels that repeat")
+        ax.set(xscale="log", xlabel="states fitted", ylabel="held-out accuracy", title=task)
+        ax.legend(fontsize=7, loc="lower right")
+    fig.savefig(root / "fit.png", dpi=120)
+    print("\n".join(lines))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--states", required=True, help="the states and labels imitation.py saved (--states)")
+    parser.add_argument("--summary", action="store_true",
+                        help="no fit: summary.md and fit.png of every fit under --out")
+    parser.add_argument("--repeat", default="results/ceiling/imitation/repeat/observed",
+                        help="with --summary: where imitation.py --repeat wrote <task>_repeat.json")
+    parser.add_argument("--states", help="the states and labels imitation.py saved (--states)")
     parser.add_argument("--task", default="left", choices=list(TASKS), help="the task the states were gathered on")
-    parser.add_argument("--holdout", type=int, required=True, metavar="R", help="the round scored, left out of the fit")
+    parser.add_argument("--holdout", type=int, metavar="R", help="the round scored, left out of the fit")
     parser.add_argument("--rounds", default="100,300,1000", help="boosting rounds at which accuracy is read")
-    parser.add_argument("--leaves", type=int, default=63, help="LightGBM num_leaves")
-    parser.add_argument("--learning-rate", type=float, default=0.05)
+    parser.add_argument("--param", nargs="*", default=[], metavar="KEY=VALUE", type=lightgbm_param,
+                        help=f"LightGBM parameters over these: {PARAMS}, e.g. num_leaves=15 min_data_in_leaf=200")
     parser.add_argument("--eval-episodes", type=int, default=300)
     parser.add_argument("--out", default="results/ceiling/imitation/label_fit")
     add_overwrite(parser)
     args = parser.parse_args()
+    if args.summary:
+        summarize_fits(Path(args.out), Path(args.repeat), args.overwrite)
+        return
+    if args.states is None or args.holdout is None:
+        parser.error("give --states and --holdout (or --summary)")
     if not Path(args.states).is_file():
         parser.error(f"--states {args.states}: no such file: save one with imitation.py --states")
     checkpoints = sorted({int(r) for r in args.rounds.split(",")})
@@ -78,9 +166,9 @@ def main() -> None:
     y = data["label"].numpy()
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    booster = lgb.train({"objective": "multiclass", "num_class": 3, "num_leaves": args.leaves,
-                         "learning_rate": args.learning_rate, "num_threads": 1, "seed": 0, "deterministic": True,
-                         "verbose": -1}, lgb.Dataset(x[~held.numpy()], y[~held.numpy()]), checkpoints[-1])
+    params = {**PARAMS, **dict(args.param)}
+    booster = lgb.train({"objective": "multiclass", "num_class": 3, "num_threads": 1, "seed": 0, "deterministic": True,
+                         "verbose": -1, **params}, lgb.Dataset(x[~held.numpy()], y[~held.numpy()]), checkpoints[-1])
     fit_s = time.perf_counter() - t0
     accuracy = []
     for k in checkpoints:
@@ -97,8 +185,9 @@ def main() -> None:
     policy = TensorDictModule(TreePolicy(booster), in_keys=["observation"], out_keys=["action"])
     driving = evaluate(env, policy, args.eval_episodes)
     env.close()
-    row = {"task": args.task, "states": str(args.states), "states_total": len(y), "holdout_round": args.holdout,
-           "holdout_states": int(held.sum()), "leaves": args.leaves, "learning_rate": args.learning_rate,
+    row = {"task": args.task, "states": str(args.states), "states_total": int((~held).sum()),
+           "holdout_round": args.holdout,
+           "holdout_states": int(held.sum()), "params": params,
            "accuracy": accuracy, **driving, "fit_s": round(fit_s, 1)}
     print(json.dumps({k: v for k, v in row.items() if k != "accuracy"}), flush=True)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -74,19 +74,22 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
     obs, label = torch.rand(60, 15, 6, generator=g), torch.randint(0, 3, (60,), generator=g)
     rounds = torch.arange(60) % 3
     torch.save({"observation": obs, "label": label, "round": rounds}, tmp_path / "states.pt")
-    args = argparse.Namespace(refit=str(tmp_path / "states.pt"), holdout=2, epochs=2, batch=16, lr=1e-3, set=[],
-                              eval_episodes=4, task="left")
+    args = argparse.Namespace(refit=str(tmp_path / "states.pt"), holdout=2, fit_rounds=None, epochs=2, batch=16,
+                              lr=1e-3, set=[], eval_episodes=4, task="left")
     imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "left.json")
     row = json.loads((tmp_path / "left.json").read_text())
     assert row["states_total"] == 40 and row["holdout_states"] == 20  # round 2 left out of the fit
     assert row["train_accuracy"] == imitation.accuracy(qnet, obs[rounds != 2], label[rounds != 2])
     assert row["holdout_accuracy"] == imitation.accuracy(qnet, obs[rounds == 2], label[rounds == 2])
-    args.holdout = 3
+    args.fit_rounds = 1  # round 0 only: a point of the learning curve over the data
+    imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "first.json")
+    assert json.loads((tmp_path / "first.json").read_text())["states_total"] == 20
+    args.holdout, args.fit_rounds = 3, None
     with pytest.raises(SystemExit, match="has no round 3: its rounds are 0-2"):
         imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "again.json")
     env.close()
     # misuse is a one-line error before anything is built
-    for argv in (["--holdout", "1"], ["--repeat", "--refit", "x.pt"]):
+    for argv in (["--holdout", "1"], ["--fit-rounds", "2"], ["--repeat", "--refit", "x.pt"]):
         monkeypatch.setattr(sys, "argv", ["imitation.py", *argv, "--out", str(tmp_path)])
         with pytest.raises(SystemExit) as err:
             imitation.main()
@@ -104,7 +107,7 @@ def test_label_fit_trees_learn_a_function_of_the_observation_and_drive(monkeypat
     label = (obs[:, 0, 1] > 0.5).long() * 2  # brake or accelerate, decided by one coordinate
     torch.save({"observation": obs, "label": label, "round": torch.arange(300) % 3}, tmp_path / "states.pt")
     argv = ["label_fit.py", "--states", str(tmp_path / "states.pt"), "--task", "left", "--holdout", "2",
-            "--rounds", "5,20", "--leaves", "7", "--eval-episodes", "4", "--out", str(tmp_path / "out")]
+            "--rounds", "5,20", "--param", "num_leaves=7", "--eval-episodes", "4", "--out", str(tmp_path / "out")]
     monkeypatch.setattr(sys, "argv", argv)
     try:
         import lightgbm  # noqa: F401
@@ -114,12 +117,16 @@ def test_label_fit_trees_learn_a_function_of_the_observation_and_drive(monkeypat
         return
     label_fit.main()
     row = json.loads((tmp_path / "out" / "left.json").read_text())
-    assert row["states_total"] == 300 and row["holdout_states"] == 100
+    assert row["states_total"] == 200 and row["holdout_states"] == 100  # round 2 left out of the fit
     assert [a["boosting_rounds"] for a in row["accuracy"]] == [5, 20]
     assert row["accuracy"][-1]["holdout_accuracy"] > 0.95
     assert 0 <= row["eval_success"] <= 1 and row["eval_success"] + row["eval_collision"] + row["eval_timeout"] == 1
     with pytest.raises(SystemExit, match="exists: pass --overwrite"):  # nothing written is overwritten
         label_fit.main()
+    monkeypatch.setattr(sys, "argv", ["label_fit.py", "--summary", "--out", str(tmp_path)])
+    label_fit.main()  # the one fit under tmp_path (out/left.json), as a row of summary.md, and fit.png
+    assert "| out | trees {'num_leaves': 7" in (tmp_path / "summary.md").read_text()
+    assert (tmp_path / "fit.png").stat().st_size > 0
     monkeypatch.setattr(sys, "argv", [*argv[:5], "--holdout", "7", *argv[7:], "--overwrite"])
     with pytest.raises(SystemExit) as err:
         label_fit.main()

@@ -116,13 +116,12 @@ def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
                 label="network (default), first rounds")
         for r in rows:
             if r["task"] == task and not r["model"].startswith("network (default)"):
-                ax.plot(r["states"], r["holdout_accuracy"], "s" if r["model"].startswith("trees") else "^")
-                ax.annotate(r["arm"], (r["states"], r["holdout_accuracy"]), fontsize=7, xytext=(4, -3),
-                            textcoords="offset points")
+                ax.plot(r["states"], r["holdout_accuracy"], "s" if r["model"].startswith("trees") else "^",
+                        label=r["arm"])
         if task in ceiling:
             ax.axhline(ceiling[task], ls="--", color="gray", label="labels that repeat")
         ax.set(xscale="log", xlabel="states fitted", ylabel="held-out accuracy", title=task)
-        ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))  # one legend, right of the panels
     fig.savefig(root / "fit.png", dpi=120)
     print("\n".join(lines))
 

@@ -137,6 +137,8 @@ def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) 
     if args.holdout is not None and not held.any():
         raise SystemExit(f"{args.refit} has no round {args.holdout}: its rounds are 0-{int(data['round'].max())}")
     keep = ~held if args.fit_rounds is None else ~held & (data["round"] < args.fit_rounds)
+    if not keep.any():
+        raise SystemExit(f"error: no states left to fit in {args.refit}: hold out another round, or raise --fit-rounds")
     t0 = time.perf_counter()
     fitted = fit(qnet, data["observation"][keep], data["label"][keep], args.epochs, args.batch, args.lr, generator)
     scored = {} if not held.any() else {

@@ -84,6 +84,9 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
     args.fit_rounds = 1  # round 0 only: a point of the learning curve over the data
     imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "first.json")
     assert json.loads((tmp_path / "first.json").read_text())["states_total"] == 20
+    args.holdout, args.fit_rounds = 0, 1  # round 0 held out, and only round 0 to fit: nothing left
+    with pytest.raises(SystemExit, match="no states left to fit"):
+        imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "none.json")
     args.holdout, args.fit_rounds = 3, None
     with pytest.raises(SystemExit, match="has no round 3: its rounds are 0-2"):
         imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "again.json")

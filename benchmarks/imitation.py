@@ -21,7 +21,8 @@ student's success on the round's training scenes, the student's training accurac
 collisions, time-outs); and <out>/<task>_student.pt, the last round's student as a trl-torchrl checkpoint (the
 composed config, the env specs, `qnet`), which `python -m trl_torchrl.evaluate --checkpoint` plays in highway-env.
 `--states` (a path) also saves every gathered observation with its label and round (`torch.save`; large: keep it
-out of results/), to refit other networks on the same states. `--repeat` (no student) writes
+out of results/), to refit other networks on the same states (`--refit STATES`, with `--holdout R`, `--fit-rounds N`,
+`--members K`: below). `--repeat` (no student) writes
 <out>/<task>_repeat.json: how often the planner's label at a state is the same under a second, independent draw of
 its futures, which bounds the share of its labels that any function of the state can fit.
 """
@@ -39,6 +40,7 @@ from _common import add_overwrite, compose_config, one_line_errors, refuse_overw
 from omegaconf import OmegaConf
 from oracle import ACCELERATE, best_actions, plans
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from trl_torchrl import checkpoint
@@ -128,10 +130,23 @@ def evaluate(env, student, episodes: int) -> dict[str, float]:
             "eval_return": summary["return"]}
 
 
-def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) -> None:
-    """`--refit`: the fresh student fitted on every state a DAgger run gathered (`--holdout R`: but round R's, on
+class MeanProbabilities(torch.nn.Module):
+    """An ensemble's `action_value`: its members' softmax over `action_value`, averaged (the argmax is the vote)."""
+
+    def __init__(self, members: list) -> None:
+        super().__init__()
+        self.members = torch.nn.ModuleList(members)
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        td = TensorDict(observation=observation, batch_size=observation.shape[:-2])
+        return torch.stack([m(td.copy())["action_value"].softmax(-1) for m in self.members]).mean(0)
+
+
+def refit(args, qnets: list, eval_env, generator: torch.Generator, out: Path) -> None:
+    """`--refit`: a fresh student fitted on every state a DAgger run gathered (`--holdout R`: but round R's, on
     which it is then scored: scenes it never saw, in the states a student visits; `--fit-rounds N`: only rounds
-    0 to N-1's), and evaluated."""
+    0 to N-1's), and evaluated. More than one of `qnets` (`--members K`): each is fitted and scored, and their
+    ensemble (mean probabilities) is scored and evaluated as the student."""
     data = torch.load(args.refit)
     held = data["round"] == (-1 if args.holdout is None else args.holdout)  # rounds count from 0
     if args.holdout is not None and not held.any():
@@ -140,12 +155,21 @@ def refit(args, qnet, student, eval_env, generator: torch.Generator, out: Path) 
     if not keep.any():
         raise SystemExit(f"error: no states left to fit in {args.refit}: hold out another round, or raise --fit-rounds")
     t0 = time.perf_counter()
-    fitted = fit(qnet, data["observation"][keep], data["label"][keep], args.epochs, args.batch, args.lr, generator)
+    fitted = [fit(q, data["observation"][keep], data["label"][keep], args.epochs, args.batch, args.lr, generator)
+              for q in qnets]
+    each, qnet, train = {}, qnets[0], fitted[0]
+    if len(qnets) > 1:
+        each = {"member_train_accuracy": fitted, "member_holdout_accuracy":
+                [accuracy(q, data["observation"][held], data["label"][held]) for q in qnets] if held.any() else []}
+        qnet = TensorDictModule(MeanProbabilities(qnets), in_keys=["observation"], out_keys=["action_value"])
+        train = accuracy(qnet, data["observation"][keep], data["label"][keep])
+    student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
     scored = {} if not held.any() else {
         "holdout_states": int(held.sum()),
         "holdout_accuracy": accuracy(qnet, data["observation"][held], data["label"][held])}
-    row = {"refit": str(args.refit), "set": args.set, "states_total": int(keep.sum()), "train_accuracy": fitted,
-           **scored, **evaluate(eval_env, student, args.eval_episodes), "fit_s": round(time.perf_counter() - t0, 1)}
+    row = {"refit": str(args.refit), "set": args.set, "states_total": int(keep.sum()), "train_accuracy": train,
+           **scored, **each, **evaluate(eval_env, student, args.eval_episodes),
+           "fit_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(row), flush=True)
     out.write_text(json.dumps({"task": args.task, "args": vars(args), **row}, indent=1) + "\n")
 
@@ -212,6 +236,8 @@ def main() -> None:
                         help="with --refit: leave round R's states out of the fit and score the fit on them")
     parser.add_argument("--fit-rounds", type=int, default=None, metavar="N",
                         help="with --refit: fit on the states of rounds 0 to N-1 only (but the --holdout round)")
+    parser.add_argument("--members", type=int, default=1, metavar="K",
+                        help="with --refit: fit K students from different initialisations, and score their ensemble")
     parser.add_argument("--score", nargs="*", default=[], metavar="CHECKPOINT",
                         help="with --refit STATES: instead of fitting, how often each network's greedy action is the "
                              "planner's on those states")
@@ -224,6 +250,10 @@ def main() -> None:
     if ((args.holdout is not None or args.fit_rounds is not None) and not args.refit) or (
             args.repeat and (args.refit or args.score)):
         parser.error("--holdout and --fit-rounds go with --refit STATES, and --repeat with neither --refit nor --score")
+    if args.members > 1 and not args.refit:
+        parser.error("--members goes with --refit STATES")
+    if args.members < 1:
+        parser.error(f"--members {args.members}: fit at least one student")
     if args.fit_rounds is not None and args.fit_rounds < 1:
         parser.error(f"--fit-rounds {args.fit_rounds}: fit on at least one round")
     if args.refit and not Path(args.refit).is_file():
@@ -246,13 +276,17 @@ def main() -> None:
     a = cfg.algo
     qnet = make_qnet(obs_shape=obs_shape, n_actions=int(eval_env.action_spec.space.n), **net_config(a))
     student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
+    members = [qnet]  # --members: more students, each initialised from its own seed
+    for k in range(1, args.members):
+        torch.manual_seed(k)
+        members.append(make_qnet(obs_shape=obs_shape, n_actions=int(eval_env.action_spec.space.n), **net_config(a)))
     generator = torch.Generator().manual_seed(0)
     if args.refit and args.score:
         with one_line_errors():
             score(args, eval_env, cfg.env.action, out)
         return
     if args.refit:
-        refit(args, qnet, student, eval_env, generator, out)
+        refit(args, members, eval_env, generator, out)
         return
     observations, labels, rounds = [], [], []
     for r in range(args.rounds):

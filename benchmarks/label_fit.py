@@ -74,7 +74,9 @@ def fits(root: Path) -> list[dict]:
         if "accuracy" in d:  # trees: the last boosting round's model is the one that drove
             model, held = f"trees {d['params']}", d["accuracy"][-1]["holdout_accuracy"]
         elif "holdout_accuracy" in d:
+            k = d["args"].get("members", 1)
             model = f"network {' '.join(d['set']) or '(default)'}, {d['args']['epochs']} epochs"
+            model += f", ensemble of {k}" if k > 1 else ""
             held = d["holdout_accuracy"]
         else:
             continue
@@ -110,12 +112,12 @@ def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
     (root / "summary.md").write_text("\n".join(lines) + "\n")
     fig = Figure(figsize=(5 * len(tasks), 4), layout="constrained")
     for ax, task in zip(fig.subplots(1, len(tasks), squeeze=False)[0], tasks):
-        curve = sorted((r for r in rows if r["task"] == task and r["model"].startswith("network (default)")),
-                       key=lambda r: r["states"])
+        on_curve = [r for r in rows if r["model"].startswith("network (default)") and "ensemble" not in r["model"]]
+        curve = sorted((r for r in on_curve if r["task"] == task), key=lambda r: r["states"])
         ax.plot([r["states"] for r in curve], [r["holdout_accuracy"] for r in curve], "o-", color="k",
                 label="network (default), first rounds")
         for r in rows:
-            if r["task"] == task and not r["model"].startswith("network (default)"):
+            if r["task"] == task and r not in on_curve:
                 ax.plot(r["states"], r["holdout_accuracy"], "s" if r["model"].startswith("trees") else "^",
                         label=r["arm"])
         if task in ceiling:

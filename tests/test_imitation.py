@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -64,35 +65,44 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
 
     from trl_torchrl.envs import make_env
     from trl_torchrl.evaluation import EVAL_SEED
-    from trl_torchrl.modules import make_greedy_policy, make_qnet
+    from trl_torchrl.modules import make_qnet
 
     torch.set_num_threads(1)
     env = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=4, time_feature=True)
     qnet = make_qnet("dueling", (15, 6), 3, [16], "attention", 16, 2)
-    student = make_greedy_policy(qnet, env.action_spec_unbatched)
     g = torch.Generator().manual_seed(0)
     obs, label = torch.rand(60, 15, 6, generator=g), torch.randint(0, 3, (60,), generator=g)
     rounds = torch.arange(60) % 3
     torch.save({"observation": obs, "label": label, "round": rounds}, tmp_path / "states.pt")
     args = argparse.Namespace(refit=str(tmp_path / "states.pt"), holdout=2, fit_rounds=None, epochs=2, batch=16,
                               lr=1e-3, set=[], eval_episodes=4, task="left")
-    imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "left.json")
+    imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "left.json")
     row = json.loads((tmp_path / "left.json").read_text())
     assert row["states_total"] == 40 and row["holdout_states"] == 20  # round 2 left out of the fit
     assert row["train_accuracy"] == imitation.accuracy(qnet, obs[rounds != 2], label[rounds != 2])
     assert row["holdout_accuracy"] == imitation.accuracy(qnet, obs[rounds == 2], label[rounds == 2])
     args.fit_rounds = 1  # round 0 only: a point of the learning curve over the data
-    imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "first.json")
+    imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "first.json")
     assert json.loads((tmp_path / "first.json").read_text())["states_total"] == 20
     args.holdout, args.fit_rounds = 0, 1  # round 0 held out, and only round 0 to fit: nothing left
     with pytest.raises(SystemExit, match="no states left to fit"):
-        imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "none.json")
-    args.holdout, args.fit_rounds = 3, None
+        imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "none.json")
+    args.holdout, args.fit_rounds = 2, None  # --members 2: each student scored, and their ensemble in its place
+    other = make_qnet("dueling", (15, 6), 3, [16], "attention", 16, 2)
+    imitation.refit(args, [qnet, other], env, torch.Generator().manual_seed(0), tmp_path / "two.json")
+    row = json.loads((tmp_path / "two.json").read_text())
+    held = rounds == 2
+    assert row["member_holdout_accuracy"] == [imitation.accuracy(q, obs[held], label[held]) for q in (qnet, other)]
+    with torch.no_grad():
+        vote = sum(q(TensorDict(observation=obs[held], batch_size=[20]))["action_value"].softmax(-1)
+                   for q in (qnet, other)).argmax(-1)
+    assert row["holdout_accuracy"] == float((vote == label[held]).float().mean())
+    args.holdout = 3
     with pytest.raises(SystemExit, match="has no round 3: its rounds are 0-2"):
-        imitation.refit(args, qnet, student, env, torch.Generator().manual_seed(0), tmp_path / "again.json")
+        imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "again.json")
     env.close()
     # misuse is a one-line error before anything is built
-    for argv in (["--holdout", "1"], ["--fit-rounds", "2"], ["--repeat", "--refit", "x.pt"]):
+    for argv in (["--holdout", "1"], ["--fit-rounds", "2"], ["--members", "2"], ["--repeat", "--refit", "x.pt"]):
         monkeypatch.setattr(sys, "argv", ["imitation.py", *argv, "--out", str(tmp_path)])
         with pytest.raises(SystemExit) as err:
             imitation.main()

@@ -275,6 +275,7 @@ def write_report(report: dict, out: Path) -> None:
     """<out> (JSON), and beside it, when there are distribution cells, a table (.csv) and a plot of the differences
     with their 95% intervals (_differences.png)."""
     _, table, plot = report_files(out, True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(report, indent=2))
     cells = report["distribution"]
     if not cells:

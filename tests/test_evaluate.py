@@ -3,12 +3,14 @@ command's checks before its first cell."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import torch
 from conftest import REPO
 
-from trl_torchrl.envs import make_env
 from trl_torchrl.apps.evaluate import plot_matrix
+from trl_torchrl.envs import make_env
 from trl_torchrl.evaluation import episode_metrics, run_episodes
 
 KEYS = ["return", "length", "distance", "speed", "crashed", "arrived", "success"]
@@ -95,6 +97,20 @@ def test_fidelity_benchmark_cells_are_episode_records(monkeypatch):
         assert list(cell) == list(fidelity.METRICS) and all(len(v) == n for v in cell.values())
         assert ((1 <= cell["length"]) & (cell["length"] <= 15)).all()
         assert set(cell["crashed"]) <= {0.0, 1.0} and (cell["speed"] > 0).all()
+
+
+def test_fidelity_report_goes_into_a_new_directory(monkeypatch, tmp_path):
+    """--out in a directory that does not exist yet: made, not a traceback after the episodes."""
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    import fidelity
+
+    out = tmp_path / "new" / "report.json"
+    monkeypatch.setattr("sys.argv", ["fidelity.py", "--tasks", "right", "--policies", "brake", "--scenes", "0",
+                                     "--highway-episodes", "1", "--batched-episodes", "4", "--out", str(out)])
+    fidelity.main()
+    cell = json.loads(out.read_text())["distribution"]["right/brake"]
+    assert cell["batched_spawns_skipped"] == 0 and cell["arrived"]["batched"] == 0.0  # braking never arrives
+    assert out.with_suffix(".csv").is_file() and out.with_name("report_differences.png").is_file()
 
 
 def test_split_episodes_play_the_same_scenes_as_one_env():

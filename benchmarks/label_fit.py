@@ -52,6 +52,17 @@ def lightgbm_param(text: str) -> tuple[str, float | int | str]:
     return key, value
 
 
+def boosting_rounds(text: str) -> list[int]:
+    """argparse type of --rounds: comma-separated positive counts, sorted."""
+    try:
+        rounds = sorted({int(r) for r in text.split(",")})
+    except ValueError:
+        rounds = []
+    if not rounds or rounds[0] < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give positive counts, e.g. 100,300,1000")
+    return rounds
+
+
 class TreePolicy(torch.nn.Module):
     """The booster's most probable action for each observation, as a TorchRL policy reads it."""
 
@@ -111,8 +122,8 @@ def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
         f"{t} {a:.3f}" for t, a in ceiling.items()))
     (root / "summary.md").write_text("\n".join(lines) + "\n")
     fig = Figure(figsize=(5 * len(tasks), 4), layout="constrained")
+    on_curve = [r for r in rows if r["model"].startswith("network (default)") and "ensemble" not in r["model"]]
     for ax, task in zip(fig.subplots(1, len(tasks), squeeze=False)[0], tasks):
-        on_curve = [r for r in rows if r["model"].startswith("network (default)") and "ensemble" not in r["model"]]
         curve = sorted((r for r in on_curve if r["task"] == task), key=lambda r: r["states"])
         ax.plot([r["states"] for r in curve], [r["holdout_accuracy"] for r in curve], "o-", color="k",
                 label="network (default), first rounds")
@@ -137,7 +148,8 @@ def main() -> None:
     parser.add_argument("--states", help="the states and labels imitation.py saved (--states)")
     parser.add_argument("--task", default="left", choices=list(TASKS), help="the task the states were gathered on")
     parser.add_argument("--holdout", type=int, metavar="R", help="the round scored, left out of the fit")
-    parser.add_argument("--rounds", default="100,300,1000", help="boosting rounds at which accuracy is read")
+    parser.add_argument("--rounds", type=boosting_rounds, default="100,300,1000",
+                        help="boosting rounds at which accuracy is read")
     parser.add_argument("--param", nargs="*", default=[], metavar="KEY=VALUE", type=lightgbm_param,
                         help=f"LightGBM parameters over these: {PARAMS}, e.g. num_leaves=15 min_data_in_leaf=200")
     parser.add_argument("--eval-episodes", type=int, default=300)
@@ -151,7 +163,7 @@ def main() -> None:
         parser.error("give --states and --holdout (or --summary)")
     if not Path(args.states).is_file():
         parser.error(f"--states {args.states}: no such file: save one with imitation.py --states")
-    checkpoints = sorted({int(r) for r in args.rounds.split(",")})
+    checkpoints = args.rounds
     out = Path(args.out) / f"{args.task}.json"
     refuse_overwrite([out], args.overwrite)
     try:
@@ -164,31 +176,30 @@ def main() -> None:
         parser.error(f"--holdout {args.holdout}: {args.states} has rounds 0-{int(data['round'].max())}; hold out one "
                      "of them, not the only one")
     x = data["observation"].reshape(len(data["label"]), -1).numpy()
-    y = data["label"].numpy()
-    torch.set_num_threads(1)
-    t0 = time.perf_counter()
-    params = {**PARAMS, **dict(args.param)}
-    booster = lgb.train({"objective": "multiclass", "num_class": 3, "num_threads": 1, "seed": 0, "deterministic": True,
-                         "verbose": -1, **params}, lgb.Dataset(x[~held.numpy()], y[~held.numpy()]), checkpoints[-1])
-    fit_s = time.perf_counter() - t0
-    accuracy = []
-    for k in checkpoints:
-        train = float(np.mean(booster.predict(x[~held.numpy()], num_iteration=k).argmax(-1) == y[~held.numpy()]))
-        holdout = float(np.mean(booster.predict(x[held.numpy()], num_iteration=k).argmax(-1) == y[held.numpy()]))
-        accuracy.append({"boosting_rounds": k, "train_accuracy": train, "holdout_accuracy": holdout})
-        print(json.dumps(accuracy[-1]), flush=True)
+    y, h = data["label"].numpy(), held.numpy()
     cfg = compose_config(f"task={args.task}", "env.backend=batched")
     env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.eval_episodes,
                    **env_overrides_from(dict(cfg.env)))
     if env.observation_spec["observation"].shape[1:].numel() != x.shape[1]:
         parser.error(f"{args.states} holds observations of {x.shape[1]} numbers, the default env's have "
                      f"{env.observation_spec['observation'].shape[1:].numel()}: gather them with the default env")
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    params = {**PARAMS, **dict(args.param)}
+    booster = lgb.train({"objective": "multiclass", "num_class": 3, "num_threads": 1, "seed": 0, "deterministic": True,
+                         "verbose": -1, **params}, lgb.Dataset(x[~h], y[~h]), checkpoints[-1])
+    fit_s = time.perf_counter() - t0
+    accuracy = []
+    for k in checkpoints:
+        train = float(np.mean(booster.predict(x[~h], num_iteration=k).argmax(-1) == y[~h]))
+        holdout = float(np.mean(booster.predict(x[h], num_iteration=k).argmax(-1) == y[h]))
+        accuracy.append({"boosting_rounds": k, "train_accuracy": train, "holdout_accuracy": holdout})
+        print(json.dumps(accuracy[-1]), flush=True)
     policy = TensorDictModule(TreePolicy(booster), in_keys=["observation"], out_keys=["action"])
     driving = evaluate(env, policy, args.eval_episodes)
     env.close()
-    row = {"task": args.task, "states": str(args.states), "states_total": int((~held).sum()),
-           "holdout_round": args.holdout,
-           "holdout_states": int(held.sum()), "params": params,
+    row = {"task": args.task, "states": str(args.states), "states_total": int((~h).sum()),
+           "holdout_round": args.holdout, "holdout_states": int(h.sum()), "params": params,
            "accuracy": accuracy, **driving, "fit_s": round(fit_s, 1)}
     print(json.dumps({k: v for k, v in row.items() if k != "accuracy"}), flush=True)
     out.parent.mkdir(parents=True, exist_ok=True)

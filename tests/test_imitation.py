@@ -140,7 +140,8 @@ def test_label_fit_trees_learn_a_function_of_the_observation_and_drive(monkeypat
     label_fit.main()  # the one fit under tmp_path (out/left.json), as a row of summary.md, and fit.png
     assert "| out | trees {'num_leaves': 7" in (tmp_path / "summary.md").read_text()
     assert (tmp_path / "fit.png").stat().st_size > 0
-    monkeypatch.setattr(sys, "argv", [*argv[:5], "--holdout", "7", *argv[7:], "--overwrite"])
-    with pytest.raises(SystemExit) as err:
-        label_fit.main()
-    assert err.value.code == 2
+    for bad in (["--holdout", "7"], ["--rounds", "ten"]):  # usage errors (the last of an option counts)
+        monkeypatch.setattr(sys, "argv", [*argv, *bad, "--overwrite"])
+        with pytest.raises(SystemExit) as err:
+            label_fit.main()
+        assert err.value.code == 2

@@ -113,6 +113,13 @@ def accuracy(qnet, observations: torch.Tensor, labels: torch.Tensor) -> float:
     return float((logits.argmax(-1) == labels).float().mean())
 
 
+def confusion(qnet, observations: torch.Tensor, labels: torch.Tensor) -> list[list[int]]:
+    """Counts of [the planner's label][the network's greedy action] (brake, keep speed, accelerate)."""
+    with torch.no_grad():
+        action = qnet(TensorDict(observation=observations, batch_size=[len(labels)]))["action_value"].argmax(-1)
+    return torch.bincount(labels * 3 + action, minlength=9).view(3, 3).tolist()
+
+
 def save_student(path: Path, cfg, env, qnet_state: dict) -> None:
     """The student as a checkpoint `load_expert` reads: the config its network and env were built from, the env
     specs, the weights."""
@@ -166,7 +173,8 @@ def refit(args, qnets: list, eval_env, generator: torch.Generator, out: Path) ->
     student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
     scored = {} if not held.any() else {
         "holdout_states": int(held.sum()),
-        "holdout_accuracy": accuracy(qnet, data["observation"][held], data["label"][held])}
+        "holdout_accuracy": accuracy(qnet, data["observation"][held], data["label"][held]),
+        "holdout_confusion": confusion(qnet, data["observation"][held], data["label"][held])}
     row = {"refit": str(args.refit), "set": args.set, "states_total": int(keep.sum()), "train_accuracy": train,
            **scored, **each, **evaluate(eval_env, student, args.eval_episodes),
            "fit_s": round(time.perf_counter() - t0, 1)}

@@ -81,6 +81,9 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
     assert row["states_total"] == 40 and row["holdout_states"] == 20  # round 2 left out of the fit
     assert row["train_accuracy"] == imitation.accuracy(qnet, obs[rounds != 2], label[rounds != 2])
     assert row["holdout_accuracy"] == imitation.accuracy(qnet, obs[rounds == 2], label[rounds == 2])
+    confusion = torch.tensor(row["holdout_confusion"])  # [label][action]: its diagonal is the accuracy
+    assert confusion.sum(1).tolist() == torch.bincount(label[rounds == 2], minlength=3).tolist()  # 20 states
+    assert confusion.diag().sum() / 20 == pytest.approx(row["holdout_accuracy"])
     args.fit_rounds = 1  # round 0 only: a point of the learning curve over the data
     imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "first.json")
     assert json.loads((tmp_path / "first.json").read_text())["states_total"] == 20

@@ -46,19 +46,42 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.sim import Simulator
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import make_greedy_policy, make_qnet, net_config
 from trl_torchrl.transfer import env_specs, load_expert
 
 
+def privileged_rows(sim: Simulator, clock: torch.Tensor) -> torch.Tensor:
+    """[B, rows, 11]: the observation of the simulator's state as it is now, which the planner labels (the env's
+    observation was taken before the step's last vehicles left and new ones spawned), with `clock` (its last
+    column), then what no frame shows of each row's vehicle: its turn (right, left, straight: one-hot), whether it
+    yields, and how far along its route it is (0, 0.5, 1); zero where no row."""
+    st = sim.state
+    now = sim.observe(st)["observation"]
+    idx, present = sim.observed(st)
+    slots = torch.cat([torch.zeros_like(idx[:, :1]), idx], 1)  # the ego's slot first, as in the observation
+    turn = st.route[..., 1].gather(1, slots) % 5
+    onehot = torch.stack([turn == t for t in (geo.RIGHT, geo.LEFT, geo.STRAIGHT)], -1)
+    hidden = torch.cat([onehot, st.yielding.gather(1, slots).unsqueeze(-1),
+                        (st.stage.gather(1, slots) / 2).unsqueeze(-1)], -1).to(now.dtype)
+    hidden = hidden * torch.cat([torch.ones_like(present[:, :1]), present], 1).unsqueeze(-1)
+    hidden = torch.cat([hidden, hidden.new_zeros(len(hidden), now.shape[1] - hidden.shape[1], 5)], 1)
+    return torch.cat([now, clock.to(now.dtype), hidden], -1)
+
+
+PRIVILEGED_INPUTS = {"now": 6, "privileged": 11}  # --input: how many of privileged_rows' columns the student reads
+
+
 def gather(env, student, planner_drives: bool, wait: int, m: int, observed: bool = False, targets: str = "known",
-           draws: int = 1) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+           draws: int = 1, privileged: list | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """One episode per scene of `env`: every live state's observation and the fair planner's action there, with
     the planner (round 0) or the student driving; and whether the driver succeeded, scene by scene. `observed`,
     `targets`: the planner knows only the vehicles of `env`'s own observation, and what it takes the drivers'
     target speeds for (`oracle.hypotheses`). `draws` > 1: the labels are [states, draws], the planner's action
-    under that many independent draws of its `m` futures (the first is the one that drives)."""
+    under that many independent draws of its `m` futures (the first is the one that drives). `privileged` (a
+    list): each step's `privileged_rows` of the live states are appended to it."""
     sim, family = env.base_env.sim, plans(wait)
     observer = Simulator(sim.cfg, 1) if observed else None
     horizon, n = int(env.base_env.cfg.duration), env.batch_size.numel()
@@ -74,6 +97,9 @@ def gather(env, student, planner_drives: bool, wait: int, m: int, observed: bool
             label = torch.stack([best_actions(planner, start, family, horizon - t, m, t + 100 * d, observer=observer,
                                               targets=targets) for d in range(draws)], -1)  # 100 d: a fresh salt
             observations.append(td["observation"][live])
+            if privileged is not None:
+                rows = privileged_rows(sim, td["observation"][..., -1:])  # the clock: the env's last column
+                privileged.append(rows[live].to(td["observation"].dtype))
             labels.append(label if draws > 1 else label[:, 0])
             if planner_drives:
                 action = torch.full((n,), ACCELERATE)  # ended scenes: any action (they are not kept)
@@ -153,8 +179,14 @@ def refit(args, qnets: list, eval_env, generator: torch.Generator, out: Path) ->
     """`--refit`: a fresh student fitted on every state a DAgger run gathered (`--holdout R`: but round R's, on
     which it is then scored: scenes it never saw, in the states a student visits; `--fit-rounds N`: only rounds
     0 to N-1's), and evaluated. More than one of `qnets` (`--members K`): each is fitted and scored, and their
-    ensemble (mean probabilities) is scored and evaluated as the student."""
+    ensemble (mean probabilities) is scored and evaluated as the student. `--input now` or `privileged`: the
+    student reads the states' `privileged_rows` (saved with `--privileged`), the first 6 columns or all 11, and,
+    since its env cannot show them, it is scored on the states only, not driven."""
     data = torch.load(args.refit)
+    if args.input != "observation":
+        if "privileged" not in data:
+            raise SystemExit(f"error: {args.refit} holds no privileged rows: gather it with --privileged --states")
+        data["observation"] = data["privileged"][..., :PRIVILEGED_INPUTS[args.input]]
     held = data["round"] == (-1 if args.holdout is None else args.holdout)  # rounds count from 0
     if args.holdout is not None and not held.any():
         raise SystemExit(f"{args.refit} has no round {args.holdout}: its rounds are 0-{int(data['round'].max())}")
@@ -176,7 +208,7 @@ def refit(args, qnets: list, eval_env, generator: torch.Generator, out: Path) ->
         "holdout_accuracy": accuracy(qnet, data["observation"][held], data["label"][held]),
         "holdout_confusion": confusion(qnet, data["observation"][held], data["label"][held])}
     row = {"refit": str(args.refit), "set": args.set, "states_total": int(keep.sum()), "train_accuracy": train,
-           **scored, **each, **evaluate(eval_env, student, args.eval_episodes),
+           **scored, **each, **({} if args.input != "observation" else evaluate(eval_env, student, args.eval_episodes)),
            "fit_s": round(time.perf_counter() - t0, 1)}
     print(json.dumps(row), flush=True)
     out.write_text(json.dumps({"task": args.task, "args": vars(args), **row}, indent=1) + "\n")
@@ -246,6 +278,12 @@ def main() -> None:
                         help="with --refit: fit on the states of rounds 0 to N-1 only (but the --holdout round)")
     parser.add_argument("--members", type=int, default=1, metavar="K",
                         help="with --refit: fit K students from different initialisations, and score their ensemble")
+    parser.add_argument("--privileged", action="store_true",
+                        help="save with the states the observation of the state the planner labels, and what no "
+                             "frame shows of each row's vehicle (its turn, whether it yields, its route stage)")
+    parser.add_argument("--input", choices=tuple(PRIVILEGED_INPUTS) + ("observation",), default="observation",
+                        help="with --refit: what the student reads: the env's observation, the observation of the "
+                             "labelled state (now), or that and the privileged columns; only the first is driven")
     parser.add_argument("--score", nargs="*", default=[], metavar="CHECKPOINT",
                         help="with --refit STATES: instead of fitting, how often each network's greedy action is the "
                              "planner's on those states")
@@ -258,6 +296,10 @@ def main() -> None:
     if ((args.holdout is not None or args.fit_rounds is not None) and not args.refit) or (
             args.repeat and (args.refit or args.score)):
         parser.error("--holdout and --fit-rounds go with --refit STATES, and --repeat with neither --refit nor --score")
+    if args.privileged and (args.repeat or args.refit or not args.states):
+        parser.error("--privileged saves the rows with the rounds' states: give --states PATH, not --repeat/--refit")
+    if args.input != "observation" and not args.refit:
+        parser.error("--input goes with --refit STATES")
     if args.members > 1 and not args.refit:
         parser.error("--members goes with --refit STATES")
     if args.members < 1:
@@ -281,6 +323,8 @@ def main() -> None:
         return
     eval_env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.eval_episodes, **overrides)
     obs_shape = eval_env.observation_spec["observation"].shape[1:]
+    if args.input != "observation":  # the student reads the privileged_rows
+        obs_shape = (obs_shape[0], PRIVILEGED_INPUTS[args.input])
     a = cfg.algo
     qnet = make_qnet(obs_shape=obs_shape, n_actions=int(eval_env.action_spec.space.n), **net_config(a))
     student = make_greedy_policy(qnet, eval_env.action_spec_unbatched)
@@ -296,13 +340,13 @@ def main() -> None:
     if args.refit:
         refit(args, members, eval_env, generator, out)
         return
-    observations, labels, rounds = [], [], []
+    observations, labels, rounds, privileged = [], [], [], []
     for r in range(args.rounds):
         t0 = time.perf_counter()
         env = make_env(args.task, seed=args.seed + r, backend="batched", batch_size=args.scenes, **overrides)
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             obs, lab, driver_success = gather(env, student, r == 0, args.wait, args.hypotheses, args.observed,
-                                              args.targets)
+                                              args.targets, privileged=privileged if args.privileged else None)
             driver_success = float(driver_success.float().mean())
         env.close()
         observations.append(obs)
@@ -324,7 +368,8 @@ def main() -> None:
         if args.states:
             Path(args.states).parent.mkdir(parents=True, exist_ok=True)
             torch.save({"observation": torch.cat(observations), "label": torch.cat(labels),
-                        "round": torch.cat([torch.full((len(x),), i) for i, x in enumerate(labels)])}, args.states)
+                        "round": torch.cat([torch.full((len(x),), i) for i, x in enumerate(labels)]),
+                        **({"privileged": torch.cat(privileged)} if args.privileged else {})}, args.states)
     eval_env.close()
 
 

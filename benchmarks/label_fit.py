@@ -86,13 +86,15 @@ def fits(root: Path) -> list[dict]:
             model, held = f"trees {d['params']}", d["accuracy"][-1]["holdout_accuracy"]
         elif "holdout_accuracy" in d:
             k = d["args"].get("members", 1)
+            reads = d["args"].get("input", "observation")
             model = f"network {' '.join(d['set']) or '(default)'}, {d['args']['epochs']} epochs"
+            model += "" if reads == "observation" else f", reads {reads} (not driven)"
             model += f", ensemble of {k}" if k > 1 else ""
             held = d["holdout_accuracy"]
         else:
             continue
         rows.append({"arm": path.parent.name, "task": d["task"], "model": model, "states": d["states_total"],
-                     "holdout_accuracy": held, "success": d["eval_success"], "collision": d["eval_collision"]})
+                     "holdout_accuracy": held, "success": d.get("eval_success"), "collision": d.get("eval_collision")})
     return rows
 
 
@@ -115,7 +117,8 @@ def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
     for arm in dict.fromkeys(r["arm"] for r in rows):
         model = next(r["model"] for r in rows if r["arm"] == arm)
         lines.append(f"| {arm} | {model} | " + " | ".join(
-            f"{c['states']}, **{c['holdout_accuracy']:.3f}**, {c['success']:.3f} / {c['collision']:.3f}"
+            f"{c['states']}, **{c['holdout_accuracy']:.3f}**, " + (
+                "not driven" if c["success"] is None else f"{c['success']:.3f} / {c['collision']:.3f}")
             if (c := cell.get((arm, t))) else "" for t in tasks) + " |")
     lines.append("")
     lines.append("Labels that repeat under a second draw of the planner's futures (`--repeat`): " + ", ".join(

@@ -41,6 +41,18 @@ def test_planner_labels_on_live_scenes_drive_as_the_oracle(monkeypatch):
     env_observed.close()
     assert success.int().tolist() == run("left", n, wait, m=1, observation={}, targets="spawn")["scene_success"]
     assert success.int().tolist() != reference["scene_success"]
+    # the privileged rows change nothing the planner does, and line up with the observation's rows
+    env_priv = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=n, time_feature=True)
+    rows = []
+    observed_priv, labels_priv, success = gather(env_priv, student, True, wait, 1, privileged=rows)
+    env_priv.close()
+    rows = torch.cat(rows)
+    assert torch.equal(labels_priv, labels) and success.int().tolist() == reference["scene_success"]
+    assert rows.shape == (len(labels), 15, 11) and torch.equal(observed_priv, observations)
+    now_is_observed = (rows[..., :6] == observations).flatten(1).all(1)  # but where vehicles left or spawned
+    assert now_is_observed.float().mean() > 0.5 and not now_is_observed.all()
+    assert torch.equal(rows[..., 6:9].sum(-1), rows[..., 0])  # one turn for each row that holds a vehicle
+    assert (rows[:, 0, 6:9] == torch.tensor([0.0, 1.0, 0.0])).all()  # the ego's own row: it turns left
     # a second draw of the futures labels the same states; the clairvoyant planner (m = 0) has none to draw
     env_twice = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=n, time_feature=True)
     _, twice, success_twice = gather(env_twice, student, True, wait, 1, draws=2)
@@ -75,7 +87,7 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
     rounds = torch.arange(60) % 3
     torch.save({"observation": obs, "label": label, "round": rounds}, tmp_path / "states.pt")
     args = argparse.Namespace(refit=str(tmp_path / "states.pt"), holdout=2, fit_rounds=None, epochs=2, batch=16,
-                              lr=1e-3, set=[], eval_episodes=4, task="left")
+                              lr=1e-3, set=[], eval_episodes=4, task="left", input="observation")
     imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "left.json")
     row = json.loads((tmp_path / "left.json").read_text())
     assert row["states_total"] == 40 and row["holdout_states"] == 20  # round 2 left out of the fit
@@ -100,12 +112,23 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
         vote = sum(q(TensorDict(observation=obs[held], batch_size=[20]))["action_value"].softmax(-1)
                    for q in (qnet, other)).argmax(-1)
     assert row["holdout_accuracy"] == float((vote == label[held]).float().mean())
-    args.holdout = 3
+    args.input = "privileged"  # these states were saved without the privileged rows
+    with pytest.raises(SystemExit, match="holds no privileged rows: gather it with --privileged --states"):
+        imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "priv.json")
+    privileged = torch.rand(60, 15, 11, generator=g)
+    torch.save({"observation": obs, "label": label, "round": rounds, "privileged": privileged}, tmp_path / "states.pt")
+    wide = make_qnet("dueling", (15, 11), 3, [16], "attention", 16, 2)
+    imitation.refit(args, [wide], env, torch.Generator().manual_seed(0), tmp_path / "priv.json")
+    row = json.loads((tmp_path / "priv.json").read_text())
+    assert row["holdout_accuracy"] == imitation.accuracy(wide, privileged[rounds == 2], label[rounds == 2])
+    assert "eval_success" not in row  # scored on the states, not driven: its env cannot show those columns
+    args.input, args.holdout = "observation", 3
     with pytest.raises(SystemExit, match="has no round 3: its rounds are 0-2"):
         imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "again.json")
     env.close()
     # misuse is a one-line error before anything is built
-    for argv in (["--holdout", "1"], ["--fit-rounds", "2"], ["--members", "2"], ["--repeat", "--refit", "x.pt"]):
+    for argv in (["--holdout", "1"], ["--fit-rounds", "2"], ["--members", "2"], ["--repeat", "--refit", "x.pt"],
+                 ["--privileged"], ["--privileged", "--refit", "x.pt"], ["--input", "now"]):
         monkeypatch.setattr(sys, "argv", ["imitation.py", *argv, "--out", str(tmp_path)])
         with pytest.raises(SystemExit) as err:
             imitation.main()

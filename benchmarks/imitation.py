@@ -22,7 +22,8 @@ collisions, time-outs); and <out>/<task>_student.pt, the last round's student as
 composed config, the env specs, `qnet`), which `python -m trl_torchrl.evaluate --checkpoint` plays in highway-env.
 `--states` (a path) also saves every gathered observation with its label and round (`torch.save`; large: keep it
 out of results/), to refit other networks on the same states (`--refit STATES`, with `--holdout R`, `--fit-rounds N`,
-`--members K`: below). `--repeat` (no student) writes
+`--members K`, `--input`: below); with `--privileged`, also what the student cannot see (`privileged_rows`).
+`--repeat` (no student) writes
 <out>/<task>_repeat.json: how often the planner's label at a state is the same under a second, independent draw of
 its futures, which bounds the share of its labels that any function of the state can fit.
 """

@@ -299,8 +299,8 @@ def main() -> None:
         parser.error("--holdout and --fit-rounds go with --refit STATES, and --repeat with neither --refit nor --score")
     if args.privileged and (args.repeat or args.refit or not args.states):
         parser.error("--privileged saves the rows with the rounds' states: give --states PATH, not --repeat/--refit")
-    if args.input != "observation" and not args.refit:
-        parser.error("--input goes with --refit STATES")
+    if args.input != "observation" and (not args.refit or args.score):
+        parser.error("--input goes with --refit STATES, not --score (a checkpoint reads its env's observation)")
     if args.members > 1 and not args.refit:
         parser.error("--members goes with --refit STATES")
     if args.members < 1:

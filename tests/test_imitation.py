@@ -128,7 +128,8 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
     env.close()
     # misuse is a one-line error before anything is built
     for argv in (["--holdout", "1"], ["--fit-rounds", "2"], ["--members", "2"], ["--repeat", "--refit", "x.pt"],
-                 ["--privileged"], ["--privileged", "--refit", "x.pt"], ["--input", "now"]):
+                 ["--privileged"], ["--privileged", "--refit", "x.pt"], ["--input", "now"],
+                 ["--input", "now", "--refit", "x.pt", "--score", "y.pt"]):
         monkeypatch.setattr(sys, "argv", ["imitation.py", *argv, "--out", str(tmp_path)])
         with pytest.raises(SystemExit) as err:
             imitation.main()

@@ -12,6 +12,7 @@ import time
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import NoReturn
 
 from hydra import compose, initialize_config_dir
 
@@ -31,6 +32,13 @@ def compose_config(*overrides: str):
         return compose("config", overrides=list(overrides))
 
 
+def fail(message: str) -> NoReturn:
+    """Stops on bad input with the project's one-line error, as train, evaluate and video do: `error: <what is wrong>:
+    <the fix>` on stderr and exit status 2. (A job that failed at run time exits 1, its error above.)"""
+    print(f"error: {message}", file=sys.stderr, flush=True)
+    raise SystemExit(2)
+
+
 def add_overwrite(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace output files that exist (default: stop)")
 
@@ -40,8 +48,8 @@ def refuse_overwrite(paths: Iterable[str | Path], overwrite: bool) -> None:
     committed results by accident."""
     existing = [str(p) for p in paths if Path(p).exists()]
     if existing and not overwrite:
-        raise SystemExit(f"error: {', '.join(existing)} exist{'s' if len(existing) == 1 else ''}: pass --overwrite "
-                         "to replace, or pick another --out")
+        fail(f"{', '.join(existing)} exist{'s' if len(existing) == 1 else ''}: pass --overwrite "
+             "to replace, or pick another --out")
 
 
 def task_list(text: str) -> list[str]:
@@ -59,7 +67,7 @@ def one_line_errors() -> Iterator[None]:
     try:
         yield
     except (CheckpointError, ExpertError) as err:
-        raise SystemExit(f"error: {err}") from None
+        fail(str(err))
 
 
 def run_grid(jobs: list[list[str]], parallel: int) -> None:

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, fail, refuse_overwrite
 from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
@@ -92,8 +92,8 @@ def own_task_rows(tables: list[Path]):
     for table in tables:
         for row in json.loads(table.read_text()):
             if row["task"] != row["trained_on"]:
-                raise SystemExit(f"error: {table} evaluates a {row['trained_on']} network on {row['task']}: "
-                                 "evaluate each network on its own task")
+                fail(f"{table} evaluates a {row['trained_on']} network on {row['task']}: "
+                     "evaluate each network on its own task")
             yield row
 
 
@@ -171,9 +171,9 @@ def planner_success(scene_files: list[Path]) -> dict[str, list[float]]:
         task = path.name.removesuffix("_scenes.json")
         scenes = json.loads(path.read_text()).get("scene_success") if task != path.name else None
         if scenes is None:
-            raise SystemExit(f"error: {path} is not an oracle.py <task>_scenes.json: give those files to --planner")
+            fail(f"{path} is not an oracle.py <task>_scenes.json: give those files to --planner")
         if task in out:
-            raise SystemExit(f"error: two planner files for {task}: give --planner one <task>_scenes.json per task")
+            fail(f"two planner files for {task}: give --planner one <task>_scenes.json per task")
         out[task] = [float(s) for s in scenes]
     return out
 
@@ -182,8 +182,8 @@ def check_same_scenes(tables: list[Path], planner: dict[str, list[float]]) -> No
     """Each network played the planner's scenes: as many from scene 0 (the evaluation stream's first are easier)."""
     for row in own_task_rows(tables):
         if row["task"] in planner and row["episodes"] != len(planner[row["task"]]):
-            raise SystemExit(f"error: {row['checkpoint']} played {row['episodes']} {row['task']} scenes, the planner "
-                             f"{len(planner[row['task']])}: evaluate it with --episodes {len(planner[row['task']])}")
+            fail(f"{row['checkpoint']} played {row['episodes']} {row['task']} scenes, the planner "
+                 f"{len(planner[row['task']])}: evaluate it with --episodes {len(planner[row['task']])}")
 
 
 def compare(a: dict[str, list[float]], b: dict[str, list[float]], out: Path, baseline: str = "networks") -> None:
@@ -191,7 +191,7 @@ def compare(a: dict[str, list[float]], b: dict[str, list[float]], out: Path, bas
     network) against a baseline's (`b`: per network, or the planner's per scene: `baseline` says which)."""
     tasks = sorted(a.keys() & b.keys())
     if not tasks:
-        raise SystemExit("error: the two sides share no task: evaluate the recipe on the baseline's tasks")
+        fail("the two sides share no task: evaluate the recipe on the baseline's tasks")
     result: dict[str, Any] = {"tasks": {}}
     for t in tasks:
         x, y = a[t], b[t]
@@ -226,8 +226,8 @@ def main() -> None:
     add_overwrite(ap)
     args = ap.parse_args()
     if (args.against and args.planner) or bool(args.compare) != bool(args.against or args.planner):
-        raise SystemExit("error: --compare goes with one of --against (a baseline recipe's evaluation.json) or "
-                         "--planner (oracle.py's <task>_scenes.json)")
+        fail("--compare goes with one of --against (a baseline recipe's evaluation.json) or "
+             "--planner (oracle.py's <task>_scenes.json)")
     if args.compare:
         refuse_overwrite([args.out / "compare.json"], args.overwrite)
         if args.planner:
@@ -239,11 +239,11 @@ def main() -> None:
         return summary(args.summary, args.out, args.overwrite)
     refuse_overwrite([args.out / "variants.json", args.out / "variants.md"], args.overwrite)
     if not args.root.is_dir():
-        raise SystemExit(f"error: no directory {args.root}: pass --root, the directory of the variants' runs")
+        fail(f"no directory {args.root}: pass --root, the directory of the variants' runs")
     found = variants(args.root)
     if args.baseline not in found:
-        raise SystemExit(f"error: no finished runs under {args.root / args.baseline}: train the baseline there first, "
-                         "or name another with --baseline")
+        fail(f"no finished runs under {args.root / args.baseline}: train the baseline there first, "
+             "or name another with --baseline")
     base_cfg = next(iter(found[args.baseline].values()))[0][2]["config"]
     rows = []
     for name, tasks in found.items():

@@ -27,7 +27,7 @@ from collections import Counter
 from pathlib import Path
 
 import torch
-from _common import add_overwrite, one_line_errors, refuse_overwrite
+from _common import add_overwrite, fail, one_line_errors, refuse_overwrite
 from oracle import play_out, plans
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
@@ -175,7 +175,7 @@ def main() -> None:
             parser.error(f"{args.ensemble} is for other networks or scenes: give the same checkpoints and --episodes")
         # the same episodes as ensemble.py's (run_episodes): the replay is checked against them
         if [round(s, 6) for s in ens["network_success"]] != [round(s, 6) for s in result["network_success"]]:
-            raise SystemExit("the replayed episodes differ from ensemble.py's: the two must play the same scenes")
+            fail("the replayed episodes differ from ensemble.py's: the two must play the same scenes")
         common = [k > len(args.checkpoints) / 2 for k in ens["scene_failed_by"]]
         result["scenes_most_networks_fail"] = tally([f for found, _ in per_net for f, c in zip(found, common)
                                                      if f is not None and c])

@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 
 import pandas as pd
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, fail, refuse_overwrite
 
 from trl_torchrl.envs import TASKS
 from trl_torchrl.report import stats
@@ -26,7 +26,7 @@ def arm(path: str, task: str, algo: str) -> pd.DataFrame:
     rows = pd.read_csv(path)
     rows = rows[(rows["task"] == task) & (rows["algo"] == algo)]
     if rows.empty:
-        raise SystemExit(f"{path} has no {task}/{algo} rows: run benchmarks/learning.py with --grid {task}:{algo}:0,1,2")
+        fail(f"{path} has no {task}/{algo} rows: run benchmarks/learning.py with --grid {task}:{algo}:0,1,2")
     return rows.sort_values("seed")
 
 
@@ -44,7 +44,7 @@ def main() -> None:
 
     b, h = arm(args.batched, args.task, args.algo), arm(args.highway, args.task, args.algo)
     if set(b["eval_episodes"]) != set(h["eval_episodes"]) or set(b["frames"]) != set(h["frames"]):
-        raise SystemExit("the two arms differ in training frames or evaluation episodes: rerun one to match")
+        fail("the two arms differ in training frames or evaluation episodes: rerun one to match")
     diff, lo, hi = stats.diff_ci(b["success_rate"], h["success_rate"])
     result = {"task": args.task, "algo": args.algo, "frames": int(b["frames"].iloc[0]),
               "eval_episodes": int(b["eval_episodes"].iloc[0]),

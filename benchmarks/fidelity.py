@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import add_overwrite, refuse_overwrite, task_list
+from _common import add_overwrite, fail, refuse_overwrite, task_list
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS, episode_seed
@@ -316,7 +316,7 @@ def merge(reports: list[dict]) -> dict:
         for level in ("step_level", "distribution"):
             twice = set(out[level]) & set(r[level])
             if twice:
-                raise SystemExit(f"cells {sorted(twice)} are in more than one report: merge each job once")
+                fail(f"cells {sorted(twice)} are in more than one report: merge each job once")
             out[level].update(r[level])
     return out
 

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
-from _common import add_overwrite, compose_config, one_line_errors, refuse_overwrite
+from _common import add_overwrite, compose_config, fail, one_line_errors, refuse_overwrite
 from omegaconf import OmegaConf
 from oracle import ACCELERATE, best_actions, plans
 from tensordict import TensorDict
@@ -186,14 +186,14 @@ def refit(args, qnets: list, eval_env, generator: torch.Generator, out: Path) ->
     data = torch.load(args.refit)
     if args.input != "observation":
         if "privileged" not in data:
-            raise SystemExit(f"error: {args.refit} holds no privileged rows: gather it with --privileged --states")
+            fail(f"{args.refit} holds no privileged rows: gather it with --privileged --states")
         data["observation"] = data["privileged"][..., :PRIVILEGED_INPUTS[args.input]]
     held = data["round"] == (-1 if args.holdout is None else args.holdout)  # rounds count from 0
     if args.holdout is not None and not held.any():
-        raise SystemExit(f"{args.refit} has no round {args.holdout}: its rounds are 0-{int(data['round'].max())}")
+        fail(f"{args.refit} has no round {args.holdout}: its rounds are 0-{int(data['round'].max())}")
     keep = ~held if args.fit_rounds is None else ~held & (data["round"] < args.fit_rounds)
     if not keep.any():
-        raise SystemExit(f"error: no states left to fit in {args.refit}: hold out another round, or raise --fit-rounds")
+        fail(f"no states left to fit in {args.refit}: hold out another round, or raise --fit-rounds")
     t0 = time.perf_counter()
     fitted = [fit(q, data["observation"][keep], data["label"][keep], args.epochs, args.batch, args.lr, generator)
               for q in qnets]

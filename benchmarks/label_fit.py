@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import add_overwrite, compose_config, refuse_overwrite
+from _common import add_overwrite, compose_config, fail, refuse_overwrite
 from imitation import evaluate
 from tensordict.nn import TensorDictModule
 
@@ -106,7 +106,7 @@ def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
     refuse_overwrite([root / "summary.md", root / "fit.png"], overwrite)
     rows = fits(root)
     if not rows:
-        raise SystemExit(f"error: no fits under {root}: run imitation.py --refit --holdout or label_fit.py --out there")
+        fail(f"no fits under {root}: run imitation.py --refit --holdout or label_fit.py --out there")
     tasks = [t for t in TASKS if any(r["task"] == t for r in rows)]
     ceiling = {t: json.loads((repeat / f"{t}_repeat.json").read_text())["agreement"] for t in tasks
                if (repeat / f"{t}_repeat.json").is_file()}
@@ -172,7 +172,7 @@ def main() -> None:
     try:
         import lightgbm as lgb
     except (ImportError, OSError) as err:  # OSError: the wheel's libgomp is missing
-        raise SystemExit(f"error: label_fit.py needs LightGBM ({err}): pip install -e '.[bench]'") from None
+        fail(f"label_fit.py needs LightGBM ({err}): pip install -e '.[bench]'")
     data = torch.load(args.states)
     held = data["round"] == args.holdout
     if not held.any() or held.all():

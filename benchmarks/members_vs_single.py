@@ -24,7 +24,7 @@ from pathlib import Path
 from _common import (add_overwrite, refuse_overwrite, require_results, run_grid, summary_files, train_command,
                      write_summary)
 
-from trl_torchrl.apps.reproduce import seed_list
+from trl_torchrl.apps import seed_list
 from trl_torchrl.envs import TASKS
 from trl_torchrl.report import stats
 from trl_torchrl.runs import is_finished, read_eval

@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, fail, refuse_overwrite
 from matplotlib.figure import Figure
 
 from trl_torchrl.report.stats import bootstrap_ci
@@ -54,7 +54,7 @@ def main() -> None:
         for task in tasks:
             row, ref = rows[task], base[task]["scene_success"]
             if len(row["scene_success"]) != len(ref):
-                raise SystemExit(f"{label}: {task} has {len(row['scene_success'])} scenes, the base {len(ref)}")
+                fail(f"{label}: {task} has {len(row['scene_success'])} scenes, the base {len(ref)}")
             mean, lo, hi = bootstrap_ci(row["scene_success"])
             d, dlo, dhi = bootstrap_ci(row["scene_success"] - ref)
             diff = "-" if rows is base else f"{d:+.3f} [{dlo:+.3f}, {dhi:+.3f}]"

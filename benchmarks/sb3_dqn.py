@@ -19,7 +19,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
-from _common import add_overwrite, compose_config, refuse_overwrite
+from _common import add_overwrite, compose_config, fail, refuse_overwrite
 
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
@@ -29,7 +29,7 @@ try:
     from stable_baselines3 import DQN
     from stable_baselines3.common.vec_env import VecEnv
 except ImportError as err:  # pragma: no cover - an optional benchmark dependency
-    raise SystemExit("the SB3 baseline needs stable-baselines3: pip install 'trl-torchrl[bench]'") from err
+    fail("the SB3 baseline needs stable-baselines3: pip install 'trl-torchrl[bench]'")
 
 class BatchedVecEnv(VecEnv):
     """The batched backend as an SB3 VecEnv: finished scenes reset at once, their last observation in the info."""

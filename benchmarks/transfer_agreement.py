@@ -30,11 +30,11 @@ import time
 from pathlib import Path
 
 import torch
-from _common import add_overwrite, refuse_overwrite
+from _common import add_overwrite, fail, refuse_overwrite
 from oracle import play_out, plans
 
 from trl_torchrl import checkpoint
-from trl_torchrl.apps.reproduce import seed_list
+from trl_torchrl.apps import seed_list
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.dynamics import State
@@ -135,7 +135,7 @@ def main() -> None:
     torch.set_num_threads(1)
     paths = experts(args.runs, args.algos.split(","), args.seeds)
     if not paths:
-        raise SystemExit(f"error: no finished IV.A runs of {args.algos} under {args.runs}: pass --runs")
+        fail(f"no finished IV.A runs of {args.algos} under {args.runs}: pass --runs")
     keys = list(paths)
     rows, zero_shot = [], []
     for target in TASKS:

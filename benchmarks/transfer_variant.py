@@ -29,7 +29,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _common import add_overwrite, refuse_overwrite, runs_of
+from _common import add_overwrite, fail, refuse_overwrite, runs_of
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS
@@ -151,8 +151,8 @@ def main() -> None:
             row["threshold"] = threshold
             pairs.append(row)
     if not lines:
-        raise SystemExit(f"error: no source -> target pair has finished {args.algo} runs of a transfer arm and of "
-                         f"scratch (two seeds or more) under {', '.join(map(str, roots))}: pass --root, or train them")
+        fail(f"no source -> target pair has finished {args.algo} runs of a transfer arm and of "
+             f"scratch (two seeds or more) under {', '.join(map(str, roots))}: pass --root, or train them")
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {"algo": args.algo, "roots": [str(r) for r in roots], "arms": arms, "scratch": args.scratch,
                "thresholds": thresholds, "first": FIRST,

@@ -7,6 +7,7 @@ import csv
 import fcntl
 import io
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -87,6 +88,23 @@ def pytest_collection_modifyitems(items):
         shared = [f for f in SHARED_FIXTURES if f in getattr(item, "fixturenames", ())]
         if shared:
             item.add_marker(pytest.mark.xdist_group(shared[0]))
+
+
+@pytest.fixture
+def bad_input(capsys):
+    """`with bad_input("regex"):` the block stops as a benchmark stops on bad input: exit status 2 and one line,
+    `error: ...`, on stderr that matches the regex."""
+
+    @contextlib.contextmanager
+    def stops(pattern: str):
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as stop:
+            yield
+        said = capsys.readouterr().err.strip().splitlines()
+        assert stop.value.code == 2 and len(said) == 1 and said[0].startswith("error: "), (stop.value.code, said)
+        assert re.search(pattern, said[0]), said[0]
+
+    return stops
 
 
 def rows(path: Path, drop=("wall_time",)) -> list[dict]:

@@ -1,5 +1,6 @@
-"""The benchmark scripts' command lines: bad input stops with a one-line error before any work, and nothing that
-exists is replaced without `--overwrite`. Each script's `main` runs in this process on tiny inputs."""
+"""The benchmark scripts' command lines: bad input stops with a one-line error and exit status 2 before any work (a
+job that failed at run time: status 1), and nothing that exists is replaced without `--overwrite`. Each script's
+`main` runs in this process on tiny inputs."""
 
 from __future__ import annotations
 
@@ -13,16 +14,20 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture
-def run_main(monkeypatch):
-    """run_main(script, *argv): the script's main() with that command line; SystemExit's message, or None."""
+def run_main(monkeypatch, capsys):
+    """run_main(script, *argv): the script's main() with that command line; where it stops, its exit status and the
+    last line it wrote to stderr (Python's own for a message as the exit code), else None."""
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))  # scripts, imported as the script imports its directory
 
-    def run(script: str, *argv: str) -> str | None:
+    def run(script: str, *argv: str) -> tuple[int, str] | None:
         monkeypatch.setattr(sys, "argv", [f"{script}.py", *argv])
+        capsys.readouterr()
         try:
             importlib.import_module(script).main()
         except SystemExit as stop:
-            return str(stop.code)
+            if isinstance(stop.code, str):
+                return 1, stop.code
+            return stop.code, (capsys.readouterr().err.strip().splitlines() or [""])[-1]
         return None
 
     return run
@@ -30,8 +35,9 @@ def run_main(monkeypatch):
 
 def test_transfer_variant_with_no_runs_writes_nothing(run_main, tmp_path):
     out = tmp_path / "out"
-    message = run_main("transfer_variant", "--root", str(tmp_path / "runs"), "--out", str(out))
-    assert message.startswith("error: no source -> target pair has finished dueling runs") and "--root" in message
+    status, message = run_main("transfer_variant", "--root", str(tmp_path / "runs"), "--out", str(out))
+    assert status == 2 and message.startswith("error: no source -> target pair has finished dueling runs")
+    assert "--root" in message
     assert not out.exists()
 
 
@@ -40,15 +46,16 @@ def test_an_existing_output_stops_the_run_unless_overwrite(run_main, tmp_path):
     out.mkdir()
     (out / "summary.md").write_text("kept")
     argv = ("--root", str(tmp_path / "runs"), "--out", str(out))
-    message = run_main("transfer_variant", *argv)
+    status, message = run_main("transfer_variant", *argv)
+    assert status == 2
     assert message == f"error: {out / 'summary.md'} exists: pass --overwrite to replace, or pick another --out"
     # --overwrite passes the check: the run goes on (here to finding no runs, before it writes anything)
-    assert run_main("transfer_variant", *argv, "--overwrite").startswith("error: no source -> target pair")
+    assert run_main("transfer_variant", *argv, "--overwrite")[1].startswith("error: no source -> target pair")
     assert (out / "summary.md").read_text() == "kept"
     # a script that refused before: the same check, before it loads a network
     (out / "left.json").write_text("kept")
-    message = run_main("collisions", "--task", "left", "--out", str(out), str(tmp_path / "missing.pt"))
-    assert "left.json exists: pass --overwrite" in message
+    status, message = run_main("collisions", "--task", "left", "--out", str(out), str(tmp_path / "missing.pt"))
+    assert status == 2 and "left.json exists: pass --overwrite" in message
 
 
 def test_only_the_files_a_run_writes_are_checked(run_main, tmp_path):
@@ -57,9 +64,9 @@ def test_only_the_files_a_run_writes_are_checked(run_main, tmp_path):
     (tmp_path / "runs" / "default").mkdir(parents=True)
     (tmp_path / "summary.json").write_text("kept")
     argv = ("--root", str(tmp_path / "runs"), "--out", str(tmp_path))
-    assert run_main("ceiling", *argv).startswith("error: no finished runs under")
+    assert run_main("ceiling", *argv)[1].startswith("error: no finished runs under")
     (tmp_path / "variants.md").write_text("kept")
-    assert "variants.md exists: pass --overwrite" in run_main("ceiling", *argv)
+    assert "variants.md exists: pass --overwrite" in run_main("ceiling", *argv)[1]
 
 
 @pytest.mark.parametrize("script, argv", [("oracle", ["--tasks", "left,lft", "--out", "{out}"]),
@@ -67,32 +74,32 @@ def test_only_the_files_a_run_writes_are_checked(run_main, tmp_path):
                                           ("ensemble", ["--task", "lft", "--out", "{out}", "x.pt"]),
                                           ("imitation", ["--task", "lft", "--out", "{out}"]),
                                           ("env_throughput", ["--task", "lft"])])
-def test_an_unknown_task_is_a_usage_error(run_main, capsys, tmp_path, script, argv):
-    assert run_main(script, *(a.format(out=tmp_path) for a in argv)) == "2"
-    last = capsys.readouterr().err.splitlines()[-1]  # argparse: the usage, then the one-line error
+def test_an_unknown_task_is_a_usage_error(run_main, tmp_path, script, argv):
+    status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))  # argparse: the usage, then one line
+    assert status == 2
     assert "error: argument --task" in last and "lft" in last and "left" in last
     assert not any(tmp_path.iterdir())
 
 
-def test_missing_inputs_are_one_line_errors(run_main, capsys, tmp_path):
+def test_missing_inputs_are_one_line_errors(run_main, tmp_path):
     missing = tmp_path / "missing.pt"
-    message = run_main("collisions", "--task", "left", "--out", str(tmp_path / "out"), str(missing))
-    assert message == f"error: no checkpoint at {missing}: check the path, or train one first"
-    message = run_main("ceiling", "--root", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out"))
-    assert message.startswith(f"error: no directory {tmp_path / 'nowhere'}: pass --root")
-    assert run_main("crosseval_bias", "--nets", "left_dueling") == "2"
-    assert "give task_algo:seed" in capsys.readouterr().err
-    message = run_main("crosseval_bias", "--runs", str(tmp_path), "--nets", "left_dueling:0")
-    assert message.startswith("error: no checkpoint at") and "left_dueling_scratch_seed0" in message
+    stop = run_main("collisions", "--task", "left", "--out", str(tmp_path / "out"), str(missing))
+    assert stop == (2, f"error: no checkpoint at {missing}: check the path, or train one first")
+    status, message = run_main("ceiling", "--root", str(tmp_path / "nowhere"), "--out", str(tmp_path / "out"))
+    assert status == 2 and message.startswith(f"error: no directory {tmp_path / 'nowhere'}: pass --root")
+    status, message = run_main("crosseval_bias", "--nets", "left_dueling")
+    assert status == 2 and "give task_algo:seed" in message
+    status, message = run_main("crosseval_bias", "--runs", str(tmp_path), "--nets", "left_dueling:0")
+    assert status == 2 and message.startswith("error: no checkpoint at") and "left_dueling_scratch_seed0" in message
 
 
 def test_learning_names_the_cells_whose_jobs_left_no_result(run_main, tmp_path):
     run = tmp_path / "runs" / "left_dueling_scratch_seed0"  # finished by its run.json, its eval.json missing
     run.mkdir(parents=True)
     (run / "run.json").write_text('{"status": "finished"}')
-    message = run_main("learning", "--runs-dir", str(tmp_path / "runs"), "--out", str(tmp_path / "out"),
-                       "--grid", "left:dueling:0")
-    assert message.startswith(f"error: no result in {run / 'eval.json'}: those jobs failed")
+    status, message = run_main("learning", "--runs-dir", str(tmp_path / "runs"), "--out", str(tmp_path / "out"),
+                               "--grid", "left:dueling:0")
+    assert status == 1 and message.startswith(f"error: no result in {run / 'eval.json'}: those jobs failed")
     assert not (tmp_path / "out").exists()
 
 
@@ -101,21 +108,22 @@ def test_members_vs_single_names_the_runs_that_left_no_result(run_main, tmp_path
         run = tmp_path / "runs" / arm / "left_dueling_scratch_seed0"
         run.mkdir(parents=True)
         (run / "run.json").write_text('{"status": "finished"}')
-    message = run_main("members_vs_single", "--seeds", "0", "--runs-dir", str(tmp_path / "runs"),
-                       "--out", str(tmp_path / "out"))
+    status, message = run_main("members_vs_single", "--seeds", "0", "--runs-dir", str(tmp_path / "runs"),
+                               "--out", str(tmp_path / "out"))
     single = tmp_path / "runs" / "single" / "left_dueling_scratch_seed0" / "eval.json"
-    assert message.startswith(f"error: no result in {single}, ") and "those jobs failed" in message
+    assert status == 1 and message.startswith(f"error: no result in {single}, ") and "those jobs failed" in message
     assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("script", sorted(p.stem for p in (REPO / "benchmarks").glob("*.py") if p.stem != "_common"))
-def test_every_benchmark_imports(script, monkeypatch):
+def test_every_benchmark_imports(script, monkeypatch, capsys):
     """A script whose import breaks (a helper renamed in another module) fails here, not when someone runs it."""
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
     try:
         importlib.import_module(script)
-    except SystemExit as stop:
-        if "stable-baselines3" not in str(stop.code):  # sb3_dqn.py needs the [bench] extra, and says so
+    except SystemExit:
+        said = capsys.readouterr().err.strip()
+        if "stable-baselines3" not in said:  # sb3_dqn.py needs the [bench] extra, and says so
             raise
-        pytest.skip(str(stop.code))
+        pytest.skip(said)
     assert callable(importlib.import_module(script).main)

@@ -33,7 +33,7 @@ def test_the_all_row_is_the_mean_over_tasks_of_the_differences(monkeypatch):
     assert all_row["seeds"] == [[0, 1, 2], [0, 1, 2]] and len(all_row["success"]) == 6
 
 
-def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path):
+def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path, bad_input):
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
     from ceiling import compare, network_success
 
@@ -50,16 +50,16 @@ def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path):
     assert sorted(result["tasks"]) == ["left", "right"] and result["tasks"]["left"]["networks"] == 2
     assert result["tasks"]["left"]["diff"] == pytest.approx(0.1)
     assert result["all"]["diff"] == pytest.approx((0.1 + 0.01) / 2) and result["all"]["no_task_below_0"]
-    with pytest.raises(SystemExit, match="share no task"):
+    with bad_input("share no task"):
         compare(network_success([table("s", {"straight": [0.5]})]), network_success([table("l", {"left": [0.5]})]),
                 tmp_path / "out")
     crossed = tmp_path / "crossed.json"  # a network on another task than its own is not a recipe's score
     crossed.write_text(json.dumps([{"checkpoint": "x.pt", "task": "left", "trained_on": "right", "success_rate": 1}]))
-    with pytest.raises(SystemExit, match="evaluates a right network on left"):
+    with bad_input("evaluates a right network on left"):
         network_success([crossed])
 
 
-def test_compare_with_the_planner_resamples_its_scenes(monkeypatch, tmp_path):
+def test_compare_with_the_planner_resamples_its_scenes(monkeypatch, tmp_path, bad_input):
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
     from ceiling import check_same_scenes, compare, planner_success
 
@@ -72,12 +72,12 @@ def test_compare_with_the_planner_resamples_its_scenes(monkeypatch, tmp_path):
     assert left["baseline_scenes"] == 10 and left["baseline_mean"] == pytest.approx(0.8)
     assert left["diff"] == pytest.approx(0.58 - 0.8) and left["diff_low"] < 0.58 - 0.8 < left["diff_high"]
     assert left["iqm"] == pytest.approx(0.72)  # the middle two of four: not the mean (0.58)
-    with pytest.raises(SystemExit, match="is not an oracle.py <task>_scenes.json"):
+    with bad_input("is not an oracle.py <task>_scenes.json"):
         planner_success([tmp_path / "out" / "compare.json"])
-    with pytest.raises(SystemExit, match="two planner files for left"):
+    with bad_input("two planner files for left"):
         planner_success([scenes, scenes])
     table = tmp_path / "evaluation.json"  # 200 scenes are not the planner's 10
     table.write_text(json.dumps([{"checkpoint": "a.pt", "task": "left", "trained_on": "left", "episodes": 200,
                                   "success_rate": 0.7}]))
-    with pytest.raises(SystemExit, match="played 200 left scenes, the planner 10: evaluate it with --episodes 10"):
+    with bad_input("played 200 left scenes, the planner 10: evaluate it with --episodes 10"):
         check_same_scenes([table], planner)

@@ -71,7 +71,7 @@ def test_planner_labels_on_live_scenes_drive_as_the_oracle(monkeypatch):
     assert accuracy > 0.9
 
 
-def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path):
+def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path, bad_input):
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
     import imitation
 
@@ -100,7 +100,7 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
     imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "first.json")
     assert json.loads((tmp_path / "first.json").read_text())["states_total"] == 20
     args.holdout, args.fit_rounds = 0, 1  # round 0 held out, and only round 0 to fit: nothing left
-    with pytest.raises(SystemExit, match="no states left to fit"):
+    with bad_input("no states left to fit"):
         imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "none.json")
     args.holdout, args.fit_rounds = 2, None  # --members 2: each student scored, and their ensemble in its place
     other = make_qnet("dueling", (15, 6), 3, [16], "attention", 16, 2)
@@ -113,7 +113,7 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
                    for q in (qnet, other)).argmax(-1)
     assert row["holdout_accuracy"] == float((vote == label[held]).float().mean())
     args.input = "privileged"  # these states were saved without the privileged rows
-    with pytest.raises(SystemExit, match="holds no privileged rows: gather it with --privileged --states"):
+    with bad_input("holds no privileged rows: gather it with --privileged --states"):
         imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "priv.json")
     privileged = torch.rand(60, 15, 11, generator=g)
     torch.save({"observation": obs, "label": label, "round": rounds, "privileged": privileged}, tmp_path / "states.pt")
@@ -123,7 +123,7 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
     assert row["holdout_accuracy"] == imitation.accuracy(wide, privileged[rounds == 2], label[rounds == 2])
     assert "eval_success" not in row  # scored on the states, not driven: its env cannot show those columns
     args.input, args.holdout = "observation", 3
-    with pytest.raises(SystemExit, match="has no round 3: its rounds are 0-2"):
+    with bad_input("has no round 3: its rounds are 0-2"):
         imitation.refit(args, [qnet], env, torch.Generator().manual_seed(0), tmp_path / "again.json")
     env.close()
     # misuse is a one-line error before anything is built
@@ -136,7 +136,7 @@ def test_refit_holds_a_round_out_and_scores_the_fit_on_it(monkeypatch, tmp_path)
         assert err.value.code == 2
 
 
-def test_label_fit_trees_learn_a_function_of_the_observation_and_drive(monkeypatch, tmp_path):
+def test_label_fit_trees_learn_a_function_of_the_observation_and_drive(monkeypatch, tmp_path, bad_input):
     """`label_fit.py`: the trees fit labels that a coordinate decides, score them on the held-out round, and drive
     the evaluation scenes with actions the env takes; without LightGBM, one line names the extra."""
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
@@ -152,7 +152,7 @@ def test_label_fit_trees_learn_a_function_of_the_observation_and_drive(monkeypat
     try:
         import lightgbm  # noqa: F401
     except (ImportError, OSError):
-        with pytest.raises(SystemExit, match=r"pip install -e '\.\[bench\]'"):
+        with bad_input(r"pip install -e '\.\[bench\]'"):
             label_fit.main()
         return
     label_fit.main()
@@ -161,7 +161,7 @@ def test_label_fit_trees_learn_a_function_of_the_observation_and_drive(monkeypat
     assert [a["boosting_rounds"] for a in row["accuracy"]] == [5, 20]
     assert row["accuracy"][-1]["holdout_accuracy"] > 0.95
     assert 0 <= row["eval_success"] <= 1 and row["eval_success"] + row["eval_collision"] + row["eval_timeout"] == 1
-    with pytest.raises(SystemExit, match="exists: pass --overwrite"):  # nothing written is overwritten
+    with bad_input("exists: pass --overwrite"):  # nothing written is overwritten
         label_fit.main()
     monkeypatch.setattr(sys, "argv", ["label_fit.py", "--summary", "--out", str(tmp_path)])
     label_fit.main()  # the one fit under tmp_path (out/left.json), as a row of summary.md, and fit.png

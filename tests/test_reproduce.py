@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import inspect
+import argparse
 import os
 import shutil
 
@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from trl_torchrl import zoo
-from trl_torchrl.apps import reproduce
+from trl_torchrl.apps import reproduce, seed_list
 from trl_torchrl.report import load_runs
 from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval
 
@@ -107,7 +107,11 @@ def test_report_without_runs_is_one_line(tmp_path):
 
 
 def test_seed_list_reads_ranges_and_lists():
-    # benchmarks import it: its name and its one argument stay as they are
-    assert reproduce.seed_list("0-2") == [0, 1, 2]
-    assert reproduce.seed_list("3,5") == [3, 5] and reproduce.seed_list("4") == [4]
-    assert list(inspect.signature(reproduce.seed_list).parameters) == ["text"]
+    assert seed_list("0-2") == [0, 1, 2]
+    assert seed_list("3,5") == [3, 5] and seed_list("4") == [4]
+    for bad in ("5-3", "a", "0,,1", "-1", ""):  # an empty or reversed range is a usage error, not zero seeds
+        with pytest.raises(argparse.ArgumentTypeError, match="names no seeds"):
+            seed_list(bad)
+    with pytest.raises(SystemExit) as exit_:
+        reproduce.main(["--seeds", "9-0", "--dry-run"])
+    assert exit_.value.code == 2

@@ -33,6 +33,7 @@ from pathlib import Path
 import torch
 
 from trl_torchrl import zoo
+from trl_torchrl.apps import seed_list
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
 from trl_torchrl.runs import CROSSEVAL_FILE, experiment_dir, finished_runs, read_crosseval, write_crosseval
 
@@ -170,14 +171,6 @@ def publish_zoo(root: Path, scale: float, episodes: int) -> None:
             results, _ = checkpoint_episodes(run_dir / "checkpoints" / "best.pt", meta["task"], episodes, "batched")
             entry = zoo.publish(run_dir, {**summarize(results), "eval_backend": "batched"})
             print(f"zoo: {zoo.describe(entry)}")
-
-
-def seed_list(text: str) -> list[int]:
-    """'0-9' or '0,1,2' -> a list of seeds."""
-    if "-" in text:
-        lo, hi = map(int, text.split("-"))
-        return list(range(lo, hi + 1))
-    return [int(s) for s in text.split(",")]
 
 
 def main(argv: list[str] | None = None) -> None:

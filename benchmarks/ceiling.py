@@ -3,7 +3,8 @@
     python benchmarks/ceiling.py --root runs/ceiling [--baseline default] [--out results/ceiling]
     python benchmarks/ceiling.py --summary results/ceiling/highway/*/evaluation.json [--out results/ceiling]
     python benchmarks/ceiling.py --compare <variant's evaluation.json ...> --against <baseline's ...> --out DIR
-    python benchmarks/ceiling.py --compare <evaluation.json ...> --planner <oracle.py's <task>_scenes.json ...> --out DIR
+    python benchmarks/ceiling.py --compare <evaluation.json ...> --planner <oracle.py's <task>_scenes.json ...>
+        --out DIR
 
 Reads the finished runs under <root>/<variant>/ (any depth below it; a symlink to another study's runs counts),
 one variant per directory, each trained as the default recipe with a few settings changed:
@@ -16,10 +17,10 @@ with its interval (the two groups resampled apart); and for a variant run on eve
 <out>/variants.json and variants.md.
 
 --summary reads `python -m trl_torchrl.evaluate` results (evaluation.json; highway-env, fixed scenes) of one
-recipe's networks, one cell per network and task, and writes <out>/summary.json: per task the IQM of the seeds' success with its stratified
-bootstrap interval, the seeds, the scenes per network and the training budget (read off each network's run); and
-the lowest seed's network of each task, trimmed to what `evaluate` needs (under 1 MB), into <out>/checkpoints/ with
-its evaluation as <task>_seed<n>.eval.json.
+recipe's networks, one cell per network and task, and writes <out>/summary.json: per task the IQM of the seeds'
+success with its stratified bootstrap interval, the seeds, the scenes per network and the training budget (read off
+each network's run); and the lowest seed's network of each task, trimmed to what `evaluate` needs (under 1 MB), into
+<out>/checkpoints/ with its evaluation as <task>_seed<n>.eval.json.
 
 --compare / --against read the same kind of tables for two recipes (each network once, by its checkpoint) and write
 <out>/compare.json: per task both recipes' mean success over networks and the difference with its interval (the two

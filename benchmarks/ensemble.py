@@ -45,7 +45,8 @@ class Placed(TensorDictModuleBase):
 
 
 def play(policy, env, episodes: int) -> tuple[list[dict], torch.Tensor]:
-    """run_episodes' records, and per scene where the ego was at its last decision (before / in / after the junction)."""
+    """run_episodes' records, and per scene where the ego was at its last decision (before / in / after the
+    junction)."""
     placed = Placed(policy, env)
     records = run_episodes(env, placed, episodes)
     places = torch.stack(placed.places)  # [decisions, scenes]
@@ -143,9 +144,9 @@ def main() -> None:
         for k, v in sorted(groups.items())]
     Path(args.out).mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(out, indent=1) + "\n")
-    print(f"{args.task}: networks {out['network_success_mean']:.3f} on average, their mean Q {out['mean_q_success']:.3f}; "
-          f"failures in scenes most networks fail: {out['failures_in_scenes_most_fail']:.2f} (independent: "
-          f"{independent:.2f}) -> {out_path}")
+    print(f"{args.task}: networks {out['network_success_mean']:.3f} on average, "
+          f"their mean Q {out['mean_q_success']:.3f}; failures in scenes most networks fail: "
+          f"{out['failures_in_scenes_most_fail']:.2f} (independent: {independent:.2f}) -> {out_path}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Learner speed: updates/s of today's single-run eager path against the stacked learner, side by side in one run.
 
-    python benchmarks/learner.py [--members 10] [--updates 200] [--rounds 3] [--threads 1] [--device cpu] [--curve 1,10,100]
+    python benchmarks/learner.py [--members 10] [--updates 200] [--rounds 3] [--threads 1] [--device cpu]
+        [--curve 1,10,100]
 
 Rounds interleave the arms; the rates are medians over rounds. The single-run path is the trainer's (TorchRL
 `ReplayBuffer.sample` -> `DQNLoss` -> backward -> clip -> Adam -> `HardUpdate`); the stacked learner is

@@ -176,7 +176,8 @@ def run(task: str, episodes: int, wait: int, m: int = 0, gamma: float | None = N
         "wall_s": round(time.perf_counter() - t0, 1),
         "planner_success": float(success.sum()) / n, "planner_collision": float(crashed.sum()) / n,
         "planner_timeout": float((~success & ~crashed).sum()) / n, "planner_return": float(ret.mean()),
-        "accelerate_success": float(base["success"].sum()) / n, "accelerate_collision": float(base["crashed"].sum()) / n,
+        "accelerate_success": float(base["success"].sum()) / n,
+        "accelerate_collision": float(base["crashed"].sum()) / n,
         "scene_success": success.int().tolist(), "scene_crashed": crashed.int().tolist(),
     }
 
@@ -217,8 +218,9 @@ def main() -> None:
                         args.targets))
         r = rows[-1]
         print(f"{task}: planner success {r['planner_success']:.3f} (collision {r['planner_collision']:.3f}, "
-              f"time-out {r['planner_timeout']:.3f}, return {r['planner_return']:.2f}) vs always-accelerate {r['accelerate_success']:.3f} "
-              f"over {r['episodes']} scenes, {r['wall_s']} s", flush=True)
+              f"time-out {r['planner_timeout']:.3f}, return {r['planner_return']:.2f}) "
+              f"vs always-accelerate {r['accelerate_success']:.3f} over {r['episodes']} scenes, {r['wall_s']} s",
+              flush=True)
     scenes = {r["task"]: {k: r.pop(k) for k in ("scene_success", "scene_crashed")} for r in rows}
     write_summary(args.out, rows)
     for task, outcome in scenes.items():  # scene by scene, for comparisons with agents on the same scenes

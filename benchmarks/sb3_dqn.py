@@ -28,7 +28,7 @@ from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 try:
     from stable_baselines3 import DQN
     from stable_baselines3.common.vec_env import VecEnv
-except ImportError as err:  # pragma: no cover - an optional benchmark dependency
+except ImportError:  # pragma: no cover - an optional benchmark dependency
     fail("the SB3 baseline needs stable-baselines3: pip install 'trl-torchrl[bench]'")
 
 class BatchedVecEnv(VecEnv):

@@ -123,7 +123,8 @@ def main() -> None:
             parser.error(f"--arm {text!r}: give NAME=EXPERIMENT, e.g. --arm norules=transfer_norules "
                          "(the from-scratch arm: --scratch EXPERIMENT)")
         arms[name] = experiment
-    cells = {arm: runs_of(roots, experiment, args.algo) for arm, experiment in {**arms, "scratch": args.scratch}.items()}
+    cells = {arm: runs_of(roots, experiment, args.algo)
+             for arm, experiment in {**arms, "scratch": args.scratch}.items()}
     pairs, lines = [], []
     thresholds = {}
     for target in TASKS:

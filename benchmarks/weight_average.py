@@ -56,8 +56,8 @@ def main() -> None:
     for experiment in args.experiment:
         cells = cell_rows(roots, experiment, args.algo)
         if not cells:
-            parser.error(f"no finished {args.algo} run with algo.average under {', '.join(str(r / experiment) for r in roots)}: "
-                         "train one with "
+            parser.error(f"no finished {args.algo} run with algo.average under "
+                         f"{', '.join(str(r / experiment) for r in roots)}: train one with "
                          "algo.average=0.9995, or name its experiment directory")
         result = {f"{task}" + (f" from {source}" if source else ""): compare(rows)
                   for (task, source), rows in cells.items()}
@@ -69,7 +69,8 @@ def main() -> None:
                          f"{r['average']:.3f} ({r['average_min']:.2f}) | {d[0]:+.3f} [{d[1]:+.3f}, {d[2]:+.3f}] |")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
-    table = ["| experiment | cell | runs | online: mean (lowest) | average: mean (lowest) | average - online [95% CI] |",
+    table = [("| experiment | cell | runs | online: mean (lowest) | average: mean (lowest) | "
+              "average - online [95% CI] |"),
              "|---|---|---|---|---|---|", *lines]
     (args.out / "summary.md").write_text("\n".join(table) + "\n")
     print("\n".join(table))

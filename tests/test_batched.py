@@ -252,11 +252,17 @@ def test_collision_matches_highway_on_random_boxes():
     a, b = rng.uniform(-4, 4, size=(n, 2)), rng.uniform(-4, 4, size=(n, 2))
     ha, hb = rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi, np.pi, n)
     va, vb = rng.uniform(0, 10, n), rng.uniform(0, 10, n)
-    t = lambda v: torch.tensor(v, dtype=F64)
+
+    def t(v):
+        return torch.tensor(v, dtype=F64)
+
     inter, will, tx, ty = dyn.sat_collision(t(a[:, 0]), t(a[:, 1]), t(ha), t(va * np.cos(ha)), t(va * np.sin(ha)),
                                             t(b[:, 0]), t(b[:, 1]), t(hb), t(vb * np.cos(hb)), t(vb * np.sin(hb)), 0.05)
-    rect = lambda p, h: np.array([[-2.5, -1], [-2.5, 1], [2.5, 1], [2.5, -1]]) @ np.array(
-        [[np.cos(h), np.sin(h)], [-np.sin(h), np.cos(h)]]) + p
+
+    def rect(p, h):
+        return np.array([[-2.5, -1], [-2.5, 1], [2.5, 1], [2.5, -1]]) @ np.array(
+            [[np.cos(h), np.sin(h)], [-np.sin(h), np.cos(h)]]) + p
+
     for k in range(n):
         pa, pb = rect(a[k], ha[k]), rect(b[k], hb[k])
         ref = utils.are_polygons_intersecting(np.vstack([pa, pa[:1]]), np.vstack([pb, pb[:1]]),

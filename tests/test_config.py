@@ -1,6 +1,7 @@
 """The trainer's config in-process: Hydra composes it against the schema, `validate` rejects bad values in one line.
 
-The CLI's side (the line printed as `error: ...`, exit status 2) is tests/test_train.py::test_bad_input_is_one_clear_line.
+The CLI's side (the line printed as `error: ...`, exit status 2) is
+tests/test_train.py::test_bad_input_is_one_clear_line.
 """
 
 from __future__ import annotations
@@ -85,13 +86,15 @@ def test_good_configs_validate(overrides):
     (["train.seeds=[]"], "train.seeds is empty: list the seeds to train, e.g. train.seeds=[0,1,2], or drop it"),
     (["env.backend=batched", "train.seeds=[0,1,1]"], "train.seeds lists 1 more than once"),
     (["env.backend=batched", "train.seeds=[0,-1]"], "train.seeds must be >= 0, got -1"),
-    (["env.backend=highway", "train.seeds=[0,1]"], "add env.backend=batched, or run one highway-env process per seed with a Hydra multirun "
-                            "-m seed=0,1"),
+    (["env.backend=highway", "train.seeds=[0,1]"], "add env.backend=batched, or run one highway-env process per seed "
+                                                   "with a Hydra multirun -m seed=0,1"),
     (["transfer.source=north"], "valid values are left, straight, right"),
-    (["env.backend=highway", "env.collector=async"], "env.collector=async steps env.num_workers >= 2 highway-env processes"),
+    (["env.backend=highway", "env.collector=async"],
+     "env.collector=async steps env.num_workers >= 2 highway-env processes"),
     (["env.collector=eager"], "valid values are sync, async"),
     (["env.backend=batched", "env.kernel=cuda"], "valid values are auto, numba, torch"),
-    (["env.backend=highway", "env.kernel=numba"], "env.kernel picks the batched backend's frame loop: add env.backend=batched"),
+    (["env.backend=highway", "env.kernel=numba"],
+     "env.kernel picks the batched backend's frame loop: add env.backend=batched"),
     (["env.backend=highway", "algo.replay=prioritized"], "algo.replay=prioritized trains on the batched backend"),
     (["algo.replay=ranked"], "unknown replay 'ranked' for algo.replay: valid values are uniform, prioritized"),
     (["algo.priority_alpha=1.5"], "algo.priority_alpha must be in [0, 1], got 1.5"),
@@ -101,7 +104,8 @@ def test_good_configs_validate(overrides):
     (["env.backend=highway", "train.retry_failed=0.5"], "train.retry_failed replays scenes of the batched backend"),
     (["algo.fourier=-1"], "algo.fourier must be >= 0, got -1"),
     (["algo.out_layers=0"], "algo.out_layers must be >= 1, got 0"),
-    (["recipe=paper", "algo.fourier=4"], "algo.fourier set for the attention encoder, but algo.encoder=mlp: add recipe=attention"),
+    (["recipe=paper", "algo.fourier=4"],
+     "algo.fourier set for the attention encoder, but algo.encoder=mlp: add recipe=attention"),
     (["recipe=paper", "algo.embed=32", "algo.interactions=1"], "algo.embed, algo.interactions set for the attention"),
     (["algo.interactions=-1"], "algo.interactions must be >= 0, got -1"),
 ])

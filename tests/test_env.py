@@ -239,14 +239,16 @@ def test_velocity_change_follows_each_vehicle_across_rows():
 
     before = {"ego": (0, 0, 0, -10), "brakes": (20, 5, -8, 0), "turns": (-30, 2, 9, 0), "stands": (3, 40, 0, 0)}
     now_v = {"ego": (0, -5), "brakes": (-3, 0), "turns": (6, -6), "stands": (0, 0)}
-    now = {k: (x + (vx + now_v[k][0]) / 2, y + (vy + now_v[k][1]) / 2, *now_v[k]) for k, (x, y, vx, vy) in before.items()}
+    now = {k: (x + (vx + now_v[k][0]) / 2, y + (vy + now_v[k][1]) / 2, *now_v[k])
+           for k, (x, y, vx, vy) in before.items()}
     prev_rows = [row(*before[k]) for k in ("ego", "brakes", "turns", "stands")] + [[0.0] * 5] * 2
     order = ("ego", "stands", "turns", "brakes")  # rows sorted anew: the vehicles swap rows
     now_rows = [row(*now[k]) for k in order] + [row(60, 60, 5, 0)] + [[0.0] * 5]  # one new vehicle, one absent row
     prev = torch.tensor(prev_rows)
     prev = torch.cat([prev, torch.full((6, 2), 9.0)], -1)  # the change seen before is not read again
     t = VelocityChange(step=(0.2, 0.2), radius=0.08)
-    out = t._step(TensorDict({"observation": prev[None]}, [1]), TensorDict({"observation": torch.tensor(now_rows)[None]}, [1]))
+    out = t._step(TensorDict({"observation": prev[None]}, [1]),
+                  TensorDict({"observation": torch.tensor(now_rows)[None]}, [1]))
     dv = out["observation"][0, :, 5:] * 20
     expect = [[now_v[k][0] - before[k][2], now_v[k][1] - before[k][3]] for k in order] + [[0, 0], [0, 0]]
     torch.testing.assert_close(dv, torch.tensor(expect, dtype=torch.float32), atol=1e-4, rtol=0)

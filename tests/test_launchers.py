@@ -28,7 +28,8 @@ def run_cli(*args: str, env: dict | None = None, timeout: float = 300, prelude: 
     """`python -m trl_torchrl.train -m ARGS` (a sweep), after `prelude` (Python run first in that process)."""
     full_env = {**os.environ, "WANDB_SILENT": "true", "HYDRA_FULL_ERROR": "0", **(env or {})}
     full_env.pop("WANDB_API_KEY", None)
-    code = f"{prelude}\nimport runpy, sys\nsys.argv[0] = 'train'\nrunpy.run_module('trl_torchrl.train', run_name='__main__')"
+    code = (f"{prelude}\nimport runpy, sys\nsys.argv[0] = 'train'\n"
+            "runpy.run_module('trl_torchrl.train', run_name='__main__')")
     return subprocess.run([sys.executable, "-c", code, "-m", *args], check=False, capture_output=True, text=True,
                           cwd=REPO, env=full_env, timeout=timeout)
 
@@ -94,7 +95,8 @@ def test_ray_sweep_runs_its_jobs_on_the_cluster(ray_head, tmp_path):
 def test_ray_worker_reports_a_missing_expert(ray_head, tmp_path):
     address, driver_env = ray_head
     out = run_cli("hydra/launcher=ray", f"hydra.launcher.ray.init.address={address}", f"runs_dir={tmp_path}",
-                  "transfer.source=straight", "transfer.zoo=false", *TINY, *SCENES, "seed=0", env=driver_env, timeout=180)
+                  "transfer.source=straight", "transfer.zoo=false", *TINY, *SCENES, "seed=0", env=driver_env,
+                  timeout=180)
     assert out.returncode != 0
     assert f"no finished dueling run of task 'straight' under {tmp_path}" in out.stderr
 

@@ -74,8 +74,13 @@ def test_target_network_changes_only_on_update():
     loss = DQNLoss(make_greedy_policy(make_qnet("dueling", OBS, 3), SPEC), delay_value=True, action_space=SPEC)
     updater = HardUpdate(loss, value_network_update_interval=3)
     opt = torch.optim.Adam(loss.parameters(), lr=1e-2)
-    target = lambda: torch.cat([p.detach().flatten() for p in loss.target_value_network_params.values(True, True)])
-    online = lambda: torch.cat([p.detach().flatten() for p in loss.value_network_params.values(True, True)])
+
+    def target():
+        return torch.cat([p.detach().flatten() for p in loss.target_value_network_params.values(True, True)])
+
+    def online():
+        return torch.cat([p.detach().flatten() for p in loss.value_network_params.values(True, True)])
+
     before = target().clone()
     data = transitions()
     for step in range(4):

@@ -24,7 +24,8 @@ def test_an_empty_directory_starts_and_a_used_one_is_refused(tmp_path):
 
 def test_names_of_single_runs_jobs_and_members():
     assert job_run_name("", "left", "dueling", None, None, "scratch", 3) == "left_dueling_scratch_seed3"
-    assert job_run_name("", "left", "dqn", "straight", None, "expert", 0, [0, 1, 2]) == "left_dqn_tl-straight-init_seeds0-2"
+    assert (job_run_name("", "left", "dqn", "straight", None, "expert", 0, [0, 1, 2])
+            == "left_dqn_tl-straight-init_seeds0-2")
     assert member_run_name("", "left", "dqn", "straight", None, "scratch", 2) == "left_dqn_tl-straight_seed2"
     assert member_run_name("mine", "left", "dqn", None, None, "scratch", 2) == "mine_seed2"
     # intersection-v2 runs are named apart from the paper's v0

@@ -118,7 +118,8 @@ def test_lookup_skips_transfer_trained_runs(expert_runs, tmp_path):
     shutil.copytree(expert_runs, runs)
     assert train(runs, "task=straight", "transfer.checkpoint=" + str(find_expert(runs, "straight", "dqn")),
                  "algo=dueling", "train.episodes=1").returncode == 0  # a newer straight run, but transfer-trained
-    assert find_expert(runs, "straight", "dueling") == runs / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt"
+    assert (find_expert(runs, "straight", "dueling")
+            == runs / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt")
 
 
 def test_recipes_train_and_weights_are_reused_only_by_the_same_network(expert_runs, tmp_path):

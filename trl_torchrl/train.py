@@ -178,7 +178,8 @@ def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.
     optim = torch.optim.Adam(loss.parameters(), lr=cfg.algo.lr)
     buffer = build_buffer(cfg, device)
     average = build_average(cfg, qnet)
-    eval_greedy = greedy if average is None else make_greedy_policy(average.module, env.action_spec_unbatched.to(device))
+    eval_greedy = (greedy if average is None
+                   else make_greedy_policy(average.module, env.action_spec_unbatched.to(device)))
     c, specs = new_counters(), env_specs(eval_env, cfg.env.action)
     source = cfg.transfer.source or (expert_record or {}).get("task")  # an explicit checkpoint names its own task
     meta = run_meta(cfg, source, expert_record, ckpt)

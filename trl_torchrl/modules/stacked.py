@@ -1,11 +1,11 @@
 """K Q-networks of one architecture as stacked parameters, and a functional forward to vmap over them.
 
 `stack_qnets` stacks the parameters of K `make_qnet` networks (`torch.func.stack_module_state`): each tensor gains a
-leading member dimension. `functional_qnet(algo, encoder, heads)` returns `f(params, observation) -> action_value` for ONE
-member's parameters (the same names as the module's), written in plain tensor ops so that `torch.vmap` maps it over
-members and `torch.compile` fuses it. It computes the function `make_qnet` computes; the ego attention is rewritten
-algebraically (one query, so the key and value projections fold into the query and the weighted sum), which cuts
-its cost without changing the result beyond float rounding.
+leading member dimension. `functional_qnet(algo, encoder, heads)` returns `f(params, observation) -> action_value` for
+ONE member's parameters (the same names as the module's), written in plain tensor ops so that `torch.vmap` maps it
+over members and `torch.compile` fuses it. It computes the function `make_qnet` computes; the ego attention is
+rewritten algebraically (one query, so the key and value projections fold into the query and the weighted sum), which
+cuts its cost without changing the result beyond float rounding.
 """
 
 from __future__ import annotations
@@ -88,7 +88,8 @@ def _attention_trunk(params: Params, obs: torch.Tensor, heads: int, pair: bool =
 
 def functional_qnet(algo: str, encoder: str, heads: int = 2) -> Callable[[Params, torch.Tensor], torch.Tensor]:
     """`f(params, observation) -> action_value` of one member of `make_qnet(algo, ..., encoder=encoder, heads=heads)`
-    (any `num_cells`, `embed`, `fourier`, `interactions` and `out_layers`: the parameters' names and shapes hold them)."""
+    (any `num_cells`, `embed`, `fourier`, `interactions` and `out_layers`: the parameters' names and shapes hold
+    them)."""
 
     def f(params: Params, obs: torch.Tensor) -> torch.Tensor:
         h = (_mlp_trunk(params, obs) if encoder == "mlp" else

@@ -85,7 +85,8 @@ class State:
 
     def slots(self, n: int) -> State:
         """A view of the first `n` vehicle slots (per-scene fields as they are)."""
-        return State(**{f.name: (t[:, :n] if t.dim() >= 2 else t) for f in fields(self) for t in [getattr(self, f.name)]})
+        return State(**{f.name: (t[:, :n] if t.dim() >= 2 else t)
+                        for f in fields(self) for t in [getattr(self, f.name)]})
 
     def put_slots(self, sub: State) -> None:
         """Write back a `slots(n)` state whose fields were replaced."""
@@ -191,7 +192,8 @@ def _idm(st: State, s_own: torch.Tensor, s_own_pair: torch.Tensor, j_front: torc
     v_front, h_front = st.speed.gather(1, j_front), st.heading.gather(1, j_front)
     # dv = (v_i - v_j) . direction_i, with velocity = speed * direction (no slip angle, as highway-env)
     dv = st.speed - v_front * (torch.cos(h_front) * torch.cos(st.heading) + torch.sin(h_front) * torch.sin(st.heading))
-    d_star = DISTANCE_WANTED + st.speed * TIME_WANTED + st.speed * dv / (2 * math.sqrt(-COMFORT_ACC_MAX * COMFORT_ACC_MIN))
+    d_star = (DISTANCE_WANTED + st.speed * TIME_WANTED
+              + st.speed * dv / (2 * math.sqrt(-COMFORT_ACC_MAX * COMFORT_ACC_MIN)))
     gap_term = COMFORT_ACC_MAX * (d_star / not_zero(s_f - s_own)) ** 2
     return acc - torch.where(has_front, gap_term, torch.zeros_like(acc))
 
@@ -410,7 +412,8 @@ def collide(st: State, dt: float) -> None:
     Pre-check as highway-env's: distance > diagonal + speed * dt of the pair's first vehicle in the list skips it."""
     both = st.alive.unsqueeze(2) & st.alive.unsqueeze(1)
     d2 = (st.x.unsqueeze(2) - st.x.unsqueeze(1)) ** 2 + (st.y.unsqueeze(2) - st.y.unsqueeze(1)) ** 2
-    first_speed = torch.where(st.order.unsqueeze(2) < st.order.unsqueeze(1), st.speed.unsqueeze(2), st.speed.unsqueeze(1))
+    first_speed = torch.where(st.order.unsqueeze(2) < st.order.unsqueeze(1), st.speed.unsqueeze(2),
+                              st.speed.unsqueeze(1))
     reach = DIAGONAL + first_speed * dt
     b, i, j = _upper_pairs(both & (d2 <= reach**2))
     if b.numel() == 0:

@@ -111,6 +111,10 @@ def test_existing_run_is_never_overwritten(tmp_path):
     before = (run / "episodes.csv").read_bytes()
     out = train(tmp_path)  # finished: nothing to do (a rerun sweep skips it)
     assert out.returncode == 0 and "already finished" in out.stdout
+    evaluated = (run / "eval.json").read_bytes()
+    out = train(tmp_path, "train.resume=true")  # asked to resume within the budget it has done: nothing to do either
+    assert out.returncode == 0 and "already finished" in out.stdout
+    assert (run / "eval.json").read_bytes() == evaluated and (run / "episodes.csv").read_bytes() == before
     meta = json.loads((run / "run.json").read_text())
     meta["status"] = "running"  # as if killed part-way
     (run / "run.json").write_text(json.dumps(meta))
@@ -123,7 +127,7 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     assert train(tmp_path, "train.episodes=2").returncode == 0
     last = tmp_path / "left_dueling_scratch_seed0" / "checkpoints" / "last.pt"
     last.write_bytes(b"not a checkpoint")
-    out = train(tmp_path, "train.resume=true")
+    out = train(tmp_path, "train.resume=true", "train.episodes=200")  # continued to a larger budget: it must load
     assert out.returncode == 2 and "is corrupt or not a torch file" in out.stderr
     assert last.read_bytes() == b"not a checkpoint"
 

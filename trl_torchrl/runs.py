@@ -24,7 +24,7 @@ import os
 import platform
 import sys
 from importlib import metadata
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -273,14 +273,26 @@ class Plan:
     eval: dict[str, Any] | None = None
 
 
+def budget_reached(train: Mapping[str, Any], counters: Mapping[str, Any]) -> bool:
+    """Whether a run's `counters` have reached the budget of its `train` config: `frames` when set, else `episodes`."""
+    return counters["frames"] >= train["frames"] if train["frames"] > 0 else counters["episodes"] >= train["episodes"]
+
+
 def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_location: Any = "cpu") -> Plan:
     """The policy for a run directory, given the resolved config `now`: a finished run with the same settings is
-    skipped; a stopped one resumes when asked (`resume`) or when part of a sweep; anything else already there is
-    never overwritten (ConfigError naming the fix)."""
+    skipped, also when asked to resume (`resume`) within the budget it has done, while a larger budget continues
+    it; a stopped one resumes when asked or when part of a sweep; anything else already there is never overwritten
+    (ConfigError naming the fix)."""
     if resume and not run.last.is_file():
         raise ConfigError(f"train.resume=true but {run.last} does not exist: drop train.resume to start this run")
     meta = read_run(run.path)
-    if meta and meta.get("status") == "finished" and not resume:
+    finished = meta and meta.get("status") == "finished"
+    done = {k: meta.get(k, -1) for k in ("episodes", "frames")} if finished else {}  # -1: a run.json without them
+    if finished and resume and budget_reached(now["train"], done):
+        print(f"{run.path} already finished (see its eval.json) with train.episodes / train.frames reached: "
+              "skipping; raise the budget to continue it")
+        return Plan("skip", eval=read_eval(run.path))
+    if finished and not resume:
         differ = differing_settings(meta["config"], now)
         if differ:
             raise ConfigError(f"{run.path} holds a finished run with other {', '.join(differ)} settings: use "

@@ -46,8 +46,8 @@ from trl_torchrl.learn.update import Learner, replay_batch, scheduled_lr
 from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
-from trl_torchrl.runs import (ExpertError, RunDir, common_resume_point, member_run_name, plan, platform_record,
-                              read_eval, register_resolvers, resumed_stream_seed, write_group)
+from trl_torchrl.runs import (ExpertError, RunDir, budget_reached, common_resume_point, member_run_name, plan,
+                              platform_record, read_eval, register_resolvers, resumed_stream_seed, write_group)
 from trl_torchrl.transfer import env_specs
 
 register_resolvers()
@@ -74,10 +74,6 @@ def seed_everything(seed: int, device: torch.device) -> None:
 def new_counters() -> dict[str, Any]:
     return {"frames": 0, "episodes": 0, "updates": 0, "best_success": -1.0, "best_return": -float("inf"),
             "wall_time": 0.0}
-
-
-def budget_reached(cfg: DictConfig, c: dict[str, Any]) -> bool:
-    return c["frames"] >= cfg.train.frames if cfg.train.frames > 0 else c["episodes"] >= cfg.train.episodes
 
 
 def progress_bar(cfg: DictConfig, c: dict[str, Any]) -> Progress:
@@ -245,7 +241,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
                 c["wall_time"] = row["wall_time"]
                 s.save_last()
         bar.batch(data.numel(), sps, exploration.eps, bool(data["next", "done"].any()))
-        if budget_reached(cfg, c):
+        if budget_reached(cfg.train, c):
             break
         s.collector.update_policy_weights_()
 
@@ -467,7 +463,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                     bar.episode(row)
                 if cfg.train.eval_every and m.c["episodes"] % cfg.train.eval_every == 0:
                     bar.write(f"seed {m.seed} " + eval_line(m.c["episodes"], job.evaluate(m, cfg.train.eval_episodes)))
-            if budget_reached(m.cfg, m.c):
+            if budget_reached(m.cfg.train, m.c):
                 job.finish(m)
         going = [m for m in members if not m.finished]
         if going and min(m.c["episodes"] for m in going) // cfg.train.checkpoint_every > block:

@@ -41,6 +41,7 @@ def rejected(*overrides: str) -> str:
     ["env.spawn_probability=1"], ["env.initial_vehicle_count=0"], ["algo.buffer_size=64", "algo.batch_size=64"],
     ["transfer.beta0=0"], ["train.frames=100", "train.episodes=0"],
     ["env.backend=batched", "env.batch_size=4", "train.seeds=[0,1,2]"],
+    ["+env.extra={duration: 15}"],  # env.extra is free-form: highway-env's own keys
 ])
 def test_good_configs_validate(overrides):
     validate(composed(*overrides))
@@ -108,6 +109,10 @@ def test_good_configs_validate(overrides):
      "algo.fourier set for the attention encoder, but algo.encoder=mlp: add recipe=attention"),
     (["recipe=paper", "algo.embed=32", "algo.interactions=1"], "algo.embed, algo.interactions set for the attention"),
     (["algo.interactions=-1"], "algo.interactions must be >= 0, got -1"),
+    # Hydra's error for a mistyped `train.episode=4` suggests `+train.episode=4`, which adds the key: refused here
+    (["+train.episode=4"], "unknown config key train.episode: did you mean train.episodes?"),
+    (["+algo.exploration.stepz=2"], "unknown config key algo.exploration.stepz: did you mean algo.exploration.steps?"),
+    (["+colour=1"], "unknown config key colour: the config has no such field"),
 ])
 def test_bad_values_are_one_line_naming_the_field(overrides, message):
     assert message in rejected(*overrides)

@@ -6,6 +6,8 @@ express (a task name, a positive budget) are in `validate`.
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import functools
 from dataclasses import dataclass, field
 from typing import Any, Optional
@@ -304,8 +306,26 @@ def scenes(env: Any) -> int:
     return BATCHED_SCENES if env.batch_size is None else env.batch_size
 
 
+def _check_known_keys(cfg: Any, schema: Any = None, path: str = "") -> None:
+    """Hydra lets a `+key=value` override add a key the schema does not declare: a typo of a field (`+train.episode`,
+    as Hydra's own error for `train.episode` suggests) would then be ignored and the run go on with the default."""
+    if schema is None:
+        cfg, schema = OmegaConf.to_container(cfg, resolve=False), _schema()  # unresolved: interpolations stay text
+    if not dataclasses.is_dataclass(OmegaConf.get_type(schema)):
+        return  # a free-form dict (env.extra) or a leaf
+    for key, value in cfg.items():
+        name = f"{path}{key}"
+        if key not in schema:
+            near = difflib.get_close_matches(str(key), [str(k) for k in schema], n=1)
+            fix = f"did you mean {path}{near[0]}?" if near else f"{path[:-1] or 'the config'} has no such field"
+            raise ConfigError(f"unknown config key {name}: {fix} (python -m trl_torchrl.train --help lists them)")
+        if isinstance(value, dict) and OmegaConf.is_dict(schema[key]):
+            _check_known_keys(value, schema[key], f"{name}.")
+
+
 def validate(cfg: Any) -> None:
     """Checks that the schema's types cannot express; raises ConfigError with the fix."""
+    _check_known_keys(cfg)
     _one_of(cfg.task.name, tuple(TASKS), "task", "task")
     _one_of(cfg.algo.name, ALGOS, "algo", "algo")
     _one_of(cfg.env.action, ACTIONS, "action space", "env.action")

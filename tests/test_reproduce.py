@@ -61,7 +61,8 @@ def test_the_summaries_stage_copies_without_a_report(expert_runs, tmp_path, caps
 def test_stages_are_hydra_multiruns_written_apart_when_scaled(capsys):
     reproduce.main(["--dry-run", "--scale", "0.05", "--seeds", "0-2", "--stages", "iva", "ivb", "--jobs", "1"])
     out = capsys.readouterr().out
-    assert "+experiment=paper_training runs_dir=runs/paper_scale0.05 experiment.scale=0.05 train.seeds=[0,1,2]" in out
+    assert ("python -m trl_torchrl.train -m +experiment=paper_training runs_dir=runs/paper_scale0.05 "
+            "experiment.scale=0.05 'train.seeds=[0,1,2]'") in out  # a command to paste into a shell
     assert "+experiment=paper_transfer" in out and "tl_vs_scratch" not in out
     assert reproduce.study_dirs(reproduce.Path("runs"), None, 1.0) == (reproduce.Path("runs/paper"),
                                                                       reproduce.Path("results/paper"))

@@ -23,6 +23,7 @@ import csv
 import gzip
 import io
 import multiprocessing
+import shlex
 import shutil
 import subprocess
 import sys
@@ -181,7 +182,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--stages", nargs="+", choices=STAGES, default=list(DEFAULT_STAGES), help="stages to run")
     parser.add_argument("--jobs", type=int, default=2,
                         help="grid cells trained (or runs cross-evaluated) at once, one process each")
-    parser.add_argument("--runs-dir", type=Path, default=Path("runs"), help="where the study's runs go")
+    parser.add_argument("--runs-dir", type=Path, default=Path("runs"),
+                        help="where the study's runs go, in its directory paper[_scale<S>]/ (default: runs)")
     parser.add_argument("--out", type=Path, default=None, help="report directory (default results/paper[_scaleS])")
     parser.add_argument("--crosseval-seeds", type=seed_list, default=[0, 1, 2], help="IV.A seeds cross-evaluated")
     parser.add_argument("--crosseval-episodes", type=int, default=400,
@@ -204,7 +206,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"== {stage} ({root})", flush=True)
         if stage in SWEEPS:
             command = sweep_command(stage, root, args.scale, args.seeds, args.jobs)
-            print(" ".join(command[1:]), flush=True)
+            print(shlex.join(["python", *command[1:]]), flush=True)  # as a user would paste it
             if not args.dry_run and subprocess.run(command).returncode != 0:
                 sys.exit(f"error: stage {stage} failed (see above); fix it and run the same command again to go on")
         elif stage == "crosseval" and not args.dry_run:

@@ -12,13 +12,13 @@ import time
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import NoReturn
 
 from hydra import compose, initialize_config_dir
 
 from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.config import register
 from trl_torchrl.envs import TASKS
+from trl_torchrl.errors import fail
 from trl_torchrl.runs import ExpertError, finished_runs, read_run
 
 
@@ -30,13 +30,6 @@ def compose_config(*overrides: str):
     register()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         return compose("config", overrides=list(overrides))
-
-
-def fail(message: str) -> NoReturn:
-    """Stops on bad input with the project's one-line error, as train, evaluate and video do: `error: <what is wrong>:
-    <the fix>` on stderr and exit status 2. (A job that failed at run time exits 1, its error above.)"""
-    print(f"error: {message}", file=sys.stderr, flush=True)
-    raise SystemExit(2)
 
 
 def add_overwrite(parser: argparse.ArgumentParser) -> None:

@@ -38,11 +38,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from _common import add_overwrite, fail, refuse_overwrite
+from _common import add_overwrite, refuse_overwrite
 from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import BATCHED_SCENES, Config
+from trl_torchrl.errors import fail
 from trl_torchrl.report import stats
 from trl_torchrl.runs import finished_runs, read_eval
 from trl_torchrl.zoo import KEPT

@@ -27,7 +27,7 @@ from collections import Counter
 from pathlib import Path
 
 import torch
-from _common import add_overwrite, fail, one_line_errors, refuse_overwrite
+from _common import add_overwrite, one_line_errors, refuse_overwrite
 from oracle import play_out, plans
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
@@ -39,6 +39,7 @@ from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.sim import SEE_BEHIND, Simulator
+from trl_torchrl.errors import fail
 from trl_torchrl.evaluation import EVAL_SEED
 from trl_torchrl.transfer import load_expert
 

@@ -16,9 +16,10 @@ import json
 from pathlib import Path
 
 import pandas as pd
-from _common import add_overwrite, fail, refuse_overwrite
+from _common import add_overwrite, refuse_overwrite
 
 from trl_torchrl.envs import TASKS
+from trl_torchrl.errors import fail
 from trl_torchrl.report import stats
 
 

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import add_overwrite, fail, refuse_overwrite, task_list
+from _common import add_overwrite, refuse_overwrite, task_list
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS, episode_seed
@@ -45,6 +45,7 @@ from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
 from trl_torchrl.envs.paper import VERSIONS
+from trl_torchrl.errors import fail
 from trl_torchrl.evaluation import checkpoint_episodes, episode_metrics
 from trl_torchrl.report import stats
 

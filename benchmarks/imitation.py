@@ -37,7 +37,7 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
-from _common import add_overwrite, compose_config, fail, one_line_errors, refuse_overwrite
+from _common import add_overwrite, compose_config, one_line_errors, refuse_overwrite
 from omegaconf import OmegaConf
 from oracle import ACCELERATE, best_actions, plans
 from tensordict import TensorDict
@@ -49,6 +49,7 @@ from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.sim import Simulator
+from trl_torchrl.errors import fail
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import make_greedy_policy, make_qnet, net_config
 from trl_torchrl.transfer import env_specs, load_expert

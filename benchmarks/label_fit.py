@@ -28,12 +28,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import add_overwrite, compose_config, fail, refuse_overwrite
+from _common import add_overwrite, compose_config, refuse_overwrite
 from imitation import evaluate
 from tensordict.nn import TensorDictModule
 
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.errors import fail
 from trl_torchrl.evaluation import EVAL_SEED
 
 PARAMS = {"num_leaves": 63, "learning_rate": 0.05, "min_data_in_leaf": 20}

@@ -16,9 +16,10 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _common import add_overwrite, fail, refuse_overwrite
+from _common import add_overwrite, refuse_overwrite
 from matplotlib.figure import Figure
 
+from trl_torchrl.errors import fail
 from trl_torchrl.report.stats import bootstrap_ci
 
 

@@ -19,10 +19,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
-from _common import add_overwrite, compose_config, fail, refuse_overwrite
+from _common import add_overwrite, compose_config, refuse_overwrite
 
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
+from trl_torchrl.errors import fail
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 
 try:

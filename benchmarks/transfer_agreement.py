@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 import torch
-from _common import add_overwrite, fail, refuse_overwrite
+from _common import add_overwrite, refuse_overwrite
 from oracle import play_out, plans
 
 from trl_torchrl import checkpoint
@@ -39,6 +39,7 @@ from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.sim import Simulator
+from trl_torchrl.errors import fail
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
 from trl_torchrl.runs import finished_runs
 from trl_torchrl.transfer import load_expert

@@ -29,10 +29,11 @@ import json
 from pathlib import Path
 
 import numpy as np
-from _common import add_overwrite, fail, refuse_overwrite, runs_of
+from _common import add_overwrite, refuse_overwrite, runs_of
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS
+from trl_torchrl.errors import fail
 from trl_torchrl.report import stats
 from trl_torchrl.runs import read_episodes, read_eval
 

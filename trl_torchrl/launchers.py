@@ -11,11 +11,12 @@ import importlib.util
 import os
 import shutil
 import socket
-import sys
 from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
+
+from trl_torchrl.errors import fail
 
 # launcher plugin package -> the extra that installs it
 EXTRAS = {"hydra_plugins.hydra_ray_launcher": "ray", "hydra_plugins.hydra_submitit_launcher": "slurm"}
@@ -78,6 +79,4 @@ class LauncherCheck(Callback):
         try:
             check_launcher(config)
         except LauncherError as err:
-            # One line and exit code 2, like train.main's own configuration errors.
-            print(f"error: {err}", file=sys.stderr)
-            sys.exit(2)
+            fail(str(err))  # as train.main's own configuration errors

@@ -13,7 +13,6 @@ seeds at once.
 from __future__ import annotations
 
 import random
-import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -36,6 +35,7 @@ from trl_torchrl.builders import (build_average, build_buffer, build_collector, 
                                   build_exploration, build_logger, build_loss, build_policy, build_video, check_init,
                                   close_logger, env_maker, logger_state, resolve_device)
 from trl_torchrl.config import ConfigError, register, scenes, validate
+from trl_torchrl.errors import fail
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
 from trl_torchrl.evaluation import EVAL_SEED, summarize
@@ -525,9 +525,7 @@ def main(cfg: DictConfig) -> None:
             # Hydra records the failure against this job and reports it once the other jobs are done (an exit
             # here would take the launcher's worker, and its siblings' runs, down with it).
             raise
-        # One line, no traceback: these name their own fix.
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+        fail(str(err))  # these name their own fix
 
 
 if __name__ == "__main__":

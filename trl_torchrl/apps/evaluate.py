@@ -15,6 +15,7 @@ from trl_torchrl import checkpoint, zoo
 from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.config import check_env_settings
 from trl_torchrl.envs import TASKS
+from trl_torchrl.errors import fail
 from trl_torchrl.evaluation import build_matrix, checkpoint_episodes, evaluate_checkpoint, summarize
 from trl_torchrl.runs import ExpertError
 
@@ -131,8 +132,7 @@ def main(argv: list[str] | None = None) -> None:
             check_checkpoints(args.checkpoint, args.tasks[0], args.backend)
             cells = evaluate_checkpoints(args.checkpoint, args.tasks, args.episodes, args.online, args.backend)
     except (CheckpointError, ExpertError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+        fail(str(err))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{name}.json").write_text(json.dumps(cells, indent=2))

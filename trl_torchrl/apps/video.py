@@ -8,7 +8,6 @@ yield and turn.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import torch
@@ -17,6 +16,7 @@ from trl_torchrl import checkpoint
 from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.errors import fail
 from trl_torchrl.learn.video import record_episode
 from trl_torchrl.runs import ExpertError
 from trl_torchrl.transfer import load_expert
@@ -36,8 +36,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         print(record(args.task, args.out, args.checkpoint, args.seed))
     except (CheckpointError, ExpertError, ValueError) as err:  # these name their own fix: one line, no traceback
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+        fail(str(err))
 
 
 def record(task: str, out: str, path: str | None, seed: int) -> dict:

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
 import pandas as pd
 
 from trl_torchrl.envs import TASKS
+from trl_torchrl.errors import fail
 from trl_torchrl.modules import ALGOS
 from trl_torchrl.report import write_report
 
@@ -57,8 +57,7 @@ def main(argv: list[str] | None = None) -> None:
         report = write_report(args.root, args.out, args.window, args.threshold, args.task, args.algo,
                               args.experiments)
     except FileNotFoundError as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+        fail(str(err))
     for note in report["notes"]:
         print(f"note: {note}")
     print(f"{len(report['runs'])} runs -> {report['out']}: {len(report['figures'])} figures, "

@@ -156,8 +156,9 @@ def main() -> None:
                         help="boosting rounds at which accuracy is read")
     parser.add_argument("--param", nargs="*", default=[], metavar="KEY=VALUE", type=lightgbm_param,
                         help=f"LightGBM parameters over these: {PARAMS}, e.g. num_leaves=15 min_data_in_leaf=200")
-    parser.add_argument("--eval-episodes", type=int, default=300)
-    parser.add_argument("--out", default="results/ceiling/imitation/label_fit")
+    parser.add_argument("--eval-episodes", type=int, default=300,
+                        help="fixed batched evaluation scenes the last model drives")
+    parser.add_argument("--out", default="results/ceiling/imitation/label_fit", help="where <task>.json goes")
     add_overwrite(parser)
     args = parser.parse_args()
     if args.summary:

@@ -28,6 +28,7 @@ def test_transfer_run_uses_the_expert_and_records_it(expert_runs, tmp_path):
     meta = json.loads((run / "run.json").read_text())
     best = runs / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt"
     assert meta["transfer"]["expert"]["path"] == str(best.resolve())
+    assert f"the expert of task 'straight' is {best}" in out.stdout  # said, as the zoo's fallback is
     assert meta["transfer"]["expert"]["sha256"] == sha256(best)
     last = torch.load(run / "checkpoints" / "last.pt", weights_only=False)
     assert set(last["exploration"]) == {"t"}  # the expert's weights are referenced, not saved again

@@ -63,10 +63,19 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
         path = zoo_expert(cfg) if t.zoo and not t.experts_dir else None  # a named experts dir never falls back
         if path is None:
             raise
+    else:
+        announce(path, f"the expert of task {t.source!r} is {path}")
     return load_expert(path, env, cfg.env.action, device)
 
 
 _announced: set[Path] = set()
+
+
+def announce(path: Path, line: str) -> None:
+    """Say which expert a run found, once per process and checkpoint (K members may share one)."""
+    if path not in _announced:
+        _announced.add(path)
+        print(line)
 
 
 def zoo_expert(cfg: DictConfig) -> Path | None:
@@ -78,10 +87,8 @@ def zoo_expert(cfg: DictConfig) -> Path | None:
     if found is None:
         return None
     path, entry = found
-    if path not in _announced:
-        _announced.add(path)
-        print(f"no finished {cfg.algo.name} run of task {cfg.transfer.source!r} under {cfg.runs_dir}/: the expert "
-              f"is the zoo's {zoo.describe(entry)}")
+    announce(path, f"no finished {cfg.algo.name} run of task {cfg.transfer.source!r} under {cfg.runs_dir}/: the "
+                   f"expert is the zoo's {zoo.describe(entry)}")
     return path
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import IMAGES, EventAccumulator
 
 import pytest
-from conftest import rows, train
+from conftest import cli, rows, train
 from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
@@ -26,6 +26,16 @@ def test_render_and_gif(tmp_path):
     assert out["frames"] == 61  # 3 decisions x 20 frames + the first
     assert len(frames) > 20 and frames[0].shape == (600, 600, 3)  # GIF merges only identical frames
     assert len(np.unique(frames[0].reshape(-1, 3), axis=0)) > 3  # road, lines, vehicles: not a blank canvas
+
+
+def test_video_command_prints_only_its_result(tmp_path, monkeypatch):
+    # a process: SDL picks its video driver once per process; without a desktop its default one printed a false
+    # "error: XDG_RUNTIME_DIR is invalid" although the GIF was written
+    monkeypatch.delenv("SDL_VIDEODRIVER", raising=False)
+    monkeypatch.delenv("XDG_RUNTIME_DIR", raising=False)
+    out = cli("trl_torchrl.apps.video", "--task", "right", "--out", str(tmp_path / "right.gif"))
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+    assert "'path'" in out.stdout and (tmp_path / "right.gif").exists()
 
 
 def one_line_error(argv: list[str], capsys) -> str:

@@ -7,6 +7,7 @@ gymnasium env subclass that applies the paper's config (`paper.py`) and adds a p
 from __future__ import annotations
 
 import functools
+import os
 import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.action import ActionType, DiscreteMetaAction
@@ -108,6 +109,12 @@ class TaskIntersectionEnv(IntersectionEnv):
         config.update(PAPER_CONFIG)
         config["action"] = dict(ACTION_CONFIGS["accel"])
         return config
+
+    def render(self) -> np.ndarray | None:
+        if self.viewer is None and self.render_mode == "rgb_array":
+            # frames need no display; SDL's default driver looks for a desktop and prints a false "error:"
+            os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+        return super().render()
 
     def define_spaces(self) -> None:
         # The parent's action_factory knows only highway-env's own types.

@@ -7,8 +7,8 @@
 
 The versions mirror highway-env's: v0 is `intersection-v0`, the paper's; v2 is `intersection-v2`, where other
 vehicles also find their front vehicle on connected lanes (`paper.VERSIONS`). The id names the version, in both
-backends. As for highway-env's ids, Gymnasium's `make` of -v0 warns that a newer version exists (a
-DeprecationWarning); v0 stays the paper's env and `make_env`'s default.
+backends. v0 stays the paper's env and `make_env`'s default, so `import trl_torchrl` silences the one warning
+Gymnasium's `make` gives for it (that a newer version exists).
 
 `backend=` is a keyword of the env: `make` defaults to "highway"; `make_vec` with the vector entry point (its
 default mode) is the batched simulator ("batched", the only value it takes), and `vectorization_mode="sync"` or

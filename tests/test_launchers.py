@@ -47,6 +47,14 @@ def assert_finished(runs: Path, seeds=(0, 1)) -> None:
         assert (run / "eval.json").is_file() and (run / "checkpoints" / "best.pt").is_file()
 
 
+def test_a_sweep_job_s_bad_input_is_its_one_line_not_a_traceback(tmp_path):
+    out = run_cli(f"runs_dir={tmp_path}", "transfer.source=straight", "transfer.zoo=false", *TINY, *SCENES, "seed=0")
+    assert out.returncode == 1, out.stderr[-3000:]  # Hydra's status for a failed job
+    assert "Traceback" not in out.stderr, out.stderr[-3000:]
+    assert any(line.startswith(f"error: no finished dueling run of task 'straight' under {tmp_path}")
+               for line in out.stderr.splitlines()), out.stderr[-3000:]
+
+
 # -- Ray ----------------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def ray_head():

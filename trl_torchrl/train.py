@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
+from hydra.errors import CompactHydraException
 from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import EnvBase
 from torchrl.objectives import HardUpdate
@@ -523,8 +524,9 @@ def main(cfg: DictConfig) -> None:
     except (ConfigError, ExpertError, checkpoint.CheckpointError) as err:
         if in_sweep:
             # Hydra records the failure against this job and reports it once the other jobs are done (an exit
-            # here would take the launcher's worker, and its siblings' runs, down with it).
-            raise
+            # here would take the launcher's worker, and its siblings' runs, down with it); a compact exception
+            # it reports as its one line, not a traceback.
+            raise CompactHydraException(f"error: {err}") from err
         fail(str(err))  # these name their own fix
 
 

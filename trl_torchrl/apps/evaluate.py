@@ -77,6 +77,16 @@ def evaluate_checkpoints(paths: list[str], tasks: list[str], episodes: int, onli
     return cells
 
 
+def row(c: dict) -> str:
+    """A cell's console line; the checkpoint it names tells apart cells of one algo and task (the zoo's recipes)."""
+    line = (f"{c.get('mode', 'eval'):>9} {c['algo']:>7} {c.get('source', c['trained_on']):>8} -> {c['task']:<8} "
+            f"success {c['success_rate']:.2f}  no-collision {c['no_collision_rate']:.2f}  return {c['return']:.2f}"
+            f"  ({c['episodes']} episodes)")
+    if "listed_success_rate" in c:
+        line += f"  listed {c['listed_success_rate']:.2f}"
+    return line + (f"  {c['checkpoint']}" if "checkpoint" in c else "")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m trl_torchrl.evaluate",
@@ -142,7 +152,5 @@ def main(argv: list[str] | None = None) -> None:
         w.writerows(cells)
     figures = plot_matrix(cells, out) if args.matrix else []
     for c in cells:
-        print(f"{c.get('mode', 'eval'):>9} {c['algo']:>7} {c.get('source', c['trained_on']):>8} -> {c['task']:<8} "
-              f"success {c['success_rate']:.2f}  no-collision {c['no_collision_rate']:.2f}  return {c['return']:.2f}"
-              f"  ({c['episodes']} episodes)")
+        print(row(c))
     print(f"wrote {out / (name + '.csv')}, {out / (name + '.json')}" + "".join(f", {p}" for p in figures))

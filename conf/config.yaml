@@ -15,6 +15,8 @@ defaults:
   - recipe: attention
   # -m sweeps run their jobs in parallel on the local cores (n_jobs=-1); each job uses one thread.
   - override hydra/launcher: joblib
+  # the trainer prints; Hydra's default job logging would leave an empty train.log in every run directory
+  - override hydra/job_logging: stdout
   - _self_
 
 seed: 0  # seeds torch, the env's scene stream and the replay sampler; part of the run's directory name

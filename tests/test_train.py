@@ -18,6 +18,7 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
     run = tmp_path / "left_dueling_scratch_seed0"
     for name in FILES:
         assert (run / name).exists(), name
+    assert sorted(p.name for p in run.iterdir()) == sorted({name.split("/")[0] for name in FILES})  # nothing else
     meta = json.loads((run / "run.json").read_text())
     assert meta["status"] == "finished" and meta["task"] == "left" and meta["algo"] == "dueling"
     assert meta["platform"]["packages"]["torch"] == torch.__version__  # what a bit-for-bit replay needs
@@ -34,6 +35,14 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
     # the batched backend trains one seed as the one-member case of the stacked learner
     assert {"qnet", "learner", "replay", "exploration", "explore_rng", "counters", "config"} <= set(last)
     assert (run / "logs" / run.name / "scalars" / "train").is_dir()  # TorchRL CSVLogger scalars
+
+
+def test_a_k_member_job_directory_holds_hydra_s_files_only(tmp_path):
+    out = train_cli(tmp_path, "train.seeds=[0,1]")
+    assert out.returncode == 0, out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "left_dueling_scratch_seed0", "left_dueling_scratch_seed1", "left_dueling_scratch_seeds0-1"]
+    assert [p.name for p in (tmp_path / "left_dueling_scratch_seeds0-1").iterdir()] == [".hydra"]
 
 
 def test_run_with_two_env_workers_finishes_cleanly(tmp_path):

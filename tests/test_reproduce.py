@@ -58,6 +58,14 @@ def test_the_summaries_stage_copies_without_a_report(expert_runs, tmp_path, caps
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["runs"]  # no summary.md, no figures
 
 
+@pytest.mark.parametrize("stage", ["summaries", "report"])
+def test_a_study_with_no_finished_runs_is_a_one_line_error(stage, tmp_path, bad_input):
+    with bad_input(rf"^error: no finished runs under {tmp_path}/paper\b.*: run the training stages first, "
+                   "or point --runs-dir and --scale at the study's runs$"):
+        reproduce.main(["--runs-dir", str(tmp_path), "--out", str(tmp_path / "out"), "--stages", stage])
+    assert not finished_runs(tmp_path / "out")
+
+
 def test_stages_are_hydra_multiruns_written_apart_when_scaled(capsys):
     reproduce.main(["--dry-run", "--scale", "0.05", "--seeds", "0-2", "--stages", "iva", "ivb", "--jobs", "1"])
     out = capsys.readouterr().out
@@ -96,15 +104,6 @@ def test_publish_zoo_at_a_quick_look_scale_is_refused(tmp_path, capsys, monkeypa
                "budgets, --scale 1 (got 0.05)" in capsys.readouterr().err
     assert not (tmp_path / "out").exists() and (zoo.ZOO_DIR / zoo.INDEX).read_bytes() == index
     reproduce.main(["--publish-zoo", "--dry-run", "--stages", "iva"])  # the paper's scale: allowed (a dry run)
-
-
-def test_report_without_runs_is_one_line(tmp_path):
-    with pytest.raises(SystemExit) as exit_:
-        reproduce.main(["--stages", "report", "--runs-dir", str(tmp_path / "none"), "--out", str(tmp_path / "out")])
-    assert str(exit_.value.code) == (
-        f"error: no finished runs under {tmp_path / 'none' / 'paper'}, nor their summaries under "
-        f"{tmp_path / 'out' / 'runs'}: run the training stages first, or point --runs-dir and --scale at the study's "
-        "runs")
 
 
 def test_seed_list_reads_ranges_and_lists():

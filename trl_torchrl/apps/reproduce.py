@@ -35,6 +35,7 @@ import torch
 
 from trl_torchrl import zoo
 from trl_torchrl.apps import seed_list
+from trl_torchrl.errors import fail
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
 from trl_torchrl.runs import CROSSEVAL_FILE, experiment_dir, finished_runs, read_crosseval, write_crosseval
 
@@ -213,10 +214,13 @@ def main(argv: list[str] | None = None) -> None:
             crosseval(root, args.scale, args.crosseval_seeds, args.crosseval_episodes, args.crosseval_batched_episodes,
                       args.jobs)
         elif stage in ("report", "summaries") and not args.dry_run:
-            print(f"{copy_summaries(root, out / 'runs')} runs' summaries -> {out / 'runs'}", flush=True)
-            if stage == "report" and not finished_runs(out / "runs"):
-                sys.exit(f"error: no finished runs under {root}, nor their summaries under {out / 'runs'}: run the "
-                         "training stages first, or point --runs-dir and --scale at the study's runs")
+            copied = copy_summaries(root, out / "runs")
+            print(f"{copied} runs' summaries -> {out / 'runs'}", flush=True)
+            # the report also reads summaries copied earlier; a copy of nothing is a wrong --runs-dir or --scale
+            if not (copied if stage == "summaries" else finished_runs(out / "runs")):
+                fail(f"no finished runs under {root}" + ("" if stage == "summaries" else
+                     f", nor their summaries under {out / 'runs'}") + ": run the training stages first, or point "
+                     "--runs-dir and --scale at the study's runs")
             if stage == "report":
                 from trl_torchrl.report import write_report
 

@@ -200,6 +200,10 @@ def test_backends_and_vectorization_modes():
         gymnasium.make(ENV_ID, kernel="numba")
     with pytest.raises(ValueError, match="does not model policy_frequency"):
         vec(2, policy_frequency=2)
+    for bad in (0, 2.5):  # named as the caller named it, not as the simulator's batch_size
+        with pytest.raises(ValueError, match=f"num_envs must be a whole number >= 1, got {bad}"):
+            vec(bad)
+    assert vec(np.int64(2)).num_envs == 2
     # sync mode vectorises make(): highway-env sub-envs, with the same single spaces
     sync = gymnasium.make_vec(ENV_ID, num_envs=2, vectorization_mode="sync", task="right", duration=3)
     assert isinstance(sync, SyncVectorEnv)

@@ -21,6 +21,7 @@ crashed), `speed` and `distance`.
 
 from __future__ import annotations
 
+import numbers
 from typing import Any, Callable
 
 import gymnasium
@@ -77,6 +78,8 @@ def make_vector_env(num_envs: int = 1, task: str = "left", backend: str = "batch
         native = ", ".join(name for name, b in BACKENDS.items() if b.vector is not None)
         raise ValueError(f"make_vec's vector entry point is the {native} simulator, not backend={backend!r}: pass "
                          "vectorization_mode='sync' or 'async' for highway-env sub-envs")
+    if not isinstance(num_envs, numbers.Integral) or num_envs < 1:  # here the caller's own name for it is known
+        raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
     return vector(num_envs, task=task, action=action, version=version, **kwargs)
 
 

@@ -102,7 +102,13 @@ def own_task_rows(tables: list[Path]):
 def summary(tables: list[Path], out: Path, overwrite: bool) -> None:
     """summary.json from evaluation tables: task -> IQM of the seeds' success [95% CI], seeds, scenes, budget."""
     per_task: dict[str, list[dict[str, Any]]] = {}
-    for row in own_task_rows(tables):
+    rows = list(own_task_rows(tables))
+    needed = [p for row in rows for p in (Path(row["checkpoint"]), Path(row["checkpoint"]).parents[1] / "run.json")]
+    missing = [str(p) for p in needed if not p.is_file()]
+    if missing:  # the evaluation names its runs' checkpoints, which are not committed
+        fail(f"{missing[0]} is missing ({len(missing)} files in all): --summary reads the run.json and checkpoint of "
+             "each network the evaluation names: train them first (the screen command), and run from where it ran")
+    for row in rows:
         run = json.loads((Path(row["checkpoint"]).parents[1] / "run.json").read_text())
         per_task.setdefault(row["task"], []).append({"seed": run["seed"], "success": row["success_rate"],
                                                      "scenes": row["episodes"], "row": row,

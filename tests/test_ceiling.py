@@ -81,3 +81,16 @@ def test_compare_with_the_planner_resamples_its_scenes(monkeypatch, tmp_path, ba
                                   "success_rate": 0.7}]))
     with bad_input("played 200 left scenes, the planner 10: evaluate it with --episodes 10"):
         check_same_scenes([table], planner)
+
+
+def test_summary_without_the_runs_it_names_is_one_line(monkeypatch, tmp_path, bad_input):
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    from ceiling import summary
+
+    table = tmp_path / "evaluation.json"  # what `evaluate --checkpoint` writes, its runs since removed
+    gone = tmp_path / "runs" / "left_dueling_scratch_seed0" / "checkpoints" / "last.pt"
+    table.write_text(json.dumps([{"checkpoint": str(gone), "trained_on": "left", "task": "left", "episodes": 300,
+                                  "success_rate": 0.8}]))
+    with bad_input(rf"^error: {gone} is missing \(2 files in all\): --summary reads the run.json and checkpoint"):
+        summary([table], tmp_path / "out", overwrite=False)
+    assert not (tmp_path / "out").exists()

@@ -30,7 +30,7 @@ ENV_ID = "trl_torchrl/Intersection-v0"
 
 def parse_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--task", default="left", help="left, straight or right: the ego's destination")
+    p.add_argument("--task", default="left", choices=("left", "straight", "right"), help="the ego's destination")
     p.add_argument("--seed", type=int, default=1, help="seed of the sub-envs, the network and the exploration")
     p.add_argument("--num-envs", type=int, default=16, help="sub-envs of the vector env (scenes stepped at once)")
     p.add_argument("--total-timesteps", type=int, default=150_000, help="decisions to train on, over all sub-envs")

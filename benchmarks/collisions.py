@@ -33,6 +33,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import step_mdp
 from transfer_agreement import PLACES, place_of, place_of_ego
 
+from trl_torchrl.apps import non_negative_int, positive_int
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
@@ -142,10 +143,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--task", required=True, choices=list(TASKS))
-    parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument("--episodes", type=positive_int, default=300)
     parser.add_argument("--ensemble", help="ensemble.py's <task>.json for the same networks and scenes")
     parser.add_argument("--planner", help="with --ensemble: a planner's <task>_scenes.json (benchmarks/oracle.py)")
-    parser.add_argument("--wait", type=int, default=6, help="the planner's longest hold, in decisions (oracle.py's)")
+    parser.add_argument("--wait", type=non_negative_int, default=6,
+                        help="the planner's longest hold, in decisions (oracle.py's)")
     parser.add_argument("--out", default="results/ceiling/collisions")
     add_overwrite(parser)
     args = parser.parse_args()

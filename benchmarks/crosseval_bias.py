@@ -32,6 +32,7 @@ from _common import add_overwrite, one_line_errors, refuse_overwrite
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from trl_torchrl.apps import non_negative_int, positive_int
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
@@ -260,12 +261,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", default="runs/paper/paper_training", help="the IV.A runs (read only)")
     parser.add_argument("--nets", nargs="+", default=["left_dueling:0"], help="task_algo:seed of each network")
-    parser.add_argument("--scenes", type=int, default=30, help="highway-env scenes per network (0: none)")
-    parser.add_argument("--first-scene", type=int, default=0, help="first highway-env scene of the stream")
-    parser.add_argument("--batched-episodes", type=int, default=0, help="also the batched evaluation, this many")
+    parser.add_argument("--scenes", type=non_negative_int, default=30, help="highway-env scenes per network (0: none)")
+    parser.add_argument("--first-scene", type=non_negative_int, default=0, help="first highway-env scene of the stream")
+    parser.add_argument("--batched-episodes", type=non_negative_int, default=0,
+                        help="also the batched evaluation, this many")
     parser.add_argument("--analyze", nargs="+", default=[], help="combine these reports into the analysis")
-    parser.add_argument("--eval-scenes", type=int, default=200, help="batched scenes of eval.json")
-    parser.add_argument("--crosseval-scenes", type=int, default=50, help="highway-env scenes of eval_highway.json")
+    parser.add_argument("--eval-scenes", type=positive_int, default=200, help="batched scenes of eval.json")
+    parser.add_argument("--crosseval-scenes", type=positive_int, default=50,
+                        help="highway-env scenes of eval_highway.json")
     parser.add_argument("--out", default="", help="write the report as JSON here (--analyze: and its .png)")
     add_overwrite(parser)
     args = parser.parse_args()

@@ -23,6 +23,7 @@ from _common import add_overwrite, one_line_errors, refuse_overwrite
 from tensordict.nn import TensorDictModuleBase
 from transfer_agreement import PLACES, place_of_ego
 
+from trl_torchrl.apps import positive_int
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
@@ -71,7 +72,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--task", required=True, choices=list(TASKS))
-    parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument("--episodes", type=positive_int, default=300)
     parser.add_argument("--planner", action="append", default=[], help="a planner's outcomes on the same scenes "
                         "(benchmarks/oracle.py's <task>_scenes.json), to set beside the scenes the networks fail; "
                         "repeat it for several")

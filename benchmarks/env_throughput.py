@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from torchrl.collectors import MultiAsyncCollector
 
+from trl_torchrl.apps import count_list, positive_int
 from trl_torchrl.envs import TASKS, episode_seed, make_env, worker_env_fns
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
@@ -50,7 +51,8 @@ def raw_steps_per_s(task: str, steps: int, seed: int) -> float:
 def torchrl_steps_per_s(env, steps: int, seed: int) -> float:
     """Decisions per second through `rollout` (auto-reset), as a collector drives the env."""
     n = max(1, env.batch_size.numel())
-    actions = iter(torch.as_tensor(action_sequence(steps + 2 * n, seed)).view(-1, *env.batch_size))
+    rows = steps // n + 2  # whole rows of n actions: a rollout of steps // n, and what its resets draw
+    actions = iter(torch.as_tensor(action_sequence(rows * n, seed)).view(rows, *env.batch_size))
 
     def policy(td):
         return td.set("action", next(actions))
@@ -86,20 +88,21 @@ def batched_steps_per_s(env, steps: int, seed: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
-    parser.add_argument("--steps", type=int, default=300, help="decisions per variant and round")
-    parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--batched", default="", help="batch sizes of the batched backend, e.g. 1,64,1024,4096")
-    parser.add_argument("--batched-steps", type=int, default=20,
+    parser.add_argument("--steps", type=positive_int, default=300, help="decisions per variant and round")
+    parser.add_argument("--rounds", type=positive_int, default=3)
+    parser.add_argument("--batched", type=count_list, default=[],
+                        help="batch sizes of the batched backend, e.g. 1,64,1024,4096")
+    parser.add_argument("--batched-steps", type=positive_int, default=20,
                         help="env steps per batch size and round (fewer than an episode's length understate the "
                              "resets)")
     parser.add_argument("--device", default="cpu", help="device of the batched backend")
-    parser.add_argument("--batched-threads", type=int, default=1,
+    parser.add_argument("--batched-threads", type=positive_int, default=1,
                         help="threads while the batched backend steps (highway-env runs use one per process)")
     parser.add_argument("--batched-kernels", default="auto",
                         help="frame kernels of the batched backend: any of auto, numba, torch, comma-separated")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    sizes = [int(b) for b in args.batched.split(",") if b]
+    sizes = args.batched
     kernels = [k for k in args.batched_kernels.split(",") if k]
     batched = {(k, b): make_env(args.task, seed=0, backend="batched", batch_size=b, device=args.device, kernel=k)
                for k in kernels for b in sizes}
@@ -112,21 +115,23 @@ def main() -> None:
     # between rounds each worker holds at most one finished step, so the other variants run on an idle machine
     collector = MultiAsyncCollector(worker_env_fns(args.task, seed=0, num_workers=2), None, frames_per_batch=1,
                                     total_frames=-1)
-    batches = iter(collector)
-    next(batches)  # workers started, first scenes built
     results: dict[str, list[float]] = {"raw": [], "torchrl_1": [], "torchrl_2_lockstep": [], "torchrl_2": []}
-    for r in range(args.rounds):
-        results["raw"].append(raw_steps_per_s(args.task, args.steps, seed=r))
-        results["torchrl_1"].append(torchrl_steps_per_s(single, args.steps, seed=r))
-        results["torchrl_2_lockstep"].append(torchrl_steps_per_s(parallel, args.steps, seed=r))
-        results["torchrl_2"].append(collector_steps_per_s(batches, args.steps))
-        torch.set_num_threads(args.batched_threads)
-        for (k, b), env in batched.items():
-            results.setdefault(f"batched_{k}_{b}", []).append(batched_steps_per_s(env, args.batched_steps, seed=r))
-        torch.set_num_threads(1)
-        print(f"round {r}: " + "  ".join(f"{k}={v[-1]:.1f}/s" for k, v in results.items()), flush=True)
-    parallel.close()
-    collector.shutdown()
+    try:  # the workers are stopped whatever happens: left running, they keep the process alive
+        batches = iter(collector)
+        next(batches)  # workers started, first scenes built
+        for r in range(args.rounds):
+            results["raw"].append(raw_steps_per_s(args.task, args.steps, seed=r))
+            results["torchrl_1"].append(torchrl_steps_per_s(single, args.steps, seed=r))
+            results["torchrl_2_lockstep"].append(torchrl_steps_per_s(parallel, args.steps, seed=r))
+            results["torchrl_2"].append(collector_steps_per_s(batches, args.steps))
+            torch.set_num_threads(args.batched_threads)
+            for (k, b), env in batched.items():
+                results.setdefault(f"batched_{k}_{b}", []).append(batched_steps_per_s(env, args.batched_steps, seed=r))
+            torch.set_num_threads(1)
+            print(f"round {r}: " + "  ".join(f"{k}={v[-1]:.1f}/s" for k, v in results.items()), flush=True)
+    finally:
+        parallel.close()
+        collector.shutdown()
     med = {k: statistics.median(v) for k, v in results.items()}
     print("median steps/s: " + "  ".join(f"{k}={v:.1f}" for k, v in med.items()))
     for k, b in batched:

@@ -37,6 +37,7 @@ import torch
 from _common import add_overwrite, refuse_overwrite, task_list
 from matplotlib.figure import Figure
 
+from trl_torchrl.apps import existing_path, non_negative_int, positive_int
 from trl_torchrl.envs import TASKS, episode_seed
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
@@ -182,18 +183,19 @@ def agent_episodes(path: str, task: str, backend: str, n: int) -> dict[str, np.n
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", type=task_list, default=list(TASKS))
-    parser.add_argument("--scenes", type=int, default=20, help="step-level scenes per task (0: skip)")
-    parser.add_argument("--highway-episodes", type=int, default=200, help="per task and policy")
-    parser.add_argument("--batched-episodes", type=int, default=1000, help="per task and policy")
+    parser.add_argument("--scenes", type=non_negative_int, default=20, help="step-level scenes per task (0: skip)")
+    parser.add_argument("--highway-episodes", type=positive_int, default=200, help="per task and policy")
+    parser.add_argument("--batched-episodes", type=positive_int, default=1000, help="per task and policy")
     parser.add_argument("--policies", default="brake,accelerate,random",
                         help=f"comma-separated, of {', '.join(POLICIES)} (agent needs --agent; '' for none)")
-    parser.add_argument("--stream", type=int, default=0,
+    parser.add_argument("--stream", type=non_negative_int, default=0,
                         help="seed stream of the fixed-policy episodes (another stream: an independent replication)")
     parser.add_argument("--kernel", default="auto", help="the batched backend's frame kernel: auto, numba or torch")
     parser.add_argument("--version", default="v0", choices=tuple(VERSIONS),
                         help="highway-env's intersection, in both backends (the agent plays its checkpoint's)")
     parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
-    parser.add_argument("--merge", nargs="+", default=[], help="combine these reports (of separate jobs) into --out")
+    parser.add_argument("--merge", nargs="+", type=existing_path, default=[],
+                        help="combine these reports (of separate jobs) into --out")
     parser.add_argument("--out", default="", help="write the numbers as JSON here (+ .csv, _differences.png)")
     add_overwrite(parser)
     args = parser.parse_args()
@@ -207,6 +209,9 @@ def main() -> None:
             write_report(report, Path(args.out))
         return
     policies = [p for p in args.policies.split(",") if p]  # --policies "": the step level only
+    if policies and min(args.highway_episodes, args.batched_episodes) < 2:
+        parser.error("--highway-episodes and --batched-episodes must be at least 2: a difference's interval needs "
+                     "two episodes a side")
     unknown = sorted(set(policies) - set(POLICIES))
     if unknown:
         parser.error(f"unknown policies {unknown}: choose from {', '.join(POLICIES)}")

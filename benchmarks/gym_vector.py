@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 import trl_torchrl  # noqa: F401  (registers trl_torchrl/Intersection-v0)
+from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS, make_env
 
 
@@ -45,10 +46,10 @@ def torchrl_rate(env, td, steps: int, gen: torch.Generator):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
-    parser.add_argument("--num-envs", type=int, default=1024, help="sub-envs (scenes stepped at once)")
-    parser.add_argument("--steps", type=int, default=20, help="vector steps per variant and round")
-    parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads(),
+    parser.add_argument("--num-envs", type=positive_int, default=1024, help="sub-envs (scenes stepped at once)")
+    parser.add_argument("--steps", type=positive_int, default=20, help="vector steps per variant and round")
+    parser.add_argument("--rounds", type=positive_int, default=3)
+    parser.add_argument("--threads", type=positive_int, default=torch.get_num_threads(),
                         help="threads of the frame kernel (and of TorchRL's torch ops)")
     parser.add_argument("--kernel", default="numba", help="frame kernel: numba, torch or auto")
     args = parser.parse_args()

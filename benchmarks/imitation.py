@@ -44,6 +44,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from trl_torchrl.apps import non_negative_int, positive_int
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
@@ -257,28 +258,29 @@ def repeat(args, overrides: dict, out: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
-    parser.add_argument("--scenes", type=int, default=512, help="training scenes per round")
-    parser.add_argument("--rounds", type=int, default=5, help="round 0: the planner drives; then the student")
-    parser.add_argument("--hypotheses", type=int, default=8, help="the fair planner's futures per plan (oracle.py)")
-    parser.add_argument("--wait", type=int, default=6, help="the planner's longest wait (oracle.py)")
+    parser.add_argument("--scenes", type=positive_int, default=512, help="training scenes per round")
+    parser.add_argument("--rounds", type=positive_int, default=5, help="round 0: the planner drives; then the student")
+    parser.add_argument("--hypotheses", type=non_negative_int, default=8,
+                        help="the fair planner's futures per plan (oracle.py)")
+    parser.add_argument("--wait", type=non_negative_int, default=6, help="the planner's longest wait (oracle.py)")
     parser.add_argument("--observed", action="store_true",
                         help="the planner knows only the vehicles the student's observation holds (oracle.py)")
     parser.add_argument("--targets", choices=("known", "spawn", "speed"), default="known",
                         help="what the planner takes the drivers' target speeds for (oracle.py)")
-    parser.add_argument("--epochs", type=int, default=20, help="passes over the gathered states per round")
-    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--epochs", type=positive_int, default=20, help="passes over the gathered states per round")
+    parser.add_argument("--batch", type=positive_int, default=256)
     parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--seed", type=int, default=100, help="first training stream (round r: seed + r)")
-    parser.add_argument("--eval-episodes", type=int, default=300)
+    parser.add_argument("--seed", type=non_negative_int, default=100, help="first training stream (round r: seed + r)")
+    parser.add_argument("--eval-episodes", type=positive_int, default=300)
     parser.add_argument("--out", default="results/ceiling/imitation")
     parser.add_argument("--states", default=None, help="also save the gathered states and labels here")
     parser.add_argument("--refit", default=None, metavar="STATES",
                         help="no rounds: fit a fresh student on the states a run saved (--states), then evaluate it")
-    parser.add_argument("--holdout", type=int, default=None, metavar="R",
+    parser.add_argument("--holdout", type=non_negative_int, default=None, metavar="R",
                         help="with --refit: leave round R's states out of the fit and score the fit on them")
-    parser.add_argument("--fit-rounds", type=int, default=None, metavar="N",
+    parser.add_argument("--fit-rounds", type=positive_int, default=None, metavar="N",
                         help="with --refit: fit on the states of rounds 0 to N-1 only (but the --holdout round)")
-    parser.add_argument("--members", type=int, default=1, metavar="K",
+    parser.add_argument("--members", type=positive_int, default=1, metavar="K",
                         help="with --refit: fit K students from different initialisations, and score their ensemble")
     parser.add_argument("--privileged", action="store_true",
                         help="save with the states the observation of the state the planner labels, and what no "
@@ -304,10 +306,6 @@ def main() -> None:
         parser.error("--input goes with --refit STATES, not --score (a checkpoint reads its env's observation)")
     if args.members > 1 and not args.refit:
         parser.error("--members goes with --refit STATES")
-    if args.members < 1:
-        parser.error(f"--members {args.members}: fit at least one student")
-    if args.fit_rounds is not None and args.fit_rounds < 1:
-        parser.error(f"--fit-rounds {args.fit_rounds}: fit on at least one round")
     if args.refit and not Path(args.refit).is_file():
         parser.error(f"--refit {args.refit}: no such file: give the states a run saved with --states")
     out = Path(args.out) / f"{args.task}{'_repeat' if args.repeat else ''}.json"

@@ -18,13 +18,14 @@ import torch
 from _common import task_list
 from fidelity import POLICIES, RESAMPLES, batched_episodes
 
+from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS
 from trl_torchrl.report import stats
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=1000, help="per task, policy and kernel")
+    parser.add_argument("--episodes", type=positive_int, default=1000, help="per task, policy and kernel")
     parser.add_argument("--tasks", type=task_list, default=list(TASKS))
     parser.add_argument("--policies", default="brake,accelerate,random")
     args = parser.parse_args()

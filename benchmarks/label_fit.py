@@ -32,6 +32,7 @@ from _common import add_overwrite, compose_config, refuse_overwrite
 from imitation import evaluate
 from tensordict.nn import TensorDictModule
 
+from trl_torchrl.apps import non_negative_int, positive_int
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.errors import fail
@@ -151,12 +152,12 @@ def main() -> None:
                         help="with --summary: where imitation.py --repeat wrote <task>_repeat.json")
     parser.add_argument("--states", help="the states and labels imitation.py saved (--states)")
     parser.add_argument("--task", default="left", choices=list(TASKS), help="the task the states were gathered on")
-    parser.add_argument("--holdout", type=int, metavar="R", help="the round scored, left out of the fit")
+    parser.add_argument("--holdout", type=non_negative_int, metavar="R", help="the round scored, left out of the fit")
     parser.add_argument("--rounds", type=boosting_rounds, default="100,300,1000",
                         help="boosting rounds at which accuracy is read")
     parser.add_argument("--param", nargs="*", default=[], metavar="KEY=VALUE", type=lightgbm_param,
                         help=f"LightGBM parameters over these: {PARAMS}, e.g. num_leaves=15 min_data_in_leaf=200")
-    parser.add_argument("--eval-episodes", type=int, default=300,
+    parser.add_argument("--eval-episodes", type=positive_int, default=300,
                         help="fixed batched evaluation scenes the last model drives")
     parser.add_argument("--out", default="results/ceiling/imitation/label_fit", help="where <task>.json goes")
     add_overwrite(parser)

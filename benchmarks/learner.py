@@ -23,6 +23,7 @@ import warnings
 import torch
 from _common import compose_config
 
+from trl_torchrl.apps import count_list, positive_int
 from trl_torchrl.learn.members import build_stacked_learner
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.update import dqn_update
@@ -98,11 +99,12 @@ def rate(run, n: int) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--members", type=int, default=10)
-    ap.add_argument("--curve", default="", help="extra member counts for the compiled curve, e.g. 1,10,100")
-    ap.add_argument("--updates", type=int, default=200)
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--members", type=positive_int, default=10)
+    ap.add_argument("--curve", type=count_list, default=[],
+                    help="extra member counts for the compiled curve, e.g. 1,10,100")
+    ap.add_argument("--updates", type=positive_int, default=200)
+    ap.add_argument("--rounds", type=positive_int, default=3)
+    ap.add_argument("--threads", type=positive_int, default=1)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--task", default="left", choices=list(TASKS))
     args = ap.parse_args()
@@ -117,7 +119,7 @@ def main() -> None:
             "stacked K=1 compiled": (stacked(cfg, data, device, 1, True), 1, args.updates),
             f"stacked K={k} eager": (stacked(cfg, data, device, k, False), k, max(args.updates // 4, 20)),
             f"stacked K={k} compiled": (stacked(cfg, data, device, k, True), k, args.updates)}
-    for extra in [int(x) for x in args.curve.split(",") if x]:
+    for extra in args.curve:
         arms[f"curve K={extra} compiled"] = (stacked(cfg, data, device, extra, True), extra, args.updates)
     for (run, _), _, n in arms.values():
         run(10)  # warm up

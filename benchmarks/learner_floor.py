@@ -24,6 +24,7 @@ from _common import compose_config
 from learner import stacked, transitions
 from torch.utils.flop_counter import FlopCounterMode
 
+from trl_torchrl.apps import non_negative_int, positive_int
 from trl_torchrl.envs import TASKS
 from trl_torchrl.runs import run_files
 
@@ -43,9 +44,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=Path, default=Path("runs/paper/paper_training"),
                     help="a grid's runs directory: its seed-updates are the frames of its run.json files")
-    ap.add_argument("--seed-updates", type=int, default=0, help="instead of --runs")
-    ap.add_argument("--updates", type=int, default=1024)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed-updates", type=non_negative_int, default=0, help="instead of --runs")
+    ap.add_argument("--updates", type=positive_int, default=1024)
+    ap.add_argument("--threads", type=positive_int, default=2)
     ap.add_argument("--task", default="left", choices=list(TASKS))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)

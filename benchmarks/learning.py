@@ -24,6 +24,7 @@ import torch
 from _common import (add_overwrite, refuse_overwrite, require_results, run_grid, summary_files, train_command,
                      write_summary)
 
+from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.evaluation import run_episodes, summarize
 from trl_torchrl.modules import ALGOS
@@ -56,14 +57,14 @@ def grid_cell(text: str) -> tuple[str, str, list[int]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=20000)
-    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--frames", type=positive_int, default=20000)
+    parser.add_argument("--jobs", type=positive_int, default=2)
     parser.add_argument("--runs-dir", default="runs/learning")
     parser.add_argument("--out", required=True, help="where summary.json and summary.csv go")
     parser.add_argument("--grid", nargs="+", type=grid_cell,
                         default=[grid_cell(c) for c in ("left:dueling:0,1,2", "straight:dueling:0", "right:dueling:0",
                                                         "left:dqn:0", "straight:dqn:0", "right:dqn:0")])
-    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--eval-episodes", type=positive_int, default=100)
     parser.add_argument("--sb3-seeds", default="",
                         help="also train Stable-Baselines3's DQN with these seeds on every task of the grid, e.g. "
                              "0,1,2 (benchmarks/sb3_dqn.py; pip install 'trl-torchrl[bench]')")

@@ -24,7 +24,7 @@ from pathlib import Path
 from _common import (add_overwrite, refuse_overwrite, require_results, run_grid, summary_files, train_command,
                      write_summary)
 
-from trl_torchrl.apps import seed_list
+from trl_torchrl.apps import positive_int, seed_list
 from trl_torchrl.envs import TASKS
 from trl_torchrl.report import stats
 from trl_torchrl.runs import is_finished, read_eval
@@ -35,10 +35,10 @@ def main() -> None:
     ap.add_argument("--seeds", type=seed_list, default="0-9", help="'0-9' or '0,1,2'")
     ap.add_argument("--task", default="left", choices=list(TASKS))
     ap.add_argument("--algo", default="dueling")
-    ap.add_argument("--frames", type=int, default=20000)
-    ap.add_argument("--batch-size", type=int, default=64, help="scenes per seed (env.batch_size)")
-    ap.add_argument("--eval-episodes", type=int, default=200)
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--frames", type=positive_int, default=20000)
+    ap.add_argument("--batch-size", type=positive_int, default=64, help="scenes per seed (env.batch_size)")
+    ap.add_argument("--eval-episodes", type=positive_int, default=200)
+    ap.add_argument("--jobs", type=positive_int, default=2)
     ap.add_argument("--tolerance", type=float, default=0.03)
     ap.add_argument("--runs-dir", default="runs/members_vs_single")
     ap.add_argument("--out", default="results/members_vs_single")

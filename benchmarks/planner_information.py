@@ -39,6 +39,8 @@ def main() -> None:
     add_overwrite(parser)
     args = parser.parse_args()
     refuse_overwrite([args.out / "summary.md", args.out / "information.png"], args.overwrite)
+    if not (args.base / "summary.json").is_file():
+        parser.error(f"--base {args.base}: give an oracle.py output directory (with summary.json)")
     arms = [("base: " + args.base.name, args.base)]
     for spec in args.arm:
         label, sep, directory = spec.partition("=")

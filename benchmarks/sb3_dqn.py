@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from _common import add_overwrite, compose_config, refuse_overwrite
 
+from trl_torchrl.apps import non_negative_int, positive_int
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
 from trl_torchrl.errors import fail
@@ -109,10 +110,10 @@ def train_and_evaluate(task: str, seed: int, frames: int, num_envs: int = 32, ev
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--frames", type=int, default=20000)
-    parser.add_argument("--num-envs", type=int, default=32)
-    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--frames", type=positive_int, default=20000)
+    parser.add_argument("--num-envs", type=positive_int, default=32)
+    parser.add_argument("--eval-episodes", type=positive_int, default=100)
     parser.add_argument("--out", help="also write the result to this JSON file (written when finished)")
     add_overwrite(parser)
     args = parser.parse_args()

@@ -26,6 +26,7 @@ from _common import add_overwrite, refuse_overwrite
 from highway_env.road.regulation import RegulatedRoad
 from scipy import stats
 
+from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS, episode_seed
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.highway import TaskIntersectionEnv
@@ -103,9 +104,9 @@ def yielding_ties(task: str, episodes: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
-    parser.add_argument("--highway-scenes", type=int, default=2000)
-    parser.add_argument("--batched-scenes", type=int, default=20000)
-    parser.add_argument("--tie-episodes", type=int, default=150)
+    parser.add_argument("--highway-scenes", type=positive_int, default=2000)
+    parser.add_argument("--batched-scenes", type=positive_int, default=20000)
+    parser.add_argument("--tie-episodes", type=positive_int, default=150)
     parser.add_argument("--out", default="", help="write the numbers as JSON here")
     add_overwrite(parser)
     args = parser.parse_args()

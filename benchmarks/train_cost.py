@@ -22,6 +22,7 @@ import pandas as pd
 import torch
 from _common import compose_config
 
+from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.train import train
 
@@ -45,8 +46,8 @@ def training(task: str, frames: int, seed: int, runs_dir: Path) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
-    parser.add_argument("--frames", type=int, default=1500)
-    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--frames", type=positive_int, default=1500)
+    parser.add_argument("--rounds", type=positive_int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(1)
     alone, trained = [], []

@@ -34,7 +34,7 @@ from _common import add_overwrite, refuse_overwrite
 from oracle import play_out, plans
 
 from trl_torchrl import checkpoint
-from trl_torchrl.apps import seed_list
+from trl_torchrl.apps import non_negative_int, positive_int, seed_list
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.dynamics import State
@@ -127,8 +127,8 @@ def main() -> None:
     parser.add_argument("--runs", type=Path, default=Path("runs/paper/paper_training"), help="IV.A's runs")
     parser.add_argument("--algos", default="dueling,dqn")
     parser.add_argument("--seeds", type=seed_list, default="0-9", help="expert seeds: '0-9' or '0,1,2'")
-    parser.add_argument("--episodes", type=int, default=200, help="target scenes the planner drives")
-    parser.add_argument("--wait", type=int, default=6, help="the planner's longest hold, in decisions")
+    parser.add_argument("--episodes", type=positive_int, default=200, help="target scenes the planner drives")
+    parser.add_argument("--wait", type=non_negative_int, default=6, help="the planner's longest hold, in decisions")
     parser.add_argument("--out", type=Path, default=Path("results/transfer_agreement"))
     add_overwrite(parser)
     args = parser.parse_args()

@@ -93,6 +93,23 @@ def test_missing_inputs_are_one_line_errors(run_main, tmp_path):
     assert status == 2 and message.startswith("error: no checkpoint at") and "left_dueling_scratch_seed0" in message
 
 
+@pytest.mark.parametrize("script, argv, message", [
+    ("gym_vector", ["--num-envs", "-1"], "argument --num-envs: '-1' is not a count: give a whole number >= 1"),
+    ("oracle", ["--episodes", "0", "--out", "{out}"], "argument --episodes: '0' is not a count"),
+    ("learner", ["--members", "-2"], "argument --members: '-2' is not a count"),
+    ("env_throughput", ["--batched", "1,x"], "argument --batched: 'x' is not a count"),
+    ("fidelity", ["--highway-episodes", "1", "--out", "{out}/f.json"], "a difference's interval needs two episodes"),
+    ("crosseval", ["--batched", "{out}/no.csv", "--highway", "{out}/no.csv"],
+     "argument --batched: no file or directory {out}/no.csv: check the path"),
+    ("fidelity", ["--merge", "{out}/no.json", "--out", "{out}/f.json"], "argument --merge: no file or directory"),
+    ("planner_information", ["--base", "{out}/none", "--out", "{out}/pi"], "give an oracle.py output directory"),
+])
+def test_bad_counts_and_missing_inputs_are_usage_errors(run_main, tmp_path, script, argv, message):
+    status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))  # argparse: the usage, then one line
+    assert status == 2 and last.startswith(f"{script}.py: error: ") and message.format(out=tmp_path) in last, last
+    assert not any(tmp_path.iterdir())
+
+
 def test_learning_names_the_cells_whose_jobs_left_no_result(run_main, tmp_path):
     run = tmp_path / "runs" / "left_dueling_scratch_seed0"  # finished by its run.json, its eval.json missing
     run.mkdir(parents=True)

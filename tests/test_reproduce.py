@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from trl_torchrl import zoo
-from trl_torchrl.apps import reproduce, seed_list
+from trl_torchrl.apps import count_list, non_negative_int, positive_int, reproduce, seed_list
 from trl_torchrl.report import load_runs
 from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval
 
@@ -115,3 +115,10 @@ def test_seed_list_reads_ranges_and_lists():
     with pytest.raises(SystemExit) as exit_:
         reproduce.main(["--seeds", "9-0", "--dry-run"])
     assert exit_.value.code == 2
+
+
+def test_count_types_refuse_what_is_not_a_count():
+    assert positive_int("3") == 3 and non_negative_int("0") == 0 and count_list("1,64") == [1, 64]
+    for parse, bad in ((positive_int, "0"), (positive_int, "2.5"), (non_negative_int, "-1"), (count_list, "1,,2")):
+        with pytest.raises(argparse.ArgumentTypeError, match="give a whole number >= "):
+            parse(bad)

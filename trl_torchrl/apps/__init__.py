@@ -4,6 +4,7 @@ the argument types they share with the benchmark scripts."""
 from __future__ import annotations
 
 import argparse
+import os
 
 
 def seed_list(text: str) -> list[int]:
@@ -19,3 +20,35 @@ def seed_list(text: str) -> list[int]:
     if not seeds or min(seeds) < 0:
         raise argparse.ArgumentTypeError(f"{text!r} names no seeds: give a range such as 0-9 or a list such as 0,1,2")
     return seeds
+
+
+def _int(text: str, low: int, what: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = low - 1
+    if value < low:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}: give a whole number >= {low}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type of a count (episodes, steps, members, rounds): a whole number >= 1."""
+    return _int(text, 1, "a count")
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type of an offset, a seed or a count that may be 0 (0: none): a whole number >= 0."""
+    return _int(text, 0, "a seed, an offset or a count")
+
+
+def existing_path(text: str) -> str:
+    """argparse type of an input file or directory that must be there (before any work starts)."""
+    if not os.path.exists(text):
+        raise argparse.ArgumentTypeError(f"no file or directory {text}: check the path, or make it first")
+    return text
+
+
+def count_list(text: str) -> list[int]:
+    """argparse type of comma-separated counts, e.g. batch sizes '1,64,1024' (each >= 1)."""
+    return [positive_int(x) for x in text.split(",")]

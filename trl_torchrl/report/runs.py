@@ -115,7 +115,7 @@ def load_runs(root: str | Path, experiments: Collection[str] | None = None) -> t
     by_experiment: dict[tuple, list[Run]] = defaultdict(list)
     for run in runs:
         by_experiment[(run.setting, run.experiment)].append(run)
-    kept, seen = [], set()
+    kept, seen = [], {}
     for group in by_experiment.values():
         budgets = Counter(r.budget for r in group)
         best = max(budgets, key=lambda b: (int(b.split()[0]), budgets[b]))
@@ -125,9 +125,11 @@ def load_runs(root: str | Path, experiments: Collection[str] | None = None) -> t
             elif (r.setting, r.budget, r.seed) in seen:
                 # The same seed of one setting at one budget twice (e.g. tl_vs_scratch's scratch arm beside
                 # paper_training's) is one run repeated, not another sample: keep the first.
-                notes.append(f"{shown(r.path)}: seed {r.seed} of this setting already counted, left out")
+                first = seen[r.setting, r.budget, r.seed] or "(none)"
+                notes.append(f"{shown(r.path)}: seed {r.seed} of this setting is counted already (experiment "
+                             f"{first}), left out; where the two differ, --experiments keeps studies apart")
             else:
-                seen.add((r.setting, r.budget, r.seed))
+                seen[r.setting, r.budget, r.seed] = r.experiment
                 kept.append(r)
     return sorted(kept, key=lambda r: (r.recipe, r.task, r.algo, r.arm, r.seed)), notes
 

@@ -106,7 +106,7 @@ def test_fidelity_report_goes_into_a_new_directory(monkeypatch, tmp_path):
 
     out = tmp_path / "new" / "report.json"
     monkeypatch.setattr("sys.argv", ["fidelity.py", "--tasks", "right", "--policies", "brake", "--scenes", "0",
-                                     "--highway-episodes", "1", "--batched-episodes", "4", "--out", str(out)])
+                                     "--highway-episodes", "2", "--batched-episodes", "4", "--out", str(out)])
     fidelity.main()
     cell = json.loads(out.read_text())["distribution"]["right/brake"]
     assert cell["batched_spawns_skipped"] == 0 and cell["arrived"]["batched"] == 0.0  # braking never arrives

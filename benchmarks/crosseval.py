@@ -62,6 +62,7 @@ def main() -> None:
           f"[{lo:+.3f}, {hi:+.3f}]; within {args.margin:.2f}: point {result['point_within_margin']}, "
           f"interval {result['ci_within_margin']}")
     if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(result, indent=2))
 
 

@@ -122,6 +122,7 @@ def main() -> None:
                         indent=2)
     if args.out:
         tmp = Path(args.out).with_suffix(".tmp")
+        tmp.parent.mkdir(parents=True, exist_ok=True)
         tmp.write_text(result)
         tmp.replace(args.out)
     print(result)

@@ -124,6 +124,7 @@ def main() -> None:
           f"{ties['first_yields_on_exact_ties']}, on the other near-ties {ties['first_yields_on_other_near_ties']}, "
           f"otherwise {ties['first_yields_otherwise']:.2f}")
     if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(report, indent=2))
 
 

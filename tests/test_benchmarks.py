@@ -144,3 +144,11 @@ def test_every_benchmark_imports(script, monkeypatch, capsys):
             raise
         pytest.skip(said)
     assert callable(importlib.import_module(script).main)
+
+
+def test_crosseval_writes_into_a_new_directory(run_main, tmp_path):
+    committed = REPO / "results" / "fidelity" / "crosseval_attention"
+    out = tmp_path / "new" / "crosseval.json"
+    assert run_main("crosseval", "--batched", str(committed / "batched_summary.csv"), "--highway",
+                    str(committed / "summary.csv"), "--task", "left", "--out", str(out)) is None
+    assert out.read_text() == (committed / "crosseval.json").read_text()  # the committed result, rebuilt

@@ -182,7 +182,8 @@ def test_matches_highway_env_itself_under_always_faster():
 
 @pytest.mark.parametrize("task,low,high", [("left", 0.2, 0.8), ("straight", 0.2, 0.8), ("right", 0.0, 0.35)])
 def test_always_accelerate_crash_rate_is_highway_envs(task, low, high):
-    """About half the left/straight episodes and few right turns crash when the ego never yields (ECOSYSTEM.md);
+    """About half the left/straight episodes and few right turns crash when the ego never yields (200 highway-env
+    episodes per task: 0.44 / 0.44 / 0.12, `results/fidelity/fidelity.json`);
     20 fixed scenes per task, bounds wide enough for binomial noise (sd ~0.11)."""
     env = make_env(task, seed=100)
     crashes = 0

@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 import torch
-from conftest import TINY, cli, rows, train, train_cli
+from conftest import REPO, SCENES, TINY, cli, rows, train, train_cli
 
 FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",
          ".hydra/config.yaml", "logs"]
@@ -43,6 +48,23 @@ def test_a_k_member_job_directory_holds_hydra_s_files_only(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "left_dueling_scratch_seed0", "left_dueling_scratch_seed1", "left_dueling_scratch_seeds0-1"]
     assert [p.name for p in (tmp_path / "left_dueling_scratch_seeds0-1").iterdir()] == [".hydra"]
+
+
+def test_ctrl_c_names_the_command_that_resumes(tmp_path):
+    # a process: the interrupt is a signal to it
+    args = [f"runs_dir={tmp_path}", *TINY, *SCENES, "train.episodes=100000", "train.checkpoint_every=1"]
+    proc = subprocess.Popen([sys.executable, "-m", "trl_torchrl.train", *args], cwd=REPO, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "WANDB_SILENT": "true"})
+    last = tmp_path / "left_dueling_scratch_seed0" / "checkpoints" / "last.pt"
+    deadline = time.monotonic() + 240
+    while not last.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err, err[-3000:]
+    assert err.strip().splitlines()[-1] == (f"interrupted: python -m trl_torchrl.train {' '.join(args)} "
+                                            "train.resume=true continues from the last checkpoint (every "
+                                            "train.checkpoint_every episodes)")
 
 
 def test_run_with_two_env_workers_finishes_cleanly(tmp_path):

@@ -13,6 +13,8 @@ seeds at once.
 from __future__ import annotations
 
 import random
+import shlex
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -528,6 +530,15 @@ def main(cfg: DictConfig) -> None:
             # it reports as its one line, not a traceback.
             raise CompactHydraException(f"error: {err}") from err
         fail(str(err))  # these name their own fix
+    except KeyboardInterrupt:
+        if in_sweep:
+            raise
+        # checkpoints/last.pt is the exact resume point; what ran after it is run again identically
+        given = [o for o in hydra_cfg.overrides.task if not o.startswith("train.resume=")]
+        command = shlex.join(["python", "-m", "trl_torchrl.train", *given, "train.resume=true"])
+        print(f"\ninterrupted: {command} continues from the last checkpoint (every train.checkpoint_every "
+              "episodes)", file=sys.stderr, flush=True)
+        raise SystemExit(130) from None  # the shell's status for Ctrl-C
 
 
 if __name__ == "__main__":

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import importlib
+import multiprocessing
+import signal
 import sys
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -26,6 +28,8 @@ __all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "KERNELS", "TASKS", "Backend", "I
 def _worker_env(task: str, action: str, seed: int | None, overrides: dict) -> IntersectionEnv:
     # One BLAS/OpenMP thread per worker: on a small machine the workers otherwise fight over the cores.
     torch.set_num_threads(1)
+    if multiprocessing.parent_process() is not None:  # a worker (ParallelEnv also builds one here, for its specs)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's, which stops the workers
     sys.setswitchinterval(5e-4)  # the scene prefetch thread hands the interpreter back within 0.5 ms
     return IntersectionEnv(task, action=action, seed=seed, prefetch=True, **overrides)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers intersection-v0)
@@ -294,3 +295,12 @@ def test_time_feature_is_the_fraction_of_the_episode_left(backend):
     torch.testing.assert_close(timed["next", "observation"][..., 0, 5], 1 - timed["next", "step_count"][..., 0] / 4)
     assert (timed["observation"][..., 1:, 5] == 0).all()
     assert timed["next", "truncated"].any()  # the rollout crossed a time-out, where the clock reads 0
+
+
+def test_parallel_env_leaves_the_parents_ctrl_c_alone():
+    # ParallelEnv builds one env in the parent for its specs: only its workers may ignore SIGINT
+    before = signal.getsignal(signal.SIGINT)
+    env = make_env("left", seed=0, num_workers=2)
+    env.reset()
+    assert signal.getsignal(signal.SIGINT) is before
+    env.close()

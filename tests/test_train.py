@@ -50,16 +50,18 @@ def test_a_k_member_job_directory_holds_hydra_s_files_only(tmp_path):
     assert [p.name for p in (tmp_path / "left_dueling_scratch_seeds0-1").iterdir()] == [".hydra"]
 
 
-def test_ctrl_c_names_the_command_that_resumes(tmp_path):
-    # a process: the interrupt is a signal to it
-    args = [f"runs_dir={tmp_path}", *TINY, *SCENES, "train.episodes=100000", "train.checkpoint_every=1"]
+@pytest.mark.parametrize("backend", [SCENES, ["env.backend=highway", "env.num_workers=2"]], ids=["batched", "workers"])
+def test_ctrl_c_names_the_command_that_resumes(tmp_path, backend):
+    # a process group, as a terminal's Ctrl-C signals it: the trainer and its env workers (which leave it to him)
+    args = [f"runs_dir={tmp_path}", *TINY, *backend, "train.episodes=100000", "train.checkpoint_every=1"]
     proc = subprocess.Popen([sys.executable, "-m", "trl_torchrl.train", *args], cwd=REPO, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "WANDB_SILENT": "true"})
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "WANDB_SILENT": "true"},
+                            start_new_session=True)
     last = tmp_path / "left_dueling_scratch_seed0" / "checkpoints" / "last.pt"
     deadline = time.monotonic() + 240
     while not last.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "Traceback" not in err, err[-3000:]
     assert err.strip().splitlines()[-1] == (f"interrupted: python -m trl_torchrl.train {' '.join(args)} "

@@ -20,6 +20,8 @@ def test_an_empty_directory_starts_and_a_used_one_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="train.resume=true"):
         plan(RunDir(tmp_path / "used"), {}, resume=False, in_sweep=False)
     assert plan(RunDir(tmp_path / "used"), {}, resume=False, in_sweep=True).action == "start"  # sweeps restart it
+    # the fix that error names: stopped before its first checkpoint, the run starts again (it was refused too)
+    assert plan(RunDir(tmp_path / "used"), {}, resume=True, in_sweep=False).action == "start"
 
 
 def test_names_of_single_runs_jobs_and_members():

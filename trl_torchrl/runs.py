@@ -288,10 +288,13 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
     skipped, also when asked to resume (`resume`) within the budget it has done, while a larger budget continues
     it; a stopped one resumes when asked or when part of a sweep; anything else already there is never overwritten
     (ConfigError naming the fix)."""
-    if resume and not run.last.is_file():
-        raise ConfigError(f"train.resume=true but {run.last} does not exist: drop train.resume to start this run")
     meta = read_run(run.path)
     finished = meta and meta.get("status") == "finished"
+    if resume and not run.last.is_file():
+        if (run.path / "episodes.csv").exists() and not finished:  # stopped (Ctrl-C, a crash) before last.pt
+            print(f"{run.path} stopped before its first checkpoint: starting it again")
+            return Plan("start")
+        raise ConfigError(f"train.resume=true but {run.last} does not exist: drop train.resume to start this run")
     done = {k: meta.get(k, -1) for k in ("episodes", "frames")} if finished else {}  # -1: a run.json without them
     if finished and resume and budget_reached(now["train"], done):
         print(f"{run.path} already finished (see its eval.json) with train.episodes / train.frames reached: "

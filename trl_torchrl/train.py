@@ -534,10 +534,11 @@ def main(cfg: DictConfig) -> None:
         if in_sweep:
             raise
         # checkpoints/last.pt is the exact resume point; what ran after it is run again identically
-        given = [o for o in hydra_cfg.overrides.task if not o.startswith("train.resume=")]
+        given = [o for o in (*hydra_cfg.overrides.hydra, *hydra_cfg.overrides.task)
+                 if not o.startswith(("train.resume=", "hydra.mode="))]
         command = shlex.join(["python", "-m", "trl_torchrl.train", *given, "train.resume=true"])
         print(f"\ninterrupted: {command} continues from the last checkpoint (every train.checkpoint_every "
-              "episodes)", file=sys.stderr, flush=True)
+              "episodes; before the first, from the start)", file=sys.stderr, flush=True)
         raise SystemExit(130) from None  # the shell's status for Ctrl-C
 
 

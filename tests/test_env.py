@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+from concurrent.futures import ProcessPoolExecutor
 
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers intersection-v0)
@@ -297,10 +298,18 @@ def test_time_feature_is_the_fraction_of_the_episode_left(backend):
     assert timed["next", "truncated"].any()  # the rollout crossed a time-out, where the clock reads 0
 
 
-def test_parallel_env_leaves_the_parents_ctrl_c_alone():
-    # ParallelEnv builds one env in the parent for its specs: only its workers may ignore SIGINT
+def _parallel_env_keeps_ctrl_c() -> bool:
     before = signal.getsignal(signal.SIGINT)
     env = make_env("left", seed=0, num_workers=2)
     env.reset()
-    assert signal.getsignal(signal.SIGINT) is before
+    kept = signal.getsignal(signal.SIGINT) is before
     env.close()
+    return kept
+
+
+def test_parallel_env_leaves_its_parents_ctrl_c_alone():
+    # ParallelEnv builds one env in its parent, for the specs: only its workers leave SIGINT to the parent. The
+    # parent itself may be a pool's worker (a sweep job in joblib's): Ctrl-C must still stop it.
+    assert _parallel_env_keeps_ctrl_c()
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+        assert pool.submit(_parallel_env_keeps_ctrl_c).result(timeout=120)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import copy
 import multiprocessing
+import os
+import signal
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -78,6 +80,12 @@ def _episodes_in_worker(make_env: Callable[[], EnvBase], policy: TensorDictModul
         env.close()
 
 
+def _leave_ctrl_c_to_the_parent() -> None:
+    # the pool's initializer: a terminal's Ctrl-C reaches the workers too; they stop at once and quietly, and the
+    # parent reports it (an ignored one would keep the parent waiting for their blocks)
+    signal.signal(signal.SIGINT, lambda *_: os._exit(130))
+
+
 def split_episodes(env: EnvBase, make_env: Callable[[], EnvBase], policy: TensorDictModuleBase, episodes: int,
                    workers: int, seed: int = EVAL_SEED) -> list[dict[str, float | int]]:
     """`run_episodes(env, policy, episodes, seed)` on an unbatched env, its scenes shared out in consecutive blocks:
@@ -89,7 +97,8 @@ def split_episodes(env: EnvBase, make_env: Callable[[], EnvBase], policy: Tensor
     # the workers get a CPU copy: pickling moves a module's tensors into shared memory, under the feet of this
     # process's own episodes
     shipped = copy.deepcopy(policy).to("cpu")
-    with ProcessPoolExecutor(len(blocks) - 1, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(len(blocks) - 1, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_leave_ctrl_c_to_the_parent) as pool:
         others = [pool.submit(_episodes_in_worker, make_env, shipped, len(b), seed, int(b[0])) for b in blocks[1:]]
         mine = run_episodes(env, policy, len(blocks[0]), seed)
         return mine + [e for f in others for e in f.result()]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import functools
 import importlib
-import multiprocessing
+import os
 import signal
 import sys
 from dataclasses import dataclass
@@ -25,10 +25,10 @@ __all__ = ["ACTIONS", "BACKENDS", "INFO_KEYS", "KERNELS", "TASKS", "Backend", "I
            "get_backend", "highway_config", "make_env", "worker_env_fns"]
 
 
-def _worker_env(task: str, action: str, seed: int | None, overrides: dict) -> IntersectionEnv:
+def _worker_env(task: str, action: str, seed: int | None, overrides: dict, parent: int) -> IntersectionEnv:
     # One BLAS/OpenMP thread per worker: on a small machine the workers otherwise fight over the cores.
     torch.set_num_threads(1)
-    if multiprocessing.parent_process() is not None:  # a worker (ParallelEnv also builds one here, for its specs)
+    if os.getpid() != parent:  # a worker: ParallelEnv also builds one in `parent` (pid), for its specs
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's, which stops the workers
     sys.setswitchinterval(5e-4)  # the scene prefetch thread hands the interpreter back within 0.5 ms
     return IntersectionEnv(task, action=action, seed=seed, prefetch=True, **overrides)
@@ -125,7 +125,7 @@ def _highway_env(task: str, *, seed: int | None, num_workers: int, device: str |
     seeds = worker_seeds(seed, num_workers)
     base = IntersectionParallelEnv(
         num_workers,
-        [functools.partial(_worker_env, task, action, s, overrides) for s in seeds],
+        [functools.partial(_worker_env, task, action, s, overrides, os.getpid()) for s in seeds],
         device=device,
         num_threads=1,
         mp_start_method="fork",
@@ -185,13 +185,13 @@ def worker_env_fns(task: str, *, seed: int | None = None, num_workers: int = 2, 
     `MultiAsyncCollector`): worker i gets the scene stream `worker_seeds(seed, num_workers)[i]`, as in
     `make_env(..., num_workers=num_workers)`, but no worker waits for the others."""
     highway_config(task, action, **overrides)  # fail fast, before any worker starts
-    return [functools.partial(_async_worker_env, task, action, s, time_feature, velocity_change, overrides)
-            for s in worker_seeds(seed, num_workers)]
+    return [functools.partial(_async_worker_env, task, action, s, time_feature, velocity_change, overrides,
+                              os.getpid()) for s in worker_seeds(seed, num_workers)]
 
 
 def _async_worker_env(task: str, action: str, seed: int | None, time_feature: bool, velocity_change: bool,
-                      overrides: dict) -> EnvBase:
-    return TransformedEnv(_worker_env(task, action, seed, overrides),
+                      overrides: dict, parent: int) -> EnvBase:
+    return TransformedEnv(_worker_env(task, action, seed, overrides, parent),
                           _transforms(task, action, time_feature, velocity_change, overrides))
 
 

@@ -111,10 +111,16 @@ class TaskIntersectionEnv(IntersectionEnv):
         return config
 
     def render(self) -> np.ndarray | None:
-        if self.viewer is None and self.render_mode == "rgb_array":
-            # frames need no display; SDL's default driver looks for a desktop and prints a false "error:"
-            os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
-        return super().render()
+        if self.viewer is not None or self.render_mode != "rgb_array" or "SDL_VIDEODRIVER" in os.environ:
+            return super().render()
+        # Frames need no display, and SDL's default driver looks for a desktop and prints a false "error:". SDL
+        # reads the driver when the first render starts the viewer's display; unset again after it, a later
+        # render_mode="human" env in this process (or a child) still gets a window.
+        os.environ["SDL_VIDEODRIVER"] = "offscreen"
+        try:
+            return super().render()
+        finally:
+            del os.environ["SDL_VIDEODRIVER"]
 
     def define_spaces(self) -> None:
         # The parent's action_factory knows only highway-env's own types.

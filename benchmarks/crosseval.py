@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 from _common import add_overwrite, refuse_overwrite
 
-from trl_torchrl.apps import existing_path
+from trl_torchrl.apps import existing_file
 from trl_torchrl.envs import TASKS
 from trl_torchrl.errors import fail
 from trl_torchrl.report import stats
@@ -34,9 +34,9 @@ def arm(path: str, task: str, algo: str) -> pd.DataFrame:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--batched", required=True, type=existing_path,
+    parser.add_argument("--batched", required=True, type=existing_file,
                         help="learning.py summary.csv of the batched-trained agents")
-    parser.add_argument("--highway", required=True, type=existing_path,
+    parser.add_argument("--highway", required=True, type=existing_file,
                         help="learning.py summary.csv of the highway-trained agents")
     parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--algo", default="dueling")

@@ -51,7 +51,8 @@ def raw_steps_per_s(task: str, steps: int, seed: int) -> float:
 def torchrl_steps_per_s(env, steps: int, seed: int) -> float:
     """Decisions per second through `rollout` (auto-reset), as a collector drives the env."""
     n = max(1, env.batch_size.numel())
-    rows = steps // n + 2  # whole rows of n actions: a rollout of steps // n, and what its resets draw
+    decisions = max(1, steps // n)  # per env: the n envs step in lock step
+    rows = decisions + 2  # whole rows of n actions: the rollout's, and what its resets draw
     actions = iter(torch.as_tensor(action_sequence(rows * n, seed)).view(rows, *env.batch_size))
 
     def policy(td):
@@ -59,8 +60,8 @@ def torchrl_steps_per_s(env, steps: int, seed: int) -> float:
 
     env.set_seed(seed)
     t0 = time.perf_counter()
-    env.rollout(steps // n, policy, break_when_any_done=False)
-    return (steps // n) * n / (time.perf_counter() - t0)
+    env.rollout(decisions, policy, break_when_any_done=False)
+    return decisions * n / (time.perf_counter() - t0)
 
 
 def collector_steps_per_s(batches, steps: int) -> float:

@@ -37,7 +37,7 @@ import torch
 from _common import add_overwrite, refuse_overwrite, task_list
 from matplotlib.figure import Figure
 
-from trl_torchrl.apps import existing_path, non_negative_int, positive_int
+from trl_torchrl.apps import existing_file, non_negative_int, positive_int
 from trl_torchrl.envs import TASKS, episode_seed
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
@@ -194,7 +194,7 @@ def main() -> None:
     parser.add_argument("--version", default="v0", choices=tuple(VERSIONS),
                         help="highway-env's intersection, in both backends (the agent plays its checkpoint's)")
     parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
-    parser.add_argument("--merge", nargs="+", type=existing_path, default=[],
+    parser.add_argument("--merge", nargs="+", type=existing_file, default=[],
                         help="combine these reports (of separate jobs) into --out")
     parser.add_argument("--out", default="", help="write the numbers as JSON here (+ .csv, _differences.png)")
     add_overwrite(parser)

@@ -32,7 +32,7 @@ from _common import add_overwrite, compose_config, refuse_overwrite
 from imitation import evaluate
 from tensordict.nn import TensorDictModule
 
-from trl_torchrl.apps import non_negative_int, positive_int
+from trl_torchrl.apps import count_list, non_negative_int, positive_int
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.errors import fail
@@ -52,17 +52,6 @@ def lightgbm_param(text: str) -> tuple[str, float | int | str]:
         except ValueError:
             pass
     return key, value
-
-
-def boosting_rounds(text: str) -> list[int]:
-    """argparse type of --rounds: comma-separated positive counts, sorted."""
-    try:
-        rounds = sorted({int(r) for r in text.split(",")})
-    except ValueError:
-        rounds = []
-    if not rounds or rounds[0] < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: give positive counts, e.g. 100,300,1000")
-    return rounds
 
 
 class TreePolicy(torch.nn.Module):
@@ -153,7 +142,7 @@ def main() -> None:
     parser.add_argument("--states", help="the states and labels imitation.py saved (--states)")
     parser.add_argument("--task", default="left", choices=list(TASKS), help="the task the states were gathered on")
     parser.add_argument("--holdout", type=non_negative_int, metavar="R", help="the round scored, left out of the fit")
-    parser.add_argument("--rounds", type=boosting_rounds, default="100,300,1000",
+    parser.add_argument("--rounds", type=count_list, default="100,300,1000",
                         help="boosting rounds at which accuracy is read")
     parser.add_argument("--param", nargs="*", default=[], metavar="KEY=VALUE", type=lightgbm_param,
                         help=f"LightGBM parameters over these: {PARAMS}, e.g. num_leaves=15 min_data_in_leaf=200")
@@ -169,7 +158,7 @@ def main() -> None:
         parser.error("give --states and --holdout (or --summary)")
     if not Path(args.states).is_file():
         parser.error(f"--states {args.states}: no such file: save one with imitation.py --states")
-    checkpoints = args.rounds
+    checkpoints = sorted(set(args.rounds))  # the boosting rounds scored, in order
     out = Path(args.out) / f"{args.task}.json"
     refuse_overwrite([out], args.overwrite)
     try:

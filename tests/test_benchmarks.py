@@ -100,8 +100,8 @@ def test_missing_inputs_are_one_line_errors(run_main, tmp_path):
     ("env_throughput", ["--batched", "1,x"], "argument --batched: 'x' is not a count"),
     ("fidelity", ["--highway-episodes", "1", "--out", "{out}/f.json"], "a difference's interval needs two episodes"),
     ("crosseval", ["--batched", "{out}/no.csv", "--highway", "{out}/no.csv"],
-     "argument --batched: no file or directory {out}/no.csv: check the path"),
-    ("fidelity", ["--merge", "{out}/no.json", "--out", "{out}/f.json"], "argument --merge: no file or directory"),
+     "argument --batched: no file {out}/no.csv: check the path"),
+    ("fidelity", ["--merge", "{out}/no.json", "--out", "{out}/f.json"], "argument --merge: no file "),
     ("planner_information", ["--base", "{out}/none", "--out", "{out}/pi"], "give an oracle.py output directory"),
 ])
 def test_bad_counts_and_missing_inputs_are_usage_errors(run_main, tmp_path, script, argv, message):

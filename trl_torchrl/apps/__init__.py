@@ -42,10 +42,10 @@ def non_negative_int(text: str) -> int:
     return _int(text, 0, "a seed, an offset or a count")
 
 
-def existing_path(text: str) -> str:
-    """argparse type of an input file or directory that must be there (before any work starts)."""
-    if not os.path.exists(text):
-        raise argparse.ArgumentTypeError(f"no file or directory {text}: check the path, or make it first")
+def existing_file(text: str) -> str:
+    """argparse type of an input file that must be there (checked before any work starts)."""
+    if not os.path.isfile(text):
+        raise argparse.ArgumentTypeError(f"no file {text}: check the path, or make it first")
     return text
 
 

@@ -250,7 +250,7 @@ def test_load_runs_keeps_only_the_experiments_asked_for(tiny_sweep):
     every, every_notes = load_runs(tiny_sweep)
     # tl_vs_scratch's scratch seed 0 is paper_training's seed 0 of the setting: counted once, the note says whence
     assert any("left_dueling_scratch_seed0: seed 0 of this setting is counted already (experiment "
-               "paper_training), left out; where the two differ, --experiments keeps studies apart" in n
+               "paper_training), left out; where the two differ, name the experiments to count" in n
                for n in every_notes), every_notes
     runs, notes = load_runs(tiny_sweep, experiments=["paper_training"])
     assert {r.experiment for r in every} == {"paper_training", "paper_transfer", "tl_vs_scratch"}

@@ -125,9 +125,10 @@ def load_runs(root: str | Path, experiments: Collection[str] | None = None) -> t
             elif (r.setting, r.budget, r.seed) in seen:
                 # The same seed of one setting at one budget twice (e.g. tl_vs_scratch's scratch arm beside
                 # paper_training's) is one run repeated, not another sample: keep the first.
-                first = seen[r.setting, r.budget, r.seed] or "(none)"
+                first = seen[r.setting, r.budget, r.seed]
+                hint = "" if first == r.experiment else "; where the two differ, name the experiments to count"
                 notes.append(f"{shown(r.path)}: seed {r.seed} of this setting is counted already (experiment "
-                             f"{first}), left out; where the two differ, --experiments keeps studies apart")
+                             f"{first or '(none)'}), left out{hint}")
             else:
                 seen[r.setting, r.budget, r.seed] = r.experiment
                 kept.append(r)

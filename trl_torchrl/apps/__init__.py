@@ -26,8 +26,8 @@ def _int(text: str, low: int, what: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        value = low - 1
-    if value < low:
+        value = None
+    if value is None or value < low:
         raise argparse.ArgumentTypeError(f"{text!r} is not {what}: give a whole number >= {low}")
     return value
 

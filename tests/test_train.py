@@ -13,6 +13,8 @@ import pytest
 import torch
 from conftest import REPO, SCENES, TINY, cli, rows, train, train_cli
 
+from trl_torchrl.errors import python
+
 FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",
          ".hydra/config.yaml", "logs"]
 
@@ -53,7 +55,10 @@ def test_a_k_member_job_directory_holds_hydra_s_files_only(tmp_path):
 @pytest.mark.parametrize("backend", [SCENES, ["env.backend=highway", "env.num_workers=2"]], ids=["batched", "workers"])
 def test_ctrl_c_names_the_command_that_resumes(tmp_path, backend):
     # a process group, as a terminal's Ctrl-C signals it: the trainer and its env workers (which leave it to him)
-    args = [f"runs_dir={tmp_path}", *TINY, *backend, "train.episodes=100000", "train.checkpoint_every=1"]
+    # an extra config dir (empty: it adds nothing) must come back in the line, as the overrides do
+    (extra := tmp_path / "conf").mkdir()
+    args = ["--config-dir", str(extra), f"runs_dir={tmp_path}", *TINY, *backend, "train.episodes=100000",
+            "train.checkpoint_every=1"]
     proc = subprocess.Popen([sys.executable, "-m", "trl_torchrl.train", *args], cwd=REPO, text=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             env={**os.environ, "WANDB_SILENT": "true"}, start_new_session=True)
@@ -70,7 +75,7 @@ def test_ctrl_c_names_the_command_that_resumes(tmp_path, backend):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert proc.returncode == 130 and "Traceback" not in err, err[-3000:]
-    assert err.strip().splitlines()[-1] == (f"interrupted: python -m trl_torchrl.train {' '.join(args)} "
+    assert err.strip().splitlines()[-1] == (f"interrupted: {python()} -m trl_torchrl.train {' '.join(args)} "
                                             "train.resume=true continues from the last checkpoint (every "
                                             "train.checkpoint_every episodes; before the first, from the start)")
 

@@ -1,7 +1,10 @@
-"""The project's one-line error for bad input, shared by every command line (train, the apps, the benchmarks)."""
+"""What every command line (train, the apps, the benchmarks) tells its user: the one-line error for bad input, and
+the interpreter to name in a command it prints for pasting."""
 
 from __future__ import annotations
 
+import os
+import shutil
 import sys
 from typing import NoReturn
 
@@ -11,3 +14,12 @@ def fail(message: str) -> NoReturn:
     run time exits 1, its error above.)"""
     print(f"error: {message}", file=sys.stderr, flush=True)
     raise SystemExit(2)
+
+
+def python() -> str:
+    """`python` when that is the interpreter running now (an activated venv), else this interpreter's path, so that a
+    printed command runs where this one did."""
+    on_path = shutil.which("python")
+    if on_path and os.path.realpath(on_path) == os.path.realpath(sys.executable):
+        return "python"
+    return sys.executable

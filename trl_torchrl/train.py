@@ -15,6 +15,7 @@ from __future__ import annotations
 import random
 import shlex
 import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -32,13 +33,14 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import EnvBase
 from torchrl.objectives import HardUpdate
+from tqdm import tqdm
 
 from trl_torchrl import checkpoint
 from trl_torchrl.builders import (build_average, build_buffer, build_collector, build_env, build_expert,
                                   build_exploration, build_logger, build_loss, build_policy, build_video, check_init,
                                   close_logger, env_maker, logger_state, resolve_device)
 from trl_torchrl.config import ConfigError, register, scenes, validate
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import fail, python
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
 from trl_torchrl.evaluation import EVAL_SEED, summarize
@@ -521,6 +523,10 @@ def member_payload(m: Member, learner, specs: dict, expert_record: dict | None) 
 def main(cfg: DictConfig) -> None:
     hydra_cfg = HydraConfig.get()
     in_sweep = hydra_cfg.mode == RunMode.MULTIRUN
+    if in_sweep:
+        # A launcher kills its workers on Ctrl-C: tqdm's default lock is a multiprocessing semaphore, which a killed
+        # job leaves behind (the resource tracker's "leaked semaphore" warning). A job's bars are its own process's.
+        tqdm.set_lock(threading.RLock())
     try:
         train(cfg, Path(hydra_cfg.runtime.output_dir), in_sweep=in_sweep)
     except (ConfigError, ExpertError, checkpoint.CheckpointError) as err:
@@ -532,15 +538,23 @@ def main(cfg: DictConfig) -> None:
         fail(str(err))  # these name their own fix
     except KeyboardInterrupt:
         if in_sweep:
-            raise
+            raise  # to the sweep's own process, below
         # checkpoints/last.pt is the exact resume point; what ran after it is run again identically
-        given = [o for o in (*hydra_cfg.overrides.hydra, *hydra_cfg.overrides.task)
-                 if not o.startswith(("train.resume=", "hydra.mode="))]
-        command = shlex.join(["python", "-m", "trl_torchrl.train", *given, "train.resume=true"])
-        print(f"\ninterrupted: {command} continues from the last checkpoint (every train.checkpoint_every "
-              "episodes; before the first, from the start)", file=sys.stderr, flush=True)
-        raise SystemExit(130) from None  # the shell's status for Ctrl-C
+        interrupted(["train.resume=true"], "continues from the last checkpoint (every train.checkpoint_every "
+                    "episodes; before the first, from the start)")
+
+
+def interrupted(extra: list[str], what_it_does: str) -> None:
+    """Ctrl-C: one line with the command that goes on (the one given, options included, plus `extra`), no traceback."""
+    given = [a for a in sys.argv[1:] if not a.startswith("train.resume=")]
+    command = shlex.join([python(), "-m", "trl_torchrl.train", *given, *extra])
+    print(f"\ninterrupted: {command} {what_it_does}", file=sys.stderr, flush=True)
+    raise SystemExit(130) from None  # the shell's status for Ctrl-C
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:  # a -m sweep's own process: Hydra's launcher lets it through
+        interrupted([], "again continues the sweep: its finished runs are skipped, its stopped ones resume from "
+                    "their last checkpoint")

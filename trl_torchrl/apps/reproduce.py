@@ -35,7 +35,7 @@ import torch
 
 from trl_torchrl import zoo
 from trl_torchrl.apps import seed_list
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import fail, python
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
 from trl_torchrl.runs import CROSSEVAL_FILE, experiment_dir, finished_runs, read_crosseval, write_crosseval
 
@@ -207,7 +207,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"== {stage} ({root})", flush=True)
         if stage in SWEEPS:
             command = sweep_command(stage, root, args.scale, args.seeds, args.jobs)
-            print(shlex.join(["python", *command[1:]]), flush=True)  # as a user would paste it
+            print(shlex.join([python(), *command[1:]]), flush=True)  # as a user would paste it
             if not args.dry_run and subprocess.run(command).returncode != 0:
                 sys.exit(f"error: stage {stage} failed (see above); fix it and run the same command again to go on")
         elif stage == "crosseval" and not args.dry_run:

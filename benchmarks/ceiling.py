@@ -25,7 +25,7 @@ each network's run); and the lowest seed's network of each task, trimmed to what
 --compare / --against read the same kind of tables for two recipes (each network once, by its checkpoint) and write
 <out>/compare.json: per task both recipes' mean success over networks and the difference with its interval (the two
 groups resampled apart), and over the tasks both have, the mean of those differences (seeds resampled within each
-task and group): the statistic of the rule for a new default (results/ceiling/README.md). With --planner instead of
+task and group): the statistic of the rule for a new default (results/ceiling/runs/README.md). With --planner instead of
 --against, the baseline is `benchmarks/oracle.py`'s planner, scene by scene (its <task>_scenes.json, task read off
 the name): its success rate, resampled over scenes, in place of the baseline networks' mean.
 """

@@ -5,7 +5,7 @@
 
 `benchmarks/imitation.py` teaches the recipe's network the fair planner's actions (DAgger); on states it has not
 trained on, the network reproduces fewer of them than repeat under a fresh draw of the planner's futures
-(`--repeat`; figures in results/ceiling/README.md). Here gradient-boosted trees (LightGBM, multiclass, on the
+(`--repeat`; figures in results/ceiling/imitation/README.md). Here gradient-boosted trees (LightGBM, multiclass, on the
 flattened observation: every row's presence, position, velocity and the clock, as the network reads them) are
 fitted to the same states and labels (all of a DAgger run's rounds but `--holdout`), scored on the held-out round's
 states, and then drive the fixed batched evaluation scenes greedily, as `imitation.py --refit` does with a fresh

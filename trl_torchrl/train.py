@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import hydra
 import numpy as np
@@ -544,7 +544,7 @@ def main(cfg: DictConfig) -> None:
                     "episodes; before the first, from the start)")
 
 
-def interrupted(extra: list[str], what_it_does: str) -> None:
+def interrupted(extra: list[str], what_it_does: str) -> NoReturn:
     """Ctrl-C: one line with the command that goes on (the one given, options included, plus `extra`), no traceback."""
     given = [a for a in sys.argv[1:] if not a.startswith("train.resume=")]
     command = shlex.join([python(), "-m", "trl_torchrl.train", *given, *extra])

@@ -20,6 +20,7 @@ def python() -> str:
     """`python` when that is the interpreter running now (an activated venv), else this interpreter's path, so that a
     printed command runs where this one did."""
     on_path = shutil.which("python")
-    if on_path and os.path.realpath(on_path) == os.path.realpath(sys.executable):
+    # not realpath: a venv's python is a link to its base interpreter, which runs without the venv's packages
+    if on_path and os.path.abspath(on_path) == os.path.abspath(sys.executable):
         return "python"
     return sys.executable

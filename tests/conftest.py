@@ -8,8 +8,10 @@ import fcntl
 import io
 import os
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -39,6 +41,26 @@ def cli(module: str, *args: str, cwd: Path | None = None) -> subprocess.Complete
 def train_cli(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.CompletedProcess:
     """The trainer as a user runs it: a process (for what the command line itself does)."""
     return cli("trl_torchrl.train", f"runs_dir={runs_dir}", *(tiny_args(overrides) if tiny else []), *overrides)
+
+
+def ctrl_c_train(args: list[str], ready: list[Path]) -> tuple[int, str]:
+    """`python -m trl_torchrl.train ARGS` in a process group of its own, sent SIGINT as a terminal's Ctrl-C sends it
+    (to the trainer and every worker) once the files in `ready` exist: its exit status and stderr."""
+    proc = subprocess.Popen([sys.executable, "-m", "trl_torchrl.train", *args], cwd=REPO, text=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            env={**os.environ, "WANDB_SILENT": "true"}, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not all(p.exists() for p in ready) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.5)
+        assert proc.poll() is None, "the run ended before it was interrupted"
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:  # never leave a long run behind
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return proc.returncode, err
 
 
 def train(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.CompletedProcess:

@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import REPO, SCENES, TINY
+from conftest import REPO, SCENES, TINY, ctrl_c_train
 from setuptools.config.pyprojecttoml import read_configuration
 
 from trl_torchrl.errors import python
@@ -60,22 +60,9 @@ def test_a_sweep_job_s_bad_input_is_its_one_line_not_a_traceback(tmp_path):
 def test_ctrl_c_stops_a_sweep_with_one_line(tmp_path):
     # the process group, as a terminal's Ctrl-C signals it: the sweep's process and the joblib launcher's workers
     args = ["-m", f"runs_dir={tmp_path}", *SWEEP, "train.episodes=100000", "train.checkpoint_every=1"]
-    proc = subprocess.Popen([sys.executable, "-m", "trl_torchrl.train", *args], cwd=REPO, text=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            env={**os.environ, "WANDB_SILENT": "true"}, start_new_session=True)
-    try:
-        lasts = [tmp_path / f"left_dueling_scratch_seed{seed}" / "checkpoints" / "last.pt" for seed in (0, 1)]
-        deadline = time.monotonic() + 240
-        while not all(p.exists() for p in lasts) and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.5)
-        assert proc.poll() is None, "the sweep ended before it was interrupted"
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=120)
-    finally:  # never leave 100000-episode jobs behind
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    assert proc.returncode == 130 and "Traceback" not in err and "leaked" not in err, err[-3000:]
+    status, err = ctrl_c_train(args, [tmp_path / f"left_dueling_scratch_seed{seed}" / "checkpoints" / "last.pt"
+                                      for seed in (0, 1)])
+    assert status == 130 and "Traceback" not in err and "leaked" not in err, err[-3000:]
     assert err.strip().splitlines()[-1] == (
         f"interrupted: {python()} -m trl_torchrl.train {' '.join(args)} again continues the sweep: its finished runs "
         "are skipped, its stopped ones resume from their last checkpoint")

@@ -3,15 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import pytest
 import torch
-from conftest import REPO, SCENES, TINY, cli, rows, train, train_cli
+from conftest import SCENES, TINY, cli, ctrl_c_train, rows, train, train_cli
 
 from trl_torchrl.errors import python
 
@@ -59,22 +54,8 @@ def test_ctrl_c_names_the_command_that_resumes(tmp_path, backend):
     (extra := tmp_path / "conf").mkdir()
     args = ["--config-dir", str(extra), f"runs_dir={tmp_path}", *TINY, *backend, "train.episodes=100000",
             "train.checkpoint_every=1"]
-    proc = subprocess.Popen([sys.executable, "-m", "trl_torchrl.train", *args], cwd=REPO, text=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            env={**os.environ, "WANDB_SILENT": "true"}, start_new_session=True)
-    try:
-        last = tmp_path / "left_dueling_scratch_seed0" / "checkpoints" / "last.pt"
-        deadline = time.monotonic() + 240
-        while not last.exists() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.5)
-        assert proc.poll() is None, "the run ended before it was interrupted"
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=120)
-    finally:  # never leave a 100000-episode run behind
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    assert proc.returncode == 130 and "Traceback" not in err, err[-3000:]
+    status, err = ctrl_c_train(args, [tmp_path / "left_dueling_scratch_seed0" / "checkpoints" / "last.pt"])
+    assert status == 130 and "Traceback" not in err, err[-3000:]
     assert err.strip().splitlines()[-1] == (f"interrupted: {python()} -m trl_torchrl.train {' '.join(args)} "
                                             "train.resume=true continues from the last checkpoint (every "
                                             "train.checkpoint_every episodes; before the first, from the start)")

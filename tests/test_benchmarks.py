@@ -103,6 +103,8 @@ def test_missing_inputs_are_one_line_errors(run_main, tmp_path):
      "argument --batched: no file {out}/no.csv: check the path"),
     ("fidelity", ["--merge", "{out}/no.json", "--out", "{out}/f.json"], "argument --merge: no file "),
     ("planner_information", ["--base", "{out}/none", "--out", "{out}/pi"], "give an oracle.py output directory"),
+    ("timeout_values", ["--task", "left", "--clock", "1,2", "--out", "{out}/t.json", "x.pt"],
+     "--clock values must lie in [0, 1]"),
 ])
 def test_bad_counts_and_missing_inputs_are_usage_errors(run_main, tmp_path, script, argv, message):
     status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))  # argparse: the usage, then one line

@@ -113,14 +113,17 @@ def clock_sweep(policy, states: torch.Tensor, clocks: list[float]) -> list[dict]
 
 
 def td_of(obs: torch.Tensor) -> TensorDict:
+    """Observations as the batch a policy reads."""
     return TensorDict({"observation": obs}, batch_size=obs.shape[:1])
 
 
 def mean(x: torch.Tensor) -> float | None:
+    """The mean, None over no element."""
     return float(x.mean()) if x.numel() else None
 
 
 def summarize(path: str, played: dict, sweep: list[dict]) -> dict:
+    """One network's row: outcome rates, Q - realised return by outcome, phantom values and the clock sweep."""
     q, g, live, outcome = played["q"], played["realised"], played["alive"], played["outcome"]
     n = len(outcome)
     of = {k: torch.tensor([o == k for o in outcome]) for k in ("success", "collision", "timeout")}

@@ -5,32 +5,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-import torch
+from conftest import zoo_greedy
 
 REPO = Path(__file__).resolve().parents[1]
-ZOO = REPO / "trl_torchrl" / "zoo"
 
 
 def test_collision_replay_plays_the_evaluation_episodes(monkeypatch):
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))  # scripts, imported as the script imports its directory
     from collisions import collisions
 
-    from trl_torchrl import checkpoint
-    from trl_torchrl.config import env_overrides_from
-    from trl_torchrl.envs import make_env
-    from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes
-    from trl_torchrl.transfer import load_expert
+    from trl_torchrl.evaluation import checkpoint_episodes
 
-    path = ZOO / "left_dueling_attention.pt"
-    if not path.exists():
-        pytest.skip(f"the shipped zoo has no {path.name}")
-    torch.set_num_threads(1)
     n = 48
+    policy, env, path = zoo_greedy("left_dueling_attention.pt", "left", n)
     reference, _ = checkpoint_episodes(path, "left", n, "batched")
-    env_cfg = checkpoint.load(path)["config"]["env"]
-    env = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=n, **env_overrides_from(env_cfg))
-    found, success = collisions(load_expert(path, env, env_cfg["action"], torch.device("cpu"))[0], env, back=15)
+    found, success = collisions(policy, env, back=15)
     env.close()
     assert success == [int(e["success"]) for e in reference]
     assert [f is not None for f in found] == [bool(e["crashed"]) for e in reference]

@@ -8,9 +8,11 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import zoo_greedy
+
+from trl_torchrl.envs.transforms import TimeLeft
 
 REPO = Path(__file__).resolve().parents[1]
-ZOO = REPO / "trl_torchrl" / "zoo"
 
 
 @pytest.fixture
@@ -18,20 +20,8 @@ def replay(monkeypatch):
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))  # scripts, imported as the script imports its directory
     import timeout_values
 
-    from trl_torchrl import checkpoint
-    from trl_torchrl.config import env_overrides_from
-    from trl_torchrl.envs import make_env
-    from trl_torchrl.evaluation import EVAL_SEED
-    from trl_torchrl.transfer import load_expert
-
-    path = ZOO / "left_dueling_attention.pt"
-    if not path.exists():
-        pytest.skip(f"the shipped zoo has no {path.name}")
-    torch.set_num_threads(1)
-    env_cfg = checkpoint.load(path)["config"]["env"]
-    assert env_cfg["time_feature"], "the sweep needs a network that observes the clock"
-    env = make_env("left", seed=EVAL_SEED, backend="batched", batch_size=48, **env_overrides_from(env_cfg))
-    policy = load_expert(path, env, env_cfg["action"], torch.device("cpu"))[0]
+    policy, env, path = zoo_greedy("left_dueling_attention.pt", "left", 48)
+    assert any(isinstance(t, TimeLeft) for t in env.transform), "the sweep needs a network that observes the clock"
     yield timeout_values, policy, env, path
     env.close()
 

@@ -50,11 +50,15 @@ def assert_finished(runs: Path, seeds=(0, 1)) -> None:
 
 
 def test_a_sweep_job_s_bad_input_is_its_one_line_not_a_traceback(tmp_path):
-    out = run_cli(f"runs_dir={tmp_path}", "transfer.source=straight", "transfer.zoo=false", *TINY, *SCENES, "seed=0")
+    out = run_cli(f"runs_dir={tmp_path}", "transfer.source=straight", "transfer.zoo=false", *TINY, *SCENES, "seed=0,1")
     assert out.returncode == 1, out.stderr[-3000:]  # Hydra's status for a failed job
     assert "Traceback" not in out.stderr, out.stderr[-3000:]
+    lines = out.stderr.splitlines()
     assert any(line.startswith(f"error: no finished dueling run of task 'straight' under {tmp_path}")
-               for line in out.stderr.splitlines()), out.stderr[-3000:]
+               for line in lines), out.stderr[-3000:]
+    for seed in (0, 1):  # every failed job is named, not only the first, which Hydra reports at the end
+        assert sum(line.startswith("job ") and f"seed={seed}" in line and "failed: no finished dueling run" in line
+                   for line in lines) == 1, out.stderr[-3000:]
 
 
 def test_ctrl_c_stops_a_sweep_with_one_line(tmp_path):

@@ -8,9 +8,11 @@ from trl_torchrl.config import ConfigError
 from trl_torchrl.runs import RunDir, differing_settings, job_run_name, member_run_name, plan
 
 
-def test_resume_without_a_checkpoint_is_refused(tmp_path):
+def test_resume_without_a_checkpoint_is_refused_outside_a_sweep(tmp_path):
     with pytest.raises(ConfigError, match="drop train.resume"):
         plan(RunDir(tmp_path / "nothing_here"), {}, resume=True, in_sweep=False)
+    # a sweep that continues its runs and adds new seeds: the new ones start
+    assert plan(RunDir(tmp_path / "nothing_here"), {}, resume=True, in_sweep=True).action == "start"
 
 
 def test_an_empty_directory_starts_and_a_used_one_is_refused(tmp_path):
@@ -144,3 +146,16 @@ def test_the_expert_lookup_prefers_the_students_network_then_its_seed_then_the_n
     assert find_expert(tmp_path, "left", "dueling", 1, like=student) == alike_same_seed
     newest = expert("att_seed5", 5, "2026-12-05", attention, clock)
     assert find_expert(tmp_path, "left", "dueling", 7, like=student) == newest
+
+
+def test_a_finished_run_asked_for_another_budget_names_resume(tmp_path):
+    import json
+
+    run = RunDir(tmp_path / "finished")
+    run.path.mkdir()
+    config = {"seed": 0, "task": {"name": "left"}, "train": {"episodes": 20}, "algo": {"lr": 0.0005}}
+    (run.path / "run.json").write_text(json.dumps({"status": "finished", "config": config, "episodes": 20}))
+    with pytest.raises(ConfigError, match="another train.episodes / train.frames: pass train.resume=true"):
+        plan(run, {**config, "train": {"episodes": 40}}, resume=False, in_sweep=False)
+    with pytest.raises(ConfigError, match="other algo, train settings: use run_name"):  # more than the budget
+        plan(run, {**config, "train": {"episodes": 40}, "algo": {"lr": 0.001}}, resume=False, in_sweep=True)

@@ -294,6 +294,10 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
         if (run.path / "episodes.csv").exists() and not finished:  # stopped (Ctrl-C, a crash) before last.pt
             print(f"{run.path} stopped before its first checkpoint: starting it again")
             return Plan("start")
+        if in_sweep and not meta and not (run.path / "episodes.csv").exists():
+            # a sweep that continues its runs may also add new ones: those start
+            print(f"{run.path} holds no run yet: starting it")
+            return Plan("start")
         raise ConfigError(f"train.resume=true but {run.last} does not exist: drop train.resume to start this run")
     done = {k: meta.get(k, -1) for k in ("episodes", "frames")} if finished else {}  # -1: a run.json without them
     if finished and resume and budget_reached(now["train"], done):
@@ -302,6 +306,10 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
         return Plan("skip", eval=read_eval(run.path))
     if finished and not resume:
         differ = differing_settings(meta["config"], now)
+        if differ == ["train"]:  # only its budget: the fix is to continue it
+            raise ConfigError(f"{run.path} holds a finished run with another train.episodes / train.frames: pass "
+                              "train.resume=true to continue it to this budget, or use run_name=<new name> for "
+                              "another run")
         if differ:
             raise ConfigError(f"{run.path} holds a finished run with other {', '.join(differ)} settings: use "
                               "run_name=<new name> or another runs_dir for this one")

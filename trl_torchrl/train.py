@@ -531,9 +531,11 @@ def main(cfg: DictConfig) -> None:
         train(cfg, Path(hydra_cfg.runtime.output_dir), in_sweep=in_sweep)
     except (ConfigError, ExpertError, checkpoint.CheckpointError) as err:
         if in_sweep:
-            # Hydra records the failure against this job and reports it once the other jobs are done (an exit
-            # here would take the launcher's worker, and its siblings' runs, down with it); a compact exception
-            # it reports as its one line, not a traceback.
+            # Hydra records the failure against this job and, once the other jobs are done, reports the first
+            # failed job's (an exit here would take the launcher's worker, and its siblings' runs, down with it);
+            # a compact exception it reports as its one line, not a traceback. Each failed job says so as it
+            # fails, so that none goes unreported.
+            print(f"job {' '.join(hydra_cfg.overrides.task)} failed: {err}", file=sys.stderr, flush=True)
             raise CompactHydraException(f"error: {err}") from err
         fail(str(err))  # these name their own fix
     except KeyboardInterrupt:

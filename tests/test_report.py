@@ -175,6 +175,9 @@ def test_report_on_a_missing_directory_is_one_line(tmp_path):
 @pytest.mark.parametrize("argv,message", [
     (["--task", "lefty"], "argument --task: invalid choice: 'lefty' (choose from 'left', 'straight', 'right')"),
     (["--algo", "duelling"], "argument --algo: invalid choice: 'duelling' (choose from 'dqn', 'dueling')"),
+    (["--window", "-5"], "argument --window: '-5' is not a count: give a whole number >= 1"),
+    (["--window", "0"], "argument --window: '0' is not a count"),
+    (["--threshold", "5"], "argument --threshold: '5' is not a rate: give a number in [0, 1]"),
 ])
 def test_report_figure_task_and_algo_are_checked(argv, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_:  # before any run is read: no "Not drawn" figures of a typo

@@ -67,6 +67,17 @@ def test_incompatible_expert_fails_before_training(expert_runs, tmp_path):
     assert out.returncode == 2 and "is corrupt or not a torch file" in out.stderr
 
 
+def test_a_checkpoint_of_another_task_than_the_source_is_refused(expert_runs, tmp_path):
+    from trl_torchrl.runs import find_expert
+
+    expert = find_expert(expert_runs, "straight", "dueling")
+    out = train(tmp_path, "task=left", "transfer.source=right", f"transfer.checkpoint={expert}", "run_name=mislabel")
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert (f"transfer.checkpoint {expert} is an expert of task 'straight', not transfer.source=right: drop "
+            "transfer.source") in out.stderr
+    assert not (tmp_path / "mislabel" / "episodes.csv").exists()
+
+
 def test_init_expert_copies_the_expert_weights(expert_runs):
     from trl_torchrl.train import build_env, build_expert, build_policy
 

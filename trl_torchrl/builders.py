@@ -55,7 +55,12 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
     if t.source is None and t.checkpoint is None:
         return None, None
     if t.checkpoint:
-        return load_expert(Path(t.checkpoint), env, cfg.env.action, device)
+        policy, record = load_expert(Path(t.checkpoint), env, cfg.env.action, device)
+        if t.source is not None and record["task"] != t.source:  # the run would be labelled with the wrong source
+            raise ExpertError(f"transfer.checkpoint {t.checkpoint} is an expert of task {record['task']!r}, not "
+                              f"transfer.source={t.source}: drop transfer.source (the checkpoint names its task) or "
+                              f"set transfer.source={record['task']}")
+        return policy, record
     try:
         path = find_expert(t.experts_dir or cfg.runs_dir, t.source, cfg.algo.name, cfg.seed if seed is None else seed,
                            cfg.env.version, like=OmegaConf.to_container(cfg, resolve=True))

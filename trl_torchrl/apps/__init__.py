@@ -42,6 +42,17 @@ def non_negative_int(text: str) -> int:
     return _int(text, 0, "a seed, an offset or a count")
 
 
+def fraction(text: str) -> float:
+    """argparse type of a rate such as a success threshold: a number in [0, 1]."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a rate: give a number in [0, 1]")
+    return value
+
+
 def existing_file(text: str) -> str:
     """argparse type of an input file that must be there (checked before any work starts)."""
     if not os.path.isfile(text):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from trl_torchrl.apps import fraction, positive_int
 from trl_torchrl.envs import TASKS
 from trl_torchrl.errors import fail
 from trl_torchrl.modules import ALGOS
@@ -39,8 +40,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m trl_torchrl.report", description=__doc__)
     parser.add_argument("root", type=Path, help="a sweep directory (runs/<experiment>) or any directory of runs")
     parser.add_argument("--out", type=Path, default=None, help="where to write (default: <root>/report)")
-    parser.add_argument("--window", type=int, default=100, help="moving-average window of training curves")
-    parser.add_argument("--threshold", type=float, default=0.5,
+    parser.add_argument("--window", type=positive_int, default=100, help="moving-average window of training curves")
+    parser.add_argument("--threshold", type=fraction, default=0.5,
                         help="training success rate (100-episode average) for the time-to-threshold metric")
     parser.add_argument("--task", default="left", choices=tuple(TASKS),
                         help="target task of Figs. 11-12 (with vs without transfer)")

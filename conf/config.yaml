@@ -32,6 +32,9 @@ hydra:
     dir: ${runs_dir}  # -m: jobs beside single runs (+experiment=...: under runs_dir/<experiment>)
     # each job's directory is named as its single run's: a sweep skips or resumes the runs already there
     subdir: ${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds},${env.version}}
+  # each command's composed config and overrides in a directory of its own: one that is refused, skipped or
+  # continues the run never replaces the record of the command that started it
+  output_subdir: .hydra/${now:%Y-%m-%d_%H-%M-%S-%f}
   job:
     chdir: false  # stay in the launch directory, so relative paths (runs_dir, transfer.checkpoint) keep their meaning
   callbacks:

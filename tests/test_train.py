@@ -11,7 +11,7 @@ from conftest import SCENES, TINY, cli, ctrl_c_train, rows, train, train_cli
 from trl_torchrl.errors import python
 
 FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",
-         ".hydra/config.yaml", "logs"]
+         ".hydra", "logs"]
 
 
 def test_tiny_run_writes_every_documented_file(tmp_path):
@@ -21,6 +21,8 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
     for name in FILES:
         assert (run / name).exists(), name
     assert sorted(p.name for p in run.iterdir()) == sorted({name.split("/")[0] for name in FILES})  # nothing else
+    (record,) = (run / ".hydra").iterdir()  # the command's own record: its composed config and overrides
+    assert sorted(p.name for p in record.iterdir()) == ["config.yaml", "hydra.yaml", "overrides.yaml"]
     meta = json.loads((run / "run.json").read_text())
     assert meta["status"] == "finished" and meta["task"] == "left" and meta["algo"] == "dueling"
     assert meta["platform"]["packages"]["torch"] == torch.__version__  # what a bit-for-bit replay needs
@@ -37,6 +39,15 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
     # the batched backend trains one seed as the one-member case of the stacked learner
     assert {"qnet", "learner", "replay", "exploration", "explore_rng", "counters", "config"} <= set(last)
     assert (run / "logs" / run.name / "scalars" / "train").is_dir()  # TorchRL CSVLogger scalars
+
+
+def test_a_refused_command_keeps_the_record_of_the_one_that_trained(tmp_path):
+    assert train_cli(tmp_path).returncode == 0
+    out = train_cli(tmp_path, "train.episodes=200")  # refused: another budget without train.resume
+    assert out.returncode == 2 and "pass train.resume=true to continue it to this budget" in out.stderr
+    first, refused = sorted((tmp_path / "left_dueling_scratch_seed0" / ".hydra").iterdir())  # one per command
+    assert "train.episodes=200" not in (first / "overrides.yaml").read_text()
+    assert "train.episodes=200" in (refused / "overrides.yaml").read_text()
 
 
 def test_a_k_member_job_directory_holds_hydra_s_files_only(tmp_path):

@@ -10,7 +10,7 @@
         checkpoints/last.pt everything needed to resume;  checkpoints/best.pt  the best evaluated network
         logs/               the logger's files (csv: scalars and videos; tensorboard: the event file)
         wandb/              with logger=wandb: W&B's own run directory (offline-run-*: `wandb sync` it later)
-        .hydra/             Hydra's: the composed config and the command's overrides
+        .hydra/<time>/      Hydra's: the composed config and the overrides of each command that used the directory
     <runs_dir>/<stem>_seeds<first>-<last>/.hydra/   for train.seeds=[...]: the job's own directory, which holds
                         Hydra's files only; each member writes a run directory of the name above, beside it
 

@@ -172,6 +172,20 @@ def test_report_on_a_missing_directory_is_one_line(tmp_path):
     assert out.stderr.strip().count("\n") == 0 and "is not a directory" in out.stderr
 
 
+def test_report_of_no_finished_run_is_one_line_and_writes_nothing(tmp_path, capsys):
+    _written_run(tmp_path / "runs" / "left_dqn_scratch_seed0", 0)
+    for argv, message in (([str(tmp_path / "empty")], f"no finished run under {tmp_path / 'empty'}: point"),
+                          ([str(tmp_path / "runs"), "--experiments", "nope"],
+                           "no finished run of experiment nope under")):
+        (tmp_path / "empty").mkdir(exist_ok=True)
+        with pytest.raises(SystemExit) as stop:
+            report_main([*argv, "--out", str(tmp_path / "report")])
+        err = capsys.readouterr().err.strip()
+        assert stop.value.code == 2 and err.count("\n") == 0 and message in err, err
+        assert not (tmp_path / "report").exists()
+    assert "or check --experiments against their experiment.name" in err and "1 left out: " in err
+
+
 @pytest.mark.parametrize("argv,message", [
     (["--task", "lefty"], "argument --task: invalid choice: 'lefty' (choose from 'left', 'straight', 'right')"),
     (["--algo", "duelling"], "argument --algo: invalid choice: 'duelling' (choose from 'dqn', 'dueling')"),

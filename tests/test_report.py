@@ -131,7 +131,7 @@ def test_finished_run_with_other_budget_is_not_skipped_silently(tiny_sweep, tmp_
     out = sweep(runs, "+experiment=paper_training", "task=left", "algo=dqn", "train.seeds=[0]", "train.episodes=6",
                 *SERIAL)
     assert out.returncode != 0
-    assert "holds a finished run with another train.episodes / train.frames: pass train.resume=true" in out.stderr
+    assert "holds a finished run with another budget (train.episodes: " in out.stderr
 
 
 def test_report_writes_every_figure_and_table(tiny_sweep, tmp_path):

@@ -41,12 +41,13 @@ def test_settings_that_make_another_run():
     saved = {"seed": 0, "algo": {"lr": 1e-3, "compile": True}, "train": {"episodes": 10, "seeds": [0, 1]}}
     now = {"seed": 0, "algo": {"lr": 1e-3, "compile": False}, "train": {"episodes": 10, "seeds": None}}
     assert differing_settings(saved, now) == []  # how it was run (compiled, which members) is not the run
-    assert differing_settings(saved, {**now, "seed": 1}) == ["seed"]
-    assert differing_settings(saved, {**now, "train": {"episodes": 20}}) == ["train"]
+    assert differing_settings(saved, {**now, "seed": 1}) == ["seed: 0 in the run, 1 now"]
+    assert differing_settings(saved, {**now, "train": {"episodes": 20}}) == ["train.episodes: 10 in the run, 20 now"]
     assert differing_settings(saved, {**now, "train": {"episodes": 20}}, budget=False) == []
     # a setting the saved run predates stands for its default: the default is the same run, another value is not
     assert differing_settings(saved, {**now, "algo": {**now["algo"], "n_steps": 1}}) == []
-    assert differing_settings(saved, {**now, "algo": {**now["algo"], "n_steps": 3}}) == ["algo"]
+    assert differing_settings(saved, {**now, "algo": {**now["algo"], "n_steps": 3}}) == [
+        "algo.n_steps: 1 in the run, 3 now"]
 
 
 def test_a_stop_between_the_members_checkpoint_writes_resumes_them_together(tmp_path, capsys):
@@ -155,7 +156,8 @@ def test_a_finished_run_asked_for_another_budget_names_resume(tmp_path):
     run.path.mkdir()
     config = {"seed": 0, "task": {"name": "left"}, "train": {"episodes": 20}, "algo": {"lr": 0.0005}}
     (run.path / "run.json").write_text(json.dumps({"status": "finished", "config": config, "episodes": 20}))
-    with pytest.raises(ConfigError, match="another train.episodes / train.frames: pass train.resume=true"):
+    with pytest.raises(ConfigError, match=r"another budget \(train.episodes: 20 in the run, 40 now\): pass train"):
         plan(run, {**config, "train": {"episodes": 40}}, resume=False, in_sweep=False)
-    with pytest.raises(ConfigError, match="other algo, train settings: use run_name"):  # more than the budget
+    with pytest.raises(ConfigError, match=r"other settings \(algo.lr: 0.0005 in the run, 0.001 now; train.episodes: "
+                       r"20 in the run, 40 now\): use run_name"):  # more than the budget
         plan(run, {**config, "train": {"episodes": 40}, "algo": {"lr": 0.001}}, resume=False, in_sweep=True)

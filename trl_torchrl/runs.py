@@ -240,7 +240,8 @@ def platform_record() -> dict[str, Any]:
 
 # -- the policy: skip, resume, refuse ---------------------------------------------------------------------------
 def differing_settings(saved: dict[str, Any], now: dict[str, Any], budget: bool = True) -> list[str]:
-    """The config groups in which `now` describes another run than the `saved` config of a run directory.
+    """The settings, as dotted keys with both values ("algo.lr: 0.0005 in the run, 0.001 now"), in which `now`
+    describes another run than the `saved` config of a run directory.
 
     A run is its task, algo, env, seed, transfer and (unless resuming) budget; where it looked up its expert, how
     often it logs or evaluates and which other seeds shared its process do not count. A key the saved config lacks
@@ -250,17 +251,24 @@ def differing_settings(saved: dict[str, Any], now: dict[str, Any], budget: bool 
     ignore = {"transfer": {"experts_dir", "zoo"}, "train": set(now.get("train", {})) - {"episodes", "frames"},
               "algo": {"compile"}}
     schema = _schema()  # an OmegaConf node, which OmegaConf.select walks
+    found: list[str] = []
 
-    def same(old: Any, new: Any, path: str, skip: set = frozenset()) -> bool:
+    def compare(old: Any, new: Any, path: str, skip: set = frozenset()) -> None:
         if isinstance(old, dict) and isinstance(new, dict):
-            # a key the saved config lacks stands for its schema default (a setting added since)
-            missing = {k: OmegaConf.select(schema, f"{path}.{k}", default=_ABSENT) for k in new if k not in old}
-            return (all(k in skip or k not in new or same(v, new[k], f"{path}.{k}") for k, v in old.items())
-                    and all(k in skip or d is _ABSENT or same(_plain(d), new[k], f"{path}.{k}")
-                            for k, d in missing.items()))
-        return old == new
+            for k, v in old.items():
+                if k not in skip and k in new:
+                    compare(v, new[k], f"{path}.{k}")
+            for k in new:  # a key the saved config lacks stands for its schema default (a setting added since)
+                default = OmegaConf.select(schema, f"{path}.{k}", default=_ABSENT) if k not in old else _ABSENT
+                if k not in skip and default is not _ABSENT:
+                    compare(_plain(default), new[k], f"{path}.{k}")
+        elif old != new:
+            found.append(f"{path}: {old} in the run, {new} now")
 
-    return [k for k in keys if k in saved and not same(saved[k], now.get(k), k, ignore.get(k, set()))]
+    for k in keys:
+        if k in saved:
+            compare(saved[k], now.get(k), k, ignore.get(k, set()))
+    return found
 
 
 _ABSENT = object()
@@ -306,12 +314,12 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
         return Plan("skip", eval=read_eval(run.path))
     if finished and not resume:
         differ = differing_settings(meta["config"], now)
-        if differ == ["train"]:  # only its budget: the fix is to continue it
-            raise ConfigError(f"{run.path} holds a finished run with another train.episodes / train.frames: pass "
-                              "train.resume=true to continue it to this budget, or use run_name=<new name> for "
-                              "another run")
+        if differ and all(d.startswith("train.") for d in differ):  # only its budget: the fix is to continue it
+            raise ConfigError(f"{run.path} holds a finished run with another budget ({'; '.join(differ)}): pass "
+                              "train.resume=true to continue it to this budget, or use "
+                              "run_name=<new name> for another run")
         if differ:
-            raise ConfigError(f"{run.path} holds a finished run with other {', '.join(differ)} settings: use "
+            raise ConfigError(f"{run.path} holds a finished run with other settings ({'; '.join(differ)}): use "
                               "run_name=<new name> or another runs_dir for this one")
         print(f"{run.path} already finished (see its eval.json): skipping; use run_name=<new name> for another run")
         return Plan("skip", eval=read_eval(run.path))
@@ -326,8 +334,8 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
     ckpt = checkpoint.load(run.last, map_location=map_location)
     differ = differing_settings(ckpt["config"], now, budget=False)
     if differ:
-        raise ConfigError(f"cannot resume {run.path}: its {', '.join(differ)} settings differ from the ones given "
-                          "now; resume with the original settings or start a new run_name")
+        raise ConfigError(f"cannot resume {run.path}: its settings differ from the ones given now "
+                          f"({'; '.join(differ)}); resume with the original settings or start a new run_name")
     print(f"{run.path} stopped at episode {ckpt['counters']['episodes']}: resuming it")
     kernels_warning(run, meta)
     return Plan("resume", ckpt=ckpt)

@@ -35,7 +35,8 @@ def test_video_command_prints_only_its_result(tmp_path, monkeypatch):
     monkeypatch.delenv("XDG_RUNTIME_DIR", raising=False)
     out = cli("trl_torchrl.apps.video", "--task", "right", "--out", str(tmp_path / "right.gif"))
     assert out.returncode == 0 and out.stderr == "", out.stderr
-    assert "'path'" in out.stdout and (tmp_path / "right.gif").exists()
+    assert out.stdout.startswith(f"{tmp_path / 'right.gif'}: ") and " frames, the ego " in out.stdout
+    assert out.stdout.count("\n") == 1 and (tmp_path / "right.gif").exists()
 
 
 def one_line_error(argv: list[str], capsys) -> str:
@@ -113,6 +114,13 @@ def test_each_member_of_a_k_run_logs_its_own_video(tmp_path):
     for seed in (0, 1):
         run = f"left_dueling_scratch_seed{seed}"
         assert len(list((tmp_path / run / "logs" / run / "videos" / "eval").glob("video_*.gif"))) == 1, seed
+
+
+def test_video_out_that_is_no_video_file_stops_before_the_episode(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        video_main(["--task", "left", "--out", str(tmp_path / "l3.txt")])
+    assert exit_.value.code == 2 and "give a .gif (or .mp4) file name" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
 
 
 def test_video_refuses_to_replace_a_file(tmp_path, capsys):

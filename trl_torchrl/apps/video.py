@@ -8,6 +8,7 @@ yield and turn.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 from pathlib import Path
 
 import torch
@@ -31,10 +32,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default="episode.gif", help="where to write (.gif; .mp4 where imageio has ffmpeg)")
     parser.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     args = parser.parse_args(argv)
+    suffix = Path(args.out).suffix.lower()
+    if suffix not in (".gif", ".mp4"):  # before the episode is played, not after
+        parser.error(f"--out {args.out}: give a .gif (or .mp4) file name")
+    if suffix == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        parser.error(f"--out {args.out}: an .mp4 needs imageio's ffmpeg (pip install imageio-ffmpeg), or write a .gif")
     if Path(args.out).exists() and not args.overwrite:
         parser.error(f"{args.out} exists: pass --overwrite to replace it, or pick another --out")
     try:
-        print(record(args.task, args.out, args.checkpoint, args.seed))
+        result = record(args.task, args.out, args.checkpoint, args.seed)
+        ending = "collided" if result["crashed"] else "reached the exit" if result["arrived"] else "timed out"
+        print(f"{result['path']}: {result['frames']} frames, the ego {ending}")
     except (CheckpointError, ExpertError, ValueError) as err:  # these name their own fix: one line, no traceback
         fail(str(err))
 

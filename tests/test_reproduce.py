@@ -32,7 +32,8 @@ def test_crosseval_writes_highway_evals_once(expert_runs, tmp_path, capsys):
         assert len(ev["scene_success"]) == 2 and sum(ev["scene_success"]) / 2 == ev["success_rate"]
         assert len(ev["batched_scene_success"]) == 6
     assert "highway success" in capsys.readouterr().out
-    assert reproduce.crosseval(root, 1.0, seeds=[0], episodes=2) == []  # already there: kept
+    assert reproduce.crosseval(root, 1.0, seeds=[0], episodes=2) == []  # already there: kept, and said so
+    assert f"2 of 2 runs already hold {CROSSEVAL_FILE}, kept" in capsys.readouterr().out
     assert reproduce.crosseval(root, 1.0, seeds=[1], episodes=2) == []  # no run of seed 1
 
 
@@ -64,6 +65,28 @@ def test_a_study_with_no_finished_runs_is_a_one_line_error(stage, tmp_path, bad_
                    "or point --runs-dir and --scale at the study's runs$"):
         reproduce.main(["--runs-dir", str(tmp_path), "--out", str(tmp_path / "out"), "--stages", stage])
     assert not finished_runs(tmp_path / "out")
+
+
+def test_crosseval_of_no_iva_run_is_a_one_line_error(expert_runs, tmp_path, bad_input):
+    with bad_input(rf"^error: no finished IV.A run of seeds 0,1,2 under {tmp_path}/paper: run the iva stage first"):
+        reproduce.main(["--runs-dir", str(tmp_path), "--stages", "crosseval"])  # nothing there
+    study(expert_runs, tmp_path)
+    with bad_input(r"^error: no finished IV.A run of seeds 3,4 under .* \(it holds seeds 0\): run the iva stage"):
+        reproduce.main(["--runs-dir", str(tmp_path), "--stages", "crosseval", "--crosseval-seeds", "3,4"])
+
+
+def test_a_study_whose_runs_belong_to_no_study_experiment_is_a_one_line_error(expert_runs, tmp_path, bad_input):
+    shutil.copytree(expert_runs, tmp_path / "paper" / "elsewhere")  # finished runs of no experiment of the study
+    with bad_input(r"^error: no finished run of experiment paper_training, .* left out: .*: run the training "
+                   "stages first, or point --runs-dir and --scale at the study's runs$"):
+        reproduce.main(["--runs-dir", str(tmp_path), "--out", str(tmp_path / "out"), "--stages", "report"])
+
+
+@pytest.mark.parametrize("scale", ["nan", "inf", "-1"])
+def test_a_scale_that_is_no_positive_number_is_refused(scale, capsys):
+    with pytest.raises(SystemExit) as stop:
+        reproduce.main(["--dry-run", "--scale", scale, "--stages", "iva"])
+    assert stop.value.code == 2 and "--scale a finite number" in capsys.readouterr().err
 
 
 def test_stages_are_hydra_multiruns_written_apart_when_scaled(capsys):

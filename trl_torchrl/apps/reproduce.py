@@ -22,6 +22,7 @@ import argparse
 import csv
 import gzip
 import io
+import math
 import multiprocessing
 import shlex
 import shutil
@@ -97,7 +98,11 @@ def crosseval(root: Path, scale: float, seeds: list[int], episodes: int, batched
               jobs: int = 1) -> list[Path]:
     """Cross-evaluate the given seeds of every IV.A run under `root` (`crosseval_one`), `jobs` runs at once (one
     process each); runs that have a CROSSEVAL_FILE are skipped. Returns the files written."""
-    todo = [(d, m) for d, m in iva_runs(root, scale) if m["seed"] in seeds and read_crosseval(d) is None]
+    chosen = [(d, m) for d, m in iva_runs(root, scale) if m["seed"] in seeds]
+    todo = [(d, m) for d, m in chosen if read_crosseval(d) is None]
+    if len(todo) < len(chosen):
+        print(f"crosseval: {len(chosen) - len(todo)} of {len(chosen)} runs already hold {CROSSEVAL_FILE}, kept "
+              "(delete it to evaluate that run again)", flush=True)
     written = []
 
     def done(path: Path, line: str) -> None:
@@ -195,8 +200,10 @@ def main(argv: list[str] | None = None) -> None:
                         help="after the stages, ship the IV.A seed-0 networks as the package's zoo")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     args = parser.parse_args(argv)
-    if min(args.scale, args.jobs, args.crosseval_episodes, args.crosseval_batched_episodes) <= 0:
-        parser.error("--scale, --jobs, --crosseval-episodes and --crosseval-batched-episodes must be positive")
+    if (min(args.scale, args.jobs, args.crosseval_episodes, args.crosseval_batched_episodes) <= 0
+            or not math.isfinite(args.scale)):
+        parser.error("--scale, --jobs, --crosseval-episodes and --crosseval-batched-episodes must be positive "
+                     "(and --scale a finite number)")
     if args.publish_zoo and args.scale != 1:
         parser.error(f"--publish-zoo replaces the shipped agents (trl_torchrl/zoo) with the study's: it takes the "
                      f"paper's budgets, --scale 1 (got {args.scale:g}); drop --publish-zoo for a quick look")
@@ -211,6 +218,13 @@ def main(argv: list[str] | None = None) -> None:
             if not args.dry_run and subprocess.run(command).returncode != 0:
                 sys.exit(f"error: stage {stage} failed (see above); fix it and run the same command again to go on")
         elif stage == "crosseval" and not args.dry_run:
+            runs = iva_runs(root, args.scale)
+            seeds = sorted({m["seed"] for _, m in runs})
+            if not runs or not set(seeds) & set(args.crosseval_seeds):
+                fail(f"no finished IV.A run of seeds {','.join(map(str, args.crosseval_seeds))} under {root}"
+                     + (f" (it holds seeds {','.join(map(str, seeds))})" if seeds else "")
+                     + ": run the iva stage first, or point --runs-dir, --scale and --crosseval-seeds at the study's "
+                     "runs")
             crosseval(root, args.scale, args.crosseval_seeds, args.crosseval_episodes, args.crosseval_batched_episodes,
                       args.jobs)
         elif stage in ("report", "summaries") and not args.dry_run:
@@ -224,7 +238,11 @@ def main(argv: list[str] | None = None) -> None:
             if stage == "report":
                 from trl_torchrl.report import write_report
 
-                report = write_report(out / "runs", out, experiments=STUDY_EXPERIMENTS)
+                try:
+                    report = write_report(out / "runs", out, experiments=STUDY_EXPERIMENTS)
+                except FileNotFoundError as err:
+                    fail(f"{err}: run the training stages first, or point --runs-dir and --scale at the study's "
+                         "runs")
                 print(f"{len(report['figures'])} figures, summary.md -> {out}")
         print(f"== {stage} done in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
     if args.publish_zoo and not args.dry_run:

@@ -222,9 +222,7 @@ def write_report(root: str | Path, out: str | Path | None = None, window: int = 
     if not runs:  # a report of nothing would only say "inconclusive" ten times
         which = f" of experiment {', '.join(experiments)}" if experiments else ""
         left_out = f" ({len(notes)} left out: {notes[0]}{', ...' if len(notes) > 1 else ''})" if notes else ""
-        raise FileNotFoundError(f"no finished run{which} under {root}{left_out}: point the report at a directory of "
-                                "finished runs (runs/<experiment>)" + (", or check --experiments against their "
-                                                                       "experiment.name" if experiments else ""))
+        raise FileNotFoundError(f"no finished run{which} under {root}{left_out}")
     out.mkdir(parents=True, exist_ok=True)
     final, metrics = final_performance(runs), transfer_metrics(runs, threshold=threshold)
     iqm, cross = aggregate_iqm(runs), crosseval(runs)

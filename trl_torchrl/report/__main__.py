@@ -58,7 +58,9 @@ def main(argv: list[str] | None = None) -> None:
         report = write_report(args.root, args.out, args.window, args.threshold, args.task, args.algo,
                               args.experiments)
     except FileNotFoundError as err:
-        fail(str(err))
+        fix = "point the report at a directory of finished runs (runs/<experiment>)"
+        fail(f"{err}: {fix}" + (", or check --experiments against their experiment.name" if args.experiments
+                                 else "") if str(err).startswith("no finished run") else str(err))
     for note in report["notes"]:
         print(f"note: {note}")
     print(f"{len(report['runs'])} runs -> {report['out']}: {len(report['figures'])} figures, "

@@ -39,7 +39,11 @@ def add_overwrite(parser: argparse.ArgumentParser) -> None:
 def refuse_overwrite(paths: Iterable[str | Path], overwrite: bool) -> None:
     """Stops before any work where a file the run would write exists, unless --overwrite: a rerun must not replace
     committed results by accident."""
-    existing = [str(p) for p in paths if Path(p).exists()]
+    paths = [Path(p) for p in paths]
+    files = sorted({str(d) for p in paths for d in p.parents if d.is_file()})
+    if files:  # the run would end, after its work, in a mkdir error
+        fail(f"{files[0]} is a file, not a directory: pick another --out")
+    existing = [str(p) for p in paths if p.exists()]
     if existing and not overwrite:
         fail(f"{', '.join(existing)} exist{'s' if len(existing) == 1 else ''}: pass --overwrite "
              "to replace, or pick another --out")

@@ -58,6 +58,13 @@ def test_an_existing_output_stops_the_run_unless_overwrite(run_main, tmp_path):
     assert status == 2 and "left.json exists: pass --overwrite" in message
 
 
+def test_an_out_that_is_a_file_stops_the_run_before_any_work(run_main, tmp_path):
+    (tmp_path / "afile").write_text("kept")
+    status, message = run_main("oracle", "--tasks", "left", "--episodes", "1", "--out", str(tmp_path / "afile"))
+    assert status == 2 and message == f"error: {tmp_path / 'afile'} is a file, not a directory: pick another --out"
+    assert (tmp_path / "afile").read_text() == "kept"
+
+
 def test_only_the_files_a_run_writes_are_checked(run_main, tmp_path):
     """ceiling.py writes variants.* and --summary's summary.json into one directory: either may exist beside the
     other's run."""

@@ -198,7 +198,8 @@ def test_evaluate_checks_every_checkpoint_before_the_first_cell(tmp_path, capsys
 
 @pytest.mark.parametrize("argv,message", [
     (["--zoo", "--tasks", "left"], "--zoo evaluates each shipped agent on its own task: drop --tasks"),
-    (["--matrix", "runs", "--backend", "batched"], "--matrix evaluates every source on every target in highway-env"),
+    (["--matrix", "runs", "--backend", "batched"],
+     "--matrix evaluates every source on every target in highway-env: drop --backend"),
     (["--checkpoint"], "expected at least one argument"),
 ])
 def test_evaluate_options_that_would_be_ignored_are_errors(argv, message, tmp_path, capsys, cells_run):
@@ -223,3 +224,25 @@ def test_evaluate_refuses_to_replace_an_earlier_evaluation(tmp_path, capsys, cel
     assert not cells_run and (out / "evaluation.json").read_text() == before  # refused before any cell ran
     main(["--checkpoint", good, "--tasks", "right", "--out", str(out), "--overwrite"])
     assert cells_run == [(good, "right", "highway")] and (out / "evaluation.json").read_text() != before
+
+
+def test_evaluate_into_a_file_stops_before_the_first_cell(tmp_path, capsys, cells_run):
+    from trl_torchrl.apps.evaluate import main
+
+    (tmp_path / "afile").write_text("an earlier file")
+    with pytest.raises(SystemExit) as exit_:
+        main(["--checkpoint", saved_env(tmp_path / "a.pt"), "--out", str(tmp_path / "afile")])
+    assert exit_.value.code == 2 and "--out " + str(tmp_path / "afile") + " is a file" in capsys.readouterr().err
+    assert not cells_run and (tmp_path / "afile").read_text() == "an earlier file"
+
+
+def test_the_zoo_evaluation_says_each_agent_as_it_is_done(tmp_path, capsys):
+    from trl_torchrl import zoo
+    from trl_torchrl.apps.evaluate import main
+
+    if not zoo.entries():
+        pytest.skip("no shipped zoo")
+    main(["--zoo", "--backend", "batched", "--episodes", "2", "--out", str(tmp_path / "out")])
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("[")]
+    n = len(zoo.entries())
+    assert [line.split("]")[0] for line in lines] == [f"[{i}/{n}" for i in range(1, n + 1)] and "s so far)" in lines[-1]

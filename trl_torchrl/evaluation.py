@@ -166,9 +166,10 @@ def evaluate_checkpoint(path: str | Path, task: str, episodes: int, online: bool
             "backend": backend, "weights": "online" if online else "saved", **summarize(results)}
 
 
-def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:
+def build_matrix(runs_dir: str | Path, episodes: int, progress: Callable[[str], None] | None = None
+                 ) -> list[dict[str, Any]]:
     """Zero-shot (each source's expert on every target) and transfer-trained (each transfer run on its target)
-    cells, for every algo that has runs under `runs_dir`."""
+    cells, for every algo that has runs under `runs_dir`; `progress` is told each cell as it is done."""
 
     runs_dir = Path(runs_dir)
     cells = []
@@ -183,9 +184,13 @@ def build_matrix(runs_dir: str | Path, episodes: int) -> list[dict[str, Any]]:
             for target in TASKS:
                 cells.append({"mode": "zero_shot", "source": source,
                               **evaluate_checkpoint(expert, target, episodes)})
+                if progress:
+                    progress(f"zero-shot {algo} {source} -> {target}: success {cells[-1]['success_rate']:.2f}")
         for run_dir, meta in metas:
             source = (meta.get("transfer") or {}).get("source")
             if meta["algo"] == algo and source:
                 cells.append({"mode": "transfer", "source": source,
                               **evaluate_checkpoint(run_dir / "checkpoints" / "best.pt", meta["task"], episodes)})
+                if progress:
+                    progress(f"transfer {run_dir.name}: success {cells[-1]['success_rate']:.2f}")
     return cells

@@ -22,13 +22,27 @@ from trl_torchrl.runs import ExpertError
 
 def evaluate_zoo(episodes: int, backend: str) -> list[dict[str, Any]]:
     """Each shipped agent on its own task, beside the evaluation the zoo's index lists for it."""
-    cells = []
-    for entry in zoo.entries():
+    cells, entries, t0 = [], zoo.entries(), time.perf_counter()
+    for i, entry in enumerate(entries, 1):
         results, _ = checkpoint_episodes(zoo.ZOO_DIR / entry["file"], entry["task"], episodes, backend)
+        print(f"[{i}/{len(entries)}] {entry['file']} on {entry['task']}: success "
+              f"{summarize(results)['success_rate']:.2f} ({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr,
+              flush=True)
         cells.append({"mode": "zoo", "checkpoint": entry["file"], "trained_on": entry["task"], "algo": entry["algo"],
                       "recipe": entry["recipe"], "task": entry["task"], "backend": backend, **summarize(results),
                       "listed_success_rate": entry["eval"]["success_rate"]})
     return cells
+
+
+def progress_line():
+    """A callback that prints each evaluated cell to stderr with the time so far."""
+    t0, count = time.perf_counter(), [0]
+
+    def say(line: str) -> None:
+        count[0] += 1
+        print(f"[{count[0]}] {line} ({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr, flush=True)
+
+    return say
 
 
 def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
@@ -110,8 +124,11 @@ def main(argv: list[str] | None = None) -> None:
                         help="replace the tables an earlier evaluation left in --out")
     args = parser.parse_args(argv)
 
-    if args.matrix and (args.tasks or args.backend not in (None, "highway")):
-        parser.error("--matrix evaluates every source on every target in highway-env: drop --tasks and --backend")
+    given = [flag for flag, v in (("--tasks", args.tasks), ("--backend", args.backend not in (None, "highway"))) if v]
+    if args.matrix and given:
+        parser.error(f"--matrix evaluates every source on every target in highway-env: drop {' and '.join(given)}")
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        parser.error(f"--out {args.out} is a file: give the directory to write into")
     if args.zoo and args.tasks:
         parser.error("--zoo evaluates each shipped agent on its own task: drop --tasks")
     args.tasks, args.backend = args.tasks or list(TASKS), args.backend or "highway"
@@ -135,9 +152,10 @@ def main(argv: list[str] | None = None) -> None:
                 check_checkpoints([zoo.ZOO_DIR / entry["file"]], entry["task"], args.backend)
             cells = evaluate_zoo(args.episodes, args.backend)
         elif args.matrix:
-            cells = build_matrix(args.matrix, args.episodes)
+            cells = build_matrix(args.matrix, args.episodes, progress=progress_line())
             if not cells:
-                parser.error(f"no finished runs under {args.matrix}: train some with python -m trl_torchrl.train")
+                parser.error(f"no finished run with its checkpoints under {args.matrix} (summaries without "
+                             "checkpoints/ cannot be played): train some with python -m trl_torchrl.train")
         else:
             check_checkpoints(args.checkpoint, args.tasks[0], args.backend)
             cells = evaluate_checkpoints(args.checkpoint, args.tasks, args.episodes, args.online, args.backend)

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torchrl.collectors import MultiAsyncCollector
 
-from trl_torchrl.apps import count_list, positive_int
+from trl_torchrl.apps import count_list, device, kernel_list, positive_int
 from trl_torchrl.envs import TASKS, episode_seed, make_env, worker_env_fns
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
@@ -96,15 +96,15 @@ def main() -> None:
     parser.add_argument("--batched-steps", type=positive_int, default=20,
                         help="env steps per batch size and round (fewer than an episode's length understate the "
                              "resets)")
-    parser.add_argument("--device", default="cpu", help="device of the batched backend")
+    parser.add_argument("--device", type=device, default="cpu", help="device of the batched backend")
     parser.add_argument("--batched-threads", type=positive_int, default=1,
                         help="threads while the batched backend steps (highway-env runs use one per process)")
-    parser.add_argument("--batched-kernels", default="auto",
+    parser.add_argument("--batched-kernels", type=kernel_list, default=["auto"],
                         help="frame kernels of the batched backend: any of auto, numba, torch, comma-separated")
     args = parser.parse_args()
     torch.set_num_threads(1)
     sizes = args.batched
-    kernels = [k for k in args.batched_kernels.split(",") if k]
+    kernels = args.batched_kernels
     batched = {(k, b): make_env(args.task, seed=0, backend="batched", batch_size=b, device=args.device, kernel=k)
                for k in kernels for b in sizes}
     for env in batched.values():  # compile (or load the compiled kernel) before timing

@@ -38,7 +38,7 @@ from _common import add_overwrite, refuse_overwrite, task_list
 from matplotlib.figure import Figure
 
 from trl_torchrl.apps import existing_file, non_negative_int, positive_int
-from trl_torchrl.envs import TASKS, episode_seed
+from trl_torchrl.envs import KERNELS, TASKS, episode_seed
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.batched.reference import state_from_highway
@@ -174,9 +174,10 @@ def batched_episodes(task: str, policy: str, n: int, kernel: str = "auto", strea
                     for b in range(n)]), sim.spawn_overflows
 
 
-def agent_episodes(path: str, task: str, backend: str, n: int) -> dict[str, np.ndarray]:
-    """Greedy episodes of the checkpoint's network on `backend`, with the env settings it was trained with."""
-    eps, _ = checkpoint_episodes(path, task, n, backend)
+def agent_episodes(path: str, task: str, backend: str, n: int, kernel: str = "auto") -> dict[str, np.ndarray]:
+    """Greedy episodes of the checkpoint's network on `backend` (batched: with frame `kernel`), with the env settings
+    it was trained with."""
+    eps, _ = checkpoint_episodes(path, task, n, backend, kernel=kernel)
     return columns(eps)
 
 
@@ -190,7 +191,7 @@ def main() -> None:
                         help=f"comma-separated, of {', '.join(POLICIES)} (agent needs --agent; '' for none)")
     parser.add_argument("--stream", type=non_negative_int, default=0,
                         help="seed stream of the fixed-policy episodes (another stream: an independent replication)")
-    parser.add_argument("--kernel", default="auto", help="the batched backend's frame kernel: auto, numba or torch")
+    parser.add_argument("--kernel", default="auto", choices=KERNELS, help="the batched backend's frame kernel")
     parser.add_argument("--version", default="v0", choices=tuple(VERSIONS),
                         help="highway-env's intersection, in both backends (the agent plays its checkpoint's)")
     parser.add_argument("--agent", default="", help="checkpoint of the agent policy, '{task}' filled in per task")
@@ -218,6 +219,10 @@ def main() -> None:
     if "agent" in policies and "{task}" not in args.agent:
         parser.error("the agent policy needs --agent PATH with {task} in it, e.g. "
                      "runs/G/{task}_dueling_scratch_seed0/checkpoints/last.pt")
+    missing = [args.agent.format(task=t) for t in args.tasks if "agent" in policies
+               and not Path(args.agent.format(task=t)).is_file()]
+    if missing:  # before the step level and the other policies' episodes
+        parser.error(f"--agent: no checkpoint at {missing[0]}: check the path, or train one first")
     refuse_overwrite(report_files(Path(args.out), bool(policies)) if args.out else [], args.overwrite)
     torch.set_num_threads(1)
     tasks = args.tasks
@@ -242,9 +247,11 @@ def main() -> None:
                   else highway_episodes(task, policy, args.highway_episodes, args.stream, args.version))
             t_hw = time.perf_counter() - t0
             t0 = time.perf_counter()
-            bt, skipped = ((agent_episodes(agent, task, "batched", args.batched_episodes), None) if policy == "agent"
-                           else batched_episodes(task, policy, args.batched_episodes, args.kernel, args.stream,
-                                                 args.version))
+            if policy == "agent":
+                bt, skipped = agent_episodes(agent, task, "batched", args.batched_episodes, args.kernel), None
+            else:
+                bt, skipped = batched_episodes(task, policy, args.batched_episodes, args.kernel, args.stream,
+                                               args.version)
             t_bt = time.perf_counter() - t0
             cell = {"highway_seconds": t_hw, "batched_seconds": t_bt,
                     **({} if skipped is None else {"batched_spawns_skipped": skipped})}

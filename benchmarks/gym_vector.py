@@ -24,7 +24,7 @@ import torch
 
 import trl_torchrl  # noqa: F401  (registers trl_torchrl/Intersection-v0)
 from trl_torchrl.apps import positive_int
-from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.envs import KERNELS, TASKS, make_env
 
 
 def gym_rate(envs, steps: int, rng: np.random.Generator) -> float:
@@ -51,7 +51,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=positive_int, default=3)
     parser.add_argument("--threads", type=positive_int, default=torch.get_num_threads(),
                         help="threads of the frame kernel (and of TorchRL's torch ops)")
-    parser.add_argument("--kernel", default="numba", help="frame kernel: numba, torch or auto")
+    parser.add_argument("--kernel", default="numba", choices=KERNELS, help="frame kernel")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     n = args.num_envs

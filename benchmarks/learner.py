@@ -24,6 +24,7 @@ import torch
 from _common import compose_config
 
 from trl_torchrl.apps import count_list, positive_int
+from trl_torchrl.apps import device as device_arg
 from trl_torchrl.learn.members import build_stacked_learner
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.update import dqn_update
@@ -105,7 +106,7 @@ def main() -> None:
     ap.add_argument("--updates", type=positive_int, default=200)
     ap.add_argument("--rounds", type=positive_int, default=3)
     ap.add_argument("--threads", type=positive_int, default=1)
-    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--device", type=device_arg, default="cpu", help="the learner's device")
     ap.add_argument("--task", default="left", choices=list(TASKS))
     args = ap.parse_args()
     torch.set_num_threads(args.threads)

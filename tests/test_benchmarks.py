@@ -112,6 +112,14 @@ def test_missing_inputs_are_one_line_errors(run_main, tmp_path):
     ("planner_information", ["--base", "{out}/none", "--out", "{out}/pi"], "give an oracle.py output directory"),
     ("timeout_values", ["--task", "left", "--clock", "1,2", "--out", "{out}/t.json", "x.pt"],
      "--clock values must lie in [0, 1]"),
+    ("env_throughput", ["--batched-kernels", "numba,foo"], "argument --batched-kernels: 'numba,foo': give some of "
+                                                          "auto, numba, torch"),
+    ("env_throughput", ["--device", "gpu0"], "argument --device: 'gpu0' is not a torch device: give cpu or cuda"),
+    ("learner", ["--device", "foo"], "argument --device: 'foo' is not a torch device"),
+    ("gym_vector", ["--kernel", "foo"], "argument --kernel: invalid choice: 'foo'"),
+    ("fidelity", ["--kernel", "foo", "--out", "{out}/f.json"], "argument --kernel: invalid choice: 'foo'"),
+    ("fidelity", ["--policies", "agent", "--agent", "{out}/nope_{{task}}.pt", "--out", "{out}/f.json"],
+     "--agent: no checkpoint at {out}/nope_left.pt: check the path"),
 ])
 def test_bad_counts_and_missing_inputs_are_usage_errors(run_main, tmp_path, script, argv, message):
     status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))  # argparse: the usage, then one line

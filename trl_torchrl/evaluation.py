@@ -143,13 +143,13 @@ def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:
 
 
 # -- checkpoints on tasks, and the source x target matrix ------------------------------------------------------
-def checkpoint_episodes(path: str | Path, task: str, episodes: int, backend: str = "highway", online: bool = False
-                        ) -> tuple[list[dict[str, float]], dict[str, Any]]:
+def checkpoint_episodes(path: str | Path, task: str, episodes: int, backend: str = "highway", online: bool = False,
+                        kernel: str = "auto") -> tuple[list[dict[str, float]], dict[str, Any]]:
     """Greedy episodes of the network in checkpoint `path` on `task`, in the env settings it was trained with, on
-    `backend` (the batched one plays them all at once), and the network's record; `online`: an `algo.average` run's
-    online network instead of its average."""
+    `backend` (the batched one plays them all at once, with frame `kernel`), and the network's record; `online`: an
+    `algo.average` run's online network instead of its average."""
     env_cfg = checkpoint.load(path)["config"]["env"]
-    size = {"batch_size": episodes} if backend == "batched" else {}
+    size = {"batch_size": episodes, "kernel": kernel} if backend == "batched" else {}
     env = make_env(task, seed=EVAL_SEED, action=env_cfg["action"], backend=backend, **size,
                    **env_overrides_from(env_cfg))
     policy, record = load_expert(path, env, env_cfg["action"], torch.device("cpu"), online)

@@ -53,6 +53,32 @@ def fraction(text: str) -> float:
     return value
 
 
+def device(text: str) -> str:
+    """argparse type of --device: a torch device this machine has (cpu, cuda, cuda:1, ...)."""
+    import torch
+
+    try:
+        dev = torch.device(text)
+    except RuntimeError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a torch device: give cpu or cuda[:index]") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise argparse.ArgumentTypeError(f"{text!r}: torch sees no CUDA device here: give cpu")
+    if dev.type not in ("cpu", "cuda"):
+        raise argparse.ArgumentTypeError(f"{text!r}: give cpu or cuda[:index]")
+    return text
+
+
+def kernel_list(text: str) -> list[str]:
+    """argparse type of comma-separated frame kernels of the batched backend."""
+    from trl_torchrl.envs import KERNELS
+
+    kernels = [k for k in text.split(",") if k]
+    unknown = [k for k in kernels if k not in KERNELS]
+    if unknown or not kernels:
+        raise argparse.ArgumentTypeError(f"{text!r}: give some of {', '.join(KERNELS)}, comma-separated")
+    return kernels
+
+
 def existing_file(text: str) -> str:
     """argparse type of an input file that must be there (checked before any work starts)."""
     if not os.path.isfile(text):

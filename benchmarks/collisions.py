@@ -1,4 +1,4 @@
-"""Whom does the agent collide with, and was that vehicle in its observation? Each network's collisions, replayed.
+r"""Whom does the agent collide with, and was that vehicle in its observation? Each network's collisions, replayed.
 
     python benchmarks/collisions.py --task left --episodes 300 --out results/ceiling/collisions \
         --ensemble results/ceiling/ensemble/left.json --planner results/oracle/fair_m8/left_scenes.json \

@@ -1,4 +1,4 @@
-"""Cross-evaluation: agents trained on the batched backend against agents trained the same way in highway-env.
+r"""Cross-evaluation: agents trained on the batched backend against agents trained the same way in highway-env.
 
     python benchmarks/crosseval.py --batched results/fidelity/crosseval_attention/batched_summary.csv \
         --highway results/fidelity/crosseval_attention/summary.csv --task left --algo dueling [--margin 0.05]

@@ -1,4 +1,4 @@
-"""Why do the IV.A networks succeed less often in highway-env than on the batched backend? A shadow check.
+r"""Why do the IV.A networks succeed less often in highway-env than on the batched backend? A shadow check.
 
     python benchmarks/crosseval_bias.py --runs runs/paper/paper_training --nets left_dueling:0 right_dqn:1 \
         --scenes 30 [--first-scene 0] [--batched-episodes 2000] --out shadow.json

@@ -1,4 +1,4 @@
-"""Do the seeds of one recipe fail on the same scenes? Each network, and the mean of their Q-values as one policy.
+r"""Do the seeds of one recipe fail on the same scenes? Each network, and the mean of their Q-values as one policy.
 
     python benchmarks/ensemble.py --task left --episodes 300 --out results/ceiling/ensemble \
         --planner results/oracle/left_scenes.json --planner results/oracle/fair_m8/left_scenes.json \

@@ -1,4 +1,4 @@
-"""Is the planner's choice a function of the observation that another model class fits better than the network?
+r"""Is the planner's choice a function of the observation that another model class fits better than the network?
 
     python benchmarks/label_fit.py --states runs/imitation/left_observed_states.pt --task left --holdout 4 \
         --out results/ceiling/imitation/label_fit

@@ -1,4 +1,4 @@
-"""Learning benchmark: DQN and dueling DQN at a fixed budget of env steps, against always-accelerate.
+r"""Learning benchmark: DQN and dueling DQN at a fixed budget of env steps, against always-accelerate.
 
     python benchmarks/learning.py --frames 20000 --jobs 2 --runs-dir runs/learning --out DIR \
         --grid left:dueling:0,1,2 straight:dueling:0 right:dueling:0 left:dqn:0

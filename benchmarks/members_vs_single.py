@@ -1,4 +1,4 @@
-"""Members in distribution: K seeds trained as members of one process against the same seeds as single runs.
+r"""Members in distribution: K seeds trained as members of one process against the same seeds as single runs.
 
     python benchmarks/members_vs_single.py --seeds 0-9 --frames 20000 --jobs 2 --runs-dir runs/members_vs_single \
         [-- extra Hydra overrides for every run]

@@ -45,7 +45,7 @@ from pathlib import Path
 import torch
 from _common import add_overwrite, refuse_overwrite, summary_files, task_list, write_summary
 
-from trl_torchrl.apps import non_negative_int, positive_int
+from trl_torchrl.apps import fraction, non_negative_int, positive_int
 from trl_torchrl.envs.batched import dynamics as dyn
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
@@ -184,13 +184,13 @@ def run(task: str, episodes: int, wait: int, m: int = 0, gamma: float | None = N
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", type=task_list, default="left,straight,right")
     parser.add_argument("--episodes", type=positive_int, default=300)
     parser.add_argument("--wait", type=non_negative_int, default=6, help="longest hold of a plan, in decisions")
     parser.add_argument("--hypotheses", type=non_negative_int, default=0,
                         help="M > 0: rank plans over M futures drawn afresh, not the scene's own (see above)")
-    parser.add_argument("--rank-by-return", type=float, metavar="GAMMA", default=None,
+    parser.add_argument("--rank-by-return", type=fraction, metavar="GAMMA", default=None,
                         help="rank plans by their return discounted by GAMMA alone (the agent's objective), "
                              "not by success first")
     parser.add_argument("--observed", action="store_true",

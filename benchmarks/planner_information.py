@@ -1,4 +1,4 @@
-"""What the fair planner loses when it knows less: each arm's success against a base planner's on the same scenes.
+r"""What the fair planner loses when it knows less: each arm's success against a base planner's on the same scenes.
 
     python benchmarks/planner_information.py --base results/oracle/fair_m8 \
         --arm "15 rows=results/oracle/observed/rows15" [--arm LABEL=DIR ...] --out results/oracle/observed

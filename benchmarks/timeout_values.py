@@ -1,4 +1,4 @@
-"""What does a network think waiting is worth near the time limit? Its Q-values against the returns it realises.
+r"""What does a network think waiting is worth near the time limit? Its Q-values against the returns it realises.
 
     python benchmarks/timeout_values.py --task left --episodes 200 --out results/ceiling/timeout_values/left.json \
         runs/ceiling/bootstrap_timeouts/left_dueling_scratch_seed?/checkpoints/last.pt

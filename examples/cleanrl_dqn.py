@@ -49,7 +49,13 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--eval-seed", type=int, default=10_000, help="episode k of the evaluation is reset with seed+k")
     p.add_argument("--log-every", type=int, default=10_000, help="decisions between progress lines")
     p.add_argument("--threads", type=int, default=1, help="torch threads (the simulator's kernel uses as many)")
-    return p.parse_args()
+    args = p.parse_args()
+    counts = ("num_envs", "total_timesteps", "buffer_size", "batch_size", "updates_per_step",
+              "target_network_frequency", "hidden", "eval_episodes", "log_every", "threads")
+    bad = [f"--{k.replace('_', '-')}" for k in counts if getattr(args, k) < 1]
+    if bad:
+        p.error(f"{', '.join(bad)} must be at least 1")
+    return args
 
 
 class QNetwork(nn.Module):

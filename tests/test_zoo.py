@@ -67,7 +67,7 @@ def test_evaluate_zoo_lists_and_evaluates(tiny_zoo, tmp_path, capsys):
     assert cell["listed_success_rate"] == 0.5 and 0 <= cell["success_rate"] <= 1
     (line,) = [r for r in capsys.readouterr().out.splitlines() if "->" in r]  # the checkpoint names the cell
     assert line.split()[:5] == ["zoo", "dueling", "straight", "->", "straight"]
-    assert line.endswith("(3 episodes)  listed 0.50  straight_dueling_attention.pt")
+    assert line.endswith("(3 episodes, batched)  listed 0.50 (2 episodes, batched)  straight_dueling_attention.pt")
 
 
 def test_evaluate_zoo_without_agents_names_the_fix(tmp_path, monkeypatch, capsys):

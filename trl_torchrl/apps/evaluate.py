@@ -30,7 +30,8 @@ def evaluate_zoo(episodes: int, backend: str) -> list[dict[str, Any]]:
               flush=True)
         cells.append({"mode": "zoo", "checkpoint": entry["file"], "trained_on": entry["task"], "algo": entry["algo"],
                       "recipe": entry["recipe"], "task": entry["task"], "backend": backend, **summarize(results),
-                      "listed_success_rate": entry["eval"]["success_rate"]})
+                      "listed_success_rate": entry["eval"]["success_rate"],
+                      "listed_episodes": entry["eval"]["episodes"], "listed_backend": entry["eval"]["eval_backend"]})
     return cells
 
 
@@ -95,9 +96,10 @@ def row(c: dict) -> str:
     """A cell's console line; the checkpoint it names tells apart cells of one algo and task (the zoo's recipes)."""
     line = (f"{c.get('mode', 'eval'):>9} {c['algo']:>7} {c.get('source', c['trained_on']):>8} -> {c['task']:<8} "
             f"success {c['success_rate']:.2f}  no-collision {c['no_collision_rate']:.2f}  return {c['return']:.2f}"
-            f"  ({c['episodes']} episodes)")
+            f"  ({c['episodes']} episodes, {c.get('backend', 'highway')}"
+            + (", online weights" if c.get("weights") == "online" else "") + ")")
     if "listed_success_rate" in c:
-        line += f"  listed {c['listed_success_rate']:.2f}"
+        line += f"  listed {c['listed_success_rate']:.2f} ({c['listed_episodes']} episodes, {c['listed_backend']})"
     return line + (f"  {c['checkpoint']}" if "checkpoint" in c else "")
 
 
@@ -131,7 +133,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--out {args.out} is a file: give the directory to write into")
     if args.zoo and args.tasks:
         parser.error("--zoo evaluates each shipped agent on its own task: drop --tasks")
-    args.tasks, args.backend = args.tasks or list(TASKS), args.backend or "highway"
+    args.tasks, args.backend = list(dict.fromkeys(args.tasks or TASKS)), args.backend or "highway"  # each task once
     bad = [t for t in args.tasks if t not in TASKS]
     if bad or args.episodes <= 0 or not (args.checkpoint or args.matrix or args.zoo):
         parser.error(f"unknown task(s) {bad}: valid tasks are {', '.join(TASKS)}" if bad else

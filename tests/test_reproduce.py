@@ -67,6 +67,18 @@ def test_a_study_with_no_finished_runs_is_a_one_line_error(stage, tmp_path, bad_
     assert not finished_runs(tmp_path / "out")
 
 
+def test_a_dry_run_says_what_each_stage_would_do_and_does_nothing(expert_runs, tmp_path, capsys):
+    root = study(expert_runs, tmp_path)
+    reproduce.main(["--dry-run", "--runs-dir", str(tmp_path), "--out", str(tmp_path / "out"), "--stages",
+                    "crosseval", "report", "--crosseval-seeds", "0"])
+    out = capsys.readouterr().out
+    assert f"would cross-evaluate the IV.A runs of seeds 0 under {root} on 400 highway-env and 2000 batched scenes " \
+           "each (2 there now, 0 of them already cross-evaluated and kept)" in out
+    assert f"would copy the summaries of the finished runs under {root} to {tmp_path / 'out' / 'runs'} and write " \
+           f"the report into {tmp_path / 'out'}" in out
+    assert not (tmp_path / "out").exists() and all(read_crosseval(d) is None for d, _ in finished_runs(root))
+
+
 def test_crosseval_of_no_iva_run_is_a_one_line_error(expert_runs, tmp_path, bad_input):
     with bad_input(rf"^error: no finished IV.A run of seeds 0,1,2 under {tmp_path}/paper: run the iva stage first"):
         reproduce.main(["--runs-dir", str(tmp_path), "--stages", "crosseval"])  # nothing there

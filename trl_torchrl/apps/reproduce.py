@@ -217,7 +217,16 @@ def main(argv: list[str] | None = None) -> None:
             print(shlex.join([python(), *command[1:]]), flush=True)  # as a user would paste it
             if not args.dry_run and subprocess.run(command).returncode != 0:
                 sys.exit(f"error: stage {stage} failed (see above); fix it and run the same command again to go on")
-        elif stage == "crosseval" and not args.dry_run:
+        elif args.dry_run and stage == "crosseval":
+            chosen = [d for d, m in iva_runs(root, args.scale) if m["seed"] in args.crosseval_seeds]
+            print(f"would cross-evaluate the IV.A runs of seeds {','.join(map(str, args.crosseval_seeds))} under "
+                  f"{root} on {args.crosseval_episodes} highway-env and {args.crosseval_batched_episodes} batched "
+                  f"scenes each ({len(chosen)} there now, {sum(read_crosseval(d) is not None for d in chosen)} "
+                  "of them already cross-evaluated and kept)", flush=True)
+        elif args.dry_run:  # summaries, report
+            print(f"would copy the summaries of the finished runs under {root} to {out / 'runs'}"
+                  + (f" and write the report into {out}" if stage == "report" else ""), flush=True)
+        elif stage == "crosseval":
             runs = iva_runs(root, args.scale)
             seeds = sorted({m["seed"] for _, m in runs})
             if not runs or not set(seeds) & set(args.crosseval_seeds):
@@ -227,7 +236,7 @@ def main(argv: list[str] | None = None) -> None:
                      "runs")
             crosseval(root, args.scale, args.crosseval_seeds, args.crosseval_episodes, args.crosseval_batched_episodes,
                       args.jobs)
-        elif stage in ("report", "summaries") and not args.dry_run:
+        elif stage in ("report", "summaries"):
             copied = copy_summaries(root, out / "runs")
             print(f"{copied} runs' summaries -> {out / 'runs'}", flush=True)
             # the report also reads summaries copied earlier; a copy of nothing is a wrong --runs-dir or --scale
@@ -245,7 +254,9 @@ def main(argv: list[str] | None = None) -> None:
                          "runs")
                 print(f"{len(report['figures'])} figures, summary.md -> {out}")
         print(f"== {stage} done in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
-    if args.publish_zoo and not args.dry_run:
+    if args.publish_zoo and args.dry_run:
+        print(f"would ship the IV.A seed-0 networks under {root} as the package's zoo (trl_torchrl/zoo)", flush=True)
+    elif args.publish_zoo:
         publish_zoo(root, args.scale, 200)
     print(f"study: {(time.perf_counter() - started) / 60:.1f} min")
 

@@ -158,8 +158,8 @@ def main() -> None:
     torch.set_num_threads(1)
     with one_line_errors():  # every network loaded before the first one plays
         env_cfg = checkpoint.load(args.checkpoints[0])["config"]["env"]
-        env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes,
-                       **env_overrides_from(env_cfg))
+        env = make_env(args.task, seed=EVAL_SEED, action=env_cfg["action"], backend="batched",
+                       batch_size=args.episodes, **env_overrides_from(env_cfg))
         policies = [load_expert(path, env, env_cfg["action"], torch.device("cpu"))[0] for path in args.checkpoints]
     per_net = []
     for path, policy in zip(args.checkpoints, policies):

@@ -45,7 +45,7 @@ from pathlib import Path
 import torch
 from _common import add_overwrite, refuse_overwrite, summary_files, task_list, write_summary
 
-from trl_torchrl.apps import fraction, non_negative_int, positive_int
+from trl_torchrl.apps import discount, non_negative_int, positive_int
 from trl_torchrl.envs.batched import dynamics as dyn
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
@@ -190,7 +190,7 @@ def main() -> None:
     parser.add_argument("--wait", type=non_negative_int, default=6, help="longest hold of a plan, in decisions")
     parser.add_argument("--hypotheses", type=non_negative_int, default=0,
                         help="M > 0: rank plans over M futures drawn afresh, not the scene's own (see above)")
-    parser.add_argument("--rank-by-return", type=fraction, metavar="GAMMA", default=None,
+    parser.add_argument("--rank-by-return", type=discount, metavar="GAMMA", default=None,
                         help="rank plans by their return discounted by GAMMA alone (the agent's objective), "
                              "not by success first")
     parser.add_argument("--observed", action="store_true",

@@ -29,11 +29,10 @@ from torchrl.envs.utils import step_mdp
 
 from trl_torchrl import checkpoint
 from trl_torchrl.apps import positive_int
-from trl_torchrl.config import env_overrides_from
-from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.envs import TASKS
 from trl_torchrl.envs.paper import PAPER_CONFIG, features_range
-from trl_torchrl.evaluation import EVAL_SEED
-from trl_torchrl.transfer import load_expert
+from trl_torchrl.errors import fail
+from trl_torchrl.evaluation import EVAL_SEED, checkpoint_policy
 
 STANDING_MPS = 0.5
 
@@ -146,6 +145,17 @@ def summarize(path: str, played: dict, sweep: list[dict]) -> dict:
 COLLAPSED = 0.5  # a network that times out in at least half of the scenes has learned to wait out the clock
 
 
+def read_output(path: str) -> dict:
+    """One JSON file this script wrote; anything else stops with one line."""
+    try:
+        data = json.loads(Path(path).read_text())
+        if isinstance(data.get("task"), str) and all("clock_sweep" in r for r in data["networks"]):
+            return data
+    except (ValueError, AttributeError, KeyError, TypeError):  # not JSON, not an object, no networks
+        pass
+    fail(f"{path} is no timeout_values.py output: give the JSON files it wrote")
+
+
 def table(files: list[str]) -> str:
     """Markdown: per variant and task, the means over its networks, the networks that wait out the clock apart
     (the sweep's columns need its clocks 1, 0.2 and 0)."""
@@ -153,11 +163,14 @@ def table(files: list[str]) -> str:
             "Q - realised, time-out episodes", "standing: max Q at clock 1 / 0.2 / 0", "Q at clock 0 above clock 1"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for f in files:
-        data = json.loads(Path(f).read_text())
+        data = read_output(f)
+        waiting = [r["timeout_rate"] >= COLLAPSED for r in data["networks"]]
         for label, waits in (("waits out the clock", True), ("the others", False)):
-            group = [r for r in data["networks"] if (r["timeout_rate"] >= COLLAPSED) == waits]
+            group = [r for r, w in zip(data["networks"], waiting) if w == waits]
             if not group:
                 continue
+            if len(group) == len(waiting):
+                label = "all"  # no split: every network on one side
 
             def avg(values: list, fmt: str = ".2f") -> str:
                 values = [v for v in values if v is not None]
@@ -188,9 +201,10 @@ def main() -> None:
     args = parser.parse_args()
     if not args.table and args.task is None:
         parser.error("give --task, the task the checkpoints play (or --table to tabulate JSON outputs)")
-    missing = [f for f in args.inputs if not Path(f).is_file()] if args.table else []
-    if missing:
-        parser.error(f"no file {missing[0]}: give this script's JSON outputs")
+    missing = [f for f in args.inputs if not Path(f).is_file()]
+    if missing:  # before the first network plays
+        parser.error(f"no file {missing[0]}: give " + ("this script's JSON outputs" if args.table else
+                                                       "checkpoints (runs/<run>/checkpoints/last.pt)"))
     refuse_overwrite([args.out], args.overwrite)
     if args.table:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -203,9 +217,7 @@ def main() -> None:
         with one_line_errors():
             ckpt = checkpoint.load(path)
             cfg = ckpt["config"]
-            env = make_env(args.task, seed=EVAL_SEED, backend="batched", batch_size=args.episodes,
-                           **env_overrides_from(cfg["env"]))
-            policy = load_expert(path, env, cfg["env"]["action"], torch.device("cpu"))[0]
+            env, policy, _ = checkpoint_policy(path, args.task, args.episodes, "batched")
         played = play(policy, env, float(cfg["algo"]["gamma"]))
         obs = played["observations"]
         standing = obs[played["alive"] & (ego_speed(obs) < STANDING_MPS)]

@@ -102,19 +102,14 @@ SHARED_FIXTURES = ("tiny_sweep", "ray_head", "expert_runs")
 def zoo_greedy(name: str, task: str, scenes: int):
     """The shipped zoo network `name` as a greedy policy on a batched env of `scenes` evaluation scenes of `task`, in
     the env settings it was trained with: (policy, env, path); the test is skipped where the zoo lacks it."""
-    from trl_torchrl import checkpoint
-    from trl_torchrl.config import env_overrides_from
-    from trl_torchrl.envs import make_env
-    from trl_torchrl.evaluation import EVAL_SEED
-    from trl_torchrl.transfer import load_expert
+    from trl_torchrl.evaluation import checkpoint_policy
 
     path = REPO / "trl_torchrl" / "zoo" / name
     if not path.exists():
         pytest.skip(f"the shipped zoo has no {path.name}")
     torch.set_num_threads(1)
-    env_cfg = checkpoint.load(path)["config"]["env"]
-    env = make_env(task, seed=EVAL_SEED, backend="batched", batch_size=scenes, **env_overrides_from(env_cfg))
-    return load_expert(path, env, env_cfg["action"], torch.device("cpu"))[0], env, path
+    env, policy, _ = checkpoint_policy(path, task, scenes, "batched")
+    return policy, env, path
 
 
 def pytest_configure(config):

@@ -112,6 +112,8 @@ def test_missing_inputs_are_one_line_errors(run_main, tmp_path):
     ("planner_information", ["--base", "{out}/none", "--out", "{out}/pi"], "give an oracle.py output directory"),
     ("timeout_values", ["--task", "left", "--clock", "1,2", "--out", "{out}/t.json", "x.pt"],
      "--clock values must lie in [0, 1]"),
+    ("timeout_values", ["--task", "left", "--out", "{out}/t.json", "{out}/nope.pt"],
+     "no file {out}/nope.pt: give checkpoints"),
     ("env_throughput", ["--batched-kernels", "numba,foo"], "argument --batched-kernels: 'numba,foo': give some of "
                                                           "auto, numba, torch"),
     ("env_throughput", ["--device", "gpu0"], "argument --device: 'gpu0' is not a torch device: give cpu or cuda"),

@@ -89,7 +89,7 @@ def test_crosseval_of_no_iva_run_is_a_one_line_error(expert_runs, tmp_path, bad_
 
 def test_a_study_whose_runs_belong_to_no_study_experiment_is_a_one_line_error(expert_runs, tmp_path, bad_input):
     shutil.copytree(expert_runs, tmp_path / "paper" / "elsewhere")  # finished runs of no experiment of the study
-    with bad_input(r"^error: no finished run of experiment paper_training, .* left out: .*: run the training "
+    with bad_input(r"^error: no finished run of experiments paper_training, .* left out: .*: run the training "
                    "stages first, or point --runs-dir and --scale at the study's runs$"):
         reproduce.main(["--runs-dir", str(tmp_path), "--out", str(tmp_path / "out"), "--stages", "report"])
 

@@ -154,10 +154,14 @@ def test_a_finished_run_asked_for_another_budget_names_resume(tmp_path):
 
     run = RunDir(tmp_path / "finished")
     run.path.mkdir()
-    config = {"seed": 0, "task": {"name": "left"}, "train": {"episodes": 20}, "algo": {"lr": 0.0005}}
+    config = {"seed": 0, "task": {"name": "left"}, "train": {"episodes": 20, "frames": 0}, "algo": {"lr": 0.0005}}
     (run.path / "run.json").write_text(json.dumps({"status": "finished", "config": config, "episodes": 20}))
     with pytest.raises(ConfigError, match=r"another budget \(train.episodes: 20 in the run, 40 now\): pass train"):
-        plan(run, {**config, "train": {"episodes": 40}}, resume=False, in_sweep=False)
+        plan(run, {**config, "train": {"episodes": 40, "frames": 0}}, resume=False, in_sweep=False)
+    with pytest.raises(ConfigError, match=r"trained past this budget \(train.episodes: 20 in the run, 10 now\): use "
+                                          "run_name"):  # a smaller budget: resuming would only skip it
+        plan(run, {**config, "train": {"episodes": 10, "frames": 0}}, resume=False, in_sweep=False)
     with pytest.raises(ConfigError, match=r"other settings \(algo.lr: 0.0005 in the run, 0.001 now; train.episodes: "
                        r"20 in the run, 40 now\): use run_name"):  # more than the budget
-        plan(run, {**config, "train": {"episodes": 40}, "algo": {"lr": 0.001}}, resume=False, in_sweep=True)
+        plan(run, {**config, "train": {"episodes": 40, "frames": 0}, "algo": {"lr": 0.001}}, resume=False,
+             in_sweep=True)

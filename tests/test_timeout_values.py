@@ -91,3 +91,13 @@ def test_the_table_puts_the_networks_that_wait_out_the_clock_apart(monkeypatch, 
     assert rows == [
         "| variant (waits out the clock) | left | 1 | 4000 | 0.20 | 0.80 | 5.00 | 1.00 | 2.00 / 1.00 / 5.00 | 1 |",
         "| variant (the others) | left | 2 | 4000 | 0.85 | 0.15 | 2.50 | 1.00 | 3.00 / 1.00 / 2.50 | 1 |"]
+
+
+def test_the_table_of_a_file_it_did_not_write_is_one_line(monkeypatch, tmp_path, bad_input):
+    monkeypatch.syspath_prepend(str(REPO / "benchmarks"))
+    from timeout_values import table
+
+    for text in ("# not json", '{"task": "left"}', "[1, 2]"):
+        (tmp_path / "other.json").write_text(text)
+        with bad_input(f"^error: {tmp_path / 'other.json'} is no timeout_values.py output: give the JSON files"):
+            table([str(tmp_path / "other.json")])

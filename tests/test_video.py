@@ -116,7 +116,10 @@ def test_each_member_of_a_k_run_logs_its_own_video(tmp_path):
         assert len(list((tmp_path / run / "logs" / run / "videos" / "eval").glob("video_*.gif"))) == 1, seed
 
 
-def test_video_out_that_is_no_video_file_stops_before_the_episode(tmp_path, capsys):
+def test_video_out_that_is_no_video_file_stops_before_the_episode(tmp_path, capsys, monkeypatch):
+    from trl_torchrl.apps import video
+
+    monkeypatch.setattr(video, "record", lambda *a: pytest.fail("the episode was played"))
     with pytest.raises(SystemExit) as exit_:
         video_main(["--task", "left", "--out", str(tmp_path / "l3.txt")])
     assert exit_.value.code == 2 and "give a .gif (or .mp4) file name" in capsys.readouterr().err

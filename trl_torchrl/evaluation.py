@@ -143,16 +143,23 @@ def summarize(episodes: list[dict[str, float]]) -> dict[str, Any]:
 
 
 # -- checkpoints on tasks, and the source x target matrix ------------------------------------------------------
+def checkpoint_policy(path: str | Path, task: str, episodes: int, backend: str = "highway", online: bool = False,
+                      kernel: str = "auto") -> tuple[EnvBase, TensorDictModuleBase, dict[str, Any]]:
+    """The network in checkpoint `path` as a greedy policy on an evaluation env of `task` in the env settings it
+    was trained with (batched: `episodes` scenes at once, frame `kernel`): (env, policy, the network's record)."""
+    env_cfg = checkpoint.load(path)["config"]["env"]
+    size = {"batch_size": episodes, "kernel": kernel} if backend == "batched" else {}
+    env = make_env(task, seed=EVAL_SEED, action=env_cfg["action"], backend=backend, **size,
+                   **env_overrides_from(env_cfg))
+    return env, *load_expert(path, env, env_cfg["action"], torch.device("cpu"), online)
+
+
 def checkpoint_episodes(path: str | Path, task: str, episodes: int, backend: str = "highway", online: bool = False,
                         kernel: str = "auto") -> tuple[list[dict[str, float]], dict[str, Any]]:
     """Greedy episodes of the network in checkpoint `path` on `task`, in the env settings it was trained with, on
     `backend` (the batched one plays them all at once, with frame `kernel`), and the network's record; `online`: an
     `algo.average` run's online network instead of its average."""
-    env_cfg = checkpoint.load(path)["config"]["env"]
-    size = {"batch_size": episodes, "kernel": kernel} if backend == "batched" else {}
-    env = make_env(task, seed=EVAL_SEED, action=env_cfg["action"], backend=backend, **size,
-                   **env_overrides_from(env_cfg))
-    policy, record = load_expert(path, env, env_cfg["action"], torch.device("cpu"), online)
+    env, policy, record = checkpoint_policy(path, task, episodes, backend, online, kernel)
     results = run_episodes(env, policy, episodes)
     env.close()
     return results, record

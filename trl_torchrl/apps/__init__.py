@@ -42,19 +42,28 @@ def non_negative_int(text: str) -> int:
     return _int(text, 0, "a seed, an offset or a count")
 
 
-def fraction(text: str) -> float:
-    """argparse type of a rate such as a success threshold: a number in [0, 1]."""
+def _unit(text: str, what: str) -> float:
     try:
         value = float(text)
     except ValueError:
         value = None
     if value is None or not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a rate: give a number in [0, 1]")
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}: give a number in [0, 1]")
     return value
 
 
+def fraction(text: str) -> float:
+    """argparse type of a rate such as a success threshold: a number in [0, 1]."""
+    return _unit(text, "a rate")
+
+
+def discount(text: str) -> float:
+    """argparse type of a discount factor gamma: a number in [0, 1]."""
+    return _unit(text, "a discount factor")
+
+
 def device(text: str) -> str:
-    """argparse type of --device: a torch device this machine has (cpu, cuda, cuda:1, ...)."""
+    """argparse type of --device: a torch device this machine has (cpu, cuda, cuda:1 where there are two, ...)."""
     import torch
 
     try:
@@ -63,6 +72,9 @@ def device(text: str) -> str:
         raise argparse.ArgumentTypeError(f"{text!r} is not a torch device: give cpu or cuda[:index]") from None
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise argparse.ArgumentTypeError(f"{text!r}: torch sees no CUDA device here: give cpu")
+    if dev.type == "cuda" and (dev.index or 0) >= torch.cuda.device_count():
+        raise argparse.ArgumentTypeError(f"{text!r}: torch sees {torch.cuda.device_count()} CUDA device(s) here: give "
+                                         "cuda:0 up to the last")
     if dev.type not in ("cpu", "cuda"):
         raise argparse.ArgumentTypeError(f"{text!r}: give cpu or cuda[:index]")
     return text

@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> None:
         elif stage == "crosseval":
             runs = iva_runs(root, args.scale)
             seeds = sorted({m["seed"] for _, m in runs})
-            if not runs or not set(seeds) & set(args.crosseval_seeds):
+            if not set(seeds) & set(args.crosseval_seeds):
                 fail(f"no finished IV.A run of seeds {','.join(map(str, args.crosseval_seeds))} under {root}"
                      + (f" (it holds seeds {','.join(map(str, seeds))})" if seeds else "")
                      + ": run the iva stage first, or point --runs-dir, --scale and --crosseval-seeds at the study's "

@@ -220,7 +220,7 @@ def write_report(root: str | Path, out: str | Path | None = None, window: int = 
     out = Path(out) if out is not None else root / "report"
     runs, notes = load_runs(root, experiments)
     if not runs:  # a report of nothing would only say "inconclusive" ten times
-        which = f" of experiment {', '.join(experiments)}" if experiments else ""
+        which = f" of experiment{'s' if len(experiments) > 1 else ''} {', '.join(experiments)}" if experiments else ""
         left_out = f" ({len(notes)} left out: {notes[0]}{', ...' if len(notes) > 1 else ''})" if notes else ""
         raise FileNotFoundError(f"no finished run{which} under {root}{left_out}")
     out.mkdir(parents=True, exist_ok=True)

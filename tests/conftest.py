@@ -43,9 +43,9 @@ def train_cli(runs_dir: Path, *overrides: str, tiny: bool = True) -> subprocess.
     return cli("trl_torchrl.train", f"runs_dir={runs_dir}", *(tiny_args(overrides) if tiny else []), *overrides)
 
 
-def ctrl_c_train(args: list[str], ready: list[Path]) -> tuple[int, str]:
+def ctrl_c_train(args: list[str], ready: list[Path], settle_s: float = 0.0) -> tuple[int, str]:
     """`python -m trl_torchrl.train ARGS` in a process group of its own, sent SIGINT as a terminal's Ctrl-C sends it
-    (to the trainer and every worker) once the files in `ready` exist: its exit status and stderr."""
+    (to the trainer and every worker) `settle_s` after the files in `ready` exist: its exit status and stderr."""
     proc = subprocess.Popen([sys.executable, "-m", "trl_torchrl.train", *args], cwd=REPO, text=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             env={**os.environ, "WANDB_SILENT": "true"}, start_new_session=True)
@@ -53,6 +53,7 @@ def ctrl_c_train(args: list[str], ready: list[Path]) -> tuple[int, str]:
         deadline = time.monotonic() + 240
         while not all(p.exists() for p in ready) and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.5)
+        time.sleep(settle_s)
         assert proc.poll() is None, "the run ended before it was interrupted"
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=120)

@@ -72,6 +72,37 @@ def test_ctrl_c_names_the_command_that_resumes(tmp_path, backend):
                                             "train.checkpoint_every episodes; before the first, from the start)")
 
 
+@pytest.mark.parametrize("logger", ["csv", "tensorboard"])
+def test_a_run_resumed_after_ctrl_c_logs_each_episode_once(tmp_path, logger):
+    settings = [*TINY, *SCENES, f"logger={logger}", "train.checkpoint_every=20", "train.eval_every=100000"]
+
+    def logged(run) -> list[float]:  # the train/episode values the logger holds, in step order
+        if logger == "csv":
+            return [float(r.split(",")[1]) for r in (run / "logs" / run.name / "scalars" / "train" /
+                                                     "episode.csv").read_text().splitlines()]
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+        events = EventAccumulator(str(run / "logs" / run.name), size_guidance={"scalars": 0})
+        events.Reload()
+        return [e.value for e in events.Scalars("train/episode")]
+
+    for attempt in range(3):  # a stop just after a checkpoint leaves nothing to run again: stop once more
+        runs = tmp_path / f"attempt{attempt}"
+        run = runs / "left_dueling_scratch_seed0"
+        status, err = ctrl_c_train([f"runs_dir={runs}", *settings, "train.episodes=100000"],
+                                   [run / "checkpoints" / "last.pt"], settle_s=2)
+        assert status == 130, err[-2000:]
+        done = torch.load(run / "checkpoints" / "last.pt", weights_only=False)["counters"]["episodes"]
+        if len(logged(run)) > done:  # episodes past the checkpoint were logged before the stop: they run again
+            break
+    else:
+        pytest.fail("three stops left no episode past the checkpoint")
+    out = train_cli(runs, *settings, f"train.episodes={done + 10}", "train.resume=true", tiny=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    episodes = len(rows(run / "episodes.csv"))
+    assert sorted(logged(run)) == [float(e) for e in range(1, episodes + 1)]  # each episode once, none lost
+
+
 def test_run_with_two_env_workers_finishes_cleanly(tmp_path):
     out = train(tmp_path, "task=right", "env.backend=highway", "env.num_workers=2")
     assert out.returncode == 0, out.stderr[-2000:]
@@ -307,3 +338,14 @@ def test_build_single_restores_what_save_last_wrote(tmp_path):
     for k, v in s.learner.qnet.state_dict().items():
         assert torch.equal(r.learner.qnet.state_dict()[k], v), k
     assert torch.equal(torch.get_rng_state(), ckpt["rng"]["torch"])  # the RNG goes on where the run stopped
+
+
+def test_the_csv_rewind_keeps_the_rows_up_to_the_resume_step(tmp_path):
+    from trl_torchrl.builders import rewind_csv_scalars
+
+    (tmp_path / "train").mkdir()
+    (tmp_path / "train" / "episode.csv").write_text("4,1.0\n8,2.0\n12,3.0\n1")  # the last row cut short by a stop
+    (tmp_path / "eval.csv").write_text("8,0.5\n")
+    rewind_csv_scalars(tmp_path, 8)
+    assert (tmp_path / "train" / "episode.csv").read_text() == "4,1.0\n8,2.0\n"
+    assert (tmp_path / "eval.csv").read_text() == "8,0.5\n"

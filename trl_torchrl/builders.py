@@ -16,6 +16,7 @@ from torchrl.collectors import Collector, MultiAsyncCollector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 from torchrl.record.loggers import Logger, get_logger
+from torchrl.record.loggers.tensorboard import TensorboardLogger
 
 from trl_torchrl.config import ConfigError, env_overrides_from
 from trl_torchrl.envs import make_env, worker_env_fns
@@ -150,9 +151,17 @@ def build_buffer(cfg: DictConfig, device: torch.device) -> ReplayBuffer:
 
 
 def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | None, state: dict | None,
-                 several: bool = False) -> Logger:
-    """The run's logger; `several`: one of the K members of a process (W&B then opens one run per member)."""
+                 several: bool = False, resume_frames: int | None = None) -> Logger:
+    """The run's logger; `several`: one of the K members of a process (W&B then opens one run per member);
+    `resume_frames`: the step a resumed run goes on from. What a stopped run logged after its checkpoint is run
+    again, step for step: the CSV logger's rows past that step are dropped and TensorBoard purges its events there,
+    so the curves hold each step once. (W&B cannot rewind an offline run: its steps past the checkpoint are logged
+    twice, with the same values.)"""
     backend = cfg.logger.backend
+    if resume_frames is not None and backend == "tensorboard":
+        # into the directory it started in (its saved state names the writer's own, one level too deep); the steps
+        # it logs are given, so there are no counters to restore
+        return PurgingTensorboardLogger(exp_name=run_name, log_dir=str(run_dir / "logs"), purge_step=resume_frames + 1)
     kwargs: dict[str, Any] = {}
     if backend == "wandb":
         mode = cfg.logger.mode
@@ -171,8 +180,40 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
         if state is not None:
             kwargs["wandb_kwargs"].update(id=state.get("local", {}).get("id"), resume="allow")
             state = None
-    return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=run_name, state_dict=state,
-                      **kwargs)
+    logger = get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=run_name, state_dict=state,
+                        **kwargs)
+    if resume_frames is not None and backend == "csv":  # before its first row: it appends to the files it finds
+        rewind_csv_scalars(Path(logger.experiment.log_dir) / "scalars", resume_frames)
+    return logger
+
+
+def rewind_csv_scalars(scalars: Path, step: int) -> None:
+    """Keep, in each of the CSV logger's scalar files (`step,value` rows), the rows up to `step` (and not a last row
+    a stop cut short)."""
+    def before(row: str) -> bool:
+        first, _, rest = row.partition(",")
+        return row.endswith("\n") and first.isdigit() and bool(rest.strip()) and int(first) <= step
+
+    for path in scalars.rglob("*.csv"):
+        rows = path.read_text().splitlines(keepends=True)
+        kept = [r for r in rows if before(r)]
+        if len(kept) < len(rows):
+            tmp = path.with_suffix(".csv.tmp")
+            tmp.write_text("".join(kept))
+            os.replace(tmp, path)
+
+
+class PurgingTensorboardLogger(TensorboardLogger):
+    """TorchRL's TensorBoard logger whose writer purges the events at and after `purge_step` (a resumed run's)."""
+
+    def __init__(self, exp_name: str, log_dir: str, purge_step: int) -> None:
+        self._purge_step = purge_step
+        super().__init__(exp_name=exp_name, log_dir=log_dir)
+
+    def _create_experiment(self):
+        from torch.utils.tensorboard import SummaryWriter
+
+        return SummaryWriter(log_dir=os.path.join(self.log_dir, self.exp_name), purge_step=self._purge_step)
 
 
 def close_logger(logger: Logger) -> None:

@@ -189,7 +189,8 @@ def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.
                          config=meta["config"], specs=specs, expert=expert_record, started_at=meta["started_at"])
     stream_seed = cfg.seed if ckpt is None else restore_single(cfg, ckpt, ckpts, updater, env, c, workers)
     episode_log = run.start(cfg, meta, c["episodes"] if ckpt is not None else None)
-    logger = build_logger(cfg, run.path, run.name, source, (ckpt or {}).get("logger"))
+    logger = build_logger(cfg, run.path, run.name, source, (ckpt or {}).get("logger"),
+                          resume_frames=c["frames"] if ckpt is not None else None)
     collector = build_collector(cfg, env, policy, workers, stream_seed, device)
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
@@ -503,7 +504,8 @@ def start_member(cfg: DictConfig, m: Member, record: dict | None) -> None:
     if m.ckpt is not None:
         m.c.update(m.ckpt["counters"])
     m.log = m.run.start(m.cfg, m.meta, m.c["episodes"] if m.ckpt is not None else None)
-    m.logger = build_logger(m.cfg, m.run.path, m.run.name, m.source, (m.ckpt or {}).get("logger"), several=True)
+    m.logger = build_logger(m.cfg, m.run.path, m.run.name, m.source, (m.ckpt or {}).get("logger"), several=True,
+                            resume_frames=m.c["frames"] if m.ckpt is not None else None)
     m.tracker, m.speed = EpisodeTracker(m.c["wall_time"]), Speed(m.c["frames"], m.c["updates"])
 
 

@@ -314,13 +314,13 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
         return Plan("skip", eval=read_eval(run.path))
     if finished and not resume:
         differ = differing_settings(meta["config"], now)
-        if differ and all(d.startswith("train.") for d in differ) and budget_reached(now["train"], done):
-            raise ConfigError(f"{run.path} holds a finished run that trained past this budget ({'; '.join(differ)}): "
-                              "use run_name=<new name> for a run of this budget")
-        if differ and all(d.startswith("train.") for d in differ):  # only a larger budget: the fix is to continue it
+        if differ and all(d.startswith("train.") for d in differ):  # only its budget
+            if budget_reached(now["train"], done):
+                raise ConfigError(f"{run.path} holds a finished run that trained past this budget "
+                                  f"({'; '.join(differ)}): use run_name=<new name> for a run of this budget")
             raise ConfigError(f"{run.path} holds a finished run with another budget ({'; '.join(differ)}): pass "
-                              "train.resume=true to continue it to this budget, or use "
-                              "run_name=<new name> for another run")
+                              "train.resume=true to continue it to this budget, or use run_name=<new name> for "
+                              "another run")
         if differ:
             raise ConfigError(f"{run.path} holds a finished run with other settings ({'; '.join(differ)}): use "
                               "run_name=<new name> or another runs_dir for this one")

@@ -22,26 +22,28 @@ from trl_torchrl.runs import ExpertError
 
 def evaluate_zoo(episodes: int, backend: str) -> list[dict[str, Any]]:
     """Each shipped agent on its own task, beside the evaluation the zoo's index lists for it."""
-    cells, entries, t0 = [], zoo.entries(), time.perf_counter()
-    for i, entry in enumerate(entries, 1):
+    cells, entries = [], zoo.entries()
+    say = progress_line(len(entries))
+    for entry in entries:
         results, _ = checkpoint_episodes(zoo.ZOO_DIR / entry["file"], entry["task"], episodes, backend)
-        print(f"[{i}/{len(entries)}] {entry['file']} on {entry['task']}: success "
-              f"{summarize(results)['success_rate']:.2f} ({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr,
-              flush=True)
+        metrics = summarize(results)
+        say(f"{entry['file']} on {entry['task']}: success {metrics['success_rate']:.2f}")
         cells.append({"mode": "zoo", "checkpoint": entry["file"], "trained_on": entry["task"], "algo": entry["algo"],
-                      "recipe": entry["recipe"], "task": entry["task"], "backend": backend, **summarize(results),
+                      "recipe": entry["recipe"], "task": entry["task"], "backend": backend, **metrics,
                       "listed_success_rate": entry["eval"]["success_rate"],
                       "listed_episodes": entry["eval"]["episodes"], "listed_backend": entry["eval"]["eval_backend"]})
     return cells
 
 
-def progress_line():
-    """A callback that prints each evaluated cell to stderr with the time so far."""
+def progress_line(total: int | None = None):
+    """A callback that prints each evaluated cell to stderr, numbered (of `total`, where known), with the time so
+    far."""
     t0, count = time.perf_counter(), [0]
 
     def say(line: str) -> None:
         count[0] += 1
-        print(f"[{count[0]}] {line} ({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr, flush=True)
+        of = f"/{total}" if total is not None else ""
+        print(f"[{count[0]}{of}] {line} ({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr, flush=True)
 
     return say
 
@@ -84,11 +86,11 @@ def check_checkpoints(paths: list[str | Path], task: str, backend: str) -> None:
 def evaluate_checkpoints(paths: list[str], tasks: list[str], episodes: int, online: bool = False,
                          backend: str = "highway") -> list[dict[str, Any]]:
     """Every checkpoint on every task, one progress line per cell on stderr."""
-    cells, todo, t0 = [], [(p, t) for p in paths for t in tasks], time.perf_counter()
-    for i, (path, task) in enumerate(todo, 1):
+    cells, todo = [], [(p, t) for p in paths for t in tasks]
+    say = progress_line(len(todo))
+    for path, task in todo:
         cells.append(evaluate_checkpoint(path, task, episodes, online, backend))
-        print(f"[{i}/{len(todo)}] {path} on {task}: success {cells[-1]['success_rate']:.2f} "
-              f"({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr, flush=True)
+        say(f"{path} on {task}: success {cells[-1]['success_rate']:.2f}")
     return cells
 
 

@@ -69,10 +69,11 @@ def sweep_command(stage: str, root: Path, scale: float, seeds: list[int], jobs: 
             f"hydra.launcher.n_jobs={jobs}", *extra]
 
 
-def iva_runs(root: Path, scale: float) -> list[tuple[Path, dict]]:
-    """The finished IV.A runs (both recipes) of the study under `root`."""
+def iva_runs(root: Path, scale: float, seeds: list[int] | None = None) -> list[tuple[Path, dict]]:
+    """The finished IV.A runs (both recipes) of the study under `root`, of `seeds` where given."""
     dirs = [root / experiment_dir(name, scale) for name in IVA_DIRS]
-    return [run for d in dirs if d.is_dir() for run in finished_runs(d)]
+    return [(d, m) for path in dirs if path.is_dir() for d, m in finished_runs(path)
+            if seeds is None or m["seed"] in seeds]
 
 
 def crosseval_one(run_dir: Path, meta: dict, episodes: int, batched_episodes: int) -> tuple[Path, str]:
@@ -98,7 +99,7 @@ def crosseval(root: Path, scale: float, seeds: list[int], episodes: int, batched
               jobs: int = 1) -> list[Path]:
     """Cross-evaluate the given seeds of every IV.A run under `root` (`crosseval_one`), `jobs` runs at once (one
     process each); runs that have a CROSSEVAL_FILE are skipped. Returns the files written."""
-    chosen = [(d, m) for d, m in iva_runs(root, scale) if m["seed"] in seeds]
+    chosen = iva_runs(root, scale, seeds)
     todo = [(d, m) for d, m in chosen if read_crosseval(d) is None]
     if len(todo) < len(chosen):
         print(f"crosseval: {len(chosen) - len(todo)} of {len(chosen)} runs already hold {CROSSEVAL_FILE}, kept "
@@ -218,7 +219,7 @@ def main(argv: list[str] | None = None) -> None:
             if not args.dry_run and subprocess.run(command).returncode != 0:
                 sys.exit(f"error: stage {stage} failed (see above); fix it and run the same command again to go on")
         elif args.dry_run and stage == "crosseval":
-            chosen = [d for d, m in iva_runs(root, args.scale) if m["seed"] in args.crosseval_seeds]
+            chosen = [d for d, _ in iva_runs(root, args.scale, args.crosseval_seeds)]
             print(f"would cross-evaluate the IV.A runs of seeds {','.join(map(str, args.crosseval_seeds))} under "
                   f"{root} on {args.crosseval_episodes} highway-env and {args.crosseval_batched_episodes} batched "
                   f"scenes each ({len(chosen)} there now, {sum(read_crosseval(d) is not None for d in chosen)} "

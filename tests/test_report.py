@@ -155,6 +155,24 @@ def test_report_writes_every_figure_and_table(tiny_sweep, tmp_path):
     assert "Not drawn" not in summary
 
 
+def test_report_replaces_an_earlier_report_only_with_overwrite(tiny_sweep, tmp_path, capsys):
+    sweep_dir, report = tiny_sweep / "paper_training_scale0.001", tmp_path / "report"
+    report_main([str(sweep_dir), "--out", str(report)])
+    (report / "summary.md").write_text("edited by hand")
+    with pytest.raises(SystemExit) as stop:
+        report_main([str(sweep_dir), "--out", str(report)])
+    err = capsys.readouterr().err.strip()
+    assert stop.value.code == 2 and err.count("\n") == 0, err
+    assert f"{report} holds a report (" in err and "pass --overwrite to replace it, or pick another --out" in err
+    assert (report / "summary.md").read_text() == "edited by hand"
+    report_main([str(sweep_dir), "--out", str(report), "--overwrite"])
+    assert (report / "summary.md").read_text().startswith("#")
+    (tmp_path / "afile").write_text("")
+    with pytest.raises(SystemExit):
+        report_main([str(sweep_dir), "--out", str(tmp_path / "afile")])
+    assert "afile is a file, not a directory: pick another --out" in capsys.readouterr().err
+
+
 def test_report_logs_to_wandb_offline(tiny_sweep, tmp_path):
     out = cli("trl_torchrl.report", str(tiny_sweep / "paper_training_scale0.001"), "--out", str(tmp_path),
               "--wandb", "--mode", "offline")

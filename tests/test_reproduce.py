@@ -8,11 +8,13 @@ import shutil
 
 import pandas as pd
 import pytest
+from conftest import train
 
 from trl_torchrl import zoo
 from trl_torchrl.apps import count_list, non_negative_int, positive_int, reproduce, seed_list
 from trl_torchrl.report import load_runs
 from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval
+
 
 
 def study(expert_runs, tmp_path):
@@ -57,6 +59,17 @@ def test_the_summaries_stage_copies_without_a_report(expert_runs, tmp_path, caps
     assert "2 runs' summaries" in capsys.readouterr().out
     assert len(finished_runs(tmp_path / "out" / "runs")) == len(finished_runs(root)) == 2
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["runs"]  # no summary.md, no figures
+
+
+def test_the_report_stage_says_when_it_replaces_a_report(tmp_path, capsys):
+    out = train(tmp_path / "paper" / "paper_training", "task=straight", "experiment.name=paper_training")
+    assert out.returncode == 0, out.stderr
+    argv = ["--runs-dir", str(tmp_path), "--out", str(tmp_path / "out"), "--stages", "report"]
+    reproduce.main(argv)
+    assert "replacing the report" not in capsys.readouterr().out
+    reproduce.main(argv)  # rebuilding the study's report is the stage's job: said, not refused
+    assert f"replacing the report in {tmp_path / 'out'}" in capsys.readouterr().out
+    assert (tmp_path / "out" / "summary.md").exists()
 
 
 @pytest.mark.parametrize("stage", ["summaries", "report"])

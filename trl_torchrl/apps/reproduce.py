@@ -246,10 +246,12 @@ def main(argv: list[str] | None = None) -> None:
                      f", nor their summaries under {out / 'runs'}") + ": run the training stages first, or point "
                      "--runs-dir and --scale at the study's runs")
             if stage == "report":
-                from trl_torchrl.report import write_report
+                from trl_torchrl.report import write_report, written_report
 
+                if any(p.exists() for p in written_report(out)):  # the stage's job is to rebuild it; said, not silent
+                    print(f"replacing the report in {out}", flush=True)
                 try:
-                    report = write_report(out / "runs", out, experiments=STUDY_EXPERIMENTS)
+                    report = write_report(out / "runs", out, experiments=STUDY_EXPERIMENTS, overwrite=True)
                 except FileNotFoundError as err:
                     fail(f"{err}: run the training stages first, or point --runs-dir and --scale at the study's "
                          "runs")

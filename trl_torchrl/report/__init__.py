@@ -211,13 +211,30 @@ def summary_markdown(root: Path, runs: list[Run], notes: list[str], claims: list
     return "\n".join(parts)
 
 
+TABLES = ("final_performance", "transfer_metrics", "iqm", "probability_of_improvement", "crosseval", "claims")
+
+
+def written_report(out: Path) -> list[Path]:
+    """The files of a report already in `out`: what writing another one there would replace."""
+    if not out.is_dir():
+        return []
+    return sorted([*(out / f"{t}.csv" for t in TABLES), out / "summary.md", *out.glob("fig*.png")], key=str)
+
+
 def write_report(root: str | Path, out: str | Path | None = None, window: int = 100, threshold: float = 0.5,
-                 task: str = "left", algo: str = "dueling", experiments: Collection[str] | None = None
-                 ) -> dict[str, Any]:
+                 task: str = "left", algo: str = "dueling", experiments: Collection[str] | None = None,
+                 overwrite: bool = False) -> dict[str, Any]:
     """Gather the runs under `root` (only those of `experiments`, if given) and write figures (PNG), tables (CSV)
-    and summary.md to `out` (default `<root>/report`). Returns the written paths and the tables."""
+    and summary.md to `out` (default `<root>/report`). An earlier report there is replaced only with `overwrite`
+    (FileExistsError otherwise). Returns the written paths and the tables."""
     root = Path(root)
     out = Path(out) if out is not None else root / "report"
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out} is a file, not a directory: pick another --out")
+    there = [p for p in written_report(out) if p.exists()]
+    if there and not overwrite:  # checked before the runs are read, so a refusal costs nothing
+        raise FileExistsError(f"{out} holds a report ({there[0].name}{', ...' if len(there) > 1 else ''}): "
+                              "pass --overwrite to replace it, or pick another --out")
     runs, notes = load_runs(root, experiments)
     if not runs:  # a report of nothing would only say "inconclusive" ten times
         which = f" of experiment{'s' if len(experiments) > 1 else ''} {', '.join(experiments)}" if experiments else ""
@@ -227,9 +244,8 @@ def write_report(root: str | Path, out: str | Path | None = None, window: int = 
     final, metrics = final_performance(runs), transfer_metrics(runs, threshold=threshold)
     iqm, cross = aggregate_iqm(runs), crosseval(runs)
     claims, comparisons = check_all(runs)
-    for name, table in (("final_performance", final), ("transfer_metrics", metrics), ("iqm", iqm),
-                        ("probability_of_improvement", comparisons), ("crosseval", cross),
-                        ("claims", pd.DataFrame([c.row() for c in claims]))):
+    for name, table in zip(TABLES, (final, metrics, iqm, comparisons, cross,
+                                    pd.DataFrame([c.row() for c in claims])), strict=True):
         table.to_csv(out / f"{name}.csv", index=False)
     figure_files = {}
     for stem, fig in build_figures(runs, window, task, algo).items():

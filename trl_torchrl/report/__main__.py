@@ -1,4 +1,4 @@
-"""python -m trl_torchrl.report <sweep or runs directory> [--out DIR] [--wandb]"""
+"""python -m trl_torchrl.report <sweep or runs directory> [--out DIR] [--overwrite] [--wandb]"""
 
 from __future__ import annotations
 
@@ -40,6 +40,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m trl_torchrl.report", description=__doc__)
     parser.add_argument("root", type=Path, help="a sweep directory (runs/<experiment>) or any directory of runs")
     parser.add_argument("--out", type=Path, default=None, help="where to write (default: <root>/report)")
+    parser.add_argument("--overwrite", action="store_true", help="replace the report already in --out")
     parser.add_argument("--window", type=positive_int, default=100, help="moving-average window of training curves")
     parser.add_argument("--threshold", type=fraction, default=0.5,
                         help="training success rate (100-episode average) for the time-to-threshold metric")
@@ -56,7 +57,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     try:
         report = write_report(args.root, args.out, args.window, args.threshold, args.task, args.algo,
-                              args.experiments)
+                              args.experiments, args.overwrite)
+    except FileExistsError as err:
+        fail(str(err))
     except FileNotFoundError as err:
         fix = "point the report at a directory of finished runs (runs/<experiment>)"
         fail(f"{err}: {fix}" + (", or check --experiments against their experiment.name" if args.experiments

@@ -260,7 +260,12 @@ def build_collector(cfg: DictConfig, env, policy, workers: int, seed: int, devic
 
 
 def logger_state(cfg: DictConfig, logger: Logger) -> dict[str, Any]:
-    """What a resumed run needs to continue its logs: the logger's state, or the W&B run id to reattach to."""
-    if cfg.logger.backend != "wandb":
-        return logger.state_dict()
-    return {"local": {"id": getattr(getattr(logger, "experiment", None), "id", None)}}
+    """What a resumed run needs to continue its logs: the logger's state, or the W&B run id to reattach to. The CSV
+    logger's state holds every row it has logged; its files hold them too and every scalar here is logged at its
+    step, so only its counters go into the checkpoint, which would otherwise grow with the run."""
+    if cfg.logger.backend == "wandb":
+        return {"local": {"id": getattr(getattr(logger, "experiment", None), "id", None)}}
+    state = logger.state_dict()
+    if "scalars" in state.get("local", {}):
+        state["local"] = {**state["local"], "scalars": {}}
+    return state

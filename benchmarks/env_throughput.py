@@ -105,8 +105,12 @@ def main() -> None:
     torch.set_num_threads(1)
     sizes = args.batched
     kernels = args.batched_kernels
-    batched = {(k, b): make_env(args.task, seed=0, backend="batched", batch_size=b, device=args.device, kernel=k)
-               for k in kernels for b in sizes}
+    batched = {}
+    for k in kernels:
+        for b in sizes:
+            env = make_env(args.task, seed=0, backend="batched", batch_size=b, device=args.device, kernel=k)
+            # named by the kernel it runs: "auto" is one of the others (and measured once when both are asked)
+            batched.setdefault((env.base_env.sim.kernel, b), env)
     for env in batched.values():  # compile (or load the compiled kernel) before timing
         env.rollout(2, break_when_any_done=False)
 
@@ -137,7 +141,7 @@ def main() -> None:
     print("median steps/s: " + "  ".join(f"{k}={v:.1f}" for k, v in med.items()))
     for k, b in batched:
         rate = med[f"batched_{k}_{b}"]
-        print(f"batched B={b} kernel={batched[k, b].base_env.sim.kernel}: {rate:.0f} decisions/s = "
+        print(f"batched B={b} kernel={k}: {rate:.0f} decisions/s = "
               f"{rate / med['raw']:.1f}x raw highway-env ({args.device}, {args.batched_threads} thread(s))")
     print(f"lock-step ParallelEnv(2): ratio {med['torchrl_2_lockstep'] / med['raw']:.3f}")
     print(f"ratio_single={med['torchrl_1'] / med['raw']:.3f} ratio_parallel={med['torchrl_2'] / med['raw']:.3f}")

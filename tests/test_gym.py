@@ -3,6 +3,7 @@ make_vec: the batched simulator as a native VectorEnv) and the CleanRL-style exa
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import warnings
@@ -10,6 +11,7 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
+import torch
 from conftest import REPO
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
@@ -212,6 +214,28 @@ def test_backends_and_vectorization_modes():
     _, _, _, _, infos = sync.step(np.array([2, 2]))
     assert obs.shape == (2, 15, 5) and "success" in infos
     sync.close()
+
+
+def test_bad_steps_and_settings_are_one_line_errors():
+    envs = vec(2)
+    with pytest.raises(gymnasium.error.ResetNeeded, match="call reset"):  # the scenes are not built before reset
+        envs.step(np.ones(2, dtype=int))
+    envs.reset(seed=0)
+    for bad in (np.ones(3, dtype=int), np.array([0, 3]), np.array([-1, 0]), np.array([0.5, 1.0])):
+        with pytest.raises(ValueError, match=r"step\(\) takes 2 integer action\(s\) in \[0, 3\), one per sub-env"):
+            envs.step(bad)
+    envs.step([1, 2])  # a list of ints is an action array
+    envs.close()
+    for backend in ("highway", "batched"):  # bad values fail at make, by name, not in highway-env's first step
+        for key, value, message in (("duration", "abc", "duration must be a number > 0, got 'abc'"),
+                                    ("duration", -1, "duration must be a number > 0, got -1"),
+                                    ("simulation_frequency", 2.5, "must be a whole number >= 1, got 2.5"),
+                                    ("spawn_probability", float("nan"), "must be a number in [0, 1], got nan")):
+            with pytest.raises(ValueError, match=re.escape(message)):
+                gymnasium.make(ENV_ID, backend=backend, **{key: value})
+    if not torch.cuda.is_available():  # a bare AssertionError from torch, before
+        with pytest.raises(ValueError, match="device='cuda', but this torch sees no CUDA GPU: pass device='cpu'"):
+            gymnasium.make(ENV_ID, backend="batched", device="cuda")
 
 
 def test_cleanrl_example_runs_at_a_tiny_budget():

@@ -16,7 +16,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 from trl_torchrl.envs import ACTIONS, BACKENDS, KERNELS, TASKS
-from trl_torchrl.envs.intersection import highway_config
+from trl_torchrl.envs.intersection import SETTING_BOUNDS, highway_config
 from trl_torchrl.envs.paper import PAPER_CONFIG, SCHEMA_KEYS, VERSIONS
 from trl_torchrl.modules import ALGOS, ATTENTION_ENCODERS, ENCODERS, SCHEDULES, attention_only
 
@@ -239,9 +239,8 @@ _RATE = (lambda v: 0 < v <= 1, "in (0, 1]")
 # Every numeric field but the training budget (train.episodes / train.frames, checked together in `validate`).
 BOUNDS: dict[str, tuple[Any, str]] = {
     "seed": _NON_NEGATIVE,
-    "env.num_workers": _AT_LEAST_ONE, "env.batch_size": _AT_LEAST_ONE, "env.duration": _POSITIVE,
-    "env.simulation_frequency": _AT_LEAST_ONE, "env.spawn_probability": _PROBABILITY,
-    "env.initial_vehicle_count": _NON_NEGATIVE,
+    "env.num_workers": _AT_LEAST_ONE, "env.batch_size": _AT_LEAST_ONE,
+    **{f"env.{key}": bound for key, bound in SETTING_BOUNDS.items()},  # the simulator's own, also checked at make
     "algo.gamma": _PROBABILITY, "algo.lr": _POSITIVE, "algo.lr_end": _NON_NEGATIVE,
     "algo.lr_decay_updates": _AT_LEAST_ONE, "algo.batch_size": _AT_LEAST_ONE,
     "algo.buffer_size": _AT_LEAST_ONE, "algo.warmup_steps": _NON_NEGATIVE, "algo.updates_per_step": _AT_LEAST_ONE,

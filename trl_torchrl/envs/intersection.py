@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import numbers
 import threading
 from typing import Any
 
@@ -21,6 +22,24 @@ def episode_seed(seed: int, episode: int) -> int:
     return int(np.random.SeedSequence([seed, episode]).generate_state(1)[0])
 
 
+# The numeric highway-env settings the trainer exposes (`env.<key>`): (test, the bound as an error states it), each
+# test false for NaN. Checked here, so that a Gymnasium user's bad value fails at make, not deep in a step.
+SETTING_BOUNDS: dict[str, tuple[Any, str]] = {
+    "duration": (lambda v: v > 0, "> 0"), "simulation_frequency": (lambda v: v >= 1, ">= 1"),
+    "spawn_probability": (lambda v: 0 <= v <= 1, "in [0, 1]"), "initial_vehicle_count": (lambda v: v >= 0, ">= 0"),
+}
+WHOLE_SETTINGS = ("simulation_frequency", "initial_vehicle_count")
+
+
+def check_setting(key: str, value: Any) -> None:
+    """A ValueError naming `key`'s bound where `value` is not a number within it (SETTING_BOUNDS)."""
+    ok, bound = SETTING_BOUNDS[key]
+    kind = numbers.Integral if key in WHOLE_SETTINGS else numbers.Real
+    if isinstance(value, bool) or not isinstance(value, kind) or not ok(value):
+        whole = "a whole number" if key in WHOLE_SETTINGS else "a number"
+        raise ValueError(f"{key} must be {whole} {bound}, got {value!r}")
+
+
 def highway_config(task: str, action: str = "accel", version: str = "v0", **overrides: Any) -> dict:
     """The full highway-env config for `task`, `action` and highway-env's intersection `version` ("v0", the
     paper's, or "v2": `paper.VERSIONS`), with `overrides` applied; bad names fail here."""
@@ -36,6 +55,8 @@ def highway_config(task: str, action: str = "accel", version: str = "v0", **over
         raise ValueError(
             f"unknown highway-env config key(s) {', '.join(unknown)}: valid keys are {', '.join(sorted(config))}"
         )
+    for key in SETTING_BOUNDS.keys() & overrides.keys():
+        check_setting(key, overrides[key])
     for key in ("destination", "action"):
         if key in overrides:
             raise ValueError(f"config key {key!r} is set by make_env: pass task=... / action=... instead")

@@ -84,6 +84,9 @@ class BatchedIntersectionEnv(IntersectionContract):
                  kernel: str = "auto", **overrides: Any) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if torch.device(device).type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"device={str(device)!r}, but this torch sees no CUDA GPU: pass device='cpu', or install "
+                             "a CUDA build of torch on a machine with one")
         cfg = sim_config(task, action, **overrides)
         cfg.max_vehicles = max_vehicles
         super().__init__(device=device, batch_size=torch.Size([batch_size]))

@@ -63,6 +63,7 @@ class IntersectionVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._autoreset = np.zeros(num_envs, dtype=bool)
+        self._needs_reset = True
         if threads is not None and threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self.threads = threads
@@ -99,10 +100,18 @@ class IntersectionVectorEnv(VectorEnv):
         with self._threads():
             td = self.env._reset(TensorDict({"_reset": torch.from_numpy(mask)}, batch_size=[n]))
         self._autoreset[mask] = False
+        self._needs_reset = False
         return self._obs(td), self._infos(td)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        actions = torch.as_tensor(np.asarray(actions), dtype=torch.int64).reshape(self.num_envs)
+        if self._needs_reset:  # the scenes are not built yet: a step would play empty roads
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        given, n_actions = np.asarray(actions), int(self.single_action_space.n)
+        if (given.size != self.num_envs or not np.issubdtype(given.dtype, np.integer)
+                or given.size and not (given.min() >= 0 and given.max() < n_actions)):
+            raise ValueError(f"step() takes {self.num_envs} integer action(s) in [0, {n_actions}), one per sub-env; "
+                             f"got {given.tolist() if given.size <= 8 else f'an array of shape {given.shape}'}")
+        actions = torch.as_tensor(given, dtype=torch.int64).reshape(self.num_envs)
         with self._threads():
             return self._step(actions)
 

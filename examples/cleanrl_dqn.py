@@ -4,6 +4,8 @@ Gymnasium's vector API, then evaluated greedily in highway-env, the reference si
     python examples/cleanrl_dqn.py --task left
     python examples/cleanrl_dqn.py --total-timesteps 256 --num-envs 8 --learning-starts 64 --eval-episodes 2  # seconds
 
+(The first batched run on a machine also compiles the simulator's kernel: about a minute, then cached.)
+
 Nothing here is TorchRL: `import trl_torchrl` only registers `trl_torchrl/Intersection-v0` with Gymnasium.
 `gymnasium.make_vec(..., vectorization_mode="vector_entry_point")` is the batched simulator (numpy observations,
 NEXT_STEP autoreset); `gymnasium.make(..., backend="highway")` is highway-env itself, with the same spaces.
@@ -55,6 +57,9 @@ def parse_args() -> argparse.Namespace:
     bad = [f"--{k.replace('_', '-')}" for k in counts if getattr(args, k) < 1]
     if bad:
         p.error(f"{', '.join(bad)} must be at least 1")
+    if args.total_timesteps < args.num_envs:  # each iteration takes one decision in every sub-env
+        p.error(f"--total-timesteps ({args.total_timesteps}) below --num-envs ({args.num_envs}) trains nothing: "
+                "raise it, or lower --num-envs")
     return args
 
 

@@ -247,3 +247,13 @@ def test_cleanrl_example_runs_at_a_tiny_budget():
     assert "updates=" in out.stdout and "train_success=" in out.stdout
     last = out.stdout.strip().splitlines()[-1]
     assert last.startswith("highway-env greedy evaluation, task=left, 2 episodes: success=")
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--num-envs", "0"], "--num-envs must be at least 1"),
+    (["--total-timesteps", "4", "--num-envs", "8"], "--total-timesteps (4) below --num-envs (8) trains nothing"),
+])
+def test_cleanrl_example_refuses_counts_that_train_nothing(argv, message):
+    out = subprocess.run([sys.executable, "examples/cleanrl_dqn.py", *argv], capture_output=True, text=True,
+                         cwd=REPO, timeout=120)
+    assert out.returncode == 2 and message in out.stderr, out.stderr[-2000:]

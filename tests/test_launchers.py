@@ -161,12 +161,16 @@ def test_slurm_launcher_without_sbatch_is_a_one_line_error(tmp_path):
 # -- a launcher whose extra is not installed ----------------------------------------------------------------------
 # Both plugins are installed where CI runs this; `None` in sys.modules is how Python marks a module as absent, so
 # the CLI below sees an environment without the plugin (Hydra's plugin scan then warns that it cannot import it).
-@pytest.mark.parametrize("launcher,plugin,extra", [("ray", "hydra_ray_launcher", "ray"),
-                                                    ("submitit_slurm", "hydra_submitit_launcher", "slurm")])
-def test_missing_extra_is_a_one_line_error(tmp_path, launcher, plugin, extra):
-    out = run_cli(f"hydra/launcher={launcher}", f"runs_dir={tmp_path}", *SWEEP, timeout=120,
-                  prelude=f"import sys, warnings\nsys.modules['hydra_plugins.{plugin}'] = None\n"
-                          "warnings.filterwarnings('ignore', message='(?s).*Error importing')")
+@pytest.mark.parametrize("launcher,plugin,extra,field", [
+    ("ray", "hydra_ray_launcher", "ray", None),
+    ("submitit_slurm", "hydra_submitit_launcher", "slurm", None),
+    # a setting of the plugin's schema that conf/hydra/launcher/ does not hold: without the plugin, Hydra's struct
+    # error would come first, were the extra not checked before Hydra composes
+    ("submitit_slurm", "hydra_submitit_launcher", "slurm", "hydra.launcher.qos=high")])
+def test_missing_extra_is_a_one_line_error(tmp_path, launcher, plugin, extra, field):
+    out = run_cli(f"hydra/launcher={launcher}", *([field] if field else []), f"runs_dir={tmp_path}", *SWEEP,
+                  timeout=120, prelude=f"import sys, warnings\nsys.modules['hydra_plugins.{plugin}'] = None\n"
+                                       "warnings.filterwarnings('ignore', message='(?s).*Error importing')")
     assert out.returncode == 2, out.stderr[-3000:]
     assert out.stderr.strip() == (f"error: hydra/launcher={launcher} needs its Hydra plugin, which is not installed: "
                                   f"pip install 'trl-torchrl[{extra}]'")

@@ -222,7 +222,8 @@ def test_notebook_executes_on_the_sweep(tiny_sweep):
     path = REPO / "notebooks" / "paper_figures.ipynb"
     nb = nbformat.read(path, as_version=4)
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), "strip outputs before committing"
-    os.environ["TRL_RUNS"], os.environ["TRL_WINDOW"] = str(tiny_sweep), "2"
+    # relative, as README's `TRL_RUNS=runs/... jupyter lab` gives it: from the repository's root, not notebooks/
+    os.environ["TRL_RUNS"], os.environ["TRL_WINDOW"] = os.path.relpath(tiny_sweep, REPO), "2"
     try:
         NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
                        ).execute()

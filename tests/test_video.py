@@ -11,7 +11,7 @@ import pytest
 from conftest import cli, rows, train
 from omegaconf import OmegaConf
 
-from trl_torchrl import checkpoint
+from trl_torchrl import checkpoint, zoo
 from trl_torchrl.apps.video import main as video_main
 from trl_torchrl.config import EnvConfig
 from trl_torchrl.learn.video import VIDEO_SIZE, record_episode
@@ -114,6 +114,16 @@ def test_each_member_of_a_k_run_logs_its_own_video(tmp_path):
     for seed in (0, 1):
         run = f"left_dueling_scratch_seed{seed}"
         assert len(list((tmp_path / run / "logs" / run / "videos" / "eval").glob("video_*.gif"))) == 1, seed
+
+
+def test_video_plays_a_checkpoint_on_its_own_task_unless_told(tmp_path, capsys):
+    right = str(zoo.lookup("right", "dueling", "attention")[0])
+    video_main(["--checkpoint", right, "--out", str(tmp_path / "own.gif")])
+    assert capsys.readouterr().out.startswith(f"{tmp_path / 'own.gif'}: right, ")
+    video_main(["--checkpoint", right, "--task", "left", "--out", str(tmp_path / "other.gif")])
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "note: the agent was trained on right, played here on left"
+    assert out[1].startswith(f"{tmp_path / 'other.gif'}: left, ")
 
 
 def test_video_out_that_is_no_video_file_stops_before_the_episode(tmp_path, capsys, monkeypatch):

@@ -11,10 +11,11 @@ import importlib.util
 import os
 import shutil
 import socket
+from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from trl_torchrl.errors import fail
 
@@ -33,6 +34,18 @@ def missing_extra(target: str, name: str) -> str | None:
         if target.startswith(package + ".") and importlib.util.find_spec(package) is None:
             return (f"hydra/launcher={name} needs its Hydra plugin, which is not installed: "
                     f"pip install 'trl-torchrl[{extra}]'")
+    return None
+
+
+def requested_extra_error(argv: list[str], config_dir: str | Path) -> str | None:
+    """The missing-extra error of a `hydra/launcher=<name>` on the command line, read before Hydra composes: without
+    the plugin its schema is absent too, so an override of one of its fields (hydra.launcher.qos=...) would stop
+    composition with Hydra's struct error before the callback below could name the extra."""
+    for arg in argv:
+        key, _, name = arg.partition("=")
+        path = Path(config_dir) / "hydra" / "launcher" / f"{name}.yaml"
+        if key.lstrip("+") == "hydra/launcher" and path.is_file():
+            return missing_extra(str(OmegaConf.load(path).get("_target_", "")), name)
     return None
 
 

@@ -41,6 +41,7 @@ from trl_torchrl.builders import (build_average, build_buffer, build_collector, 
                                   close_logger, env_maker, logger_state, resolve_device)
 from trl_torchrl.config import ConfigError, register, scenes, validate
 from trl_torchrl.errors import fail, python
+from trl_torchrl.launchers import requested_extra_error
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
 from trl_torchrl.evaluation import EVAL_SEED, summarize
@@ -557,6 +558,8 @@ def interrupted(extra: list[str], what_it_does: str) -> NoReturn:
 
 
 if __name__ == "__main__":
+    if missing := requested_extra_error(sys.argv[1:], CONFIG_PATH):
+        fail(missing)
     try:
         main()
     except KeyboardInterrupt:  # a -m sweep's own process: Hydra's launcher lets it through

@@ -2,7 +2,7 @@
 yield and turn.
 
     python -m trl_torchrl.apps.video --task left --out left.gif                      # always accelerate
-    python -m trl_torchrl.apps.video --task left --checkpoint runs/<run>/checkpoints/best.pt --out left.gif
+    python -m trl_torchrl.apps.video --checkpoint runs/<run>/checkpoints/best.pt --out left.gif   # on its own task
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ from trl_torchrl.transfer import load_expert
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m trl_torchrl.apps.video",
                                      description="Write one intersection episode to a GIF.")
-    parser.add_argument("--task", default="left", choices=tuple(TASKS), help="driving task (default: left)")
+    parser.add_argument("--task", default=None, choices=tuple(TASKS),
+                        help="driving task (default: the checkpoint's own; without one, left)")
     parser.add_argument("--checkpoint", help="a trl-torchrl checkpoint (default: always accelerate)")
     parser.add_argument("--seed", type=int, default=0, help="scene stream seed (episode 0 of it is played)")
     parser.add_argument("--out", default="episode.gif", help="where to write (.gif; .mp4 where imageio has ffmpeg)")
@@ -41,23 +42,29 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"{args.out} exists: pass --overwrite to replace it, or pick another --out")
     try:
         result = record(args.task, args.out, args.checkpoint, args.seed)
+        if result["trained_on"] not in (None, result["task"]):
+            print(f"note: the agent was trained on {result['trained_on']}, played here on {result['task']}")
         ending = "collided" if result["crashed"] else "reached the exit" if result["arrived"] else "timed out"
-        print(f"{result['path']}: {result['frames']} frames, the ego {ending}")
+        print(f"{result['path']}: {result['task']}, {result['frames']} frames, the ego {ending}")
     except (CheckpointError, ExpertError, ValueError) as err:  # these name their own fix: one line, no traceback
         fail(str(err))
 
 
-def record(task: str, out: str, path: str | None, seed: int) -> dict:
+def record(task: str | None, out: str, path: str | None, seed: int) -> dict:
     """`record_episode` of the network in checkpoint `path` (None: always accelerate), in the env settings it was
-    trained with."""
-    policy, action, overrides = None, "accel", {}
+    trained with, on `task` (None: the checkpoint's, or left); also returns `task` and the task it `trained_on`."""
+    policy, action, overrides, trained_on = None, "accel", {}, None
     if path:
-        env_cfg = checkpoint.load(path)["config"]["env"]
+        config = checkpoint.load(path)["config"]
+        env_cfg, trained_on = config["env"], config.get("task", {}).get("name")
+        task = task or trained_on or "left"
         action, overrides = env_cfg["action"], env_overrides_from(env_cfg)  # the scene the agent was trained on
         probe = make_env(task, action=action, **overrides)
         policy, _ = load_expert(path, probe, action, torch.device("cpu"))
         probe.close()
-    return record_episode(task, out, policy, seed=seed, action=action, **overrides)
+    task = task or "left"
+    return {**record_episode(task, out, policy, seed=seed, action=action, **overrides), "task": task,
+            "trained_on": trained_on}
 
 
 if __name__ == "__main__":

@@ -290,14 +290,17 @@ def stop_after_checkpoint(monkeypatch, episodes: int = 0) -> None:
     monkeypatch.setattr(train_module.MemberJob, "save_group", save_then_stop)
 
 
-@pytest.mark.parametrize("replay,average,retry", [("uniform", "null", 0), ("prioritized", "null", 0),
-                                                  ("uniform", "0.9", 0), ("uniform", "null", 0.5)])
-def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, replay, average, retry):
+@pytest.mark.parametrize("replay,average,retry,compile", [
+    ("uniform", "null", 0, False), ("prioritized", "null", 0, False), ("uniform", "0.9", 0, False),
+    ("uniform", "null", 0.5, False),
+    ("uniform", "null", 0, True)])  # the default: compiled and eager values round apart, so when each runs matters
+def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, replay, average, retry, compile):
     """A K-run stopped part-way continues from its members' last checkpoints (written together) exactly where it
     stopped: episodes in flight, replay (and its priorities), networks, exploration and scene streams (and the
     replays of failed scenes due), so every member's episodes.csv, final network and evaluation equal those of an
-    uninterrupted run (with a weight average: its average too)."""
-    replay = (f"algo.replay={replay}", f"algo.average={average}", f"train.retry_failed={retry}")
+    uninterrupted run (with a weight average: its average too; compiled: its compiled update and target values)."""
+    replay = (f"algo.replay={replay}", f"algo.average={average}", f"train.retry_failed={retry}",
+              f"algo.compile={str(compile).lower()}")
     run_members(tmp_path / "whole", [0, 1], "train.episodes=40", *replay)
     stop_after_checkpoint(monkeypatch, episodes=16)  # the second checkpoint: some episodes are in flight
     with pytest.raises(Stop):

@@ -387,10 +387,11 @@ class MemberJob:
             carrier.get(key)[sl] = value.to(carrier.get(key).device)
         m.tracker.load_state_dict(m.ckpt["tracker"], carrier.get(("collector", "traj_ids"))[sl].tolist())
 
-    def update(self, n: int, first: bool) -> tuple[list[list[float]], list[list[float]]]:
+    def update(self, n: int) -> tuple[list[list[float]], list[list[float]]]:
         """n stacked updates on replay samples: each member's TD losses and max-Q, [K][n]."""
+        compiled = self.learner.compile_seconds
         losses, max_qs = self.learner.learn(self.replay, n)
-        if first and self.learner.compile_seconds is not None:
+        if compiled is None and self.learner.compile_seconds is not None:  # compiled just now, a resumed run too
             print(f"compiled the stacked update of {self.learner.members} members in "
                   f"{self.learner.compile_seconds:.1f} s")
         return torch.stack(losses).T.tolist(), torch.stack(max_qs).T.tolist()
@@ -453,7 +454,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
 
         if live[0].c["frames"] >= cfg.algo.warmup_steps:
             t0 = time.perf_counter()
-            losses, max_qs = job.update(cfg.algo.updates_per_step * B, first=live[0].c["updates"] == 0)
+            losses, max_qs = job.update(cfg.algo.updates_per_step * B)
             seconds = time.perf_counter() - t0
             for m in live:
                 m.c["updates"] += len(losses[m.k])

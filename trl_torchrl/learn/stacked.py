@@ -105,9 +105,20 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
 
 
 def _compile_warning(err: Exception, fallback: str = "training eagerly") -> None:
+    from torch._inductor.runtime.cache_dir_utils import cache_dir
+
     first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
     print(f"warning: algo.compile=true failed ({type(err).__name__}: {first}); {fallback}: "
-          "set algo.compile=false to skip the attempt", file=sys.stderr)
+          f"set algo.compile=false to skip the attempt (where a compile was stopped part-way, deleting torch's compile "
+          f"cache {cache_dir()} mends it)", file=sys.stderr)
+
+
+def _prepare_compile() -> None:
+    # Every learner's update and target values are the same vmap code object to dynamo, cached once per learner,
+    # shape and grad mode: past the default limit of 8 (several learners in one process, as in the tests and the
+    # learner benchmark), it would quietly run them eagerly.
+    torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 64)
+    _cache_per_capability()
 
 
 def _cache_per_capability() -> None:
@@ -158,7 +169,7 @@ class StackedDQN:
         self._target_fn = self._target_eager
         self._fn = self._eager
         self.compile_seconds: float | None = None
-        self._compile_pending = compile
+        self._compile, self._compile_pending, self._compile_failed = compile, compile, False
         self.updates = [0] * k0  # per member, on the host: when a hard copy is due is known without the device
         self.td_error: torch.Tensor | None = None
         self._cache_targets = cache_targets
@@ -183,12 +194,17 @@ class StackedDQN:
         return torch.cat(values, 1)
 
     def _target_max(self, obs: torch.Tensor) -> torch.Tensor:
+        if self._target_fn is self._target_eager and self._compile and not self._compile_failed and any(self.updates):
+            # compiled from the first update on, counted over the run, not the process: a resumed run computes
+            # these values (compiled and eager round apart) as the run it continues did
+            _prepare_compile()
+            self._target_fn = torch.compile(self._target_eager, dynamic=False)  # compiles on its first use
         if self._target_fn is self._target_eager:
             return self._target_eager(self.target, obs)
         try:
             return self._target_fn(self.target, obs)
         except Exception as err:  # noqa: BLE001 - as the update: a compiler failure goes on eagerly
-            self._target_fn = self._target_eager
+            self._target_fn, self._compile_failed = self._target_eager, True
             _compile_warning(err, "computing the cached target values eagerly")
             return self._target_eager(self.target, obs)
 
@@ -239,25 +255,21 @@ class StackedDQN:
     def _compiled(self, batch: dict[str, torch.Tensor]):
         """Compile on the first call (timed); on any failure, go on eagerly with one warning line."""
         self._compile_pending = False
-        # Every learner's update and target values are the same vmap code object to dynamo, cached once per
-        # learner, shape and grad mode: past the default limit of 8 (several learners in one process, as in the
-        # tests and the learner benchmark), it would quietly run them eagerly.
-        torch._dynamo.config.recompile_limit = max(torch._dynamo.config.recompile_limit, 64)
-        _cache_per_capability()
+        _prepare_compile()
         t0 = time.perf_counter()
         try:
             fn = torch.compile(self._eager, dynamic=False)
             out = fn(*self._state(), batch)
         except Exception as err:  # noqa: BLE001 - any compiler failure falls back to the same function, eager
+            self._compile_failed = True  # the target values then stay eager too
             _compile_warning(err)
             return None
         self.compile_seconds = time.perf_counter() - t0
         self._fn = fn
-        self._target_fn = torch.compile(self._target_eager, dynamic=False)  # compiles on its first use
         return out
 
     def update(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self._compiled(batch) if self._compile_pending else None
+        out = self._compiled(batch) if self._compile_pending and not self._compile_failed else None
         if out is None:
             out = self._fn(*self._state(), batch)
         self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, loss, max_q, self.td_error = out

@@ -1,16 +1,17 @@
-"""Learner speed: updates/s of today's single-run eager path against the stacked learner, side by side in one run.
+"""Learner speed: updates/s of the TorchRL single-run path against the stacked learner, side by side in one run.
 
     python benchmarks/learner.py [--members 10] [--updates 200] [--rounds 3] [--threads 1] [--device cpu]
         [--curve 1,10,100]
 
-Rounds interleave the arms; the rates are medians over rounds. The single-run path is the trainer's (TorchRL
-`ReplayBuffer.sample` -> `DQNLoss` -> backward -> clip -> Adam -> `HardUpdate`); the stacked learner is
-`trl_torchrl.learn` as the trainer drives it (`StackedDQN.store` of one env step's transitions, then `learn`:
-`StackedReplay.sample` -> one vmapped update of K members, the replay's cached target values refreshed after each
-copy), eager and compiled. All on the default recipe's network and batch size, with transitions collected on the
-batched backend. Compile time is excluded from the rates and printed apart. Last line:
-`updates_per_s_eager=... updates_per_s_compiled=... seed_updates_per_s_k10=... speedup_k10=...`, where
-`speedup_k10` is seed-updates/s of the K-member compiled learner over the single-run eager path.
+Rounds interleave the arms; the rates are medians over rounds. The single-run path is the trainer's on highway-env
+(TorchRL `ReplayBuffer.sample` -> `DQNLoss` -> backward -> clip -> Adam -> `HardUpdate`; runs on the batched backend,
+one seed included, train on the stacked learner); the stacked learner is `trl_torchrl.learn` as the trainer drives
+it (`StackedDQN.store` of one env step's transitions, then `learn`: `StackedReplay.sample` -> one vmapped update of
+K members, the replay's cached target values refreshed after each copy), eager and compiled. All on the default
+recipe's network and batch size, with transitions collected on the batched backend. Compile time is excluded from
+the rates and printed apart. Last line:
+`updates_per_s_eager=... updates_per_s_compiled=... seed_updates_per_s_k<K>=... speedup_k<K>=...` (K: --members),
+where `speedup_k<K>` is seed-updates/s of the K-member compiled learner over the single-run path.
 """
 
 from __future__ import annotations

@@ -293,7 +293,9 @@ def test_load_runs_keeps_only_the_experiments_asked_for(tiny_sweep):
     assert [r.path for r in runs] == [r.path for r in every if r.experiment == "paper_training"] and runs
     for name in ("paper_transfer", "tl_vs_scratch"):  # one note per experiment left out, with its count
         n = len(list(tiny_sweep.glob(f"{name}_scale*/*/run.json")))
-        assert f"{n} runs of experiment {name}: not one of paper_training, left out" in notes
+        assert f"{n} runs of experiment {name} left out (not one of paper_training)" in notes
+    _, notes = load_runs(tiny_sweep, experiments=["paper_training", "paper_transferx"])  # a typo is said, not lost
+    assert f"no finished run of experiment paper_transferx under {tiny_sweep}: check its name" in notes
 
 
 def test_load_runs_follows_linked_run_directories(tiny_sweep, tmp_path):

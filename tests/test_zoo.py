@@ -51,6 +51,12 @@ def test_no_fallback_without_a_zoo_agent_or_with_a_named_experts_dir(tiny_zoo, e
     out = train(tmp_path / "fresh", "task=left", "algo=dqn", "transfer.source=straight")  # the zoo has no dqn
     assert out.returncode == 2 and "no finished dqn run of task 'straight'" in out.stderr
     out = train(tmp_path / "fresh", "task=left", "transfer.source=straight", f"transfer.experts_dir={tmp_path}/none")
+    assert out.returncode == 2 and out.stderr.strip() == (f"error: transfer.experts_dir={tmp_path}/none is not a "
+                                                          "directory: check the path, or leave it unset to look "
+                                                          "under runs_dir")
+    assert "zoo" not in out.stdout
+    (tmp_path / "empty").mkdir()
+    out = train(tmp_path / "fresh", "task=left", "transfer.source=straight", f"transfer.experts_dir={tmp_path}/empty")
     assert out.returncode == 2 and "no finished dueling run of task 'straight'" in out.stderr
     assert "zoo" not in out.stdout
     out = train(tmp_path / "fresh", "task=left", "transfer.source=straight", "transfer.zoo=false")

@@ -62,6 +62,9 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
                               f"transfer.source={t.source}: drop transfer.source (the checkpoint names its task) or "
                               f"set transfer.source={record['task']}")
         return policy, record
+    if t.experts_dir and not Path(t.experts_dir).is_dir():  # a mistyped path, not an expert to train
+        raise ExpertError(f"transfer.experts_dir={t.experts_dir} is not a directory: check the path, or leave it "
+                          "unset to look under runs_dir")
     try:
         path = find_expert(t.experts_dir or cfg.runs_dir, t.source, cfg.algo.name, cfg.seed if seed is None else seed,
                            cfg.env.version, like=OmegaConf.to_container(cfg, resolve=True))

@@ -12,6 +12,8 @@ seeds at once.
 
 from __future__ import annotations
 
+import logging
+import os
 import random
 import shlex
 import sys
@@ -65,6 +67,8 @@ CONFIG_PATH = str(_PACKAGED_CONF if _PACKAGED_CONF.is_dir() else Path(__file__).
 # against the plugin's schema when it is installed, and they still compose when it is not (launchers.py then names
 # the extra). Hydra 1.3 warns about that match as deprecated; it is the intended behaviour here.
 warnings.filterwarnings("ignore", message=r"(?s).*is validated against ConfigStore schema with the same name")
+if "RL_LOGGING_LEVEL" not in os.environ:  # TorchRL's INFO lines (a buffer's storage, built) are not the run's news
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
 
 
 def seed_everything(seed: int, device: torch.device) -> None:

@@ -217,7 +217,8 @@ def _profile_axes(ax, title: str) -> None:
     ax.set(title=title, xlabel="final success rate tau", ylabel="fraction of runs with success > tau",
            xlim=(0, 1), ylim=(0, 1.02))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # an axis of no curves has no legend (matplotlib would warn)
+        ax.legend(fontsize=8)
 
 
 def profiles_iva(runs: list[Run]) -> Figure | None:

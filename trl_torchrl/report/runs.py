@@ -110,8 +110,11 @@ def load_runs(root: str | Path, experiments: Collection[str] | None = None) -> t
                         init=meta["transfer"].get("init", "scratch"), seed=int(meta["seed"]), budget=_budget(config),
                         experiment=experiment, episodes=episodes, eval=final,
                         recipe=recipe_of(config) + _variant_tag(config), crosseval=read_crosseval(run_dir)))
-    notes += [f"{n} runs of experiment {name or '(none)'}: not one of {', '.join(experiments or ())}, left out"
+    notes += [f"{n} runs of experiment {name or '(none)'} left out (not one of {', '.join(experiments or ())})"
               for name, n in sorted(others.items())]
+    named = {r.experiment for r in runs}  # (of none at all, the caller's error says so)
+    notes += [f"no finished run of experiment {name} under {root}: check its name"
+              for name in experiments or () if runs and name not in named]
     by_experiment: dict[tuple, list[Run]] = defaultdict(list)
     for run in runs:
         by_experiment[(run.setting, run.experiment)].append(run)

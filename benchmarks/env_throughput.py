@@ -110,7 +110,8 @@ def main() -> None:
         for b in sizes:
             env = make_env(args.task, seed=0, backend="batched", batch_size=b, device=args.device, kernel=k)
             # named by the kernel it runs: "auto" is one of the others (and measured once when both are asked)
-            batched.setdefault((env.base_env.sim.kernel, b), env)
+            if batched.setdefault((env.base_env.sim.kernel, b), env) is not env:
+                env.close()
     for env in batched.values():  # compile (or load the compiled kernel) before timing
         env.rollout(2, break_when_any_done=False)
 

@@ -60,6 +60,9 @@ def parse_args() -> argparse.Namespace:
     if args.total_timesteps < args.num_envs:  # each iteration takes one decision in every sub-env
         p.error(f"--total-timesteps ({args.total_timesteps}) below --num-envs ({args.num_envs}) trains nothing: "
                 "raise it, or lower --num-envs")
+    if args.total_timesteps <= args.learning_starts:
+        p.error(f"--total-timesteps ({args.total_timesteps}) at or below --learning-starts ({args.learning_starts}) "
+                "trains nothing: raise it, or lower --learning-starts")
     return args
 
 

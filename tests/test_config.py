@@ -68,7 +68,7 @@ def test_good_configs_validate(overrides):
     (["algo.exploration.eps_init=1.5"], "algo.exploration.eps_init must be in [0, 1]"),
     (["algo.exploration.eps_end=-0.1"], "algo.exploration.eps_end must be in [0, 1]"),
     (["algo.exploration.steps=0"], "algo.exploration.steps must be >= 1"),
-    (["env.duration=0"], "env.duration must be > 0, got 0: e.g. env.duration="),
+    (["env.duration=0"], "env.duration must be > 0, finite, got 0: e.g. env.duration="),
     (["env.simulation_frequency=0"], "env.simulation_frequency must be >= 1"),
     (["env.spawn_probability=1.2"], "env.spawn_probability must be in [0, 1], got 1.2"),
     (["env.initial_vehicle_count=-1"], "env.initial_vehicle_count must be >= 0"),

@@ -220,15 +220,28 @@ def test_bad_steps_and_settings_are_one_line_errors():
     envs = vec(2)
     with pytest.raises(gymnasium.error.ResetNeeded, match="call reset"):  # the scenes are not built before reset
         envs.step(np.ones(2, dtype=int))
+    envs.reset(seed=0, options={"reset_mask": np.array([True, False])})
+    with pytest.raises(gymnasium.error.ResetNeeded, match="call reset"):  # nor is the one left out of the mask
+        envs.step(np.ones(2, dtype=int))
     envs.reset(seed=0)
-    for bad in (np.ones(3, dtype=int), np.array([0, 3]), np.array([-1, 0]), np.array([0.5, 1.0])):
-        with pytest.raises(ValueError, match=r"step\(\) takes 2 integer action\(s\) in \[0, 3\), one per sub-env"):
+    for bad in (np.ones(3, dtype=int), [[0], [1]], np.array([0, 3]), np.array([-1, 0]), np.array([0.5, 1.0])):
+        with pytest.raises(ValueError, match=r"step\(\) takes 2 integer actions in \[0, 3\), one per sub-env"):
             envs.step(bad)
     envs.step([1, 2])  # a list of ints is an action array
     envs.close()
+    one = gymnasium.make(ENV_ID, backend="batched").unwrapped  # unwrapped: past Gymnasium's own order checker
+    with pytest.raises(gymnasium.error.ResetNeeded, match="call reset"):
+        one.step(1)
+    one.reset(seed=0)
+    for bad in (-1, 1.7, True, 5, [1, 2]):  # torch would wrap -1 round to action 2
+        with pytest.raises(ValueError, match=r"step\(\) takes an integer action in \[0, 3\)"):
+            one.step(bad)
+    one.step(np.int32(2))
+    one.close()
     for backend in ("highway", "batched"):  # bad values fail at make, by name, not in highway-env's first step
-        for key, value, message in (("duration", "abc", "duration must be a number > 0, got 'abc'"),
-                                    ("duration", -1, "duration must be a number > 0, got -1"),
+        for key, value, message in (("duration", "abc", "duration must be a number > 0, finite, got 'abc'"),
+                                    ("duration", -1, "duration must be a number > 0, finite, got -1"),
+                                    ("duration", float("inf"), "duration must be a number > 0, finite, got inf"),
                                     ("simulation_frequency", 2.5, "must be a whole number >= 1, got 2.5"),
                                     ("spawn_probability", float("nan"), "must be a number in [0, 1], got nan")):
             with pytest.raises(ValueError, match=re.escape(message)):
@@ -252,6 +265,7 @@ def test_cleanrl_example_runs_at_a_tiny_budget():
 @pytest.mark.parametrize("argv,message", [
     (["--num-envs", "0"], "--num-envs must be at least 1"),
     (["--total-timesteps", "4", "--num-envs", "8"], "--total-timesteps (4) below --num-envs (8) trains nothing"),
+    (["--total-timesteps", "64", "--learning-starts", "64"], "at or below --learning-starts (64) trains nothing"),
 ])
 def test_cleanrl_example_refuses_counts_that_train_nothing(argv, message):
     out = subprocess.run([sys.executable, "examples/cleanrl_dqn.py", *argv], capture_output=True, text=True,

@@ -18,9 +18,11 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO, SCENES, TINY, ctrl_c_train
+from omegaconf import OmegaConf
 from setuptools.config.pyprojecttoml import read_configuration
 
 from trl_torchrl.errors import python
+from trl_torchrl.launchers import LauncherError, check_launcher, requested_extra_error
 
 SWEEP = [*TINY, *SCENES, "seed=0,1"]
 
@@ -175,6 +177,20 @@ def test_missing_extra_is_a_one_line_error(tmp_path, launcher, plugin, extra, fi
     assert out.stderr.strip() == (f"error: hydra/launcher={launcher} needs its Hydra plugin, which is not installed: "
                                   f"pip install 'trl-torchrl[{extra}]'")
     assert not list(tmp_path.iterdir())
+
+
+def test_the_sweep_callback_names_a_missing_extra(monkeypatch):
+    # where the launcher comes from a config, not the command line, the callback is the check
+    monkeypatch.setitem(sys.modules, "hydra_plugins.hydra_ray_launcher", None)
+    config = OmegaConf.create({"hydra": {"launcher": {"_target_": "hydra_plugins.hydra_ray_launcher.ray_launcher."
+                                                                  "RayLauncher"},
+                                         "runtime": {"choices": {"hydra/launcher": "ray"}}}})
+    with pytest.raises(LauncherError, match=r"^hydra/launcher=ray needs its Hydra plugin, which is not installed: "
+                                            r"pip install 'trl-torchrl\[ray\]'$"):
+        check_launcher(config)
+    # a single run never uses the launcher: the command-line check leaves it to compose
+    assert requested_extra_error(["hydra/launcher=ray", "seed=0"], REPO / "conf") is None
+    assert requested_extra_error(["-m", "hydra/launcher=ray"], REPO / "conf").startswith("hydra/launcher=ray needs")
 
 
 def test_launcher_configs_ship_in_the_wheel():

@@ -294,7 +294,7 @@ def stop_after_checkpoint(monkeypatch, episodes: int = 0) -> None:
     ("uniform", "null", 0, False), ("prioritized", "null", 0, False), ("uniform", "0.9", 0, False),
     ("uniform", "null", 0.5, False),
     ("uniform", "null", 0, True)])  # the default: compiled and eager values round apart, so when each runs matters
-def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, replay, average, retry, compile):
+def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, capsys, replay, average, retry, compile):
     """A K-run stopped part-way continues from its members' last checkpoints (written together) exactly where it
     stopped: episodes in flight, replay (and its priorities), networks, exploration and scene streams (and the
     replays of failed scenes due), so every member's episodes.csv, final network and evaluation equal those of an
@@ -302,9 +302,11 @@ def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, repla
     replay = (f"algo.replay={replay}", f"algo.average={average}", f"train.retry_failed={retry}",
               f"algo.compile={str(compile).lower()}")
     run_members(tmp_path / "whole", [0, 1], "train.episodes=40", *replay)
+    compiled = [capsys.readouterr()]
     stop_after_checkpoint(monkeypatch, episodes=16)  # the second checkpoint: some episodes are in flight
     with pytest.raises(Stop):
         run_members(tmp_path / "parts", [0, 1], "train.episodes=40", *replay)
+    compiled.append(capsys.readouterr())
     monkeypatch.undo()
     stopped = {s: checkpoint.load(tmp_path / "parts" / f"left_dueling_scratch_seed{s}" / "checkpoints" / "last.pt")
                for s in (0, 1)}
@@ -312,6 +314,10 @@ def test_stopped_members_resume_as_if_never_stopped(tmp_path, monkeypatch, repla
     assert any(bool((c["carrier"]["step_count"] > 0).any()) for c in stopped.values())
     finals = run_members(tmp_path / "parts", [0, 1], "train.episodes=40", "train.resume=true", *replay)
     assert sorted(finals) == [0, 1]
+    if compile:  # both compiled, neither fell back to eager (where both would, the test would prove nothing)
+        compiled.append(capsys.readouterr())
+        assert all("compiled the stacked update of 2 members" in c.out and "compile=true failed" not in c.err
+                   for c in compiled), compiled
     for seed in (0, 1):
         name = f"left_dueling_scratch_seed{seed}"
         parts = rows(tmp_path / "parts" / name / "episodes.csv")

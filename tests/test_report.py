@@ -165,8 +165,12 @@ def test_report_replaces_an_earlier_report_only_with_overwrite(tiny_sweep, tmp_p
     assert stop.value.code == 2 and err.count("\n") == 0, err
     assert f"{report} holds a report (" in err and "pass --overwrite to replace it, or pick another --out" in err
     assert (report / "summary.md").read_text() == "edited by hand"
+    (report / "fig10_success_heatmap.png").write_bytes(b"a figure these runs cannot draw")
+    (report / "notes.md").write_text("a user's own file")
     report_main([str(sweep_dir), "--out", str(report), "--overwrite"])
     assert (report / "summary.md").read_text().startswith("#")
+    assert not (report / "fig10_success_heatmap.png").exists()  # replaced whole, no stale figure left
+    assert (report / "notes.md").read_text() == "a user's own file"  # only the report's own files are replaced
     (tmp_path / "afile").write_text("")
     with pytest.raises(SystemExit):
         report_main([str(sweep_dir), "--out", str(tmp_path / "afile")])
@@ -295,7 +299,7 @@ def test_load_runs_keeps_only_the_experiments_asked_for(tiny_sweep):
         n = len(list(tiny_sweep.glob(f"{name}_scale*/*/run.json")))
         assert f"{n} runs of experiment {name} left out (not one of paper_training)" in notes
     _, notes = load_runs(tiny_sweep, experiments=["paper_training", "paper_transferx"])  # a typo is said, not lost
-    assert f"no finished run of experiment paper_transferx under {tiny_sweep}: check its name" in notes
+    assert f"none of the finished runs under {tiny_sweep} is of experiment paper_transferx" in notes
 
 
 def test_load_runs_follows_linked_run_directories(tiny_sweep, tmp_path):

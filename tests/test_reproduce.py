@@ -66,9 +66,9 @@ def test_the_report_stage_says_when_it_replaces_a_report(tmp_path, capsys):
     assert out.returncode == 0, out.stderr
     argv = ["--runs-dir", str(tmp_path), "--out", str(tmp_path / "out"), "--stages", "report"]
     reproduce.main(argv)
-    assert "replacing the report" not in capsys.readouterr().out
+    assert "replaced" not in capsys.readouterr().out
     reproduce.main(argv)  # rebuilding the study's report is the stage's job: said, not refused
-    assert f"replacing the report in {tmp_path / 'out'}" in capsys.readouterr().out
+    assert f"summary.md -> {tmp_path / 'out'} (the report there replaced)" in capsys.readouterr().out
     assert (tmp_path / "out" / "summary.md").exists()
 
 

@@ -130,8 +130,8 @@ class LoggerConfig:
 class TrainConfig:
     """The training budget, evaluations, checkpoints and seeds of a run."""
 
-    episodes: int = 4000  # training budget in episodes (paper: 4000; the scenes whose episodes end in the step that
-    # reaches it finish too, so a run may record up to env.batch_size - 1 more); ignored when frames > 0
+    episodes: int = 4000  # training budget in episodes (paper: 4000; the other episodes that end in the step that
+    # reaches it are kept: up to env.batch_size - 1 more, env.num_workers - 1 on highway-env); ignored if frames > 0
     frames: int = 0  # training budget in env steps (0: use episodes)
     eval_every: int = 250  # greedy evaluation every this many training episodes (0: only at the end)
     eval_episodes: int = 50  # evaluation episodes during training

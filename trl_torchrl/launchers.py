@@ -40,7 +40,10 @@ def missing_extra(target: str, name: str) -> str | None:
 def requested_extra_error(argv: list[str], config_dir: str | Path) -> str | None:
     """The missing-extra error of a `hydra/launcher=<name>` on the command line, read before Hydra composes: without
     the plugin its schema is absent too, so an override of one of its fields (hydra.launcher.qos=...) would stop
-    composition with Hydra's struct error before the callback below could name the extra."""
+    composition with Hydra's struct error before the callback below could name the extra. Only for a multirun: a
+    single run never uses the launcher."""
+    if not {"-m", "--multirun", "hydra.mode=MULTIRUN"} & set(argv):
+        return None
     for arg in argv:
         key, _, name = arg.partition("=")
         path = Path(config_dir) / "hydra" / "launcher" / f"{name}.yaml"

@@ -246,16 +246,15 @@ def main(argv: list[str] | None = None) -> None:
                      f", nor their summaries under {out / 'runs'}") + ": run the training stages first, or point "
                      "--runs-dir and --scale at the study's runs")
             if stage == "report":
-                from trl_torchrl.report import write_report, written_report
+                from trl_torchrl.report import write_report
 
-                if any(p.exists() for p in written_report(out)):  # the stage's job is to rebuild it; said, not silent
-                    print(f"replacing the report in {out}", flush=True)
-                try:
+                try:  # the stage's job is to rebuild the report: it replaces the one there, and says so
                     report = write_report(out / "runs", out, experiments=STUDY_EXPERIMENTS, overwrite=True)
                 except FileNotFoundError as err:
                     fail(f"{err}: run the training stages first, or point --runs-dir and --scale at the study's "
                          "runs")
-                print(f"{len(report['figures'])} figures, summary.md -> {out}")
+                print(f"{len(report['figures'])} figures, summary.md -> {out}"
+                      + (" (the report there replaced)" if report["replaced"] else ""))
         print(f"== {stage} done in {(time.perf_counter() - t0) / 60:.1f} min", flush=True)
     if args.publish_zoo and args.dry_run:
         print(f"would ship the IV.A seed-0 networks under {root} as the package's zoo (trl_torchrl/zoo)", flush=True)

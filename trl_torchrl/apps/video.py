@@ -57,12 +57,12 @@ def record(task: str | None, out: str, path: str | None, seed: int) -> dict:
     if path:
         config = checkpoint.load(path)["config"]
         env_cfg, trained_on = config["env"], config.get("task", {}).get("name")
-        task = task or trained_on or "left"
         action, overrides = env_cfg["action"], env_overrides_from(env_cfg)  # the scene the agent was trained on
+    task = task or trained_on or "left"
+    if path:
         probe = make_env(task, action=action, **overrides)
         policy, _ = load_expert(path, probe, action, torch.device("cpu"))
         probe.close()
-    task = task or "left"
     return {**record_episode(task, out, policy, seed=seed, action=action, **overrides), "task": task,
             "trained_on": trained_on}
 

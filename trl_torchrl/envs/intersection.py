@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 import numbers
 import threading
 from typing import Any
@@ -25,7 +26,7 @@ def episode_seed(seed: int, episode: int) -> int:
 # The numeric highway-env settings the trainer exposes (`env.<key>`): (test, the bound as an error states it), each
 # test false for NaN. Checked here, so that a Gymnasium user's bad value fails at make, not deep in a step.
 SETTING_BOUNDS: dict[str, tuple[Any, str]] = {
-    "duration": (lambda v: v > 0, "> 0"), "simulation_frequency": (lambda v: v >= 1, ">= 1"),
+    "duration": (lambda v: 0 < v < math.inf, "> 0, finite"), "simulation_frequency": (lambda v: v >= 1, ">= 1"),
     "spawn_probability": (lambda v: 0 <= v <= 1, "in [0, 1]"), "initial_vehicle_count": (lambda v: v >= 0, ">= 0"),
 }
 WHOLE_SETTINGS = ("simulation_frequency", "initial_vehicle_count")
@@ -55,8 +56,9 @@ def highway_config(task: str, action: str = "accel", version: str = "v0", **over
         raise ValueError(
             f"unknown highway-env config key(s) {', '.join(unknown)}: valid keys are {', '.join(sorted(config))}"
         )
-    for key in SETTING_BOUNDS.keys() & overrides.keys():
-        check_setting(key, overrides[key])
+    for key in SETTING_BOUNDS:
+        if key in overrides:
+            check_setting(key, overrides[key])
     for key in ("destination", "action"):
         if key in overrides:
             raise ValueError(f"config key {key!r} is set by make_env: pass task=... / action=... instead")

@@ -105,12 +105,13 @@ def _member_step(qf: Callable, cfg: UpdateConfig, layout: FlatLayout):
 
 
 def _compile_warning(err: Exception, fallback: str = "training eagerly") -> None:
-    from torch._inductor.runtime.cache_dir_utils import cache_dir
+    from torch._inductor.runtime.cache_dir_utils import default_cache_dir
 
     first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
+    cache = os.environ.get("TORCHINDUCTOR_CACHE_DIR") or default_cache_dir()
     print(f"warning: algo.compile=true failed ({type(err).__name__}: {first}); {fallback}: "
           f"set algo.compile=false to skip the attempt (where a compile was stopped part-way, deleting torch's compile "
-          f"cache {cache_dir()} mends it)", file=sys.stderr)
+          f"cache {cache} mends it)", file=sys.stderr)
 
 
 def _prepare_compile() -> None:
@@ -169,7 +170,10 @@ class StackedDQN:
         self._target_fn = self._target_eager
         self._fn = self._eager
         self.compile_seconds: float | None = None
-        self._compile, self._compile_pending, self._compile_failed = compile, compile, False
+        self._compile, self._compile_pending = compile, compile
+        # a failed update compile keeps the target values eager too (as they were before it); a failed target
+        # compile leaves the update's to be tried
+        self._compile_failed = self._target_compile_failed = False
         self.updates = [0] * k0  # per member, on the host: when a hard copy is due is known without the device
         self.td_error: torch.Tensor | None = None
         self._cache_targets = cache_targets
@@ -194,7 +198,8 @@ class StackedDQN:
         return torch.cat(values, 1)
 
     def _target_max(self, obs: torch.Tensor) -> torch.Tensor:
-        if self._target_fn is self._target_eager and self._compile and not self._compile_failed and any(self.updates):
+        if (self._target_fn is self._target_eager and self._compile and any(self.updates)
+                and not (self._compile_failed or self._target_compile_failed)):
             # compiled from the first update on, counted over the run, not the process: a resumed run computes
             # these values (compiled and eager round apart) as the run it continues did
             _prepare_compile()
@@ -204,7 +209,7 @@ class StackedDQN:
         try:
             return self._target_fn(self.target, obs)
         except Exception as err:  # noqa: BLE001 - as the update: a compiler failure goes on eagerly
-            self._target_fn, self._compile_failed = self._target_eager, True
+            self._target_fn, self._target_compile_failed = self._target_eager, True
             _compile_warning(err, "computing the cached target values eagerly")
             return self._target_eager(self.target, obs)
 

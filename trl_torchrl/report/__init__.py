@@ -2,7 +2,7 @@
 each of the paper's claims against the runs.
 
     python -m trl_torchrl.report runs/paper_training            # writes runs/paper_training/report/
-    python -m trl_torchrl.report runs --out results/paper --wandb
+    python -m trl_torchrl.report runs --out results/paper --overwrite --wandb
 """
 
 from __future__ import annotations
@@ -218,7 +218,8 @@ def written_report(out: Path) -> list[Path]:
     """The files of a report already in `out`: what writing another one there would replace."""
     if not out.is_dir():
         return []
-    return sorted([*(out / f"{t}.csv" for t in TABLES), out / "summary.md", *out.glob("fig*.png")], key=str)
+    return sorted([*(out / f"{t}.csv" for t in TABLES), out / "summary.md", *(out / f"{f}.png" for f in FIGURES)],
+                  key=str)
 
 
 def write_report(root: str | Path, out: str | Path | None = None, window: int = 100, threshold: float = 0.5,
@@ -240,6 +241,8 @@ def write_report(root: str | Path, out: str | Path | None = None, window: int = 
         which = f" of experiment{'s' if len(experiments) > 1 else ''} {', '.join(experiments)}" if experiments else ""
         left_out = f" ({len(notes)} left out: {notes[0]}{', ...' if len(notes) > 1 else ''})" if notes else ""
         raise FileNotFoundError(f"no finished run{which} under {root}{left_out}")
+    for stale in there:  # replaced whole: a figure the new runs cannot draw must not outlive its report
+        stale.unlink()
     out.mkdir(parents=True, exist_ok=True)
     final, metrics = final_performance(runs), transfer_metrics(runs, threshold=threshold)
     iqm, cross = aggregate_iqm(runs), crosseval(runs)
@@ -253,6 +256,6 @@ def write_report(root: str | Path, out: str | Path | None = None, window: int = 
         fig.savefig(figure_files[stem], dpi=120)
     (out / "summary.md").write_text(summary_markdown(root, runs, notes, claims, final, metrics, figure_files, out,
                                                      threshold, iqm, comparisons, cross))
-    return {"out": out, "runs": runs, "notes": notes, "figures": figure_files, "final": final,
+    return {"out": out, "replaced": bool(there), "runs": runs, "notes": notes, "figures": figure_files, "final": final,
             "transfer_metrics": metrics, "iqm": iqm, "probability_of_improvement": comparisons,
             "crosseval": cross, "claims": claims}

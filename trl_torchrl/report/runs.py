@@ -113,7 +113,7 @@ def load_runs(root: str | Path, experiments: Collection[str] | None = None) -> t
     notes += [f"{n} runs of experiment {name or '(none)'} left out (not one of {', '.join(experiments or ())})"
               for name, n in sorted(others.items())]
     named = {r.experiment for r in runs}  # (of none at all, the caller's error says so)
-    notes += [f"no finished run of experiment {name} under {root}: check its name"
+    notes += [f"none of the finished runs under {root} is of experiment {name}"
               for name in experiments or () if runs and name not in named]
     by_experiment: dict[tuple, list[Run]] = defaultdict(list)
     for run in runs:

@@ -63,7 +63,7 @@ class IntersectionVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._autoreset = np.zeros(num_envs, dtype=bool)
-        self._needs_reset = True
+        self._built = np.zeros(num_envs, dtype=bool)  # the sub-envs reset at least once
         if threads is not None and threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self.threads = threads
@@ -100,20 +100,27 @@ class IntersectionVectorEnv(VectorEnv):
         with self._threads():
             td = self.env._reset(TensorDict({"_reset": torch.from_numpy(mask)}, batch_size=[n]))
         self._autoreset[mask] = False
-        self._needs_reset = False
+        self._built[mask] = True
         return self._obs(td), self._infos(td)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        if self._needs_reset:  # the scenes are not built yet: a step would play empty roads
-            raise gymnasium.error.ResetNeeded("call reset() before step()")
-        given, n_actions = np.asarray(actions), int(self.single_action_space.n)
-        if (given.size != self.num_envs or not np.issubdtype(given.dtype, np.integer)
-                or given.size and not (given.min() >= 0 and given.max() < n_actions)):
-            raise ValueError(f"step() takes {self.num_envs} integer action(s) in [0, {n_actions}), one per sub-env; "
-                             f"got {given.tolist() if given.size <= 8 else f'an array of shape {given.shape}'}")
-        actions = torch.as_tensor(given, dtype=torch.int64).reshape(self.num_envs)
+        actions = self.checked_actions(actions, f"{self.num_envs} integer actions in [0, {{n}}), one per sub-env",
+                                       ((self.num_envs,),))
         with self._threads():
             return self._step(actions)
+
+    def checked_actions(self, actions, what: str, shapes: tuple[tuple[int, ...], ...]) -> torch.Tensor:
+        """`actions` as the simulator's [num_envs] int64 tensor; ResetNeeded before every sub-env has been reset
+        (its scene is not built: a step would play an empty road), ValueError, saying `what` step() takes, for
+        another shape (of `shapes`), type or range (torch would wrap a negative action round)."""
+        if not self._built.all():
+            raise gymnasium.error.ResetNeeded("call reset() before step()")
+        given, n = np.asarray(actions), int(self.single_action_space.n)
+        if given.shape not in shapes or not np.issubdtype(given.dtype, np.integer) or not (
+                given.min() >= 0 and given.max() < n):
+            raise ValueError(f"step() takes {what.format(n=n)}; got "
+                             f"{given.tolist() if given.size <= 8 else f'an array of shape {given.shape}'}")
+        return torch.as_tensor(given, dtype=torch.int64).reshape(self.num_envs)
 
     def _step(self, actions: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         restart = self._autoreset
@@ -171,8 +178,9 @@ class BatchedGymEnv(gymnasium.Env):
         return obs[0], self._info(infos)
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
+        action = self._vec.checked_actions(action, "an integer action in [0, {n})", ((), (1,)))
         with self._vec._threads():
-            td = self._vec.env._step(TensorDict({"action": torch.as_tensor([int(action)])}, batch_size=[1]))
+            td = self._vec.env._step(TensorDict({"action": action}, batch_size=[1]))
         obs, infos = self._vec._obs(td), self._vec._infos(td)
         return (obs[0], float(td.get("reward").reshape(())), bool(td.get("terminated").reshape(())),
                 bool(td.get("truncated").reshape(())), self._info(infos))

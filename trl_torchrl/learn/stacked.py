@@ -274,7 +274,7 @@ class StackedDQN:
         return out
 
     def update(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self._compiled(batch) if self._compile_pending and not self._compile_failed else None
+        out = self._compiled(batch) if self._compile_pending else None
         if out is None:
             out = self._fn(*self._state(), batch)
         self.flat, self.target, self.exp_avg, self.exp_avg_sq, self.step, loss, max_q, self.td_error = out

@@ -241,8 +241,6 @@ def write_report(root: str | Path, out: str | Path | None = None, window: int = 
         which = f" of experiment{'s' if len(experiments) > 1 else ''} {', '.join(experiments)}" if experiments else ""
         left_out = f" ({len(notes)} left out: {notes[0]}{', ...' if len(notes) > 1 else ''})" if notes else ""
         raise FileNotFoundError(f"no finished run{which} under {root}{left_out}")
-    for stale in there:  # replaced whole: a figure the new runs cannot draw must not outlive its report
-        stale.unlink()
     out.mkdir(parents=True, exist_ok=True)
     final, metrics = final_performance(runs), transfer_metrics(runs, threshold=threshold)
     iqm, cross = aggregate_iqm(runs), crosseval(runs)
@@ -256,6 +254,9 @@ def write_report(root: str | Path, out: str | Path | None = None, window: int = 
         fig.savefig(figure_files[stem], dpi=120)
     (out / "summary.md").write_text(summary_markdown(root, runs, notes, claims, final, metrics, figure_files, out,
                                                      threshold, iqm, comparisons, cross))
+    for stale in set(there) - set(figure_files.values()):  # replaced whole, once the new report is written: a
+        if stale.suffix == ".png":  # figure the new runs cannot draw must not outlive the report that drew it
+            stale.unlink()
     return {"out": out, "replaced": bool(there), "runs": runs, "notes": notes, "figures": figure_files, "final": final,
             "transfer_metrics": metrics, "iqm": iqm, "probability_of_improvement": comparisons,
             "crosseval": cross, "claims": claims}

@@ -16,7 +16,6 @@ from trl_torchrl.report import load_runs
 from trl_torchrl.runs import CROSSEVAL_FILE, finished_runs, read_crosseval
 
 
-
 def study(expert_runs, tmp_path):
     """The tiny expert runs laid out as a study's IV.A directory."""
     root = tmp_path / "paper"

@@ -67,8 +67,6 @@ CONFIG_PATH = str(_PACKAGED_CONF if _PACKAGED_CONF.is_dir() else Path(__file__).
 # against the plugin's schema when it is installed, and they still compose when it is not (launchers.py then names
 # the extra). Hydra 1.3 warns about that match as deprecated; it is the intended behaviour here.
 warnings.filterwarnings("ignore", message=r"(?s).*is validated against ConfigStore schema with the same name")
-if "RL_LOGGING_LEVEL" not in os.environ:  # TorchRL's INFO lines (a buffer's storage, built) are not the run's news
-    logging.getLogger("torchrl").setLevel(logging.WARNING)
 
 
 def seed_everything(seed: int, device: torch.device) -> None:
@@ -529,6 +527,8 @@ def member_payload(m: Member, learner, specs: dict, expert_record: dict | None) 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
 def main(cfg: DictConfig) -> None:
+    if "RL_LOGGING_LEVEL" not in os.environ:  # the command's, not an import's: TorchRL's INFO lines (a buffer's
+        logging.getLogger("torchrl").setLevel(logging.WARNING)  # storage, built) are not the run's news
     hydra_cfg = HydraConfig.get()
     in_sweep = hydra_cfg.mode == RunMode.MULTIRUN
     if in_sweep:

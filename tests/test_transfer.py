@@ -92,6 +92,19 @@ def test_init_expert_copies_the_expert_weights(expert_runs):
     assert exploration.p_expert == 0.0  # beta0 = 0 with init=expert: plain fine-tuning
 
 
+def test_an_experts_dir_beside_a_checkpoint_is_said_to_be_unused(expert_runs, capsys):
+    from trl_torchrl.train import build_env, build_expert
+
+    best = expert_runs / "straight_dueling_scratch_seed0" / "checkpoints" / "best.pt"
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["task=left", f"transfer.checkpoint={best}",
+                                           f"transfer.experts_dir={expert_runs}"])
+    expert, record = build_expert(cfg, build_env(cfg, 0, 1), torch.device("cpu"))
+    assert record["task"] == "straight"
+    assert (f"the expert is transfer.checkpoint={best}; transfer.experts_dir={expert_runs}, where transfer.source "
+            "is looked up, is not used") in capsys.readouterr().out
+
+
 def test_evaluate_builds_the_matrix(expert_runs, tmp_path, capsys):
     runs = tmp_path / "runs"
     shutil.copytree(expert_runs, runs)

@@ -61,6 +61,9 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
             raise ExpertError(f"transfer.checkpoint {t.checkpoint} is an expert of task {record['task']!r}, not "
                               f"transfer.source={t.source}: drop transfer.source (the checkpoint names its task) or "
                               f"set transfer.source={record['task']}")
+        if t.experts_dir:  # an experiment's lookup default, or a user's: either way it is not used
+            announce(f"the expert is transfer.checkpoint={t.checkpoint}; transfer.experts_dir="
+                     f"{t.experts_dir}, where transfer.source is looked up, is not used")
         return policy, record
     if t.experts_dir and not Path(t.experts_dir).is_dir():  # a mistyped path, not an expert to train
         raise ExpertError(f"transfer.experts_dir={t.experts_dir} is not a directory: check the path, or leave it "
@@ -73,17 +76,17 @@ def build_expert(cfg: DictConfig, env, device: torch.device, seed: int | None = 
         if path is None:
             raise
     else:
-        announce(path, f"the expert of task {t.source!r} is {path}")
+        announce(f"the expert of task {t.source!r} is {path}")
     return load_expert(path, env, cfg.env.action, device)
 
 
-_announced: set[Path] = set()
+_announced: set[str] = set()
 
 
-def announce(path: Path, line: str) -> None:
-    """Say which expert a run found, once per process and checkpoint (K members may share one)."""
-    if path not in _announced:
-        _announced.add(path)
+def announce(line: str) -> None:
+    """Say which expert a run found, once per process (K members may share one)."""
+    if line not in _announced:
+        _announced.add(line)
         print(line)
 
 
@@ -96,8 +99,8 @@ def zoo_expert(cfg: DictConfig) -> Path | None:
     if found is None:
         return None
     path, entry = found
-    announce(path, f"no finished {cfg.algo.name} run of task {cfg.transfer.source!r} under {cfg.runs_dir}/: the "
-                   f"expert is the zoo's {zoo.describe(entry)}")
+    announce(f"no finished {cfg.algo.name} run of task {cfg.transfer.source!r} under {cfg.runs_dir}/: the "
+             f"expert is the zoo's {zoo.describe(entry)}")
     return path
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -458,3 +459,28 @@ def test_tiny_training_on_the_batched_backend(tmp_path):
     assert all(int(r["length"]) <= 5 for r in episodes)
     final = json.loads((tmp_path / "batched" / "eval.json").read_text())
     assert final["eval_backend"] == "batched" and final["episodes"] == 6
+
+
+def test_a_slow_first_kernel_call_says_it_compiles(monkeypatch, capsys):
+    """A cold numba cache makes the first call compile for about a minute: past the note's delay it says so on
+    stderr; once the kernel is compiled, a call says nothing."""
+    from trl_torchrl.envs.batched import kernel
+
+    compiled = kernel.run_frames
+
+    class Cold:  # the compile of a cold cache: nothing compiled yet, and slow
+        signatures = []
+
+        def __call__(self, *args):
+            time.sleep(0.6)
+            compiled(*args)
+
+    sim = sim_for("left", batch=2, kernel="numba")
+    monkeypatch.setattr(kernel, "COMPILE_NOTE_AFTER_S", 0.1)
+    monkeypatch.setattr(kernel, "run_frames", Cold())
+    sim.step(torch.full((2,), 2))
+    assert "compiling the batched simulator's numba kernel" in capsys.readouterr().err
+    monkeypatch.setattr(kernel, "run_frames", compiled)
+    sim.step(torch.full((2,), 2))
+    time.sleep(0.3)  # past the delay: a note started by this call would have printed
+    assert capsys.readouterr().err == ""

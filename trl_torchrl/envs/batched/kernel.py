@@ -18,6 +18,8 @@ inlining changed, and the kernel's speed, are measured in results/README.md (Spe
 from __future__ import annotations
 
 import math
+import sys
+import threading
 
 import numba as nb
 import numpy as np
@@ -427,7 +429,26 @@ def frames(tables: tuple, st: dyn.State, n_frames: int, dt: float, ego_mode: str
         arrays.append(t.numpy())  # views: the kernel writes the state's tensors
     threads = torch.get_num_threads()
     nb.set_num_threads(max(1, min(threads, nb.config.NUMBA_NUM_THREADS)))
-    run_frames(*tables, *arrays, int(n_frames), float(dt), ego_mode == "meta", bool(ego_present),
-               float(speed_range[0]), float(speed_range[1]))
+    note = _compile_note() if not run_frames.signatures else None
+    try:
+        run_frames(*tables, *arrays, int(n_frames), float(dt), ego_mode == "meta", bool(ego_present),
+                   float(speed_range[0]), float(speed_range[1]))
+    finally:
+        if note is not None:
+            note.cancel()
     if torch.get_num_threads() != threads:  # numba's OpenMP layer resizes the OpenMP pool it shares with torch
         torch.set_num_threads(threads)
+
+
+COMPILE_NOTE_AFTER_S = 3.0
+
+
+def _compile_note() -> threading.Timer:
+    """A line on stderr if a process's first call outlasts COMPILE_NOTE_AFTER_S: loaded from numba's cache it takes
+    a fraction of a second, so a long wait is the compile of a cold cache, which would otherwise look like a hang."""
+    note = threading.Timer(COMPILE_NOTE_AFTER_S, print, ("compiling the batched simulator's numba kernel: the first "
+                                                         "use on this machine takes about a minute, then it is "
+                                                         "cached",), {"file": sys.stderr, "flush": True})
+    note.daemon = True
+    note.start()
+    return note

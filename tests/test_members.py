@@ -23,6 +23,7 @@ from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.stacked import StackedDQN, UpdateConfig
 from trl_torchrl.learn.update import scheduled_lr
 from trl_torchrl.modules import make_qnet
+from trl_torchrl.modules.qnets import ENCODERS
 from trl_torchrl.modules.stacked import functional_qnet, member_state, stack_qnets
 from trl_torchrl.runs import ExpertError, read_eval
 from trl_torchrl.train import train
@@ -64,7 +65,8 @@ def same_tensors(a, b) -> bool:
     ("dueling", "attention", 64, 2, 0, 1, 0), ("dueling", "attention", 32, 4, 0, 1, 0),
     ("dueling", "pair_attention", 32, 2, 0, 1, 0), ("dueling", "attention", 32, 2, 3, 1, 0),
     ("dqn", "attention", 32, 2, 0, 3, 0), ("dueling", "pair_attention", 32, 2, 2, 2, 0),
-    ("dueling", "attention", 32, 2, 0, 1, 2), ("dqn", "pair_attention", 32, 4, 2, 2, 1)])
+    ("dueling", "attention", 32, 2, 0, 1, 2), ("dqn", "pair_attention", 32, 4, 2, 2, 1),
+    *[(algo, encoder, 64, 2, 0, 1, 0) for algo in ("dqn", "dueling") for encoder in ENCODERS]])  # a new encoder too
 def test_functional_forward_is_the_modules_forward(algo, encoder, embed, heads, fourier, out_layers, interactions):
     torch.manual_seed(0)
     qnets = [make_qnet(algo, (15, 6), 3, [32, 32], encoder, embed, heads, fourier, out_layers, interactions)
@@ -74,6 +76,11 @@ def test_functional_forward_is_the_modules_forward(algo, encoder, embed, heads, 
     want = torch.stack([q(TensorDict(observation=obs[i], batch_size=[7]))["action_value"] for i, q in enumerate(qnets)])
     got = torch.vmap(functional_qnet(algo, encoder, heads))(stack_qnets(qnets), obs)  # fourier: read off the weights
     torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+
+
+def test_an_encoder_without_a_functional_twin_is_named_at_build():
+    with pytest.raises(ValueError, match="encoder 'deepset' has no functional twin: write its trunk beside"):
+        functional_qnet("dueling", "deepset")
 
 
 def _batch_from(buffer_sample) -> dict:

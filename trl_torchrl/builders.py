@@ -108,8 +108,8 @@ def check_init(cfg: DictConfig, expert, expert_record) -> None:
     """transfer.init=expert needs an expert with the student's network."""
     if expert is None:
         raise ConfigError("transfer.init=expert needs an expert: set transfer.source=<task> or transfer.checkpoint")
-    shape = ("algo", "num_cells", "encoder", *(ATTENTION_KEYS if cfg.algo.encoder in ATTENTION_ENCODERS else ()))
-    student = net_config(cfg.algo)
+    student = net_config(cfg.algo)  # every argument of make_qnet: a new one is compared without a change here
+    shape = [k for k in student if k not in ATTENTION_KEYS or cfg.algo.encoder in ATTENTION_ENCODERS]
     differ = [k for k in shape if expert_record[k] != student[k]]
     if differ:
         keys = {k: k if k == "algo" else f"algo.{k}" for k in differ}  # the algo's name is the `algo` group

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from functools import partial
 
 import torch
 import torch.nn.functional as F
@@ -91,9 +92,15 @@ def functional_qnet(algo: str, encoder: str, heads: int = 2) -> Callable[[Params
     (any `num_cells`, `embed`, `fourier`, `interactions` and `out_layers`: the parameters' names and shapes hold
     them)."""
 
+    trunks = {"mlp": _mlp_trunk, "attention": partial(_attention_trunk, heads=heads),
+              "pair_attention": partial(_attention_trunk, heads=heads, pair=True)}
+    if encoder not in trunks:  # the batched backend trains every run, one seed too, through this twin
+        raise ValueError(f"encoder {encoder!r} has no functional twin: write its trunk beside _attention_trunk in "
+                         "trl_torchrl/modules/stacked.py (tests/test_members.py compares the two)")
+    trunk = trunks[encoder]
+
     def f(params: Params, obs: torch.Tensor) -> torch.Tensor:
-        h = (_mlp_trunk(params, obs) if encoder == "mlp" else
-             _attention_trunk(params, obs, heads, pair=encoder == "pair_attention"))
+        h = trunk(params, obs)
         if algo == "dqn":
             return _linear(params, HEAD1, h)
         value, advantage = _linear(params, HEAD1, h), _linear(params, HEAD2, h)

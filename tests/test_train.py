@@ -10,6 +10,11 @@ from conftest import SCENES, TINY, cli, ctrl_c_train, rows, train, train_cli
 
 from trl_torchrl.errors import python
 
+def rows_of(csv_file) -> list[tuple[int, float]]:
+    """A CSV logger scalar file's (step, value) rows."""
+    return [(int(step), float(value)) for step, value in (r.split(",") for r in csv_file.read_text().splitlines())]
+
+
 FILES = ["run.json", "config.yaml", "episodes.csv", "eval.json", "checkpoints/last.pt", "checkpoints/best.pt",
          ".hydra", "logs"]
 
@@ -38,7 +43,10 @@ def test_tiny_run_writes_every_documented_file(tmp_path):
     last = torch.load(run / "checkpoints/last.pt", weights_only=False)
     # the batched backend trains one seed as the one-member case of the stacked learner
     assert {"qnet", "learner", "replay", "exploration", "explore_rng", "counters", "config"} <= set(last)
-    assert (run / "logs" / run.name / "scalars" / "train").is_dir()  # TorchRL CSVLogger scalars
+    scalars = run / "logs" / run.name / "scalars"  # TorchRL CSVLogger's
+    assert (scalars / "train").is_dir()
+    during, final = (rows_of(scalars / "eval" / f) for f in ("success_rate.csv", "final/success_rate.csv"))
+    assert len(during) >= 2 and final == [(int(last["counters"]["frames"]), ev["success_rate"])]  # its own series
 
 
 def test_a_refused_command_keeps_the_record_of_the_one_that_trained(tmp_path):

@@ -1,5 +1,5 @@
-"""Greedy evaluation during and after training, logged as eval/... (with a video of one episode where asked),
-keeping the best network in best.pt."""
+"""Greedy evaluation during and after training, logged as eval/... and eval/final/... (with a video of one episode
+where asked), keeping the best network in best.pt."""
 
 from __future__ import annotations
 
@@ -54,9 +54,9 @@ class EvalEnvs:
 
 class Evaluator:
     """`evaluator(n, counters)` plays `n` greedy episodes of `policy` on the fixed evaluation scenes
-    (`envs.episodes`; `final=True`: the final evaluation's);
-    logs `eval/...` at `counters["frames"]`; and writes `best.pt` (`best_payload()` plus the metrics) when the
-    (success, return) pair is at least the best so far, which it tracks in `counters`. With a `video`, every
+    (`envs.episodes`; `final=True`: the final evaluation's); logs `eval/...` (the final one `eval/final/...`) at
+    `counters["frames"]`; and writes `best.pt` (`best_payload()` plus the metrics) when the (success, return) pair
+    is at least the best so far, which it tracks in `counters`. With a `video`, every
     `video.every`-th evaluation during training (counted from this evaluator's start) and the final one also log
     a video of one greedy episode, never twice at one frame count."""
 
@@ -67,8 +67,9 @@ class Evaluator:
 
     def __call__(self, n: int, counters: dict[str, Any], final: bool = False) -> dict[str, Any]:
         metrics = summarize(self.envs.episodes(self.policy, n, final))
+        prefix = "eval/final/" if final else "eval/"  # other scenes, often another backend: a series of its own
         for k, v in metrics.items():
-            self.logger.log_scalar(f"eval/{k}", v, step=counters["frames"])
+            self.logger.log_scalar(prefix + k, v, step=counters["frames"])
         if not final:
             self.evaluations += 1
         due = self.video is not None and (final or self.evaluations % self.video.every == 0)

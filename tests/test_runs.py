@@ -165,3 +165,18 @@ def test_a_finished_run_asked_for_another_budget_names_resume(tmp_path):
                        r"20 in the run, 40 now\): use run_name"):  # more than the budget
         plan(run, {**config, "train": {"episodes": 40, "frames": 0}, "algo": {"lr": 0.001}}, resume=False,
              in_sweep=True)
+
+
+def test_a_finished_run_asked_to_resume_with_other_settings_is_refused_not_skipped(tmp_path):
+    import json
+
+    run = RunDir(tmp_path / "finished")
+    run.path.mkdir()
+    run.last.parent.mkdir()
+    run.last.write_bytes(b"")  # refused before the checkpoint is read
+    config = {"seed": 0, "task": {"name": "left"}, "train": {"episodes": 20, "frames": 0}, "algo": {"lr": 0.0005}}
+    (run.path / "run.json").write_text(json.dumps({"status": "finished", "config": config, "episodes": 20}))
+    (run.path / "eval.json").write_text(json.dumps({"success_rate": 0.5}))
+    assert plan(run, config, resume=True, in_sweep=False).eval == {"success_rate": 0.5}
+    with pytest.raises(ConfigError, match=r"other settings \(algo.lr: 0.0005 in the run, 0.001 now\): use run_name"):
+        plan(run, {**config, "algo": {"lr": 0.001}}, resume=True, in_sweep=False)

@@ -307,25 +307,27 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
             print(f"{run.path} holds no run yet: starting it")
             return Plan("start")
         raise ConfigError(f"train.resume=true but {run.last} does not exist: drop train.resume to start this run")
-    done = {k: meta.get(k, -1) for k in ("episodes", "frames")} if finished else {}  # -1: a run.json without them
-    if finished and resume and budget_reached(now["train"], done):
-        print(f"{run.path} already finished (see its eval.json) with train.episodes / train.frames reached: "
-              "skipping; raise the budget to continue it")
-        return Plan("skip", eval=read_eval(run.path))
-    if finished and not resume:
+    if finished:
+        done = {k: meta.get(k, -1) for k in ("episodes", "frames")}  # -1: a run.json without them
         differ = differing_settings(meta["config"], now)
-        if differ and all(d.startswith("train.") for d in differ):  # only its budget
-            if budget_reached(now["train"], done):
-                raise ConfigError(f"{run.path} holds a finished run that trained past this budget "
-                                  f"({'; '.join(differ)}): use run_name=<new name> for a run of this budget")
-            raise ConfigError(f"{run.path} holds a finished run with another budget ({'; '.join(differ)}): pass "
-                              "train.resume=true to continue it to this budget, or use run_name=<new name> for "
-                              "another run")
-        if differ:
+        if not all(d.startswith("train.") for d in differ):  # more than its budget: another run, resumed or not
             raise ConfigError(f"{run.path} holds a finished run with other settings ({'; '.join(differ)}): use "
                               "run_name=<new name> or another runs_dir for this one")
-        print(f"{run.path} already finished (see its eval.json): skipping; use run_name=<new name> for another run")
-        return Plan("skip", eval=read_eval(run.path))
+        if resume and budget_reached(now["train"], done):
+            print(f"{run.path} already finished (see its eval.json) with train.episodes / train.frames reached: "
+                  "skipping; raise the budget to continue it")
+            return Plan("skip", eval=read_eval(run.path))
+        if not resume:
+            if differ and budget_reached(now["train"], done):
+                raise ConfigError(f"{run.path} holds a finished run that trained past this budget "
+                                  f"({'; '.join(differ)}): use run_name=<new name> for a run of this budget")
+            if differ:
+                raise ConfigError(f"{run.path} holds a finished run with another budget ({'; '.join(differ)}): "
+                                  "pass train.resume=true to continue it to this budget, or use run_name=<new name> "
+                                  "for another run")
+            print(f"{run.path} already finished (see its eval.json): skipping; use run_name=<new name> for another "
+                  "run")
+            return Plan("skip", eval=read_eval(run.path))
     resume = resume or (in_sweep and run.last.is_file())
     if not resume and (run.last.exists() or (run.path / "episodes.csv").exists()):
         if not in_sweep:

@@ -45,6 +45,25 @@ def rejected(*overrides: str) -> str:
 ])
 def test_good_configs_validate(overrides):
     validate(composed(*overrides))
+    assert config.override_error(overrides, REPO / "conf") is None  # nor stopped on the command line
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["task=uturn"], "unknown task config 'uturn' for task: valid values are left, right, straight"),
+    (["-m", "algo=dqn,ppo"], "unknown algo config 'ppo' for algo: valid values are dqn, dueling"),
+    (["train.episodez=3"], "unknown config key train.episodez: did you mean train.episodes? (python -m "
+                           "trl_torchrl.train --help lists them)"),  # not Hydra's "use +train.episodez=3"
+    (["algo.exploration.epsinit=1"], "unknown config key algo.exploration.epsinit: did you mean "
+                                     "algo.exploration.eps_init?"),
+    (["train.episodes=many"], "train.episodes=many: Value 'many' of type 'str' could not be converted to Integer: "
+                              "e.g. train.episodes=4000 (the default)"),
+    (["-m", "algo.lr=0.001,fast"], "algo.lr=fast: Value 'fast' of type 'str' could not be converted to Float"),
+    (["algo.compile=maybe"], "e.g. algo.compile=true (the default)"),
+])
+def test_a_bad_override_is_named_in_one_line_before_hydra_composes(argv, message):
+    error = config.override_error(argv, REPO / "conf")
+    assert message in error and "\n" not in error
+    assert config.override_error(["hydra.run.dir=x", "+algo.foo=1", "seed=range(3)"], REPO / "conf") is None
 
 
 @pytest.mark.parametrize("overrides,message", [

@@ -201,6 +201,7 @@ def test_evaluate_checks_every_checkpoint_before_the_first_cell(tmp_path, capsys
     (["--matrix", "runs", "--backend", "batched"],
      "--matrix evaluates every source on every target in highway-env: drop --backend"),
     (["--checkpoint"], "expected at least one argument"),
+    (["--matrix", "/no/such/runs"], "--matrix /no/such/runs is not a directory: give the runs directory"),
 ])
 def test_evaluate_options_that_would_be_ignored_are_errors(argv, message, tmp_path, capsys, cells_run):
     from trl_torchrl.apps.evaluate import main
@@ -246,3 +247,22 @@ def test_the_zoo_evaluation_says_each_agent_as_it_is_done(tmp_path, capsys):
     lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("[")]
     n = len(zoo.entries())
     assert [line.split("]")[0] for line in lines] == [f"[{i}/{n}" for i in range(1, n + 1)] and "s so far)" in lines[-1]
+
+
+def test_the_logged_speeds_leave_out_the_first_batch_and_the_first_update(monkeypatch):
+    from trl_torchrl.learn import episodes
+
+    clock = iter([100.0, 160.0])  # the first batch in at t=100 (after a minute of compiling), then 60 s of steps
+    monkeypatch.setattr(episodes.time, "perf_counter", lambda: next(clock))
+    logged = {}
+
+    class Scalars:  # where the speeds go: the logger's part that is used
+        def log_scalar(self, key, value, step):
+            logged[key] = value
+
+    speed = episodes.Speed(frames=0, updates=0)
+    speed.collected(64)  # batch 1: the clock starts here
+    speed.updated(30.0, 64)  # the first update call (tracing a compiled update): not counted
+    speed.updated(2.0, 64)
+    assert speed.log(Scalars(), frames=64 + 60 * 300, updates=128) == 300.0
+    assert logged == {"time/env_steps_per_s": 300.0, "time/updates_per_s": 32.0}

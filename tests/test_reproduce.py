@@ -113,6 +113,19 @@ def test_a_scale_that_is_no_positive_number_is_refused(scale, capsys):
     assert stop.value.code == 2 and "--scale a finite number" in capsys.readouterr().err
 
 
+def test_what_would_fail_late_is_refused_before_the_first_stage(tmp_path, capsys):
+    (tmp_path / "report.md").write_text("")
+    for argv, message in ((["--seeds", "5,6", "--stages", "iva", "crosseval"], "--crosseval-seeds 0,1,2 are none of "
+                           "the --seeds the iva stage trains (5,6): pass --crosseval-seeds a few of those"),
+                          (["--out", str(tmp_path / "report.md")], f"--out {tmp_path / 'report.md'} is a file: give "
+                           "a directory")):
+        with pytest.raises(SystemExit) as stop:
+            reproduce.main(["--dry-run", *argv])
+        err = capsys.readouterr()
+        assert stop.value.code == 2 and message in err.err and "== iva" not in err.out
+    reproduce.main(["--dry-run", "--seeds", "5,6", "--crosseval-seeds", "5", "--stages", "iva", "crosseval"])
+
+
 def test_stages_are_hydra_multiruns_written_apart_when_scaled(capsys):
     reproduce.main(["--dry-run", "--scale", "0.05", "--seeds", "0-2", "--stages", "iva", "ivb", "--jobs", "1"])
     out = capsys.readouterr().out

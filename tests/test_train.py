@@ -173,6 +173,17 @@ def test_wandb_offline_and_tensorboard(tmp_path):
     assert list((tmp_path / "tb" / "logs").rglob("events.out.tfevents.*"))
 
 
+def test_wandb_online_without_credentials_is_one_line_and_starts_nothing(tmp_path, monkeypatch):
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))  # no ~/.netrc from `wandb login`, no W&B settings
+    monkeypatch.setenv("NETRC", str(tmp_path / "netrc"))
+    out = train(tmp_path, "logger=wandb", "logger.mode=online", "run_name=wb")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "`wandb login` or WANDB_API_KEY=<key>, or pass logger.mode=offline" in out.stderr, out.stderr[-2000:]
+    run = tmp_path / "wb"
+    assert not (run / "run.json").exists() and not (run / "episodes.csv").exists()  # so a rerun simply starts
+
+
 def test_bad_input_is_one_clear_line(tmp_path):
     # The config's errors themselves are checked in-process (tests/test_config.py); this is how the CLI shows one.
     out = train_cli(tmp_path, "algo.lr=-1")
@@ -180,6 +191,10 @@ def test_bad_input_is_one_clear_line(tmp_path):
     assert "Traceback" not in out.stderr
     errors = [line for line in out.stderr.splitlines() if line.startswith("error:")]
     assert errors == ["error: algo.lr must be > 0, got -1.0: e.g. algo.lr=0.0005 (the default)"], out.stderr[-2000:]
+    assert not list(tmp_path.iterdir())  # the directory Hydra made for the refused command is gone
+    out = train_cli(tmp_path, "algo.lrr=1")  # a typo, named before Hydra composes (its error suggests +algo.lrr)
+    assert out.returncode == 2 and out.stderr.splitlines() == [
+        "error: unknown config key algo.lrr: did you mean algo.lr? (python -m trl_torchrl.train --help lists them)"]
 
 
 def test_existing_run_is_never_overwritten(tmp_path):

@@ -169,7 +169,11 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
         # it logs are given, so there are no counters to restore
         return PurgingTensorboardLogger(exp_name=run_name, log_dir=str(run_dir / "logs"), purge_step=resume_frames + 1)
     kwargs: dict[str, Any] = {}
+    refusals: tuple[type[Exception], ...] = ()  # the backend's errors that name a fix, not a fault
     if backend == "wandb":
+        from wandb.errors import UsageError  # e.g. online with no credentials and no terminal to ask for them
+
+        refusals = (UsageError,)
         mode = cfg.logger.mode
         if mode == "auto":
             mode = "online" if os.environ.get("WANDB_API_KEY") else "offline"
@@ -186,8 +190,12 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
         if state is not None:
             kwargs["wandb_kwargs"].update(id=state.get("local", {}).get("id"), resume="allow")
             state = None
-    logger = get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=run_name, state_dict=state,
-                        **kwargs)
+    try:
+        logger = get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=run_name, state_dict=state,
+                            **kwargs)
+    except refusals as err:
+        raise ConfigError(f"W&B cannot start the run online ({err}): log in with `wandb login` or WANDB_API_KEY="
+                          "<key>, or pass logger.mode=offline and `wandb sync` its wandb/ directory later") from None
     if resume_frames is not None and backend == "csv":  # before its first row: it appends to the files it finds
         rewind_csv_scalars(Path(logger.experiment.log_dir) / "scalars", resume_frames)
     return logger

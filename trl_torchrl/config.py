@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
@@ -306,21 +307,78 @@ def scenes(env: Any) -> int:
     return BATCHED_SCENES if env.batch_size is None else env.batch_size
 
 
+def _unknown_key(path: str, key: str, schema: Any) -> ConfigError:
+    near = difflib.get_close_matches(str(key), [str(k) for k in schema], n=1)
+    fix = f"did you mean {path}{near[0]}?" if near else f"{path[:-1] or 'the config'} has no such field"
+    return ConfigError(f"unknown config key {path}{key}: {fix} (python -m trl_torchrl.train --help lists them)")
+
+
 def _check_known_keys(cfg: Any, schema: Any = None, path: str = "") -> None:
-    """Hydra lets a `+key=value` override add a key the schema does not declare: a typo of a field (`+train.episode`,
-    as Hydra's own error for `train.episode` suggests) would then be ignored and the run go on with the default."""
+    """Hydra lets a `+key=value` override add a key the schema does not declare: a typo of a field (`+train.episode`)
+    would then be ignored and the run go on with the default."""
     if schema is None:
         cfg, schema = OmegaConf.to_container(cfg, resolve=False), _schema()  # unresolved: interpolations stay text
     if not dataclasses.is_dataclass(OmegaConf.get_type(schema)):
         return  # a free-form dict (env.extra) or a leaf
     for key, value in cfg.items():
-        name = f"{path}{key}"
         if key not in schema:
-            near = difflib.get_close_matches(str(key), [str(k) for k in schema], n=1)
-            fix = f"did you mean {path}{near[0]}?" if near else f"{path[:-1] or 'the config'} has no such field"
-            raise ConfigError(f"unknown config key {name}: {fix} (python -m trl_torchrl.train --help lists them)")
+            raise _unknown_key(path, key, schema)
         if isinstance(value, dict) and OmegaConf.is_dict(schema[key]):
-            _check_known_keys(value, schema[key], f"{name}.")
+            _check_known_keys(value, schema[key], f"{path}{key}.")
+
+
+def override_error(argv: list[str], config_dir: str | Path) -> str | None:
+    """The one-line error of a command-line override that Hydra would stop on with a multi-line one of its own (for
+    a mistyped key, one that suggests the `+key=` which only defers the error): an unknown key, a value of the wrong
+    type, a config group option that `config_dir` does not hold. None when they are fine, and for what this does
+    not judge: another config (--config-name), a `+`/`~` override, a sweep other than a list of choices."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import ChoiceSweep
+    from omegaconf.errors import ValidationError
+
+    if any(a.startswith(("--config", "-c")) for a in argv):
+        return None
+    try:
+        overrides = OverridesParser.create().parse_overrides([a for a in argv if not a.startswith("-")])
+    except Exception:  # Hydra's own syntax error says it best
+        return None
+    groups = {p.name: sorted(f.stem for f in p.glob("*.yaml")) for p in Path(config_dir).iterdir() if p.is_dir()}
+    schema = _schema()
+    for o in overrides:
+        key, value = o.key_or_group, o.value()
+        values = value.list if isinstance(value, ChoiceSweep) else None if o.is_sweep_override() else [value]
+        if key.startswith("hydra") or o.package is not None or values is None or o.is_delete():
+            continue
+        try:
+            if key in groups:
+                for v in values:
+                    if isinstance(v, str):
+                        _one_of(v, groups[key], f"{key} config", key)
+                continue
+            if o.is_add() or o.is_force_add():
+                continue  # a key the schema lacks is named once composed (_check_known_keys)
+            node, path = schema, ""
+            for part in key.split(".")[:-1]:
+                if not dataclasses.is_dataclass(OmegaConf.get_type(node)):
+                    break  # into a free-form dict (env.extra)
+                if part not in node:
+                    raise _unknown_key(path, part, node)
+                node, path = node[part], f"{path}{part}."
+            else:
+                last = key.rsplit(".", 1)[-1]
+                if dataclasses.is_dataclass(OmegaConf.get_type(node)) and last not in node:
+                    raise _unknown_key(path, last, node)
+            for v in values:
+                try:
+                    OmegaConf.update(OmegaConf.structured(Config), key, v, merge=True)  # not the cached schema
+                except ValidationError as err:
+                    default = OmegaConf.select(schema, key)
+                    shown = {None: "null", True: "true", False: "false"}.get(default, default)  # as YAML writes it
+                    example = "" if OmegaConf.is_config(default) else f": e.g. {key}={shown} (the default)"
+                    raise ConfigError(f"{key}={'null' if v is None else v}: {err.msg.splitlines()[0]}{example}")
+        except ConfigError as err:
+            return str(err)
+    return None
 
 
 def validate(cfg: Any) -> None:

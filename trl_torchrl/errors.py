@@ -1,9 +1,10 @@
-"""What every command line (train, the apps, the benchmarks) tells its user: the one-line error for bad input, and
-the interpreter to name in a command it prints for pasting."""
+"""What every command line (train, the apps, the benchmarks) tells its user: the one-line error for bad input, the
+line a Ctrl-C leaves, and the interpreter to name in a command it prints for pasting."""
 
 from __future__ import annotations
 
 import os
+import shlex
 import shutil
 import sys
 from typing import NoReturn
@@ -24,3 +25,11 @@ def python() -> str:
     if on_path and os.path.abspath(on_path) == os.path.abspath(sys.executable):
         return "python"
     return sys.executable
+
+
+def interrupted(module: str, args: list[str], what_it_does: str) -> NoReturn:
+    """Ctrl-C: one line naming the command that goes on, `python -m <module> <args>`, and what it does; no
+    traceback, and the shell's exit status for Ctrl-C."""
+    command = shlex.join([python(), "-m", module, *args])
+    print(f"\ninterrupted: {command} {what_it_does}", file=sys.stderr, flush=True)
+    raise SystemExit(130) from None

@@ -1,7 +1,13 @@
 """The evaluation command line: `python -m trl_torchrl.evaluate --help` (the tool is `apps/evaluate.py`; the library
 it uses is `trl_torchrl.evaluation`)."""
 
+import sys
+
 from trl_torchrl.apps.evaluate import main
+from trl_torchrl.errors import interrupted
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:  # its tables are written once every cell is done: nothing half-written to remove
+        interrupted("trl_torchrl.evaluate", sys.argv[1:], "evaluates again from the first cell (nothing was written)")

@@ -27,6 +27,7 @@ import csv
 import json
 import os
 import platform
+import shutil
 import sys
 from importlib import metadata
 from collections.abc import Iterable, Mapping
@@ -188,6 +189,18 @@ def write_crosseval(run_dir: Path, metrics: dict[str, Any]) -> Path:
 
 def is_finished(run_dir: Path) -> bool:
     return (read_run(run_dir) or {}).get("status") == "finished"
+
+
+def remove_refused(path: Path) -> None:
+    """Remove the directory Hydra made for a command refused before its run started, so that a typo leaves no
+    empty run behind: one that holds only that command's record (.hydra/<time>/) and empty folders. A directory
+    with anything more (an earlier command's record, a run) stays as it is."""
+    path = Path(path)
+    if not (path / ".hydra").is_dir():
+        return
+    others = [p for p in path.iterdir() if p.name != ".hydra"]
+    if len(list((path / ".hydra").iterdir())) == 1 and all(p.is_dir() and not any(p.iterdir()) for p in others):
+        shutil.rmtree(path)
 
 
 class RunDir:

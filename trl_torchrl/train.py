@@ -15,7 +15,6 @@ from __future__ import annotations
 import logging
 import os
 import random
-import shlex
 import sys
 import threading
 import time
@@ -41,8 +40,8 @@ from trl_torchrl import checkpoint
 from trl_torchrl.builders import (build_average, build_buffer, build_collector, build_env, build_expert,
                                   build_exploration, build_logger, build_loss, build_policy, build_video, check_init,
                                   close_logger, env_maker, logger_state, resolve_device)
-from trl_torchrl.config import ConfigError, register, scenes, validate
-from trl_torchrl.errors import fail, python
+from trl_torchrl.config import ConfigError, override_error, register, scenes, validate
+from trl_torchrl.errors import fail, interrupted
 from trl_torchrl.launchers import requested_extra_error
 from trl_torchrl.learn.checkpointer import Checkpointer, rng_state, set_rng_state
 from trl_torchrl.learn.episodes import EpisodeTracker, Speed, log_episode
@@ -55,7 +54,8 @@ from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
 from trl_torchrl.runs import (ExpertError, RunDir, budget_reached, common_resume_point, member_run_name, plan,
-                              platform_record, read_eval, register_resolvers, resumed_stream_seed, write_group)
+                              platform_record, read_eval, register_resolvers, remove_refused, resumed_stream_seed,
+                              write_group)
 from trl_torchrl.transfer import env_specs
 
 register_resolvers()
@@ -191,9 +191,10 @@ def build_single(cfg: DictConfig, run: RunDir, ckpt: dict | None, device: torch.
     ckpts = Checkpointer(run.last, components if average is None else {**components, "average": average},
                          config=meta["config"], specs=specs, expert=expert_record, started_at=meta["started_at"])
     stream_seed = cfg.seed if ckpt is None else restore_single(cfg, ckpt, ckpts, updater, env, c, workers)
-    episode_log = run.start(cfg, meta, c["episodes"] if ckpt is not None else None)
+    # the logger first: one that refuses to start (W&B online without credentials) leaves the run unstarted
     logger = build_logger(cfg, run.path, run.name, source, (ckpt or {}).get("logger"),
                           resume_frames=c["frames"] if ckpt is not None else None)
+    episode_log = run.start(cfg, meta, c["episodes"] if ckpt is not None else None)
     collector = build_collector(cfg, env, policy, workers, stream_seed, device)
     if ckpt is not None:
         set_rng_state(ckpt["rng"])  # after the collector's construction, which may draw from the RNG
@@ -231,13 +232,14 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     for data in s.collector:
         data = data.reshape(-1)
         c["frames"] += data.numel()
+        speed.collected(c["frames"])
         exploration.step(data.numel())
         learner.buffer.extend(replay_batch(data, cfg.algo.bootstrap_timeouts))
 
         if c["frames"] >= cfg.algo.warmup_steps:
-            t0 = time.perf_counter()
+            t0, before = time.perf_counter(), c["updates"]
             tracker.add_updates(*learner.update(cfg.algo.updates_per_step * data.numel(), c))
-            speed.update_seconds += time.perf_counter() - t0
+            speed.updated(time.perf_counter() - t0, c["updates"] - before)
 
         for row in tracker.finished(data, c, exploration):
             s.episode_log.write(row)
@@ -394,7 +396,8 @@ class MemberJob:
         compiled = self.learner.compile_seconds
         losses, max_qs = self.learner.learn(self.replay, n)
         if compiled is None and self.learner.compile_seconds is not None:  # compiled just now, a resumed run too
-            print(f"compiled the stacked update of {self.learner.members} members in "
+            print(f"compiled the stacked update of {self.learner.members} member"
+                  f"{'s' if self.learner.members > 1 else ''} in "
                   f"{self.learner.compile_seconds:.1f} s")
         return torch.stack(losses).T.tolist(), torch.stack(max_qs).T.tolist()
 
@@ -451,6 +454,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
         live = [m for m in members if not m.finished]
         for m in live:
             m.c["frames"] += B
+            m.speed.collected(m.c["frames"])
             job.explore[m.k].step(B)
         job.learner.store(job.replay, member_batch(data, cfg.algo.bootstrap_timeouts))
 
@@ -461,7 +465,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
             for m in live:
                 m.c["updates"] += len(losses[m.k])
                 m.tracker.add_updates(losses[m.k], max_qs[m.k])
-                m.speed.update_seconds += seconds
+                m.speed.updated(seconds, len(losses[m.k]))
 
         block = min(m.c["episodes"] for m in live) // cfg.train.checkpoint_every
         for m in live:
@@ -507,9 +511,9 @@ def start_member(cfg: DictConfig, m: Member, record: dict | None) -> None:
     m.meta = run_meta(m.cfg, m.source, record, m.ckpt)
     if m.ckpt is not None:
         m.c.update(m.ckpt["counters"])
-    m.log = m.run.start(m.cfg, m.meta, m.c["episodes"] if m.ckpt is not None else None)
     m.logger = build_logger(m.cfg, m.run.path, m.run.name, m.source, (m.ckpt or {}).get("logger"), several=True,
-                            resume_frames=m.c["frames"] if m.ckpt is not None else None)
+                            resume_frames=m.c["frames"] if m.ckpt is not None else None)  # first, as build_single's
+    m.log = m.run.start(m.cfg, m.meta, m.c["episodes"] if m.ckpt is not None else None)
     m.tracker, m.speed = EpisodeTracker(m.c["wall_time"]), Speed(m.c["frames"], m.c["updates"])
 
 
@@ -545,28 +549,27 @@ def main(cfg: DictConfig) -> None:
             # fails, so that none goes unreported.
             print(f"job {' '.join(hydra_cfg.overrides.task)} failed: {err}", file=sys.stderr, flush=True)
             raise CompactHydraException(f"error: {err}") from err
+        remove_refused(Path(hydra_cfg.runtime.output_dir))
         fail(str(err))  # these name their own fix
     except KeyboardInterrupt:
         if in_sweep:
             raise  # to the sweep's own process, below
         # checkpoints/last.pt is the exact resume point; what ran after it is run again identically
-        interrupted(["train.resume=true"], "continues from the last checkpoint (every train.checkpoint_every "
+        train_interrupted(["train.resume=true"], "continues from the last checkpoint (every train.checkpoint_every "
                     "episodes; before the first, from the start)")
 
 
-def interrupted(extra: list[str], what_it_does: str) -> NoReturn:
-    """Ctrl-C: one line with the command that goes on (the one given, options included, plus `extra`), no traceback."""
+def train_interrupted(extra: list[str], what_it_does: str) -> NoReturn:
+    """Ctrl-C: the command that goes on is the one given, options included, plus `extra`."""
     given = [a for a in sys.argv[1:] if not a.startswith("train.resume=")]
-    command = shlex.join([python(), "-m", "trl_torchrl.train", *given, *extra])
-    print(f"\ninterrupted: {command} {what_it_does}", file=sys.stderr, flush=True)
-    raise SystemExit(130) from None  # the shell's status for Ctrl-C
+    interrupted("trl_torchrl.train", [*given, *extra], what_it_does)
 
 
 if __name__ == "__main__":
-    if missing := requested_extra_error(sys.argv[1:], CONFIG_PATH):
-        fail(missing)
+    if error := requested_extra_error(sys.argv[1:], CONFIG_PATH) or override_error(sys.argv[1:], CONFIG_PATH):
+        fail(error)
     try:
         main()
     except KeyboardInterrupt:  # a -m sweep's own process: Hydra's launcher lets it through
-        interrupted([], "again continues the sweep: its finished runs are skipped, its stopped ones resume from "
+        train_interrupted([], "again continues the sweep: its finished runs are skipped, its stopped ones resume from "
                     "their last checkpoint")

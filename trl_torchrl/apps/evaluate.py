@@ -133,6 +133,9 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--matrix evaluates every source on every target in highway-env: drop {' and '.join(given)}")
     if Path(args.out).exists() and not Path(args.out).is_dir():
         parser.error(f"--out {args.out} is a file: give the directory to write into")
+    if args.matrix and not Path(args.matrix).is_dir():
+        parser.error(f"--matrix {args.matrix} is not a directory: give the runs directory (runs_dir) of the transfer "
+                     "runs")
     if args.zoo and args.tasks:
         parser.error("--zoo evaluates each shipped agent on its own task: drop --tasks")
     args.tasks, args.backend = list(dict.fromkeys(args.tasks or TASKS)), args.backend or "highway"  # each task once

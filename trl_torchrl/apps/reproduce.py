@@ -208,6 +208,12 @@ def main(argv: list[str] | None = None) -> None:
     if args.publish_zoo and args.scale != 1:
         parser.error(f"--publish-zoo replaces the shipped agents (trl_torchrl/zoo) with the study's: it takes the "
                      f"paper's budgets, --scale 1 (got {args.scale:g}); drop --publish-zoo for a quick look")
+    for flag, path in (("--out", args.out), ("--runs-dir", args.runs_dir)):
+        if path is not None and path.exists() and not path.is_dir():
+            parser.error(f"{flag} {path} is a file: give a directory")
+    if {"iva", "crosseval"} <= set(args.stages) and not set(args.crosseval_seeds) & set(args.seeds):
+        parser.error(f"--crosseval-seeds {','.join(map(str, args.crosseval_seeds))} are none of the --seeds the iva "
+                     f"stage trains ({','.join(map(str, args.seeds))}): pass --crosseval-seeds a few of those")
     root, out = study_dirs(args.runs_dir, args.out, args.scale)
     started = time.perf_counter()
     for stage in [s for s in STAGES if s in args.stages]:

@@ -86,18 +86,35 @@ def log_episode(logger: Logger, row: dict[str, Any], step: int) -> None:
 
 
 class Speed:
-    """time/env_steps_per_s and time/updates_per_s since the run (or its resume) started."""
+    """time/env_steps_per_s and time/updates_per_s since the run (or its resume) started, less the first batch
+    collected and the first update call: those hold one-off costs (the batched simulator's kernel compiling on a
+    cold cache, about a minute; a compiled update tracing), which would sink the rates for the rest of the run."""
 
     def __init__(self, frames: int, updates: int) -> None:
-        self._t0, self._frames0, self._updates0 = time.perf_counter(), frames, updates
-        self.update_seconds = 0.0
+        self._t0: float | None = None
+        self._frames0 = frames
+        self._update_calls, self._updates, self._update_seconds = 0, 0, 0.0
+
+    def collected(self, frames: int) -> None:
+        """After each batch is in (the first starts the clock)."""
+        if self._t0 is None:
+            self._t0, self._frames0 = time.perf_counter(), frames
+
+    def updated(self, seconds: float, updates: int) -> None:
+        """After each call of the update: its duration and how many updates it made."""
+        self._update_calls += 1
+        if self._update_calls > 1:
+            self._update_seconds += seconds
+            self._updates += updates
 
     def env_steps_per_s(self, frames: int) -> float:
+        if self._t0 is None:
+            return 0.0
         return (frames - self._frames0) / max(time.perf_counter() - self._t0, 1e-9)
 
     def log(self, logger: Logger, frames: int, updates: int) -> float:
         sps = self.env_steps_per_s(frames)
         logger.log_scalar("time/env_steps_per_s", sps, step=frames)
-        if self.update_seconds > 0:
-            logger.log_scalar("time/updates_per_s", (updates - self._updates0) / self.update_seconds, step=frames)
+        if self._update_seconds > 0:
+            logger.log_scalar("time/updates_per_s", self._updates / self._update_seconds, step=frames)
         return sps

@@ -27,11 +27,11 @@ run_name: ""  # the run's directory name; "": <task>[-v2]_<algo>_<scratch | tl-<
 hydra:
   run:
     # Deterministic per (task, algo, transfer, seed): a rerun finds its own directory (resume, or a clear error).
-    dir: ${runs_dir}/${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds},${env.version}}
+    dir: ${runs_dir}/${trl_run_name:}
   sweep:
     dir: ${runs_dir}  # -m: jobs beside single runs (+experiment=...: under runs_dir/<experiment>)
     # each job's directory is named as its single run's: a sweep skips or resumes the runs already there
-    subdir: ${trl_run_name:${run_name},${task.name},${algo.name},${transfer.source},${transfer.checkpoint},${transfer.init},${seed},${train.seeds},${env.version}}
+    subdir: ${trl_run_name:}
   # each command's composed config and overrides in a directory of its own: one that is refused, skipped or
   # continues the run never replaces the record of the command that started it
   output_subdir: .hydra/${now:%Y-%m-%d_%H-%M-%S-%f}

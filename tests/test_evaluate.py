@@ -83,6 +83,11 @@ def test_matrix_figures_are_the_reports(tmp_path, monkeypatch):
                            for stem in ("heatmap_no_collision_rate", "heatmap_success_rate", "returns"))
     assert all(p.stat().st_size > 1000 for p in written)
     assert sorted(drawn) == ["heatmaps"] * 4 + ["return_bars"] * 2  # Figs. 8-10 drawn by report/figures.py
+    (tmp_path / "notes.png").write_bytes(b"")  # not the matrix's
+    zero_shot = [c for c in cells if c["mode"] == "zero_shot"]
+    assert len(plot_matrix(zero_shot, tmp_path)) == 3 and len(list(tmp_path.glob("*.png"))) == 7  # added to
+    again = plot_matrix(zero_shot, tmp_path, replace=True)  # an earlier matrix replaced: its transfer figures go
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == sorted([*(p.name for p in again), "notes.png"])
 
 
 def test_fidelity_benchmark_cells_are_episode_records(monkeypatch):

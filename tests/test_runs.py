@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from omegaconf import OmegaConf
 
 from trl_torchrl.config import ConfigError
-from trl_torchrl.runs import RunDir, differing_settings, job_run_name, member_run_name, plan
+from trl_torchrl.runs import RunDir, differing_settings, job_run_name, plan, run_name
 
 
 def test_resume_without_a_checkpoint_is_refused_outside_a_sweep(tmp_path):
@@ -27,14 +28,18 @@ def test_an_empty_directory_starts_and_a_used_one_is_refused(tmp_path):
 
 
 def test_names_of_single_runs_jobs_and_members():
-    assert job_run_name("", "left", "dueling", None, None, "scratch", 3) == "left_dueling_scratch_seed3"
-    assert (job_run_name("", "left", "dqn", "straight", None, "expert", 0, [0, 1, 2])
-            == "left_dqn_tl-straight-init_seeds0-2")
-    assert member_run_name("", "left", "dqn", "straight", None, "scratch", 2) == "left_dqn_tl-straight_seed2"
-    assert member_run_name("mine", "left", "dqn", None, None, "scratch", 2) == "mine_seed2"
+    def cfg(name="", task="left", algo="dqn", source=None, init="scratch", seed=0, seeds=None, version="v0"):
+        return OmegaConf.create({"run_name": name, "task": {"name": task}, "algo": {"name": algo}, "seed": seed,
+                                 "transfer": {"source": source, "checkpoint": None, "init": init},
+                                 "train": {"seeds": seeds}, "env": {"version": version}})
+
+    assert job_run_name(cfg(algo="dueling", seed=3)) == "left_dueling_scratch_seed3"
+    assert job_run_name(cfg(source="straight", init="expert", seeds=[0, 1, 2])) == "left_dqn_tl-straight-init_seeds0-2"
+    assert run_name(cfg(source="straight"), seed=2) == "left_dqn_tl-straight_seed2"  # a member
+    assert run_name(cfg("mine"), seed=2) == "mine_seed2" and job_run_name(cfg("mine", seeds=[0, 1])) == "mine_seeds0-1"
     # intersection-v2 runs are named apart from the paper's v0
-    assert job_run_name("", "left", "dqn", None, None, "scratch", 1, None, "v2") == "left-v2_dqn_scratch_seed1"
-    assert member_run_name("", "right", "dqn", None, None, "scratch", 2, "v2") == "right-v2_dqn_scratch_seed2"
+    assert job_run_name(cfg(seed=1, version="v2")) == "left-v2_dqn_scratch_seed1"
+    assert run_name(cfg(task="right", version="v2"), seed=2) == "right-v2_dqn_scratch_seed2"
 
 
 def test_settings_that_make_another_run():

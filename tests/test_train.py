@@ -171,6 +171,11 @@ def test_wandb_offline_and_tensorboard(tmp_path):
     out = train(tmp_path, "logger=tensorboard", "run_name=tb")
     assert out.returncode == 0, out.stderr
     assert list((tmp_path / "tb" / "logs").rglob("events.out.tfevents.*"))
+    out = train(tmp_path, "logger=csv", "run_name=tb", "train.episodes=8", "train.resume=true")  # another logger
+    assert out.returncode == 0, out.stderr
+    assert f"{tmp_path / 'tb'} finished at episode " in out.stdout and ": continuing it to this budget" in out.stdout
+    assert f"note: {tmp_path / 'tb'} logged with logger=tensorboard up to episode " in out.stdout
+    assert list((tmp_path / "tb" / "logs").rglob("*.csv"))
 
 
 def test_wandb_online_without_credentials_is_one_line_and_starts_nothing(tmp_path, monkeypatch):

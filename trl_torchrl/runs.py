@@ -54,36 +54,30 @@ class ExpertError(RuntimeError):
 
 
 # -- names ----------------------------------------------------------------------------------------------------
-def default_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
-                     seed: int, version: str = "v0") -> str:
-    """`<task>[-<version>]_<algo>_<scratch | tl-<source>[-init]>_seed<seed>`; the version only where it is not the
-    paper's v0 (so a v2 run never meets a v0 run's directory)."""
-    if name:
-        return name
-    if source is None and checkpoint_path is None:
+def run_name(cfg: Any, seed: int | None = None) -> str:
+    """A run's directory name from its config: `run_name` when set, else
+    `<task>[-<version>]_<algo>_<scratch | tl-<source>[-init]>_seed<seed>`, the version only where it is not the
+    paper's v0 (so a v2 run never meets a v0 run's directory). `seed`: member `seed` of a K-member job, named as a
+    single run with that seed is (`<run_name>_seed<seed>` when run_name is set)."""
+    if cfg.run_name:
+        return cfg.run_name if seed is None else f"{cfg.run_name}_seed{seed}"
+    t = cfg.transfer
+    if t.source is None and t.checkpoint is None:
         tag = "scratch"
     else:
-        tag = f"tl-{source or 'checkpoint'}" + ("-init" if init == "expert" else "")
-    where = task if version == "v0" else f"{task}-{version}"
-    return f"{where}_{algo}_{tag}_seed{seed}"
+        tag = f"tl-{t.source or 'checkpoint'}" + ("-init" if t.init == "expert" else "")
+    where = cfg.task.name if cfg.env.version == "v0" else f"{cfg.task.name}-{cfg.env.version}"
+    return f"{where}_{cfg.algo.name}_{tag}_seed{cfg.seed if seed is None else seed}"
 
 
-def member_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
-                    seed: int, version: str = "v0") -> str:
-    """Member `seed` of a K-member job: what a single run with that seed is called (`<run_name>_seed<seed>` when
-    run_name is set)."""
-    return f"{name}_seed{seed}" if name else default_run_name("", task, algo, source, checkpoint_path, init, seed,
-                                                              version)
-
-
-def job_run_name(name: str, task: str, algo: str, source: str | None, checkpoint_path: str | None, init: str,
-                 seed: int, seeds: Any = None, version: str = "v0") -> str:
-    """The Hydra job directory's name: a single run's, or for `train.seeds` the members' common stem +
-    `_seeds<first>-<last>` (the members' own directories are its siblings)."""
+def job_run_name(cfg: Any) -> str:
+    """The Hydra job directory's name (the `trl_run_name` resolver of conf/config.yaml): a single run's, or for
+    `train.seeds` the members' common stem + `_seeds<first>-<last>` (the members' own directories are its
+    siblings)."""
+    seeds = list(cfg.train.seeds or [])
     if not seeds:
-        return default_run_name(name, task, algo, source, checkpoint_path, init, seed, version)
-    stem = name or default_run_name("", task, algo, source, checkpoint_path, init, 0, version).rsplit("_seed", 1)[0]
-    seeds = list(seeds)
+        return run_name(cfg)
+    stem = cfg.run_name or run_name(cfg, 0).rsplit("_seed", 1)[0]
     return f"{stem}_seeds{seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"{stem}_seeds{seeds[0]}"
 
 
@@ -99,7 +93,7 @@ def scaled(n: int, scale: float) -> int:
 
 
 def register_resolvers() -> None:
-    OmegaConf.register_new_resolver("trl_run_name", job_run_name, replace=True)
+    OmegaConf.register_new_resolver("trl_run_name", lambda *, _root_: job_run_name(_root_), replace=True)
     OmegaConf.register_new_resolver("trl_scaled", scaled, replace=True)
     OmegaConf.register_new_resolver("trl_experiment_dir", experiment_dir, replace=True)
 
@@ -354,7 +348,12 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
     if differ:
         raise ConfigError(f"cannot resume {run.path}: its settings differ from the ones given now "
                           f"({'; '.join(differ)}); resume with the original settings or start a new run_name")
-    print(f"{run.path} stopped at episode {ckpt['counters']['episodes']}: resuming it")
+    print(f"{run.path} " + (f"finished at episode {ckpt['counters']['episodes']}: continuing it to this budget"
+                            if finished else f"stopped at episode {ckpt['counters']['episodes']}: resuming it"))
+    was, goes_on = ((c.get("logger") or {}).get("backend") for c in (ckpt["config"], now))
+    if was and goes_on and was != goes_on:  # allowed (not a setting of the run), but its curves split in two
+        print(f"note: {run.path} logged with logger={was} up to episode {ckpt['counters']['episodes']} and goes on "
+              f"with logger={goes_on}: its earlier steps stay in {was}'s files only")
     kernels_warning(run, meta)
     return Plan("resume", ckpt=ckpt)
 

@@ -53,9 +53,9 @@ from trl_torchrl.learn.update import Learner, replay_batch, scheduled_lr
 from trl_torchrl.learn.progress import Progress
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
-from trl_torchrl.runs import (ExpertError, RunDir, budget_reached, common_resume_point, member_run_name, plan,
+from trl_torchrl.runs import (ExpertError, RunDir, budget_reached, common_resume_point, plan,
                               platform_record, read_eval, register_resolvers, remove_refused, resumed_stream_seed,
-                              write_group)
+                              run_name, write_group)
 from trl_torchrl.transfer import env_specs
 
 register_resolvers()
@@ -308,10 +308,7 @@ def member_runs(cfg: DictConfig, job_dir: Path, in_sweep: bool, device: torch.de
     members = []
     for seed in job_seeds(cfg):
         mcfg = member_config(cfg, seed)
-        t = cfg.transfer
-        run = RunDir(job_dir if not cfg.train.seeds else  # one seed: the run's own directory
-                     job_dir.parent / member_run_name(cfg.run_name, cfg.task.name, cfg.algo.name, t.source,
-                                                      t.checkpoint, t.init, seed, cfg.env.version))
+        run = RunDir(job_dir if not cfg.train.seeds else job_dir.parent / run_name(cfg, seed))  # one seed: its own
         todo = plan(run, OmegaConf.to_container(mcfg, resolve=True), cfg.train.resume, in_sweep, map_location=device)
         if todo.action != "skip":
             members.append(Member(len(members), seed, mcfg, run, todo.ckpt))

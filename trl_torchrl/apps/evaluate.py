@@ -48,9 +48,13 @@ def progress_line(total: int | None = None):
     return say
 
 
-def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
+MATRIX_FIGURES = ("heatmap_*.png", "returns_*.png")
+
+
+def plot_matrix(cells: list[dict[str, Any]], out: Path, replace: bool = False) -> list[Path]:
     """Fig. 10 heat maps (target x source) and Figs. 8-9 return bars of the matrix's cells, one PNG each per mode,
-    drawn by the report's figure functions."""
+    drawn by the report's figure functions. `replace`: an earlier matrix in `out` is being replaced, and its
+    figures that these cells do not draw again (a mode it had) are removed with it."""
     import pandas as pd
 
     from trl_torchrl.report import figures
@@ -67,6 +71,9 @@ def plot_matrix(cells: list[dict[str, Any]], out: Path) -> list[Path]:
             if fig is not None:
                 written.append(out / f"{stem}.png")
                 fig.savefig(written[-1], dpi=110)
+    if replace:
+        for stale in {p for pattern in MATRIX_FIGURES for p in out.glob(pattern)} - set(written):
+            stale.unlink()
     return written
 
 
@@ -175,7 +182,7 @@ def main(argv: list[str] | None = None) -> None:
         w = csv.DictWriter(f, fieldnames=list(cells[0]))
         w.writeheader()
         w.writerows(cells)
-    figures = plot_matrix(cells, out) if args.matrix else []
+    figures = plot_matrix(cells, out, replace=bool(there)) if args.matrix else []
     for c in cells:
         print(row(c))
     print(f"wrote {out / (name + '.csv')}, {out / (name + '.json')}" + "".join(f", {p}" for p in figures))

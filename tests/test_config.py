@@ -59,6 +59,7 @@ def test_good_configs_validate(overrides):
                               "e.g. train.episodes=4000 (the default)"),
     (["-m", "algo.lr=0.001,fast"], "algo.lr=fast: Value 'fast' of type 'str' could not be converted to Float"),
     (["algo.compile=maybe"], "e.g. algo.compile=true (the default)"),
+    (["algo.updates_per_step=x"], "e.g. algo.updates_per_step=1 (the default)"),  # 1, not true (1 == True)
 ])
 def test_a_bad_override_is_named_in_one_line_before_hydra_composes(argv, message):
     error = config.override_error(argv, REPO / "conf")

@@ -9,8 +9,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
@@ -327,6 +327,11 @@ def _check_known_keys(cfg: Any, schema: Any = None, path: str = "") -> None:
             _check_known_keys(value, schema[key], f"{path}{key}.")
 
 
+def _yaml(value: Any) -> str:
+    """A scalar as a command-line override writes it (null, true, 0.5)."""
+    return "null" if value is None else str(value).lower() if isinstance(value, bool) else str(value)
+
+
 def override_error(argv: list[str], config_dir: str | Path) -> str | None:
     """The one-line error of a command-line override that Hydra would stop on with a multi-line one of its own (for
     a mistyped key, one that suggests the `+key=` which only defers the error): an unknown key, a value of the wrong
@@ -373,9 +378,8 @@ def override_error(argv: list[str], config_dir: str | Path) -> str | None:
                     OmegaConf.update(OmegaConf.structured(Config), key, v, merge=True)  # not the cached schema
                 except ValidationError as err:
                     default = OmegaConf.select(schema, key)
-                    shown = {None: "null", True: "true", False: "false"}.get(default, default)  # as YAML writes it
-                    example = "" if OmegaConf.is_config(default) else f": e.g. {key}={shown} (the default)"
-                    raise ConfigError(f"{key}={'null' if v is None else v}: {err.msg.splitlines()[0]}{example}")
+                    example = "" if OmegaConf.is_config(default) else f": e.g. {key}={_yaml(default)} (the default)"
+                    raise ConfigError(f"{key}={_yaml(v)}: {err.msg.splitlines()[0]}{example}")
         except ConfigError as err:
             return str(err)
     return None

@@ -93,7 +93,7 @@ def test_rerun_of_a_finished_sweep_starts_no_training(tiny_sweep):
     out = sweep(tiny_sweep, "+experiment=paper_training", "task=left,straight", "algo=dqn,dueling", "train.seeds=[0]",
                 *SERIAL)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.count("already finished") == 4
+    assert out.stdout.count("already finished") == 4 and "run_name=" not in out.stdout  # no advice for a rerun
     assert before == {p: p.stat().st_mtime_ns for p in training.glob("*/episodes.csv")}
 
 

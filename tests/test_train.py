@@ -207,7 +207,7 @@ def test_existing_run_is_never_overwritten(tmp_path):
     run = tmp_path / "left_dueling_scratch_seed0"
     before = (run / "episodes.csv").read_bytes()
     out = train(tmp_path)  # finished: nothing to do (a rerun sweep skips it)
-    assert out.returncode == 0 and "already finished" in out.stdout
+    assert out.returncode == 0 and "already finished (see its eval.json): skipping; use run_name=" in out.stdout
     evaluated = (run / "eval.json").read_bytes()
     out = train(tmp_path, "train.resume=true")  # asked to resume within the budget it has done: nothing to do either
     assert out.returncode == 0 and "already finished" in out.stdout

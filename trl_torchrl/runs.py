@@ -332,8 +332,9 @@ def plan(run: RunDir, now: dict[str, Any], resume: bool, in_sweep: bool, map_loc
                 raise ConfigError(f"{run.path} holds a finished run with another budget ({'; '.join(differ)}): "
                                   "pass train.resume=true to continue it to this budget, or use run_name=<new name> "
                                   "for another run")
-            print(f"{run.path} already finished (see its eval.json): skipping; use run_name=<new name> for another "
-                  "run")
+            # a sweep run again skips what it has done; a single command asked for that run, and may want another
+            print(f"{run.path} already finished (see its eval.json): skipping"
+                  + ("" if in_sweep else "; use run_name=<new name> for another run"))
             return Plan("skip", eval=read_eval(run.path))
     resume = resume or (in_sweep and run.last.is_file())
     if not resume and (run.last.exists() or (run.path / "episodes.csv").exists()):

@@ -60,11 +60,24 @@ def test_good_configs_validate(overrides):
     (["-m", "algo.lr=0.001,fast"], "algo.lr=fast: Value 'fast' of type 'str' could not be converted to Float"),
     (["algo.compile=maybe"], "e.g. algo.compile=true (the default)"),
     (["algo.updates_per_step=x"], "e.g. algo.updates_per_step=1 (the default)"),  # 1, not true (1 == True)
+    (["train.seeds=[a,b]"], "train.seeds=[a,b]: Value 'a' of type 'str' could not be converted to Integer"),
+    (["task=null"], "task=null: task is a config group: give one of its options, left, right, straight"),
+    (["algo.lrr=1", "--cfg", "job"], "unknown config key algo.lrr"),  # a flag's value is no override
 ])
 def test_a_bad_override_is_named_in_one_line_before_hydra_composes(argv, message):
     error = config.override_error(argv, REPO / "conf")
     assert message in error and "\n" not in error
-    assert config.override_error(["hydra.run.dir=x", "+algo.foo=1", "seed=range(3)"], REPO / "conf") is None
+
+
+@pytest.mark.parametrize("argv", [
+    ["hydra.run.dir=x", "+algo.foo=1", "seed=range(3)", "~recipe", "+experiment=paper_training"],
+    ["hydra.searchpath=[file:///elsewhere]", "task=mine"],  # groups beyond conf/
+    ["--config-name", "other", "algo.lrr=1"],  # another primary config
+    # not modelled here, so left to Hydra's own error: a dict for a node, an index, a field of a value
+    ["train={episodez: 3}"], ["train.seeds.0=5"], ["algo.lr.foo=1"],
+])
+def test_what_the_override_check_does_not_judge_goes_to_hydra(argv):
+    assert config.override_error(argv, REPO / "conf") is None
 
 
 @pytest.mark.parametrize("overrides,message", [

@@ -115,8 +115,9 @@ def test_a_scale_that_is_no_positive_number_is_refused(scale, capsys):
 
 def test_what_would_fail_late_is_refused_before_the_first_stage(tmp_path, capsys):
     (tmp_path / "report.md").write_text("")
-    for argv, message in ((["--seeds", "5,6", "--stages", "iva", "crosseval"], "--crosseval-seeds 0,1,2 are none of "
-                           "the --seeds the iva stage trains (5,6): pass --crosseval-seeds a few of those"),
+    for argv, message in ((["--seeds", "5,6", "--stages", "iva", "crosseval"], "--crosseval-seeds 0,1,2 not among "
+                           "the --seeds the iva stage trains (5,6): pass --crosseval-seeds some of those"),
+                          (["--seeds", "1,2", "--crosseval-seeds", "2,9"], "--crosseval-seeds 9 not among"),
                           (["--out", str(tmp_path / "report.md")], f"--out {tmp_path / 'report.md'} is a file: give "
                            "a directory")):
         with pytest.raises(SystemExit) as stop:

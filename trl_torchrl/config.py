@@ -332,57 +332,75 @@ def _yaml(value: Any) -> str:
     return "null" if value is None else str(value).lower() if isinstance(value, bool) else str(value)
 
 
+_CONFIG_FLAGS = ("--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd")
+
+
 def override_error(argv: list[str], config_dir: str | Path) -> str | None:
     """The one-line error of a command-line override that Hydra would stop on with a multi-line one of its own (for
     a mistyped key, one that suggests the `+key=` which only defers the error): an unknown key, a value of the wrong
-    type, a config group option that `config_dir` does not hold. None when they are fine, and for what this does
-    not judge: another config (--config-name), a `+`/`~` override, a sweep other than a list of choices."""
+    type, a config group option that `config_dir` does not hold. None when they are fine, and where this does not
+    judge: another config or search path, a `+`/`~` override, a sweep other than a list of choices, and what it does
+    not model (an index into a list, a dict for a node): Hydra's own error then."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
-    from hydra.core.override_parser.types import ChoiceSweep
-    from omegaconf.errors import ValidationError
 
-    if any(a.startswith(("--config", "-c")) for a in argv):
-        return None
+    if any(a.split("=", 1)[0] in _CONFIG_FLAGS or a.lstrip("+").startswith("hydra.searchpath") for a in argv):
+        return None  # another primary config, or groups beyond conf/
+    # overrides are key=value or ~key; the flags and their values (-m, --cfg job, --info defaults) are not
+    args = [a for a in argv if not a.startswith("-") and ("=" in a or a.startswith("~"))]
     try:
-        overrides = OverridesParser.create().parse_overrides([a for a in argv if not a.startswith("-")])
+        overrides = OverridesParser.create().parse_overrides(args)
     except Exception:  # Hydra's own syntax error says it best
         return None
     groups = {p.name: sorted(f.stem for f in p.glob("*.yaml")) for p in Path(config_dir).iterdir() if p.is_dir()}
-    schema = _schema()
     for o in overrides:
-        key, value = o.key_or_group, o.value()
-        values = value.list if isinstance(value, ChoiceSweep) else None if o.is_sweep_override() else [value]
-        if key.startswith("hydra") or o.package is not None or values is None or o.is_delete():
-            continue
         try:
-            if key in groups:
-                for v in values:
-                    if isinstance(v, str):
-                        _one_of(v, groups[key], f"{key} config", key)
-                continue
-            if o.is_add() or o.is_force_add():
-                continue  # a key the schema lacks is named once composed (_check_known_keys)
-            node, path = schema, ""
-            for part in key.split(".")[:-1]:
-                if not dataclasses.is_dataclass(OmegaConf.get_type(node)):
-                    break  # into a free-form dict (env.extra)
-                if part not in node:
-                    raise _unknown_key(path, part, node)
-                node, path = node[part], f"{path}{part}."
-            else:
-                last = key.rsplit(".", 1)[-1]
-                if dataclasses.is_dataclass(OmegaConf.get_type(node)) and last not in node:
-                    raise _unknown_key(path, last, node)
-            for v in values:
-                try:
-                    OmegaConf.update(OmegaConf.structured(Config), key, v, merge=True)  # not the cached schema
-                except ValidationError as err:
-                    default = OmegaConf.select(schema, key)
-                    example = "" if OmegaConf.is_config(default) else f": e.g. {key}={_yaml(default)} (the default)"
-                    raise ConfigError(f"{key}={_yaml(v)}: {err.msg.splitlines()[0]}{example}")
+            _check_override(o, groups)
         except ConfigError as err:
             return str(err)
+        except Exception:  # noqa: BLE001 - not modelled here (see the docstring): Hydra reports it
+            continue
     return None
+
+
+def _check_override(o: Any, groups: dict[str, list[str]]) -> None:
+    from hydra.core.override_parser.types import ChoiceSweep
+    from omegaconf.errors import ValidationError
+
+    key, value = o.key_or_group, o.value()
+    values = value.list if isinstance(value, ChoiceSweep) else None if o.is_sweep_override() else [value]
+    if key.startswith("hydra") or o.package is not None or values is None or o.is_delete():
+        return
+    if key in groups:
+        for v in values:
+            for option in v if isinstance(v, list) else [v]:  # a list: several options merged (Hydra allows it)
+                if not isinstance(option, str):
+                    raise ConfigError(f"{key}={_yaml(option)}: {key} is a config group: give one of its options, "
+                                      f"{', '.join(groups[key])}")
+                _one_of(option, groups[key], f"{key} config", key)
+        return
+    if o.is_add() or o.is_force_add():
+        return  # a key the schema lacks is named once composed (_check_known_keys)
+    node, path = _schema(), ""
+    for part in key.split(".")[:-1]:
+        if not dataclasses.is_dataclass(OmegaConf.get_type(node)):
+            return  # into a free-form dict (env.extra) or a list
+        if part not in node:
+            raise _unknown_key(path, part, node)
+        node, path = node[part], f"{path}{part}."
+        if not OmegaConf.is_config(node):
+            return  # a field of a value (algo.lr.foo)
+    last = key.rsplit(".", 1)[-1]
+    if dataclasses.is_dataclass(OmegaConf.get_type(node)) and last not in node:
+        raise _unknown_key(path, last, node)
+    for v in values:
+        try:
+            OmegaConf.update(OmegaConf.structured(Config), key, v, merge=True)  # not the cached schema
+        except ValidationError as err:
+            default = OmegaConf.select(_schema(), key)
+            example = "" if default is None or OmegaConf.is_config(default) else \
+                f": e.g. {key}={_yaml(default)} (the default)"
+            given = _yaml(v) if isinstance(value, ChoiceSweep) else o.input_line.split("=", 1)[1]
+            raise ConfigError(f"{key}={given}: {err.msg.splitlines()[0]}{example}") from None
 
 
 def validate(cfg: Any) -> None:

@@ -3,11 +3,12 @@ it uses is `trl_torchrl.evaluation`)."""
 
 import sys
 
-from trl_torchrl.apps.evaluate import main
 from trl_torchrl.errors import interrupted
 
 if __name__ == "__main__":
     try:
+        from trl_torchrl.apps.evaluate import main  # a Ctrl-C while it imports torch is answered the same way
+
         main()
     except KeyboardInterrupt:  # its tables are written once every cell is done: nothing half-written to remove
         interrupted("trl_torchrl.evaluate", sys.argv[1:], "evaluates again from the first cell (nothing was written)")

@@ -539,6 +539,7 @@ def main(cfg: DictConfig) -> None:
     try:
         train(cfg, Path(hydra_cfg.runtime.output_dir), in_sweep=in_sweep)
     except (ConfigError, ExpertError, checkpoint.CheckpointError) as err:
+        remove_refused(Path(hydra_cfg.runtime.output_dir))
         if in_sweep:
             # Hydra records the failure against this job and, once the other jobs are done, reports the first
             # failed job's (an exit here would take the launcher's worker, and its siblings' runs, down with it);
@@ -546,7 +547,6 @@ def main(cfg: DictConfig) -> None:
             # fails, so that none goes unreported.
             print(f"job {' '.join(hydra_cfg.overrides.task)} failed: {err}", file=sys.stderr, flush=True)
             raise CompactHydraException(f"error: {err}") from err
-        remove_refused(Path(hydra_cfg.runtime.output_dir))
         fail(str(err))  # these name their own fix
     except KeyboardInterrupt:
         if in_sweep:

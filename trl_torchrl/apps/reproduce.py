@@ -211,9 +211,10 @@ def main(argv: list[str] | None = None) -> None:
     for flag, path in (("--out", args.out), ("--runs-dir", args.runs_dir)):
         if path is not None and path.exists() and not path.is_dir():
             parser.error(f"{flag} {path} is a file: give a directory")
-    if {"iva", "crosseval"} <= set(args.stages) and not set(args.crosseval_seeds) & set(args.seeds):
-        parser.error(f"--crosseval-seeds {','.join(map(str, args.crosseval_seeds))} are none of the --seeds the iva "
-                     f"stage trains ({','.join(map(str, args.seeds))}): pass --crosseval-seeds a few of those")
+    untrained = sorted(set(args.crosseval_seeds) - set(args.seeds))
+    if {"iva", "crosseval"} <= set(args.stages) and untrained:
+        parser.error(f"--crosseval-seeds {','.join(map(str, untrained))} not among the --seeds the iva stage trains "
+                     f"({','.join(map(str, args.seeds))}): pass --crosseval-seeds some of those")
     root, out = study_dirs(args.runs_dir, args.out, args.scale)
     started = time.perf_counter()
     for stage in [s for s in STAGES if s in args.stages]:

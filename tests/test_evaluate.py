@@ -257,7 +257,7 @@ def test_the_zoo_evaluation_says_each_agent_as_it_is_done(tmp_path, capsys):
 def test_the_logged_speeds_leave_out_the_first_batch_and_the_first_update(monkeypatch):
     from trl_torchrl.learn import episodes
 
-    clock = iter([100.0, 160.0])  # the first batch in at t=100 (after a minute of compiling), then 60 s of steps
+    clock = iter([100.0, 190.0])  # the first batch in at t=100 (a minute of compiling), then 30 s + 60 s of steps
     monkeypatch.setattr(episodes.time, "perf_counter", lambda: next(clock))
     logged = {}
 
@@ -267,7 +267,7 @@ def test_the_logged_speeds_leave_out_the_first_batch_and_the_first_update(monkey
 
     speed = episodes.Speed(frames=0, updates=0)
     speed.collected(64)  # batch 1: the clock starts here
-    speed.updated(30.0, 64)  # the first update call (tracing a compiled update): not counted
+    speed.updated(30.0, 64)  # the first update call (tracing a compiled update): not counted, in either rate
     speed.updated(2.0, 64)
     assert speed.log(Scalars(), frames=64 + 60 * 300, updates=128) == 300.0
     assert logged == {"time/env_steps_per_s": 300.0, "time/updates_per_s": 32.0}

@@ -92,7 +92,7 @@ class Speed:
 
     def __init__(self, frames: int, updates: int) -> None:
         self._t0: float | None = None
-        self._frames0 = frames
+        self._frames0, self._left_out = frames, 0.0  # seconds of the first update call, off the steps' clock too
         self._update_calls, self._updates, self._update_seconds = 0, 0, 0.0
 
     def collected(self, frames: int) -> None:
@@ -103,14 +103,16 @@ class Speed:
     def updated(self, seconds: float, updates: int) -> None:
         """After each call of the update: its duration and how many updates it made."""
         self._update_calls += 1
-        if self._update_calls > 1:
+        if self._update_calls == 1:
+            self._left_out = seconds
+        else:
             self._update_seconds += seconds
             self._updates += updates
 
     def env_steps_per_s(self, frames: int) -> float:
         if self._t0 is None:
             return 0.0
-        return (frames - self._frames0) / max(time.perf_counter() - self._t0, 1e-9)
+        return (frames - self._frames0) / max(time.perf_counter() - self._t0 - self._left_out, 1e-9)
 
     def log(self, logger: Logger, frames: int, updates: int) -> float:
         sps = self.env_steps_per_s(frames)

@@ -73,6 +73,7 @@ def test_a_bad_override_is_named_in_one_line_before_hydra_composes(argv, message
     ["hydra.run.dir=x", "+algo.foo=1", "seed=range(3)", "~recipe", "+experiment=paper_training"],
     ["hydra.searchpath=[file:///elsewhere]", "task=mine"],  # groups beyond conf/
     ["--config-name", "other", "algo.lrr=1"],  # another primary config
+    ["-sc", "install=bash"],  # shell completion: no run
     # not modelled here, so left to Hydra's own error: a dict for a node, an index, a field of a value
     ["train={episodez: 3}"], ["train.seeds.0=5"], ["algo.lr.foo=1"],
 ])

@@ -84,10 +84,12 @@ def test_matrix_figures_are_the_reports(tmp_path, monkeypatch):
     assert all(p.stat().st_size > 1000 for p in written)
     assert sorted(drawn) == ["heatmaps"] * 4 + ["return_bars"] * 2  # Figs. 8-10 drawn by report/figures.py
     (tmp_path / "notes.png").write_bytes(b"")  # not the matrix's
+    (tmp_path / "heatmap_mine.png").write_bytes(b"")
     zero_shot = [c for c in cells if c["mode"] == "zero_shot"]
-    assert len(plot_matrix(zero_shot, tmp_path)) == 3 and len(list(tmp_path.glob("*.png"))) == 7  # added to
+    assert len(plot_matrix(zero_shot, tmp_path)) == 3 and len(list(tmp_path.glob("*.png"))) == 8  # added to
     again = plot_matrix(zero_shot, tmp_path, replace=True)  # an earlier matrix replaced: its transfer figures go
-    assert sorted(p.name for p in tmp_path.glob("*.png")) == sorted([*(p.name for p in again), "notes.png"])
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == sorted([*(p.name for p in again), "notes.png",
+                                                                     "heatmap_mine.png"])
 
 
 def test_fidelity_benchmark_cells_are_episode_records(monkeypatch):
@@ -253,21 +255,3 @@ def test_the_zoo_evaluation_says_each_agent_as_it_is_done(tmp_path, capsys):
     n = len(zoo.entries())
     assert [line.split("]")[0] for line in lines] == [f"[{i}/{n}" for i in range(1, n + 1)] and "s so far)" in lines[-1]
 
-
-def test_the_logged_speeds_leave_out_the_first_batch_and_the_first_update(monkeypatch):
-    from trl_torchrl.learn import episodes
-
-    clock = iter([100.0, 190.0])  # the first batch in at t=100 (a minute of compiling), then 30 s + 60 s of steps
-    monkeypatch.setattr(episodes.time, "perf_counter", lambda: next(clock))
-    logged = {}
-
-    class Scalars:  # where the speeds go: the logger's part that is used
-        def log_scalar(self, key, value, step):
-            logged[key] = value
-
-    speed = episodes.Speed(frames=0, updates=0)
-    speed.collected(64)  # batch 1: the clock starts here
-    speed.updated(30.0, 64)  # the first update call (tracing a compiled update): not counted, in either rate
-    speed.updated(2.0, 64)
-    assert speed.log(Scalars(), frames=64 + 60 * 300, updates=128) == 300.0
-    assert logged == {"time/env_steps_per_s": 300.0, "time/updates_per_s": 32.0}

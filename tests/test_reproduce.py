@@ -115,16 +115,27 @@ def test_a_scale_that_is_no_positive_number_is_refused(scale, capsys):
 
 def test_what_would_fail_late_is_refused_before_the_first_stage(tmp_path, capsys):
     (tmp_path / "report.md").write_text("")
-    for argv, message in ((["--seeds", "5,6", "--stages", "iva", "crosseval"], "--crosseval-seeds 0,1,2 not among "
-                           "the --seeds the iva stage trains (5,6): pass --crosseval-seeds some of those"),
-                          (["--seeds", "1,2", "--crosseval-seeds", "2,9"], "--crosseval-seeds 9 not among"),
+    for argv, message in ((["--seeds", "5,6", "--stages", "iva", "crosseval", "--runs-dir", str(tmp_path)],
+                           "--crosseval-seeds 0,1,2: neither among the --seeds the iva stage trains (5,6) nor finished "
+                           f"under {tmp_path / 'paper'}: pass --crosseval-seeds some of those"),
+                          (["--seeds", "1,2", "--crosseval-seeds", "2,9", "--runs-dir", str(tmp_path)],
+                           "--crosseval-seeds 9: neither among"),
                           (["--out", str(tmp_path / "report.md")], f"--out {tmp_path / 'report.md'} is a file: give "
                            "a directory")):
         with pytest.raises(SystemExit) as stop:
             reproduce.main(["--dry-run", *argv])
         err = capsys.readouterr()
         assert stop.value.code == 2 and message in err.err and "== iva" not in err.out
-    reproduce.main(["--dry-run", "--seeds", "5,6", "--crosseval-seeds", "5", "--stages", "iva", "crosseval"])
+    reproduce.main(["--dry-run", "--seeds", "5,6", "--crosseval-seeds", "5", "--stages", "iva", "crosseval",
+                    "--runs-dir", str(tmp_path)])
+
+
+def test_crosseval_seeds_an_earlier_iva_stage_finished_are_accepted(expert_runs, tmp_path, capsys):
+    root = study(expert_runs, tmp_path)
+    seeds = sorted({m["seed"] for _, m in reproduce.iva_runs(root, 1.0)})
+    reproduce.main(["--dry-run", "--seeds", "99", "--crosseval-seeds", ",".join(map(str, seeds)), "--stages", "iva",
+                    "crosseval", "--runs-dir", str(tmp_path)])
+    assert f"would cross-evaluate the IV.A runs of seeds {','.join(map(str, seeds))}" in capsys.readouterr().out
 
 
 def test_stages_are_hydra_multiruns_written_apart_when_scaled(capsys):

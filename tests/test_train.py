@@ -10,6 +10,7 @@ from conftest import SCENES, TINY, cli, ctrl_c_train, rows, train, train_cli
 
 from trl_torchrl.errors import python
 
+
 def rows_of(csv_file) -> list[tuple[int, float]]:
     """A CSV logger scalar file's (step, value) rows."""
     return [(int(step), float(value)) for step, value in (r.split(",") for r in csv_file.read_text().splitlines())]
@@ -187,6 +188,8 @@ def test_wandb_online_without_credentials_is_one_line_and_starts_nothing(tmp_pat
     assert "`wandb login` or WANDB_API_KEY=<key>, or pass logger.mode=offline" in out.stderr, out.stderr[-2000:]
     run = tmp_path / "wb"
     assert not (run / "run.json").exists() and not (run / "episodes.csv").exists()  # so a rerun simply starts
+    out = train(tmp_path, "logger=wandb", "logger.mode=offline", "logger.project=a/b", "run_name=wb")
+    assert out.returncode == 2 and "W&B refused the run (Invalid project name 'a/b'" in out.stderr  # not a login
 
 
 def test_bad_input_is_one_clear_line(tmp_path):
@@ -379,3 +382,24 @@ def test_the_csv_rewind_keeps_the_rows_up_to_the_resume_step(tmp_path):
     rewind_csv_scalars(tmp_path, 8)
     assert (tmp_path / "train" / "episode.csv").read_text() == "4,1.0\n8,2.0\n"
     assert (tmp_path / "eval.csv").read_text() == "8,0.5\n"
+
+
+def test_the_logged_speeds_leave_out_the_first_batch_and_the_first_update(monkeypatch):
+    from trl_torchrl.learn import episodes
+
+    clock = iter([100.0, 190.0])  # the first batch in at t=100 (after a minute of compiling), then 30 s + 60 s
+    monkeypatch.setattr(episodes.time, "perf_counter", lambda: next(clock))
+    logged = {}
+
+    class Scalars:  # where the speeds go: the logger's part that is used
+        def log_scalar(self, key, value, step):
+            logged[key] = value
+
+    speed = episodes.Speed()
+    speed.collected(64)  # batch 1: the clock starts here
+    assert speed.log(Scalars(), frames=64) == 0.0 and logged == {}  # an episode ending in it logs no rate yet
+    speed.updated(30.0, 64)  # the first update call (tracing a compiled update): not counted, in either rate
+    speed.updated(2.0, 64)
+    speed.collected(64 + 60 * 300)
+    assert speed.log(Scalars(), frames=64 + 60 * 300) == 300.0
+    assert logged == {"time/env_steps_per_s": 300.0, "time/updates_per_s": 32.0}

@@ -197,6 +197,9 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
         for made in (run_dir / "logs", run_dir):  # what the logger made before it was refused, if nothing more
             if made.is_dir() and not any(made.iterdir()):
                 made.rmdir()
+        if "api key" not in str(err).lower():
+            raise ConfigError(f"W&B refused the run ({err}): fix the logger setting it names (logger.project, "
+                              "logger.group, logger.tags)") from None
         raise ConfigError(f"W&B cannot start the run online ({err}): log in with `wandb login` or WANDB_API_KEY="
                           "<key>, or pass logger.mode=offline and `wandb sync` its wandb/ directory later") from None
     if resume_frames is not None and backend == "csv":  # before its first row: it appends to the files it finds

@@ -270,9 +270,8 @@ def _check_bounds(cfg: Any) -> None:
     for key, (ok, bound) in BOUNDS.items():
         value = OmegaConf.select(cfg, key)
         if value is not None and not ok(value):  # None: an optional field left unset
-            default = OmegaConf.select(_schema(), key)
-            example = f"{key}={'null' if default is None else default} (the default)"
-            raise ConfigError(f"{key} must be {bound}, got {value}: e.g. {example}")
+            default = _yaml(OmegaConf.select(_schema(), key))
+            raise ConfigError(f"{key} must be {bound}, got {value}: e.g. {key}={default} (the default)")
     cells = list(cfg.algo.num_cells)
     if not cells or not all(c >= 1 for c in cells):
         raise ConfigError(f"algo.num_cells must be one or more layer widths >= 1, got {cells}: e.g. "
@@ -328,25 +327,32 @@ def _check_known_keys(cfg: Any, schema: Any = None, path: str = "") -> None:
 
 
 def _yaml(value: Any) -> str:
-    """A scalar as a command-line override writes it (null, true, 0.5)."""
+    """A value as a command-line override writes it (null, true, 0.5, [0,1])."""
+    if isinstance(value, (list, tuple)):
+        return f"[{','.join(map(_yaml, value))}]"
     return "null" if value is None else str(value).lower() if isinstance(value, bool) else str(value)
 
 
 _CONFIG_FLAGS = ("--config-path", "-cp", "--config-name", "-cn", "--config-dir", "-cd")
+_NOT_A_RUN = ("-sc", "--shell-completion")  # shell completion: its value (install=bash) is no override
+_VALUED_FLAGS = ("-c", "--cfg", "-p", "--package", "-i", "--info", "--experimental-rerun")
 
 
 def override_error(argv: list[str], config_dir: str | Path) -> str | None:
     """The one-line error of a command-line override that Hydra would stop on with a multi-line one of its own (for
     a mistyped key, one that suggests the `+key=` which only defers the error): an unknown key, a value of the wrong
     type, a config group option that `config_dir` does not hold. None when they are fine, and where this does not
-    judge: another config or search path, a `+`/`~` override, a sweep other than a list of choices, and what it does
-    not model (an index into a list, a dict for a node): Hydra's own error then."""
+    judge: another config or search path, shell completion, a key added with `+` or deleted with `~`, a sweep other
+    than a list of choices, and what it does not model (an index into a list, a dict for a node): Hydra's own error
+    then."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    if any(a.split("=", 1)[0] in _CONFIG_FLAGS or a.lstrip("+").startswith("hydra.searchpath") for a in argv):
-        return None  # another primary config, or groups beyond conf/
+    if any(a.split("=", 1)[0] in _CONFIG_FLAGS + _NOT_A_RUN or a.lstrip("+").startswith("hydra.searchpath")
+           for a in argv):
+        return None  # another primary config, groups beyond conf/, or no run at all
     # overrides are key=value or ~key; the flags and their values (-m, --cfg job, --info defaults) are not
-    args = [a for a in argv if not a.startswith("-") and ("=" in a or a.startswith("~"))]
+    values = {i + 1 for i, a in enumerate(argv) if a in _VALUED_FLAGS}
+    args = [a for i, a in enumerate(argv) if i not in values and not a.startswith("-") and ("=" in a or a[:1] == "~")]
     try:
         overrides = OverridesParser.create().parse_overrides(args)
     except Exception:  # Hydra's own syntax error says it best

@@ -10,5 +10,5 @@ if __name__ == "__main__":
         from trl_torchrl.apps.evaluate import main  # a Ctrl-C while it imports torch is answered the same way
 
         main()
-    except KeyboardInterrupt:  # its tables are written once every cell is done: nothing half-written to remove
-        interrupted("trl_torchrl.evaluate", sys.argv[1:], "evaluates again from the first cell (nothing was written)")
+    except KeyboardInterrupt:  # its tables are written last, once every cell is done: none are half-written
+        interrupted("trl_torchrl.evaluate", sys.argv[1:], "evaluates again from the first cell")

@@ -190,11 +190,11 @@ def remove_refused(path: Path) -> None:
     empty run behind: one that holds only that command's record (.hydra/<time>/) and empty folders. A directory
     with anything more (an earlier command's record, a run) stays as it is."""
     path = Path(path)
-    if not (path / ".hydra").is_dir():
-        return
+    if path.is_symlink() or not (path / ".hydra").is_dir():
+        return  # a link is the user's: what it points to is not this command's to remove
     others = [p for p in path.iterdir() if p.name != ".hydra"]
     if len(list((path / ".hydra").iterdir())) == 1 and all(p.is_dir() and not any(p.iterdir()) for p in others):
-        shutil.rmtree(path)
+        shutil.rmtree(path, ignore_errors=True)  # from an error's handler: its own failure would hide the error
 
 
 class RunDir:

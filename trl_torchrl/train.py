@@ -227,7 +227,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
     envs = EvalEnvs("highway", cfg.train.eval_backend, partial(env_maker, cfg, EVAL_SEED), s.eval_env,
                     cfg.train.final_eval_workers)
     evaluator = Evaluator(s.eval_greedy, s.logger, run, s.best_payload, envs, build_video(cfg, EVAL_SEED))
-    tracker, speed, bar = EpisodeTracker(c["wall_time"]), Speed(c["frames"], c["updates"]), progress_bar(cfg, c)
+    tracker, speed, bar = EpisodeTracker(c["wall_time"]), Speed(), progress_bar(cfg, c)
     sps = 0.0
     for data in s.collector:
         data = data.reshape(-1)
@@ -244,7 +244,7 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
         for row in tracker.finished(data, c, exploration):
             s.episode_log.write(row)
             log_episode(s.logger, row, c["frames"])
-            sps = speed.log(s.logger, c["frames"], c["updates"])
+            sps = speed.log(s.logger, c["frames"])
             bar.episode(row)
             if cfg.train.eval_every and c["episodes"] % cfg.train.eval_every == 0:
                 bar.write(eval_line(c["episodes"], evaluator(cfg.train.eval_episodes, c)))
@@ -469,7 +469,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
             for row in m.tracker.finished(data[m.k], m.c, job.explore[m.k]):
                 m.log.write(row)
                 log_episode(m.logger, row, m.c["frames"])
-                m.speed.log(m.logger, m.c["frames"], m.c["updates"])
+                m.speed.log(m.logger, m.c["frames"])
                 if m.k == live[0].k:
                     bar.episode(row)
                 if cfg.train.eval_every and m.c["episodes"] % cfg.train.eval_every == 0:
@@ -511,7 +511,7 @@ def start_member(cfg: DictConfig, m: Member, record: dict | None) -> None:
     m.logger = build_logger(m.cfg, m.run.path, m.run.name, m.source, (m.ckpt or {}).get("logger"), several=True,
                             resume_frames=m.c["frames"] if m.ckpt is not None else None)  # first, as build_single's
     m.log = m.run.start(m.cfg, m.meta, m.c["episodes"] if m.ckpt is not None else None)
-    m.tracker, m.speed = EpisodeTracker(m.c["wall_time"]), Speed(m.c["frames"], m.c["updates"])
+    m.tracker, m.speed = EpisodeTracker(m.c["wall_time"]), Speed()
 
 
 def member_generators(seed: int, device: torch.device) -> tuple[torch.Generator, torch.Generator]:
@@ -552,8 +552,8 @@ def main(cfg: DictConfig) -> None:
         if in_sweep:
             raise  # to the sweep's own process, below
         # checkpoints/last.pt is the exact resume point; what ran after it is run again identically
-        train_interrupted(["train.resume=true"], "continues from the last checkpoint (every train.checkpoint_every "
-                    "episodes; before the first, from the start)")
+        train_interrupted(["train.resume=true"], "continues from the last checkpoint (every "
+                          "train.checkpoint_every episodes; before the first, from the start)")
 
 
 def train_interrupted(extra: list[str], what_it_does: str) -> NoReturn:
@@ -568,5 +568,5 @@ if __name__ == "__main__":
     try:
         main()
     except KeyboardInterrupt:  # a -m sweep's own process: Hydra's launcher lets it through
-        train_interrupted([], "again continues the sweep: its finished runs are skipped, its stopped ones resume from "
-                    "their last checkpoint")
+        train_interrupted([], "again continues the sweep: its finished runs are skipped, its stopped ones resume "
+                          "from their last checkpoint")

@@ -48,7 +48,9 @@ def progress_line(total: int | None = None):
     return say
 
 
-MATRIX_FIGURES = ("heatmap_*.png", "returns_*.png")
+MATRIX_METRICS, MATRIX_MODES = ("no_collision_rate", "success_rate"), ("zero_shot", "transfer")
+MATRIX_FIGURES = [f"{stem}_{mode}.png" for mode in MATRIX_MODES
+                  for stem in (*(f"heatmap_{metric}" for metric in MATRIX_METRICS), "returns")]
 
 
 def plot_matrix(cells: list[dict[str, Any]], out: Path, replace: bool = False) -> list[Path]:
@@ -64,16 +66,16 @@ def plot_matrix(cells: list[dict[str, Any]], out: Path, replace: bool = False) -
         label, episodes = mode.replace("_", "-"), int(sub["episodes"].iloc[0])
         drawn = {f"heatmap_{metric}_{mode}": figures.heatmaps(
                      sub, metric, f"{metric.replace('_', ' ')} over {episodes} evaluation episodes", label)
-                 for metric in ("no_collision_rate", "success_rate")}
+                 for metric in MATRIX_METRICS}
         drawn[f"returns_{mode}"] = figures.return_bars(sub, f"greedy return over {episodes} evaluation episodes",
                                                        mode=label)
         for stem, fig in drawn.items():
             if fig is not None:
                 written.append(out / f"{stem}.png")
                 fig.savefig(written[-1], dpi=110)
-    if replace:
-        for stale in {p for pattern in MATRIX_FIGURES for p in out.glob(pattern)} - set(written):
-            stale.unlink()
+    if replace:  # only the names a matrix draws: --out may hold other figures
+        for stale in {out / name for name in MATRIX_FIGURES} - set(written):
+            stale.unlink(missing_ok=True)
     return written
 
 
@@ -177,12 +179,13 @@ def main(argv: list[str] | None = None) -> None:
         fail(str(err))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    # the figures before the tables: a command stopped between them finds no tables, so runs again as it was
+    figures = plot_matrix(cells, out, replace=bool(there)) if args.matrix else []
     (out / f"{name}.json").write_text(json.dumps(cells, indent=2))
     with (out / f"{name}.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(cells[0]))
         w.writeheader()
         w.writerows(cells)
-    figures = plot_matrix(cells, out, replace=bool(there)) if args.matrix else []
     for c in cells:
         print(row(c))
     print(f"wrote {out / (name + '.csv')}, {out / (name + '.json')}" + "".join(f", {p}" for p in figures))

@@ -211,11 +211,14 @@ def main(argv: list[str] | None = None) -> None:
     for flag, path in (("--out", args.out), ("--runs-dir", args.runs_dir)):
         if path is not None and path.exists() and not path.is_dir():
             parser.error(f"{flag} {path} is a file: give a directory")
-    untrained = sorted(set(args.crosseval_seeds) - set(args.seeds))
-    if {"iva", "crosseval"} <= set(args.stages) and untrained:
-        parser.error(f"--crosseval-seeds {','.join(map(str, untrained))} not among the --seeds the iva stage trains "
-                     f"({','.join(map(str, args.seeds))}): pass --crosseval-seeds some of those")
     root, out = study_dirs(args.runs_dir, args.out, args.scale)
+    if {"iva", "crosseval"} <= set(args.stages):  # else the crosseval stage names what it finds missing
+        done = {m["seed"] for _, m in iva_runs(root, args.scale)}
+        untrained = sorted(set(args.crosseval_seeds) - set(args.seeds) - done)
+        if untrained:
+            parser.error(f"--crosseval-seeds {','.join(map(str, untrained))}: neither among the --seeds the iva stage "
+                         f"trains ({','.join(map(str, args.seeds))}) nor finished under {root}: pass --crosseval-seeds "
+                         "some of those")
     started = time.perf_counter()
     for stage in [s for s in STAGES if s in args.stages]:
         t0 = time.perf_counter()

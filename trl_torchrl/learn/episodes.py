@@ -90,9 +90,9 @@ class Speed:
     collected and the first update call: those hold one-off costs (the batched simulator's kernel compiling on a
     cold cache, about a minute; a compiled update tracing), which would sink the rates for the rest of the run."""
 
-    def __init__(self, frames: int, updates: int) -> None:
+    def __init__(self) -> None:
         self._t0: float | None = None
-        self._frames0, self._left_out = frames, 0.0  # seconds of the first update call, off the steps' clock too
+        self._frames0, self._left_out = 0, 0.0  # seconds of the first update call, off the steps' clock too
         self._update_calls, self._updates, self._update_seconds = 0, 0, 0.0
 
     def collected(self, frames: int) -> None:
@@ -110,13 +110,16 @@ class Speed:
             self._updates += updates
 
     def env_steps_per_s(self, frames: int) -> float:
-        if self._t0 is None:
+        """0 until a batch after the first is in."""
+        if self._t0 is None or frames == self._frames0:
             return 0.0
         return (frames - self._frames0) / max(time.perf_counter() - self._t0 - self._left_out, 1e-9)
 
-    def log(self, logger: Logger, frames: int, updates: int) -> float:
+    def log(self, logger: Logger, frames: int) -> float:
+        """Log the rates measured so far (none yet in the first batch); returns env steps/s for the progress bar."""
         sps = self.env_steps_per_s(frames)
-        logger.log_scalar("time/env_steps_per_s", sps, step=frames)
+        if sps > 0:
+            logger.log_scalar("time/env_steps_per_s", sps, step=frames)
         if self._update_seconds > 0:
             logger.log_scalar("time/updates_per_s", self._updates / self._update_seconds, step=frames)
         return sps

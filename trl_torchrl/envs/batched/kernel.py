@@ -429,7 +429,8 @@ def frames(tables: tuple, st: dyn.State, n_frames: int, dt: float, ego_mode: str
         arrays.append(t.numpy())  # views: the kernel writes the state's tensors
     threads = torch.get_num_threads()
     nb.set_num_threads(max(1, min(threads, nb.config.NUMBA_NUM_THREADS)))
-    note = _compile_note() if not run_frames.signatures else None
+    # no signatures yet: this process compiles (or loads from the cache); NUMBA_DISABLE_JIT=1: a plain function
+    note = _compile_note() if not getattr(run_frames, "signatures", True) else None
     try:
         run_frames(*tables, *arrays, int(n_frames), float(dt), ego_mode == "meta", bool(ego_present),
                    float(speed_range[0]), float(speed_range[1]))

@@ -188,6 +188,8 @@ def test_wandb_online_without_credentials_is_one_line_and_starts_nothing(tmp_pat
     assert "`wandb login` or WANDB_API_KEY=<key>, or pass logger.mode=offline" in out.stderr, out.stderr[-2000:]
     run = tmp_path / "wb"
     assert not (run / "run.json").exists() and not (run / "episodes.csv").exists()  # so a rerun simply starts
+    out = train(tmp_path, "logger=wandb", "logger.mode=online", "train.seeds=[0,1]")  # members: theirs removed too
+    assert out.returncode == 2 and not list(tmp_path.glob("left_dueling_scratch_seed*")), list(tmp_path.iterdir())
     out = train(tmp_path, "logger=wandb", "logger.mode=offline", "logger.project=a/b", "run_name=wb")
     assert out.returncode == 2 and "W&B refused the run (Invalid project name 'a/b'" in out.stderr  # not a login
 

@@ -24,7 +24,7 @@ from trl_torchrl.learn.video import EvalVideo, video_env
 from trl_torchrl.modules import (ATTENTION_ENCODERS, ATTENTION_KEYS, TransferExploration, make_greedy_policy, make_qnet,
                                  net_config)
 from trl_torchrl import zoo
-from trl_torchrl.runs import ExpertError, find_expert, recipe_of
+from trl_torchrl.runs import ExpertError, find_expert, recipe_of, remove_refused
 from trl_torchrl.transfer import load_expert
 
 
@@ -194,9 +194,7 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
         logger = get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=run_name, state_dict=state,
                             **kwargs)
     except refusals as err:
-        for made in (run_dir / "logs", run_dir):  # what the logger made before it was refused, if nothing more
-            if made.is_dir() and not any(made.iterdir()):
-                made.rmdir()
+        remove_refused(run_dir)  # a member's directory, made for the logger (train's handler removes a job's)
         if "api key" not in str(err).lower():
             raise ConfigError(f"W&B refused the run ({err}): fix the logger setting it names (logger.project, "
                               "logger.group, logger.tags)") from None

@@ -186,14 +186,16 @@ def is_finished(run_dir: Path) -> bool:
 
 
 def remove_refused(path: Path) -> None:
-    """Remove the directory Hydra made for a command refused before its run started, so that a typo leaves no
-    empty run behind: one that holds only that command's record (.hydra/<time>/) and empty folders. A directory
-    with anything more (an earlier command's record, a run) stays as it is."""
+    """Remove a run directory that a command refused before its run started made, so that a typo leaves no empty
+    run behind: one that holds empty folders (a logger's) and at most one record of Hydra's (.hydra/<time>/, that
+    command's; a member's directory has none). A directory with anything more (an earlier command's record, a run)
+    stays as it is."""
     path = Path(path)
-    if path.is_symlink() or not (path / ".hydra").is_dir():
+    if path.is_symlink() or not path.is_dir():
         return  # a link is the user's: what it points to is not this command's to remove
+    records = list((path / ".hydra").iterdir()) if (path / ".hydra").is_dir() else []
     others = [p for p in path.iterdir() if p.name != ".hydra"]
-    if len(list((path / ".hydra").iterdir())) == 1 and all(p.is_dir() and not any(p.iterdir()) for p in others):
+    if len(records) <= 1 and all(p.is_dir() and not any(p.iterdir()) for p in others):
         shutil.rmtree(path, ignore_errors=True)  # from an error's handler: its own failure would hide the error
 
 

@@ -92,8 +92,9 @@ class Speed:
 
     def __init__(self) -> None:
         self._t0: float | None = None
-        self._frames0, self._left_out = 0, 0.0  # seconds of the first update call, off the steps' clock too
-        self._update_calls, self._updates, self._update_seconds = 0, 0, 0.0
+        self._frames0 = 0
+        self._left_out: float | None = None  # seconds of the first update call, off the steps' clock too
+        self._updates, self._update_seconds = 0, 0.0
 
     def collected(self, frames: int) -> None:
         """After each batch is in (the first starts the clock)."""
@@ -102,8 +103,7 @@ class Speed:
 
     def updated(self, seconds: float, updates: int) -> None:
         """After each call of the update: its duration and how many updates it made."""
-        self._update_calls += 1
-        if self._update_calls == 1:
+        if self._left_out is None:
             self._left_out = seconds
         else:
             self._update_seconds += seconds
@@ -113,7 +113,7 @@ class Speed:
         """0 until a batch after the first is in."""
         if self._t0 is None or frames == self._frames0:
             return 0.0
-        return (frames - self._frames0) / max(time.perf_counter() - self._t0 - self._left_out, 1e-9)
+        return (frames - self._frames0) / max(time.perf_counter() - self._t0 - (self._left_out or 0.0), 1e-9)
 
     def log(self, logger: Logger, frames: int) -> float:
         """Log the rates measured so far (none yet in the first batch); returns env steps/s for the progress bar."""

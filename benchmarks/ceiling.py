@@ -32,7 +32,6 @@ the name): its success rate, resampled over scenes, in place of the baseline net
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 from typing import Any
@@ -43,7 +42,7 @@ from omegaconf import OmegaConf
 
 from trl_torchrl import checkpoint
 from trl_torchrl.config import BATCHED_SCENES, Config
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.report import stats
 from trl_torchrl.runs import finished_runs, read_eval
 from trl_torchrl.zoo import KEPT
@@ -220,7 +219,7 @@ def compare(a: dict[str, list[float]], b: dict[str, list[float]], out: Path, bas
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=Path("runs/ceiling"))
     ap.add_argument("--baseline", default="default", help="the variant the others are compared with")
     ap.add_argument("--out", type=Path, default=Path("results/ceiling"))

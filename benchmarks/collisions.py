@@ -21,7 +21,6 @@ Writes <out>/<task>.json.
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections import Counter
 from pathlib import Path
@@ -40,7 +39,7 @@ from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.sim import SEE_BEHIND, Simulator
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.evaluation import EVAL_SEED
 from trl_torchrl.transfer import load_expert
 
@@ -140,7 +139,7 @@ def tally(records: list[dict]) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--task", required=True, choices=list(TASKS))
     parser.add_argument("--episodes", type=positive_int, default=300)

@@ -11,7 +11,6 @@ only the training backend differs. Prints each arm's per-seed success, the diffe
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from _common import add_overwrite, refuse_overwrite
 
 from trl_torchrl.apps import existing_file
 from trl_torchrl.envs import TASKS
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.report import stats
 
 
@@ -33,7 +32,7 @@ def arm(path: str, task: str, algo: str) -> pd.DataFrame:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batched", required=True, type=existing_file,
                         help="learning.py summary.csv of the batched-trained agents")
     parser.add_argument("--highway", required=True, type=existing_file,

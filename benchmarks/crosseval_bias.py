@@ -21,7 +21,6 @@ results/fidelity/crosseval_bias/README.md.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -39,6 +38,7 @@ from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.env import sim_config
 from trl_torchrl.envs.batched.reference import state_from_highway
 from trl_torchrl.envs.batched.sim import Simulator
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes
 from trl_torchrl.report import stats
 from trl_torchrl.transfer import load_expert
@@ -258,7 +258,7 @@ def plot(a: dict, out: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", default="runs/paper/paper_training", help="the IV.A runs (read only)")
     parser.add_argument("--nets", nargs="+", default=["left_dueling:0"], help="task_algo:seed of each network")
     parser.add_argument("--scenes", type=non_negative_int, default=30, help="highway-env scenes per network (0: none)")

@@ -14,7 +14,6 @@ the ego was at its last decision before each collision; with `--planner`, how th
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -27,6 +26,7 @@ from trl_torchrl.apps import positive_int
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.transfer import load_expert
 
@@ -69,7 +69,7 @@ class MeanQ(TensorDictModuleBase):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+")
     parser.add_argument("--task", required=True, choices=list(TASKS))
     parser.add_argument("--episodes", type=positive_int, default=300)

@@ -16,7 +16,6 @@ decisions each, auto-resets included) in the same rounds, and prints its decisio
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
@@ -28,6 +27,7 @@ from trl_torchrl.apps import count_list, device, kernel_list, positive_int
 from trl_torchrl.envs import TASKS, episode_seed, make_env, worker_env_fns
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
+from trl_torchrl.errors import ArgumentParser
 
 
 def action_sequence(steps: int, seed: int) -> np.ndarray:
@@ -87,7 +87,7 @@ def batched_steps_per_s(env, steps: int, seed: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--steps", type=positive_int, default=300, help="decisions per variant and round")
     parser.add_argument("--rounds", type=positive_int, default=3)

@@ -26,7 +26,6 @@ also on connected lanes); the agent is played in its checkpoint's own version.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import time
@@ -46,7 +45,7 @@ from trl_torchrl.envs.batched.sim import SimConfig, Simulator
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
 from trl_torchrl.envs.paper import VERSIONS
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.evaluation import checkpoint_episodes, episode_metrics
 from trl_torchrl.report import stats
 
@@ -182,7 +181,7 @@ def agent_episodes(path: str, task: str, backend: str, n: int, kernel: str = "au
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", type=task_list, default=list(TASKS))
     parser.add_argument("--scenes", type=non_negative_int, default=20, help="step-level scenes per task (0: skip)")
     parser.add_argument("--highway-episodes", type=positive_int, default=200, help="per task and policy")

@@ -14,7 +14,6 @@ torchrl_batched_decisions_per_s=<median> num_envs=<N>.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 
@@ -25,6 +24,7 @@ import torch
 import trl_torchrl  # noqa: F401  (registers trl_torchrl/Intersection-v0)
 from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import KERNELS, TASKS, make_env
+from trl_torchrl.errors import ArgumentParser
 
 
 def gym_rate(envs, steps: int, rng: np.random.Generator) -> float:
@@ -44,7 +44,7 @@ def torchrl_rate(env, td, steps: int, gen: torch.Generator):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--num-envs", type=positive_int, default=1024, help="sub-envs (scenes stepped at once)")
     parser.add_argument("--steps", type=positive_int, default=20, help="vector steps per variant and round")

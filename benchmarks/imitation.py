@@ -30,7 +30,6 @@ its futures, which bounds the share of its labels that any function of the state
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -50,7 +49,7 @@ from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.sim import Simulator
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 from trl_torchrl.modules import make_greedy_policy, make_qnet, net_config
 from trl_torchrl.transfer import env_specs, load_expert
@@ -256,7 +255,7 @@ def repeat(args, overrides: dict, out: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--scenes", type=positive_int, default=512, help="training scenes per round")
     parser.add_argument("--rounds", type=positive_int, default=5, help="round 0: the planner drives; then the student")

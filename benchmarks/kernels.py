@@ -11,7 +11,6 @@ fidelity.py's 95% bootstrap interval (unpaired, so conservative here).
 
 from __future__ import annotations
 
-import argparse
 
 import numpy as np
 import torch
@@ -20,11 +19,12 @@ from fidelity import POLICIES, RESAMPLES, batched_episodes
 
 from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.report import stats
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=positive_int, default=1000, help="per task, policy and kernel")
     parser.add_argument("--tasks", type=task_list, default=list(TASKS))
     parser.add_argument("--policies", default="brake,accelerate,random")

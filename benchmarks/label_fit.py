@@ -35,7 +35,7 @@ from tensordict.nn import TensorDictModule
 from trl_torchrl.apps import count_list, non_negative_int, positive_int
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.evaluation import EVAL_SEED
 
 PARAMS = {"num_leaves": 63, "learning_rate": 0.05, "min_data_in_leaf": 20}
@@ -134,7 +134,7 @@ def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--summary", action="store_true",
                         help="no fit: summary.md and fit.png of every fit under --out")
     parser.add_argument("--repeat", default="results/ceiling/imitation/repeat/observed",

@@ -16,7 +16,6 @@ where `speedup_k<K>` is seed-updates/s of the K-member compiled learner over the
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 import warnings
@@ -26,6 +25,7 @@ from _common import compose_config
 
 from trl_torchrl.apps import count_list, positive_int
 from trl_torchrl.apps import device as device_arg
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.learn.members import build_stacked_learner
 from trl_torchrl.learn.replay import StackedReplay
 from trl_torchrl.learn.update import dqn_update
@@ -100,7 +100,7 @@ def rate(run, n: int) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--members", type=positive_int, default=10)
     ap.add_argument("--curve", type=count_list, default=[],
                     help="extra member counts for the compiled curve, e.g. 1,10,100")

@@ -13,7 +13,6 @@ can take no less than `floor_minutes`. Last line:
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 import warnings
@@ -26,6 +25,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from trl_torchrl.apps import non_negative_int, positive_int
 from trl_torchrl.envs import TASKS
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.runs import run_files
 
 warnings.filterwarnings("ignore")
@@ -41,7 +41,7 @@ def matmul_gflops(n: int = 1024, repeats: int = 20) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=Path, default=Path("runs/paper/paper_training"),
                     help="a grid's runs directory: its seed-updates are the frames of its run.json files")
     ap.add_argument("--seed-updates", type=non_negative_int, default=0, help="instead of --runs")

@@ -26,6 +26,7 @@ from _common import (add_overwrite, refuse_overwrite, require_results, run_grid,
 
 from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.evaluation import run_episodes, summarize
 from trl_torchrl.modules import ALGOS
 from trl_torchrl.report import stats
@@ -56,7 +57,7 @@ def grid_cell(text: str) -> tuple[str, str, list[int]]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=positive_int, default=20000)
     parser.add_argument("--jobs", type=positive_int, default=2)
     parser.add_argument("--runs-dir", default="runs/learning")

@@ -16,7 +16,6 @@ resumed, so the script can be rerun until done. Writes <out>/summary.json / summ
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -26,12 +25,13 @@ from _common import (add_overwrite, refuse_overwrite, require_results, run_grid,
 
 from trl_torchrl.apps import positive_int, seed_list
 from trl_torchrl.envs import TASKS
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.report import stats
 from trl_torchrl.runs import is_finished, read_eval
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=seed_list, default="0-9", help="'0-9' or '0,1,2'")
     ap.add_argument("--task", default="left", choices=list(TASKS))
     ap.add_argument("--algo", default="dueling")

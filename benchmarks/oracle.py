@@ -51,6 +51,7 @@ from trl_torchrl.envs.batched import geometry as geo
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.batched.sim import Simulator
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.evaluation import EVAL_SEED
 
 BRAKE, IDLE, ACCELERATE = 0, 1, 2
@@ -184,7 +185,7 @@ def run(task: str, episodes: int, wait: int, m: int = 0, gamma: float | None = N
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", type=task_list, default="left,straight,right")
     parser.add_argument("--episodes", type=positive_int, default=300)
     parser.add_argument("--wait", type=non_negative_int, default=6, help="longest hold of a plan, in decisions")

@@ -11,7 +11,6 @@ with a 95% percentile-bootstrap interval over scenes (paired: the scene-by-scene
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import numpy as np
 from _common import add_overwrite, refuse_overwrite
 from matplotlib.figure import Figure
 
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.report.stats import bootstrap_ci
 
 
@@ -32,7 +31,7 @@ def load(directory: Path) -> dict[str, dict]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", type=Path, required=True, help="the planner the arms are compared with")
     parser.add_argument("--arm", action="append", default=[], metavar="LABEL=DIR", help="an arm: its label and outputs")
     parser.add_argument("--out", type=Path, required=True)

@@ -11,7 +11,6 @@ benchmark.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -24,7 +23,7 @@ from _common import add_overwrite, compose_config, refuse_overwrite
 from trl_torchrl.apps import non_negative_int, positive_int
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched import BatchedIntersectionEnv
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.evaluation import EVAL_SEED, run_episodes, summarize
 
 try:
@@ -108,7 +107,7 @@ def train_and_evaluate(task: str, seed: int, frames: int, num_envs: int = 32, ev
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--frames", type=positive_int, default=20000)

@@ -16,7 +16,6 @@ road's list, on an exact tie): the reason the batched state is float64 with the 
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from trl_torchrl.envs import TASKS, episode_seed
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
 from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import highway_config
+from trl_torchrl.errors import ArgumentParser
 
 
 def highway_scenes(task: str, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -102,7 +102,7 @@ def yielding_ties(task: str, episodes: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--highway-scenes", type=positive_int, default=2000)
     parser.add_argument("--batched-scenes", type=positive_int, default=20000)

@@ -31,7 +31,7 @@ from trl_torchrl import checkpoint
 from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS
 from trl_torchrl.envs.paper import PAPER_CONFIG, features_range
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_policy
 
 STANDING_MPS = 0.5
@@ -189,7 +189,7 @@ def table(files: list[str]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("inputs", nargs="+", help="checkpoints to play; with --table, this script's JSON outputs")
     parser.add_argument("--task", choices=list(TASKS), help="the task the checkpoints play (not with --table)")
     parser.add_argument("--episodes", type=positive_int, default=200)

@@ -11,7 +11,6 @@ benchmarks/learner.py's. Last line:
 
 from __future__ import annotations
 
-import argparse
 import resource
 import statistics
 import tempfile
@@ -24,6 +23,7 @@ from _common import compose_config
 
 from trl_torchrl.apps import positive_int
 from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.train import train
 
 def env_alone(task: str, frames: int, seed: int) -> float:
@@ -44,7 +44,7 @@ def training(task: str, frames: int, seed: int, runs_dir: Path) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="left", choices=list(TASKS))
     parser.add_argument("--frames", type=positive_int, default=1500)
     parser.add_argument("--rounds", type=positive_int, default=2)

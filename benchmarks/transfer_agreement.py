@@ -23,7 +23,6 @@ max of `fatal`), <out>/zero_shot.csv and <out>/summary.json.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import time
@@ -39,7 +38,7 @@ from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
 from trl_torchrl.envs.batched.dynamics import State
 from trl_torchrl.envs.batched.sim import Simulator
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
 from trl_torchrl.runs import finished_runs
 from trl_torchrl.transfer import load_expert
@@ -123,7 +122,7 @@ def agreement(target: str, paths: dict[tuple[str, str, int], Path], episodes: in
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=Path, default=Path("runs/paper/paper_training"), help="IV.A's runs")
     parser.add_argument("--algos", default="dueling,dqn")
     parser.add_argument("--seeds", type=seed_list, default="0-9", help="expert seeds: '0-9' or '0,1,2'")

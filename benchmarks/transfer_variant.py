@@ -24,7 +24,6 @@ Writes <out>/summary.json, summary.md and curves.png (training success, mean ove
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -33,7 +32,7 @@ from _common import add_overwrite, refuse_overwrite, runs_of
 from matplotlib.figure import Figure
 
 from trl_torchrl.envs import TASKS
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.report import stats
 from trl_torchrl.runs import read_episodes, read_eval
 
@@ -100,7 +99,7 @@ def plot(roots: list[Path], cells: dict, arms: dict[str, str], algo: str, out: P
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--root", type=Path, action="append", default=None,
                         help="the study's runs root (repeatable: the roots' runs are pooled; default runs/paper)")
     parser.add_argument("--algo", default="dueling")

@@ -13,13 +13,13 @@ experiment. Several roots are read as one (seeds trained apart). Writes <out>/su
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 from _common import add_overwrite, refuse_overwrite, runs_of
 
+from trl_torchrl.errors import ArgumentParser
 from trl_torchrl.report import stats
 from trl_torchrl.runs import read_eval
 
@@ -42,7 +42,7 @@ def compare(rows: list[tuple[int, float, float]]) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--root", type=Path, action="append", default=None,
                         help="a runs root (repeatable: the roots' runs are pooled; default runs/paper)")
     parser.add_argument("--experiment", action="append", required=True, help="an experiment directory (repeatable)")

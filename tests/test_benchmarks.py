@@ -15,8 +15,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture
 def run_main(monkeypatch, capsys):
-    """run_main(script, *argv): the script's main() with that command line; where it stops, its exit status and the
-    last line it wrote to stderr (Python's own for a message as the exit code), else None."""
+    """run_main(script, *argv): the script's main() with that command line; where it stops, its exit status and
+    what it wrote to stderr (Python's own for a message as the exit code), else None."""
     monkeypatch.syspath_prepend(str(REPO / "benchmarks"))  # scripts, imported as the script imports its directory
 
     def run(script: str, *argv: str) -> tuple[int, str] | None:
@@ -27,7 +27,7 @@ def run_main(monkeypatch, capsys):
         except SystemExit as stop:
             if isinstance(stop.code, str):
                 return 1, stop.code
-            return stop.code, (capsys.readouterr().err.strip().splitlines() or [""])[-1]
+            return stop.code, capsys.readouterr().err.strip()
         return None
 
     return run
@@ -82,8 +82,8 @@ def test_only_the_files_a_run_writes_are_checked(run_main, tmp_path):
                                           ("imitation", ["--task", "lft", "--out", "{out}"]),
                                           ("env_throughput", ["--task", "lft"])])
 def test_an_unknown_task_is_a_usage_error(run_main, tmp_path, script, argv):
-    status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))  # argparse: the usage, then one line
-    assert status == 2
+    status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))
+    assert status == 2 and "\n" not in last
     assert "error: argument --task" in last and "lft" in last and "left" in last
     assert not any(tmp_path.iterdir())
 
@@ -124,8 +124,8 @@ def test_missing_inputs_are_one_line_errors(run_main, tmp_path):
      "--agent: no checkpoint at {out}/nope_left.pt: check the path"),
 ])
 def test_bad_counts_and_missing_inputs_are_usage_errors(run_main, tmp_path, script, argv, message):
-    status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))  # argparse: the usage, then one line
-    assert status == 2 and last.startswith(f"{script}.py: error: ") and message.format(out=tmp_path) in last, last
+    status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))
+    assert status == 2 and "\n" not in last and last.startswith("error: ") and message.format(out=tmp_path) in last, last
     assert not any(tmp_path.iterdir())
 
 

@@ -58,9 +58,11 @@ def test_both_backends_play_into_the_same_record(backend):
     size = {"batch_size": 2} if backend == "batched" else {}
     env = make_env("left", backend=backend, duration=3, **size)
     top = int(env.action_spec.space.n) - 1
-    episodes = run_episodes(env, lambda td: td.set("action", torch.full(td.batch_size, top)), 2)
+    told = []
+    episodes = run_episodes(env, lambda td: td.set("action", torch.full(td.batch_size, top)), 2,
+                            on_episode=told.append)
     env.close()
-    assert len(episodes) == 2
+    assert len(episodes) == 2 and told == episodes
     for ep in episodes:
         assert list(ep) == KEYS and 1 <= ep["length"] <= 3 and type(ep["length"]) is int
         assert ep["success"] == float(ep["arrived"] and not ep["crashed"])
@@ -157,7 +159,7 @@ def cells_run(monkeypatch):
 
     played = []
 
-    def cell(path, task, episodes, online, backend):
+    def cell(path, task, episodes, online, backend, on_episode=None):
         played.append((path, task, backend))
         return {"checkpoint": path, "trained_on": "left", "algo": "dqn", "task": task, "backend": backend,
                 "episodes": episodes, "success_rate": 1.0, "no_collision_rate": 1.0, "return": 0.0}
@@ -209,13 +211,15 @@ def test_evaluate_checks_every_checkpoint_before_the_first_cell(tmp_path, capsys
      "--matrix evaluates every source on every target in highway-env: drop --backend"),
     (["--checkpoint"], "expected at least one argument"),
     (["--matrix", "/no/such/runs"], "--matrix /no/such/runs is not a directory: give the runs directory"),
+    (["--zoo", "--bogus"], "unrecognized arguments: --bogus (python -m trl_torchrl.evaluate --help lists the options)"),
 ])
 def test_evaluate_options_that_would_be_ignored_are_errors(argv, message, tmp_path, capsys, cells_run):
     from trl_torchrl.apps.evaluate import main
 
     with pytest.raises(SystemExit) as exit_:
         main([*argv, "--out", str(tmp_path / "out")])
-    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and message in err and err.count("\n") == 1, err
     assert not cells_run and not (tmp_path / "out").exists()
 
 
@@ -255,3 +259,22 @@ def test_the_zoo_evaluation_says_each_agent_as_it_is_done(tmp_path, capsys):
     n = len(zoo.entries())
     assert [line.split("]")[0] for line in lines] == [f"[{i}/{n}" for i in range(1, n + 1)] and "s so far)" in lines[-1]
 
+
+
+def test_the_evaluation_says_how_far_a_cell_has_come_in_a_log(capsys):
+    from trl_torchrl.apps.evaluate import Progress
+
+    now = [0.0]
+    progress = Progress(2, 4, every=60.0, clock=lambda: now[0])
+    for t, success in ((30, 1), (70, 0), (100, 1), (150, 1)):  # a line once a minute; none once the cell is done
+        now[0] = t
+        progress.episode({"success": success})
+    progress.cell("a.pt on left: success 0.75")
+    now[0] = 200.0
+    progress.episode({"success": 0})
+    assert capsys.readouterr().err.splitlines() == [
+        "[1/2] 2/4 episodes, success 0.50 so far (70 s so far)",
+        "[1/2] a.pt on left: success 0.75 (150 s so far)"]
+    now[0] = 211.0  # the minute counts from the last line, the cell's
+    progress.episode({"success": 0})
+    assert capsys.readouterr().err == "[2/2] 2/4 episodes, success 0.00 so far (211 s so far)\n"

@@ -50,10 +50,8 @@ def one_line_error(argv: list[str], capsys) -> str:
 
 def test_video_bad_task_and_checkpoints_are_one_line(tmp_path, capsys):
     out = tmp_path / "episode.gif"
-    with pytest.raises(SystemExit) as exit_:  # argparse's usage, then its one error line
-        video_main(["--task", "lefty", "--out", str(out)])
-    assert exit_.value.code == 2
-    assert "invalid choice: 'lefty' (choose from 'left', 'straight', 'right')" in capsys.readouterr().err
+    assert "invalid choice: 'lefty' (choose from 'left', 'straight', 'right')" in one_line_error(
+        ["--task", "lefty", "--out", str(out)], capsys)
     missing = tmp_path / "none.pt"
     assert one_line_error(["--checkpoint", str(missing), "--out", str(out)], capsys) == (
         f"error: no checkpoint at {missing}: check the path, or train one first")

@@ -3,6 +3,7 @@ line a Ctrl-C leaves, and the interpreter to name in a command it prints for pas
 
 from __future__ import annotations
 
+import argparse
 import os
 import shlex
 import shutil
@@ -15,6 +16,35 @@ def fail(message: str) -> NoReturn:
     run time exits 1, its error above.)"""
     print(f"error: {message}", file=sys.stderr, flush=True)
     raise SystemExit(2)
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser with its errors in `fail`'s one line, no usage block before it: its own (an unknown
+    option, a bad value, a missing argument) name `--help`; a command's own checks (`parser.error`) name their fix."""
+
+    _parsing = False
+
+    def __init__(self, *args, **kwargs) -> None:
+        if not args and "prog" not in kwargs and sys.argv[0].endswith(".py"):  # a script: name it as it is run
+            kwargs["prog"] = f"python {sys.argv[0]}"
+        super().__init__(*args, **kwargs)
+
+    def parse_known_args(self, args=None, namespace=None):
+        was, self._parsing = self._parsing, True
+        try:
+            return super().parse_known_args(args, namespace)
+        finally:
+            self._parsing = was
+
+    def parse_args(self, args=None, namespace=None):  # its "unrecognized arguments" comes after parse_known_args
+        was, self._parsing = self._parsing, True
+        try:
+            return super().parse_args(args, namespace)
+        finally:
+            self._parsing = was
+
+    def error(self, message: str) -> NoReturn:
+        fail(message + (f" ({self.prog} --help lists the options)" if self._parsing else ""))
 
 
 def python() -> str:

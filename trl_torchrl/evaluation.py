@@ -43,16 +43,23 @@ def episode_metrics(*, total_reward: Any, length: Any, mean_speed: Any, distance
             "speed": float(mean_speed), "crashed": int(crashed), "arrived": int(arrived), "success": int(success)}
 
 
-def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int = EVAL_SEED, first: int = 0
-                 ) -> list[dict[str, float | int]]:
+OnEpisode = Callable[[dict[str, float | int]], None]  # told each episode's metrics as it ends
+
+
+def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed: int = EVAL_SEED, first: int = 0,
+                 on_episode: OnEpisode | None = None) -> list[dict[str, float | int]]:
     """Run `episodes` greedy episodes on `env` and return their metrics. An unbatched env plays them one after
     another, from scene `first` of the stream on; a batched-backend env (batch size [episodes]) plays them all at
-    once, scene b's first episode each."""
+    once, scene b's first episode each. `on_episode` is told each episode's metrics as it ends (a batched env's
+    all at the end)."""
     env.set_seed(seed)
     if env.batch_size:
         if first:
             raise ValueError("a batched evaluation env plays its scenes from the first: first=0")
-        return _batched_episodes(env, policy, episodes)
+        results = _batched_episodes(env, policy, episodes)
+        for metrics in results if on_episode else ():
+            on_episode(metrics)
+        return results
     if first:  # set_seed started the stream at its scene 0
         scenes = getattr(env, "base_env", env)
         if not hasattr(scenes, "episodes_started"):
@@ -67,6 +74,8 @@ def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed
                 total_reward=nxt["reward"].sum(), length=td.shape[0], mean_speed=nxt["speed"].mean(),
                 distance=nxt["distance"][-1], crashed=nxt["crashed"][-1], arrived=nxt["arrived"][-1],
                 success=nxt["success"][-1]))
+            if on_episode:
+                on_episode(results[-1])
     return results
 
 
@@ -155,28 +164,30 @@ def checkpoint_policy(path: str | Path, task: str, episodes: int, backend: str =
 
 
 def checkpoint_episodes(path: str | Path, task: str, episodes: int, backend: str = "highway", online: bool = False,
-                        kernel: str = "auto") -> tuple[list[dict[str, float]], dict[str, Any]]:
+                        kernel: str = "auto", on_episode: OnEpisode | None = None
+                        ) -> tuple[list[dict[str, float]], dict[str, Any]]:
     """Greedy episodes of the network in checkpoint `path` on `task`, in the env settings it was trained with, on
     `backend` (the batched one plays them all at once, with frame `kernel`), and the network's record; `online`: an
-    `algo.average` run's online network instead of its average."""
+    `algo.average` run's online network instead of its average; `on_episode`: as `run_episodes`'."""
     env, policy, record = checkpoint_policy(path, task, episodes, backend, online, kernel)
-    results = run_episodes(env, policy, episodes)
+    results = run_episodes(env, policy, episodes, on_episode=on_episode)
     env.close()
     return results, record
 
 
-def evaluate_checkpoint(path: str | Path, task: str, episodes: int, online: bool = False, backend: str = "highway"
-                        ) -> dict[str, Any]:
+def evaluate_checkpoint(path: str | Path, task: str, episodes: int, online: bool = False, backend: str = "highway",
+                        on_episode: OnEpisode | None = None) -> dict[str, Any]:
     """Greedy metrics of the network in checkpoint `path` on `task` (same env settings it was trained with)."""
-    results, record = checkpoint_episodes(path, task, episodes, backend, online)
+    results, record = checkpoint_episodes(path, task, episodes, backend, online, on_episode=on_episode)
     return {"checkpoint": str(path), "trained_on": record["task"], "algo": record["algo"], "task": task,
             "backend": backend, "weights": "online" if online else "saved", **summarize(results)}
 
 
-def build_matrix(runs_dir: str | Path, episodes: int, progress: Callable[[str], None] | None = None
-                 ) -> list[dict[str, Any]]:
+def build_matrix(runs_dir: str | Path, episodes: int, progress: Callable[[str], None] | None = None,
+                 on_episode: OnEpisode | None = None) -> list[dict[str, Any]]:
     """Zero-shot (each source's expert on every target) and transfer-trained (each transfer run on its target)
-    cells, for every algo that has runs under `runs_dir`; `progress` is told each cell as it is done."""
+    cells, for every algo that has runs under `runs_dir`; `progress` is told each cell as it is done, `on_episode`
+    each episode."""
 
     runs_dir = Path(runs_dir)
     cells = []
@@ -190,14 +201,15 @@ def build_matrix(runs_dir: str | Path, episodes: int, progress: Callable[[str], 
                 continue
             for target in TASKS:
                 cells.append({"mode": "zero_shot", "source": source,
-                              **evaluate_checkpoint(expert, target, episodes)})
+                              **evaluate_checkpoint(expert, target, episodes, on_episode=on_episode)})
                 if progress:
                     progress(f"zero-shot {algo} {source} -> {target}: success {cells[-1]['success_rate']:.2f}")
         for run_dir, meta in metas:
             source = (meta.get("transfer") or {}).get("source")
             if meta["algo"] == algo and source:
                 cells.append({"mode": "transfer", "source": source,
-                              **evaluate_checkpoint(run_dir / "checkpoints" / "best.pt", meta["task"], episodes)})
+                              **evaluate_checkpoint(run_dir / "checkpoints" / "best.pt", meta["task"], episodes,
+                                                      on_episode=on_episode)})
                 if progress:
                     progress(f"transfer {run_dir.name}: success {cells[-1]['success_rate']:.2f}")
     return cells

@@ -104,6 +104,9 @@ def eval_line(episodes: int, m: dict[str, Any]) -> str:
 
 
 def final_eval(cfg: DictConfig, evaluator: Evaluator, c: dict[str, Any], source: str | None) -> dict[str, Any]:
+    if cfg.train.eval_backend == "highway":  # a minute or more after the bar has closed: say what it is
+        print(f"seed {cfg.seed}: final evaluation, {cfg.train.final_eval_episodes} greedy episodes in highway-env",
+              file=sys.stderr, flush=True)
     final = evaluator(cfg.train.final_eval_episodes, c, final=True)
     final.update(task=cfg.task.name, algo=cfg.algo.name, seed=cfg.seed, source=source, train_episodes=c["episodes"],
                  train_frames=c["frames"], eval_seed=EVAL_SEED, eval_backend=cfg.train.eval_backend)

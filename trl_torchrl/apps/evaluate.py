@@ -3,7 +3,6 @@ or the source x target transfer matrix (CSV / JSON and the Figs. 8-10 PNGs)."""
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -11,11 +10,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 from trl_torchrl import checkpoint, zoo
 from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.config import check_env_settings
 from trl_torchrl.envs import TASKS
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.evaluation import build_matrix, checkpoint_episodes, evaluate_checkpoint, summarize
 from trl_torchrl.runs import ExpertError
 
@@ -23,11 +24,12 @@ from trl_torchrl.runs import ExpertError
 def evaluate_zoo(episodes: int, backend: str) -> list[dict[str, Any]]:
     """Each shipped agent on its own task, beside the evaluation the zoo's index lists for it."""
     cells, entries = [], zoo.entries()
-    say = progress_line(len(entries))
+    progress = Progress(len(entries), episodes)
     for entry in entries:
-        results, _ = checkpoint_episodes(zoo.ZOO_DIR / entry["file"], entry["task"], episodes, backend)
+        results, _ = checkpoint_episodes(zoo.ZOO_DIR / entry["file"], entry["task"], episodes, backend,
+                                         on_episode=progress.episode)
         metrics = summarize(results)
-        say(f"{entry['file']} on {entry['task']}: success {metrics['success_rate']:.2f}")
+        progress.cell(f"{entry['file']} on {entry['task']}: success {metrics['success_rate']:.2f}")
         cells.append({"mode": "zoo", "checkpoint": entry["file"], "trained_on": entry["task"], "algo": entry["algo"],
                       "recipe": entry["recipe"], "task": entry["task"], "backend": backend, **metrics,
                       "listed_success_rate": entry["eval"]["success_rate"],
@@ -35,17 +37,41 @@ def evaluate_zoo(episodes: int, backend: str) -> list[dict[str, Any]]:
     return cells
 
 
-def progress_line(total: int | None = None):
-    """A callback that prints each evaluated cell to stderr, numbered (of `total`, where known), with the time so
-    far."""
-    t0, count = time.perf_counter(), [0]
+class Progress:
+    """The command's progress on stderr: a line per cell as it is done, numbered (of `cells`, where known), with the
+    time so far; and within a cell (highway-env plays a few episodes a second) a bar over its `episodes` in a
+    terminal, or in a log a line every `every` seconds."""
 
-    def say(line: str) -> None:
-        count[0] += 1
-        of = f"/{total}" if total is not None else ""
-        print(f"[{count[0]}{of}] {line} ({time.perf_counter() - t0:.0f} s so far)", file=sys.stderr, flush=True)
+    def __init__(self, cells: int | None, episodes: int, every: float = 60.0, clock=time.perf_counter) -> None:
+        self.cells, self.episodes, self.every, self.clock = cells, episodes, every, clock
+        self.t0 = self.last = clock()
+        self.done, self.successes, self.bar = 0, [], None
 
-    return say
+    def _number(self) -> str:
+        return f"[{self.done + 1}" + (f"/{self.cells}]" if self.cells is not None else "]")
+
+    def episode(self, metrics: dict[str, Any]) -> None:
+        """One episode of the current cell has ended."""
+        self.successes.append(metrics["success"])
+        success = f"{sum(self.successes) / len(self.successes):.2f}"
+        if sys.stderr.isatty():
+            if self.bar is None:
+                self.bar = tqdm(total=self.episodes, desc=self._number(), unit="ep", leave=False, file=sys.stderr,
+                                dynamic_ncols=True)
+            self.bar.set_postfix(success=success, refresh=False)
+            self.bar.update(1)
+        elif self.clock() - self.last >= self.every and len(self.successes) < self.episodes:
+            self.last = self.clock()
+            print(f"{self._number()} {len(self.successes)}/{self.episodes} episodes, success {success} so far "
+                  f"({self.last - self.t0:.0f} s so far)", file=sys.stderr, flush=True)
+
+    def cell(self, line: str) -> None:
+        """A cell is done: `line` says what it found."""
+        if self.bar is not None:
+            self.bar.close()
+        self.bar, self.successes, self.last = None, [], self.clock()
+        print(f"{self._number()} {line} ({self.last - self.t0:.0f} s so far)", file=sys.stderr, flush=True)
+        self.done += 1
 
 
 MATRIX_METRICS, MATRIX_MODES = ("no_collision_rate", "success_rate"), ("zero_shot", "transfer")
@@ -96,10 +122,10 @@ def evaluate_checkpoints(paths: list[str], tasks: list[str], episodes: int, onli
                          backend: str = "highway") -> list[dict[str, Any]]:
     """Every checkpoint on every task, one progress line per cell on stderr."""
     cells, todo = [], [(p, t) for p in paths for t in tasks]
-    say = progress_line(len(todo))
+    progress = Progress(len(todo), episodes)
     for path, task in todo:
-        cells.append(evaluate_checkpoint(path, task, episodes, online, backend))
-        say(f"{path} on {task}: success {cells[-1]['success_rate']:.2f}")
+        cells.append(evaluate_checkpoint(path, task, episodes, online, backend, on_episode=progress.episode))
+        progress.cell(f"{path} on {task}: success {cells[-1]['success_rate']:.2f}")
     return cells
 
 
@@ -115,7 +141,7 @@ def row(c: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m trl_torchrl.evaluate",
         description="Greedy evaluation of checkpoints on driving tasks, or the source x target transfer matrix.")
     # one source of cells: --checkpoint, --matrix or --zoo
@@ -168,7 +194,8 @@ def main(argv: list[str] | None = None) -> None:
                 check_checkpoints([zoo.ZOO_DIR / entry["file"]], entry["task"], args.backend)
             cells = evaluate_zoo(args.episodes, args.backend)
         elif args.matrix:
-            cells = build_matrix(args.matrix, args.episodes, progress=progress_line())
+            progress = Progress(None, args.episodes)
+            cells = build_matrix(args.matrix, args.episodes, progress.cell, progress.episode)
             if not cells:
                 parser.error(f"no finished run with its checkpoints under {args.matrix} (summaries without "
                              "checkpoints/ cannot be played): train some with python -m trl_torchrl.train")

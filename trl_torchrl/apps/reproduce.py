@@ -36,7 +36,7 @@ import torch
 
 from trl_torchrl import zoo
 from trl_torchrl.apps import seed_list
-from trl_torchrl.errors import fail, python
+from trl_torchrl.errors import ArgumentParser, fail, python
 from trl_torchrl.evaluation import EVAL_SEED, checkpoint_episodes, summarize
 from trl_torchrl.runs import CROSSEVAL_FILE, experiment_dir, finished_runs, read_crosseval, write_crosseval
 
@@ -182,7 +182,7 @@ def publish_zoo(root: Path, scale: float, episodes: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m trl_torchrl.reproduce", description=__doc__,
+    parser = ArgumentParser(prog="python -m trl_torchrl.reproduce", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scale", type=float, default=1.0, help="budget factor (1: the paper's; <1: a quick look)")
     parser.add_argument("--seeds", type=seed_list, default=list(range(10)), help="seeds per cell (default 0-9)")

@@ -7,7 +7,6 @@ yield and turn.
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 from pathlib import Path
 
@@ -17,14 +16,14 @@ from trl_torchrl import checkpoint
 from trl_torchrl.checkpoint import CheckpointError
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.learn.video import record_episode
 from trl_torchrl.runs import ExpertError
 from trl_torchrl.transfer import load_expert
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m trl_torchrl.apps.video",
+    parser = ArgumentParser(prog="python -m trl_torchrl.apps.video",
                                      description="Write one intersection episode to a GIF.")
     parser.add_argument("--task", default=None, choices=tuple(TASKS),
                         help="driving task (default: the checkpoint's own; without one, left)")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import os
 from pathlib import Path
 
@@ -10,7 +9,7 @@ import pandas as pd
 
 from trl_torchrl.apps import fraction, positive_int
 from trl_torchrl.envs import TASKS
-from trl_torchrl.errors import fail
+from trl_torchrl.errors import ArgumentParser, fail
 from trl_torchrl.modules import ALGOS
 from trl_torchrl.report import write_report
 
@@ -37,7 +36,7 @@ def log_to_wandb(report: dict, project: str, group: str | None, mode: str) -> st
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m trl_torchrl.report", description=__doc__)
+    parser = ArgumentParser(prog="python -m trl_torchrl.report", description=__doc__)
     parser.add_argument("root", type=Path, help="a sweep directory (runs/<experiment>) or any directory of runs")
     parser.add_argument("--out", type=Path, default=None, help="where to write (default: <root>/report)")
     parser.add_argument("--overwrite", action="store_true", help="replace the report already in --out")

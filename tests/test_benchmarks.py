@@ -125,7 +125,8 @@ def test_missing_inputs_are_one_line_errors(run_main, tmp_path):
 ])
 def test_bad_counts_and_missing_inputs_are_usage_errors(run_main, tmp_path, script, argv, message):
     status, last = run_main(script, *(a.format(out=tmp_path) for a in argv))
-    assert status == 2 and "\n" not in last and last.startswith("error: ") and message.format(out=tmp_path) in last, last
+    assert status == 2 and "\n" not in last, last
+    assert last.startswith("error: ") and message.format(out=tmp_path) in last, last
     assert not any(tmp_path.iterdir())
 
 

@@ -405,3 +405,27 @@ def test_the_logged_speeds_leave_out_the_first_batch_and_the_first_update(monkey
     speed.collected(64 + 60 * 300)
     assert speed.log(Scalars(), frames=64 + 60 * 300) == 300.0
     assert logged == {"time/env_steps_per_s": 300.0, "time/updates_per_s": 32.0}
+
+
+def test_several_members_write_one_line_per_evaluation_point():
+    from trl_torchrl.learn.progress import EvalLines
+
+    def m(success, collision, ret):
+        return {"success_rate": success, "collision_rate": collision, "return": ret}
+
+    lines = []
+    one = EvalLines(lines.append, 1)
+    one.add(3, 500, m(0.7, 0.2, 6.0))
+    assert lines == ["seed 3 episode 500: eval success 0.70 collision 0.20 return 6.00"]
+    lines.clear()
+    three = EvalLines(lines.append, 3)
+    three.add(0, 500, m(0.6, 0.3, 5.0))
+    three.add(1, 500, m(0.8, 0.1, 7.0))
+    three.add(0, 1000, m(0.9, 0.1, 8.0))  # member 0 is ahead: its next point waits for the others
+    assert lines == []
+    three.add(2, 500, m(0.7, 0.2, 6.0))
+    assert lines == ["episode 500: eval success 0.70 (0.60-0.80) collision 0.20 (0.10-0.30) return 6.00 (5.00-7.00): "
+                     "mean (range) of 3 seeds"]
+    three.flush()  # the others ended before episode 1000 (a budget in env steps)
+    assert lines[1:] == ["episode 1000: eval success 0.90 (0.90-0.90) collision 0.10 (0.10-0.10) return 8.00 "
+                         "(8.00-8.00): mean (range) of 1 of the 3 seeds"]

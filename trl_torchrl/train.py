@@ -50,7 +50,7 @@ from trl_torchrl.learn.evaluator import EvalEnvs, Evaluator
 from trl_torchrl.learn.members import StackedPolicy, build_stacked_learner, member_qnet
 from trl_torchrl.learn.replay import StackedReplay, member_batch
 from trl_torchrl.learn.update import Learner, replay_batch, scheduled_lr
-from trl_torchrl.learn.progress import Progress
+from trl_torchrl.learn.progress import EvalLines, Progress, eval_line
 from trl_torchrl.modules import make_greedy_policy
 from trl_torchrl.modules.stacked import member_state
 from trl_torchrl.runs import (ExpertError, RunDir, budget_reached, common_resume_point, plan,
@@ -96,11 +96,6 @@ def run_meta(cfg: DictConfig, source: str | None, expert_record: dict | None, ck
             "transfer": {"source": source, "init": cfg.transfer.init, "expert": expert_record},
             "started_at": (ckpt or {}).get("started_at", datetime.now(timezone.utc).isoformat()),
             "platform": platform_record(), "config": OmegaConf.to_container(cfg, resolve=True)}
-
-
-def eval_line(episodes: int, m: dict[str, Any]) -> str:
-    return (f"episode {episodes}: eval success {m['success_rate']:.2f} collision {m['collision_rate']:.2f} "
-            f"return {m['return']:.2f}")
 
 
 def final_eval(cfg: DictConfig, evaluator: Evaluator, c: dict[str, Any], source: str | None) -> dict[str, Any]:
@@ -449,6 +444,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
     K, B = len(members), scenes(cfg.env)
     job = MemberJob(cfg, members, device)
     bar = progress_bar(cfg, members[0].c)
+    evals = EvalLines(bar.write, K)
     for data in job.collector:
         data = data.reshape(K, B)
         live = [m for m in members if not m.finished]
@@ -476,7 +472,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                 if m.k == live[0].k:
                     bar.episode(row)
                 if cfg.train.eval_every and m.c["episodes"] % cfg.train.eval_every == 0:
-                    bar.write(f"seed {m.seed} " + eval_line(m.c["episodes"], job.evaluate(m, cfg.train.eval_episodes)))
+                    evals.add(m.seed, m.c["episodes"], job.evaluate(m, cfg.train.eval_episodes))
             if budget_reached(m.cfg.train, m.c):
                 job.finish(m)
         going = [m for m in members if not m.finished]
@@ -489,6 +485,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
         if all(m.finished for m in members):
             break
 
+    evals.flush()
     bar.close()
     job.collector.shutdown()
     job.envs.close()

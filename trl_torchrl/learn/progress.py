@@ -1,9 +1,11 @@
-"""The progress bar of a training run: budget in episodes or env steps, recent return / success in its postfix."""
+"""What a training run shows on the console: its progress bar (budget in episodes or env steps, recent return /
+success in its postfix) and its evaluations' lines."""
 
 from __future__ import annotations
 
 import sys
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -35,3 +37,41 @@ class Progress:
 
     def close(self) -> None:
         self.bar.close()
+
+
+def eval_line(episodes: int, m: dict[str, Any]) -> str:
+    return (f"episode {episodes}: eval success {m['success_rate']:.2f} collision {m['collision_rate']:.2f} "
+            f"return {m['return']:.2f}")
+
+
+class EvalLines:
+    """The evaluation lines of a job of `members` seeds: one member's own line (`seed S episode E: ...`); for
+    several, one line per evaluation point once every member has been evaluated there, with the members' mean
+    and range (ten seeds would write ten lines at each point). `flush()` writes the points some members never
+    reached (a budget in env steps ends members at different episode counts)."""
+
+    def __init__(self, write: Callable[[str], None], members: int) -> None:
+        self.write, self.members, self.pending = write, members, {}
+
+    def add(self, seed: int, episodes: int, metrics: dict[str, Any]) -> None:
+        if self.members == 1:
+            self.write(f"seed {seed} " + eval_line(episodes, metrics))
+            return
+        point = self.pending.setdefault(episodes, [])
+        point.append(metrics)
+        if len(point) == self.members:
+            self.write(self._line(episodes, self.pending.pop(episodes)))
+
+    def flush(self) -> None:
+        for episodes in sorted(self.pending):
+            self.write(self._line(episodes, self.pending[episodes]))
+        self.pending = {}
+
+    def _line(self, episodes: int, point: list[dict[str, Any]]) -> str:
+        def spread(key: str) -> str:
+            values = [m[key] for m in point]
+            return f"{np.mean(values):.2f} ({min(values):.2f}-{max(values):.2f})"
+
+        seeds = f"{len(point)} seeds" if len(point) == self.members else f"{len(point)} of the {self.members} seeds"
+        return (f"episode {episodes}: eval success {spread('success_rate')} collision {spread('collision_rate')} "
+                f"return {spread('return')}: mean (range) of {seeds}")

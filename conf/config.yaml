@@ -22,7 +22,7 @@ defaults:
 seed: 0  # seeds torch, the env's scene stream and the replay sampler; part of the run's directory name
 device: auto  # learner device: cuda when present, else cpu (the env stays on CPU)
 runs_dir: runs  # where runs are written, and where transfer.source looks for its expert
-run_name: ""  # the run's directory name; "": <task>[-v2]_<algo>_<scratch | tl-<source>>_seed<seed>
+run_name: ""  # the run's directory name; "": <task>[-v2]_<algo>_<scratch | tl-<source>[-init]>_seed<seed>
 
 hydra:
   run:

@@ -204,9 +204,12 @@ def compare(a: dict[str, list[float]], b: dict[str, list[float]], out: Path, bas
         x, y = a[t], b[t]
         d, lo, hi = stats.diff_ci(x, y)
         iqm, iqm_lo, iqm_hi = stats.iqm_ci([x])
+        # a planner's side is one value per scene: an IQM over scenes of 0s and 1s would say nothing
+        theirs = dict(zip(("baseline_iqm", "baseline_iqm_low", "baseline_iqm_high"), stats.iqm_ci([y]))) \
+            if baseline == "networks" else {}
         result["tasks"][t] = {"networks": len(x), f"baseline_{baseline}": len(y), "mean": float(np.mean(x)),
                               "iqm": iqm, "iqm_low": iqm_lo, "iqm_high": iqm_hi, "baseline_mean": float(np.mean(y)),
-                              "diff": d, "diff_low": lo, "diff_high": hi}
+                              **theirs, "diff": d, "diff_low": lo, "diff_high": hi}
         print(f"{t:>8}: {np.mean(x):.3f} ({len(x)} networks) - {np.mean(y):.3f} ({len(y)} {baseline}) = {d:+.3f} "
               f"[{lo:+.3f}, {hi:+.3f}]")
     d, lo, hi = stats.pooled_diff_ci([(a[t], b[t]) for t in tasks])

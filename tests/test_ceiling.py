@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from trl_torchrl.report import stats
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -49,6 +51,9 @@ def test_compare_pools_two_recipes_networks_task_by_task(monkeypatch, tmp_path, 
     result = json.loads((tmp_path / "out" / "compare.json").read_text())
     assert sorted(result["tasks"]) == ["left", "right"] and result["tasks"]["left"]["networks"] == 2
     assert result["tasks"]["left"]["diff"] == pytest.approx(0.1)
+    old_left = result["tasks"]["left"]
+    assert (old_left["baseline_iqm"], old_left["baseline_iqm_low"], old_left["baseline_iqm_high"]) == pytest.approx(
+        stats.iqm_ci([[0.7, 0.8]]))  # the baseline's own IQM and interval, beside the recipe's
     assert result["all"]["diff"] == pytest.approx((0.1 + 0.01) / 2) and result["all"]["no_task_below_0"]
     with bad_input("share no task"):
         compare(network_success([table("s", {"straight": [0.5]})]), network_success([table("l", {"left": [0.5]})]),
@@ -72,6 +77,7 @@ def test_compare_with_the_planner_resamples_its_scenes(monkeypatch, tmp_path, ba
     assert left["baseline_scenes"] == 10 and left["baseline_mean"] == pytest.approx(0.8)
     assert left["diff"] == pytest.approx(0.58 - 0.8) and left["diff_low"] < 0.58 - 0.8 < left["diff_high"]
     assert left["iqm"] == pytest.approx(0.72)  # the middle two of four: not the mean (0.58)
+    assert "baseline_iqm" not in left  # scenes of 0s and 1s have no IQM worth giving
     with bad_input("is not an oracle.py <task>_scenes.json"):
         planner_success([tmp_path / "out" / "compare.json"])
     with bad_input("two planner files for left"):

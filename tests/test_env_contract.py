@@ -64,3 +64,44 @@ def test_an_observation_override_changes_only_its_keys():
     assert not sim_config("left", "accel").see_behind
     with pytest.raises(ValueError, match="does not model observation.features"):
         sim_config("left", "accel", observation={"features": ["presence", "x", "y"]})
+
+
+@pytest.mark.parametrize("backend", ["highway", "batched"])
+def test_both_backends_refuse_the_same_bad_input_by_name(backend):
+    import re
+
+    import gymnasium
+    import torch
+
+    from trl_torchrl.envs.gym import ENV_ID
+
+    size = {"batch_size": 2} if backend == "batched" else {}
+    env = make_env("left", seed=0, backend=backend, **size)
+    td = env.reset()
+    for action in (-1, 3):  # torch and numpy would wrap -1 round to the last action
+        td["action"] = torch.full(env.batch_size, action, dtype=torch.int64)
+        with pytest.raises(ValueError, match=re.escape(f"action {action} is not one of the env's 3 actions: give an "
+                                                       "index in [0, 3)")):
+            env.step(td)
+    with pytest.raises(ValueError, match="seed must be None or a whole number >= 0, got -2"):
+        env.set_seed(-2)
+    env.close()
+    for kwargs, message in (({"seed": -1}, "seed must be None or a whole number >= 0, got -1"),
+                            ({"seed": "a"}, "seed must be None or a whole number >= 0, got 'a'"),
+                            ({"device": "meta"}, "device='meta': these envs run on 'cpu' or 'cuda[:index]'"),
+                            ({"observation": {"vehicles_count": 0}}, "vehicles_count must be a whole number >= 1"),
+                            ({"observation": {"vehicles_count": 2.5}}, "vehicles_count must be a whole number >= 1"),
+                            ({"observation": {"type": "OccupancyGrid"}}, "observes highway-env's Kinematics rows")):
+        with pytest.raises(ValueError, match=re.escape(message)):
+            make_env("left", backend=backend, **size, **kwargs)
+    if backend == "highway":
+        with pytest.raises(ValueError, match="render_mode='rgb': highway-env renders 'human' or 'rgb_array'"):
+            make_env("left", render_mode="rgb")
+        g = gymnasium.make(ENV_ID)
+        g.reset(seed=0)
+        with pytest.raises(ValueError, match=re.escape("action -3 is not one of the env's 3 actions")):
+            g.step(-3)
+        g.close()
+    else:
+        with pytest.raises(ValueError, match=r"batch_size must be a whole number >= 1 \(the scenes stepped at once\)"):
+            make_env("left", backend=backend, batch_size=2.5)

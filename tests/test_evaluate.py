@@ -61,6 +61,8 @@ def test_both_backends_play_into_the_same_record(backend):
     told = []
     episodes = run_episodes(env, lambda td: td.set("action", torch.full(td.batch_size, top)), 2,
                             on_episode=told.append)
+    with pytest.raises(ValueError, match="episodes must be a whole number >= 1, got 0"):  # summarize's IndexError
+        run_episodes(env, lambda td: td, 0)
     env.close()
     assert len(episodes) == 2 and told == episodes
     for ep in episodes:

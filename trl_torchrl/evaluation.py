@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import multiprocessing
+import numbers
 import os
 import signal
 from collections.abc import Callable
@@ -52,6 +53,8 @@ def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed
     another, from scene `first` of the stream on; a batched-backend env (batch size [episodes]) plays them all at
     once, scene b's first episode each. `on_episode` is told each episode's metrics as it ends (a batched env's
     all at the end)."""
+    if isinstance(episodes, bool) or not isinstance(episodes, numbers.Integral) or episodes < 1:
+        raise ValueError(f"episodes must be a whole number >= 1, got {episodes!r}")
     env.set_seed(seed)
     if env.batch_size:
         if first:

@@ -8,6 +8,7 @@ env puts its batch shape in front of each.
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -21,6 +22,21 @@ INFO_DTYPES: dict[str, torch.dtype] = {"crashed": torch.bool, "arrived": torch.b
                                        "speed": torch.float32, "distance": torch.float32}
 INFO_KEYS: tuple[str, ...] = tuple(INFO_DTYPES)
 DONE_KEYS: tuple[str, ...] = ("done", "terminated", "truncated")
+
+
+def check_construction(seed: Any, device: Any) -> None:
+    """What every backend's env takes alike, checked before it builds anything: a ValueError naming the fix."""
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0):
+        raise ValueError(f"seed must be None or a whole number >= 0, got {seed!r}")
+    try:
+        kind = torch.device(device).type
+    except (RuntimeError, TypeError):
+        raise ValueError(f"device={device!r} is not a torch device: pass 'cpu' or 'cuda[:index]'") from None
+    if kind == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device={str(device)!r}, but this torch sees no CUDA GPU: pass device='cpu', or install "
+                         "a CUDA build of torch on a machine with one")
+    if kind not in ("cpu", "cuda"):
+        raise ValueError(f"device={str(device)!r}: these envs run on 'cpu' or 'cuda[:index]'")
 
 
 class IntersectionContract(EnvBase):

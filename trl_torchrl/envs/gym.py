@@ -29,7 +29,7 @@ import numpy as np
 
 from trl_torchrl.envs import BACKENDS, get_backend
 from trl_torchrl.envs.highway import TaskIntersectionEnv
-from trl_torchrl.envs.intersection import highway_config
+from trl_torchrl.envs.intersection import check_action, check_render_mode, highway_config
 
 ENV_ID = "trl_torchrl/Intersection-v0"
 ENV_IDS: dict[str, str] = {"v0": ENV_ID, "v2": "trl_torchrl/Intersection-v2"}  # by `paper.VERSIONS` name
@@ -47,6 +47,10 @@ class HighwayIntersectionEnv(TaskIntersectionEnv):
             self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=self.observation_space.shape,
                                                           dtype=np.float32)
 
+    def step(self, action):
+        check_action(int(action), int(self.action_space.n))
+        return super().step(action)
+
     def _info(self, obs, action=None) -> dict:
         info = super()._info(obs, action)
         info["success"] = bool(info["arrived"] and not info["crashed"])
@@ -59,6 +63,7 @@ def highway_gym_env(task: str, action: str = "accel", render_mode: str | None = 
     for key in ("kernel", "device", "dtype", "threads"):
         if key in kwargs:
             raise ValueError(f"{key}= is for backend='batched'")
+    check_render_mode(render_mode)
     return HighwayIntersectionEnv(config=highway_config(task, action, **kwargs), render_mode=render_mode)
 
 

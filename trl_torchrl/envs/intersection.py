@@ -6,6 +6,7 @@ import copy
 import math
 import numbers
 import threading
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -13,6 +14,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract  # noqa: F401 (INFO_KEYS: re-exported)
+from trl_torchrl.envs.contract import check_construction
 from trl_torchrl.envs.highway import TASKS, TaskIntersectionEnv
 from trl_torchrl.envs.paper import ACTION_CONFIGS, ACTIONS, VERSIONS
 
@@ -39,6 +41,34 @@ def check_setting(key: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, kind) or not ok(value):
         whole = "a whole number" if key in WHOLE_SETTINGS else "a number"
         raise ValueError(f"{key} must be {whole} {bound}, got {value!r}")
+
+
+def check_observation(observation: Any) -> None:
+    """A ValueError naming the fix where an `observation` override leaves highway-env's Kinematics rows, which both
+    backends, the TorchRL contract and the networks read, or asks for no rows."""
+    if not isinstance(observation, Mapping):
+        raise ValueError(f"observation must be a dict of Kinematics settings, e.g. {{'vehicles_count': 8}}; got "
+                         f"{observation!r}")
+    if observation.get("type", "Kinematics") != "Kinematics":
+        raise ValueError(f"observation type {observation['type']!r}: this env observes highway-env's Kinematics "
+                         "rows (the paper's); its keys (vehicles_count, features, see_behind, ...) may change")
+    count = observation.get("vehicles_count", 1)
+    if isinstance(count, bool) or not isinstance(count, numbers.Integral) or count < 1:
+        raise ValueError(f"observation vehicles_count must be a whole number >= 1 (the ego's row included), got "
+                         f"{count!r}")
+
+
+def check_render_mode(render_mode: str | None) -> None:
+    """A ValueError naming highway-env's render modes where `render_mode` is none of them (highway-env asserts)."""
+    modes = TaskIntersectionEnv.metadata["render_modes"]
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode={render_mode!r}: highway-env renders {' or '.join(map(repr, modes))}")
+
+
+def check_action(action: int, n: int) -> None:
+    """A ValueError where `action` is not an index of the `n` actions (torch and numpy would wrap a negative one)."""
+    if not 0 <= action < n:
+        raise ValueError(f"action {action} is not one of the env's {n} actions: give an index in [0, {n})")
 
 
 def highway_config(task: str, action: str = "accel", version: str = "v0", **overrides: Any) -> dict:
@@ -68,6 +98,7 @@ def highway_config(task: str, action: str = "accel", version: str = "v0", **over
                          "instead")
     overrides = copy.deepcopy(overrides)
     if "observation" in overrides:  # merged into the paper's, so that one key (e.g. see_behind) can change alone
+        check_observation(overrides["observation"])
         overrides["observation"] = {**config["observation"], **overrides["observation"]}
     config.update(overrides)
     config.update(VERSIONS[version])
@@ -139,6 +170,8 @@ class IntersectionEnv(IntersectionContract):
         prefetch: bool = False,
         **overrides: Any,
     ) -> None:
+        check_construction(seed, device)
+        check_render_mode(render_mode)
         config = highway_config(task, action, **overrides)
         super().__init__(device=device, batch_size=torch.Size([]))
         self.task, self.action_space_name = task, action
@@ -153,6 +186,7 @@ class IntersectionEnv(IntersectionContract):
 
     # -- EnvBase API ---------------------------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
+        check_construction(seed, self.device)
         self._seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
         self.episodes_started = 0
 
@@ -186,6 +220,7 @@ class IntersectionEnv(IntersectionContract):
 
     def _step_scene(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = int(tensordict.get("action"))
+        check_action(action, int(self.action_spec.space.n))
         try:
             obs, reward, terminated, truncated, info = self.gym_env.step(action)
         except Exception as err:

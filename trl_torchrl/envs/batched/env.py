@@ -13,6 +13,7 @@ its stream goes on; the replays are not counted in the stream position (`episode
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from typing import Any
 
 import numpy as np
@@ -21,8 +22,8 @@ from tensordict import TensorDictBase
 
 from trl_torchrl.envs.batched.dynamics import State, mix32
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
-from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract
-from trl_torchrl.envs.intersection import highway_config
+from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract, check_construction
+from trl_torchrl.envs.intersection import check_action, highway_config
 from trl_torchrl.envs.paper import VERSIONS, features_range
 
 # highway-env config keys the batched backend follows; every other key must keep the paper's value.
@@ -82,11 +83,9 @@ class BatchedIntersectionEnv(IntersectionContract):
     def __init__(self, task: str, action: str = "accel", batch_size: int = 1, seed: int | None = None,
                  device: str | torch.device = "cpu", dtype: torch.dtype | None = None, max_vehicles: int = 32,
                  kernel: str = "auto", **overrides: Any) -> None:
-        if batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        if torch.device(device).type == "cuda" and not torch.cuda.is_available():
-            raise ValueError(f"device={str(device)!r}, but this torch sees no CUDA GPU: pass device='cpu', or install "
-                             "a CUDA build of torch on a machine with one")
+        if isinstance(batch_size, bool) or not isinstance(batch_size, numbers.Integral) or batch_size < 1:
+            raise ValueError(f"batch_size must be a whole number >= 1 (the scenes stepped at once), got {batch_size!r}")
+        check_construction(seed, device)
         cfg = sim_config(task, action, **overrides)
         cfg.max_vehicles = max_vehicles
         super().__init__(device=device, batch_size=torch.Size([batch_size]))
@@ -109,6 +108,7 @@ class BatchedIntersectionEnv(IntersectionContract):
 
     # -- seeding -----------------------------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
+        check_construction(seed, self.device)
         seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
         scenes = torch.arange(self.batch_size[0], dtype=torch.int64, device=self.device)
         self._stream = _stream_key(scenes, _seed_key(seed))
@@ -227,7 +227,10 @@ class BatchedIntersectionEnv(IntersectionContract):
         return self._output(self._last["observation"], self._last, done=false, terminated=false, truncated=false)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        out = self.sim.step(tensordict.get("action").reshape(-1))
+        action = tensordict.get("action").reshape(-1)
+        low, high = torch.stack(torch.aminmax(action)).tolist()  # one read of the device per step
+        check_action(low if low < 0 else high, int(self.action_spec.space.n))
+        out = self.sim.step(action)
         self._last = {k: out[k] for k in ("observation", "reward", *INFO_KEYS)}
         term, trunc = out["terminated"], out["truncated"]
         if self.retry_failed > 0:

@@ -271,3 +271,39 @@ def test_cleanrl_example_refuses_counts_that_train_nothing(argv, message):
     out = subprocess.run([sys.executable, "examples/cleanrl_dqn.py", *argv], capture_output=True, text=True,
                          cwd=REPO, timeout=120)
     assert out.returncode == 2 and message in out.stderr, out.stderr[-2000:]
+
+
+def test_the_clock_is_make_envs_for_one_scene_and_each_sub_env():
+    from trl_torchrl.envs import make_env
+
+    actions = np.random.default_rng(1).integers(0, 3, 40)
+    one = gymnasium.make(ENV_ID, task="left", backend="batched", time_feature=True)
+    assert one.observation_space.shape == (15, 6)
+    torchrl_env = make_env("left", backend="batched", seed=5, time_feature=True)  # scene 0: reset(seed=5)'s
+    obs, _ = one.reset(seed=5)
+    td = torchrl_env.reset()
+    for a in actions:  # one episode, as the TorchRL env's clock (TimeLeft) reads it
+        np.testing.assert_array_equal(obs, td["observation"][0].numpy())
+        td["action"] = torch.tensor([int(a)])
+        td = torchrl_env.step(td)["next"]
+        obs, _, terminated, truncated, _ = one.step(int(a))
+        if terminated or truncated:
+            np.testing.assert_array_equal(obs, td["observation"][0].numpy())
+            break
+    assert terminated or truncated
+    n = 3
+    plain, clocked = vec(n), vec(n, time_feature=True)
+    assert clocked.single_observation_space.shape == (15, 6) and clocked.observation_space.shape == (n, 15, 6)
+    obs, _ = clocked.reset(seed=0)
+    np.testing.assert_array_equal(obs[..., :5], plain.reset(seed=0)[0])
+    decisions, ended = np.zeros(n), np.zeros(n, dtype=bool)
+    for a in np.random.default_rng(2).integers(0, 3, (40, n)):
+        obs, _, term, trunc, _ = clocked.step(a)
+        np.testing.assert_array_equal(obs[..., :5], plain.step(a)[0])
+        decisions = np.where(ended, 0, decisions + 1)  # a sub-env's reset step starts its clock again
+        ended = term | trunc
+        np.testing.assert_allclose(obs[:, 0, 5], np.clip(1 - decisions / 15, 0, 1), rtol=1e-6)
+        assert not obs[:, 1:, 5].any()
+    assert (decisions < 40).all()  # every sub-env ended an episode and started its clock again
+    with pytest.raises(ValueError, match=r"velocity_change is a TorchRL transform: use trl_torchrl.envs.make_env"):
+        gymnasium.make(ENV_ID, velocity_change=True)

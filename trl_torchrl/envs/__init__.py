@@ -15,7 +15,7 @@ import torch
 from torchrl.envs import Compose, EnvBase, ParallelEnv, RewardSum, StepCounter, TransformedEnv
 
 from trl_torchrl.envs.highway import ACTIONS, TASKS
-from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_seed, highway_config
+from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_decisions, episode_seed, highway_config
 from trl_torchrl.envs.paper import features_range
 from trl_torchrl.envs.transforms import TimeLeft, VelocityChange
 
@@ -209,5 +209,5 @@ def _transforms(task: str, action: str, time_feature: bool, velocity_change: boo
         transforms.insert(0, VelocityChange(step=(dt * (vxh - vxl) / (xh - xl), dt * (vyh - vyl) / (yh - yl)),
                                             radius=2 * MATCH_RADIUS_M / (xh - xl)))
     if time_feature:
-        transforms.append(TimeLeft(round(config["duration"] * config["policy_frequency"])))
+        transforms.append(TimeLeft(episode_decisions(config)))
     return Compose(*transforms)

@@ -16,7 +16,8 @@ default mode) is the batched simulator ("batched", the only value it takes), and
 "straight", "right"), `action` ("accel": the paper's {-5, 0, +5} m/s^2; "meta": SLOWER/IDLE/FASTER) and highway-env
 config overrides (e.g. `duration=20`), as `make_env` does; the batched ones also `kernel`, `device` and `threads`
 (the numba kernel's). Every step's info has `crashed`, `arrived` (at the task's own exit), `success` (arrived, not
-crashed), `speed` and `distance`.
+crashed), `speed` and `distance`. `time_feature=True` adds the clock as `make_env(time_feature=True)` does, one more
+feature column: the observation [15, 6] that the default recipe's networks (and the zoo's attention agents) read.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 
 from trl_torchrl.envs import BACKENDS, get_backend
 from trl_torchrl.envs.highway import TaskIntersectionEnv
-from trl_torchrl.envs.intersection import check_action, check_render_mode, highway_config
+from trl_torchrl.envs.intersection import check_action, check_render_mode, episode_decisions, highway_config
 
 ENV_ID = "trl_torchrl/Intersection-v0"
 ENV_IDS: dict[str, str] = {"v0": ENV_ID, "v2": "trl_torchrl/Intersection-v2"}  # by `paper.VERSIONS` name
@@ -67,17 +68,92 @@ def highway_gym_env(task: str, action: str = "accel", render_mode: str | None = 
     return HighwayIntersectionEnv(config=highway_config(task, action, **kwargs), render_mode=render_mode)
 
 
+class TimeLeftObservation(gymnasium.ObservationWrapper):
+    """The clock of `make_env(time_feature=True)` (`transforms.TimeLeft`) on a Gymnasium env: the fraction of the
+    episode left, 1 - decisions / `horizon`, as one more feature column, on the ego's row (the others 0)."""
+
+    def __init__(self, env: gymnasium.Env, horizon: int) -> None:
+        super().__init__(env)
+        self.horizon, self.decisions = horizon, 0
+        rows, features = env.observation_space.shape
+        self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(rows, features + 1), dtype=np.float32)
+
+    def reset(self, **kwargs: Any):
+        self.decisions = 0
+        return super().reset(**kwargs)
+
+    def step(self, action):
+        self.decisions += 1  # before the observation is read
+        return super().step(action)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return with_time_left(observation, np.array(self.decisions), self.horizon)
+
+
+class TimeLeftVectorObservation(gymnasium.vector.VectorWrapper):
+    """`TimeLeftObservation` for the batched VectorEnv: each sub-env's own clock, restarted at its reset step
+    (NEXT_STEP autoreset: the step after the one that ended it)."""
+
+    def __init__(self, env: gymnasium.vector.VectorEnv, horizon: int) -> None:
+        super().__init__(env)
+        self.horizon = horizon
+        self.decisions = np.zeros(env.num_envs, dtype=np.int64)
+        self.ended = np.zeros(env.num_envs, dtype=bool)
+        rows, features = env.single_observation_space.shape
+        self.single_observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(rows, features + 1), dtype=np.float32)
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, env.num_envs)
+
+    def reset(self, *, seed=None, options=None):
+        mask = (options or {}).get("reset_mask")
+        mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self.decisions[mask], self.ended[mask] = 0, False
+        return with_time_left(obs, self.decisions, self.horizon), infos
+
+    def step(self, actions):
+        obs, reward, terminated, truncated, infos = self.env.step(actions)
+        self.decisions = np.where(self.ended, 0, self.decisions + 1)
+        self.ended = terminated | truncated
+        return with_time_left(obs, self.decisions, self.horizon), reward, terminated, truncated, infos
+
+
+def with_time_left(observation: np.ndarray, decisions: np.ndarray, horizon: int) -> np.ndarray:
+    """`observation` [..., rows, features] with the clock column: 1 - decisions / horizon (clipped to [0, 1]) on
+    row 0 of each scene (`decisions` [...]), 0 on the other rows."""
+    column = np.zeros((*observation.shape[:-1], 1), dtype=np.float32)
+    # in float32, as TimeLeft's torch arithmetic: the same bits, so a network reads what it was trained on
+    left = np.float32(1.0) - np.asarray(decisions, dtype=np.float32) / np.float32(horizon)
+    column[..., 0, 0] = np.clip(left, np.float32(0.0), np.float32(1.0))
+    return np.concatenate([observation, column], axis=-1)
+
+
+def _clock(task: str, action: str, version: str, time_feature: bool, kwargs: dict) -> int | None:
+    """The horizon of the clock `time_feature` asks for (None: no clock), from the env's config."""
+    if "velocity_change" in kwargs:
+        raise ValueError("velocity_change is a TorchRL transform: use trl_torchrl.envs.make_env(..., "
+                         "velocity_change=True)")
+    if not time_feature:
+        return None
+    overrides = {k: v for k, v in kwargs.items() if k not in ("kernel", "device", "dtype", "threads")}
+    return episode_decisions(highway_config(task, action, version, **overrides))
+
+
 def make_gym_env(task: str = "left", backend: str = "highway", action: str = "accel",
-                 render_mode: str | None = None, version: str = "v0", **kwargs: Any) -> gymnasium.Env:
+                 render_mode: str | None = None, version: str = "v0", time_feature: bool = False,
+                 **kwargs: Any) -> gymnasium.Env:
     """`gymnasium.make`'s env: highway-env's intersection `version` for `task`, or (`backend="batched"`) one scene
-    of the batched simulator (which takes `kernel`, `device`, `dtype` and `threads` in `kwargs`)."""
-    return get_backend(backend).gym(task, action=action, render_mode=render_mode, version=version, **kwargs)
+    of the batched simulator (which takes `kernel`, `device`, `dtype` and `threads` in `kwargs`); `time_feature`:
+    with the clock (`TimeLeftObservation`)."""
+    horizon = _clock(task, action, version, time_feature, kwargs)
+    env = get_backend(backend).gym(task, action=action, render_mode=render_mode, version=version, **kwargs)
+    return env if horizon is None else TimeLeftObservation(env, horizon)
 
 
 def make_vector_env(num_envs: int = 1, task: str = "left", backend: str = "batched", action: str = "accel",
-                    version: str = "v0", **kwargs: Any) -> gymnasium.vector.VectorEnv:
+                    version: str = "v0", time_feature: bool = False, **kwargs: Any) -> gymnasium.vector.VectorEnv:
     """`gymnasium.make_vec`'s vector env: `num_envs` scenes of the batched simulator's intersection `version` in
-    one VectorEnv."""
+    one VectorEnv; `time_feature`: with each scene's clock (`TimeLeftVectorObservation`)."""
+    horizon = _clock(task, action, version, time_feature, kwargs)
     vector = get_backend(backend).vector
     if vector is None:
         native = ", ".join(name for name, b in BACKENDS.items() if b.vector is not None)
@@ -85,7 +161,8 @@ def make_vector_env(num_envs: int = 1, task: str = "left", backend: str = "batch
                          "vectorization_mode='sync' or 'async' for highway-env sub-envs")
     if not isinstance(num_envs, numbers.Integral) or num_envs < 1:  # here the caller's own name for it is known
         raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
-    return vector(num_envs, task=task, action=action, version=version, **kwargs)
+    envs = vector(num_envs, task=task, action=action, version=version, **kwargs)
+    return envs if horizon is None else TimeLeftVectorObservation(envs, horizon)
 
 
 def _of_version(make: Callable[..., Any], version: str) -> Callable[..., Any]:

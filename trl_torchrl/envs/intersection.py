@@ -43,6 +43,11 @@ def check_setting(key: str, value: Any) -> None:
         raise ValueError(f"{key} must be {whole} {bound}, got {value!r}")
 
 
+def episode_decisions(config: Mapping[str, Any]) -> int:
+    """The decisions of an episode that runs to its time limit (the clock's horizon): duration x policy frequency."""
+    return round(config["duration"] * config["policy_frequency"])
+
+
 def check_observation(observation: Any) -> None:
     """A ValueError naming the fix where an `observation` override leaves highway-env's Kinematics rows, which both
     backends, the TorchRL contract and the networks read, or asks for no rows."""

@@ -105,3 +105,18 @@ def test_both_backends_refuse_the_same_bad_input_by_name(backend):
     else:
         with pytest.raises(ValueError, match=r"batch_size must be a whole number >= 1 \(the scenes stepped at once\)"):
             make_env("left", backend=backend, batch_size=2.5)
+        with pytest.raises(ValueError, match="does not render: use make_env\\(..., backend='highway'"):
+            make_env("left", backend=backend, render_mode="human")
+        with pytest.raises(ValueError, match="threads= is the Gymnasium batched envs'"):
+            make_env("left", backend=backend, threads=2)
+        envs = gymnasium.make_vec(ENV_ID, num_envs=2)
+        for seed in ("a", 1.5):  # a string counted as its letters, a float not iterable
+            with pytest.raises(ValueError, match=r"reset\(seed=...\) takes an int or a list of 2 seeds"):
+                envs.reset(seed=seed)
+        envs.close()
+        with pytest.raises(NotImplementedError, match="does not render: use gymnasium.make"):
+            gymnasium.make(ENV_ID, backend=backend).unwrapped.render()
+    from trl_torchrl.envs import worker_env_fns
+
+    with pytest.raises(ValueError, match="num_workers must be a whole number >= 1, got 0"):
+        worker_env_fns("left", num_workers=0)

@@ -139,8 +139,14 @@ def _highway_env(task: str, *, seed: int | None, num_workers: int, device: str |
 
 def _batched_env(task: str, *, seed: int | None, num_workers: int, device: str | torch.device, action: str,
                  render_mode: str | None, batch_size: int, kernel: str, **overrides: Any) -> EnvBase:
-    if num_workers != 1 or render_mode is not None:
-        raise ValueError("backend='batched' takes batch_size=B instead of num_workers, and does not render")
+    if num_workers != 1:
+        raise ValueError("backend='batched' takes batch_size=B instead of num_workers")
+    if render_mode is not None:
+        raise ValueError("the batched simulator does not render: use make_env(..., backend='highway', "
+                         f"render_mode={render_mode!r}) to watch an episode")
+    if "threads" in overrides:
+        raise ValueError("threads= is the Gymnasium batched envs'; a TorchRL env's numba kernel runs on "
+                         "torch.get_num_threads() threads (set them with torch.set_num_threads)")
     from trl_torchrl.envs.batched import BatchedIntersectionEnv  # torch-only; imported when asked for
 
     return BatchedIntersectionEnv(task, action=action, batch_size=batch_size, seed=seed, device=device,
@@ -185,6 +191,8 @@ def worker_env_fns(task: str, *, seed: int | None = None, num_workers: int = 2, 
     `MultiAsyncCollector`): worker i gets the scene stream `worker_seeds(seed, num_workers)[i]`, as in
     `make_env(..., num_workers=num_workers)`, but no worker waits for the others."""
     highway_config(task, action, **overrides)  # fail fast, before any worker starts
+    if isinstance(num_workers, bool) or not isinstance(num_workers, int) or num_workers < 1:
+        raise ValueError(f"num_workers must be a whole number >= 1, got {num_workers!r}")
     return [functools.partial(_async_worker_env, task, action, s, time_feature, velocity_change, overrides,
                               os.getpid()) for s in worker_seeds(seed, num_workers)]
 

@@ -91,7 +91,11 @@ class IntersectionVectorEnv(VectorEnv):
             mask = np.asarray(options["reset_mask"], dtype=bool).reshape(n)
         scenes = torch.from_numpy(np.flatnonzero(mask))
         if seed is not None:
-            seeds = [seed + i for i in range(n)] if isinstance(seed, (int, np.integer)) else list(seed)
+            whole = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)
+            if not whole and (isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__")):
+                raise ValueError(f"reset(seed=...) takes an int or a list of {n} seeds (one per sub-env), got "
+                                 f"{seed!r}")
+            seeds = [seed + i for i in range(n)] if whole else list(seed)
             if len(seeds) != n:
                 raise ValueError(f"reset(seed=...) takes an int or {n} seeds (one per sub-env), got {len(seeds)}")
             if isinstance(seed, (int, np.integer)):
@@ -184,6 +188,10 @@ class BatchedGymEnv(gymnasium.Env):
         obs, infos = self._vec._obs(td), self._vec._infos(td)
         return (obs[0], float(td.get("reward").reshape(())), bool(td.get("terminated").reshape(())),
                 bool(td.get("truncated").reshape(())), self._info(infos))
+
+    def render(self) -> None:
+        raise NotImplementedError("the batched simulator does not render: use gymnasium.make(..., "
+                                  "backend='highway', render_mode='rgb_array') to watch an episode")
 
     @staticmethod
     def _info(infos: dict[str, np.ndarray]) -> dict[str, Any]:

@@ -239,21 +239,29 @@ def print_analysis(a: dict) -> None:
 
 
 def plot(a: dict, out: Path) -> None:
+    """analysis.png: each pooled difference (mean over networks) with its 95% interval, scenes resampled jointly
+    over the networks; 0 and the +-0.03 target (README.md beside it) marked."""
     from matplotlib.figure import Figure
 
     names = list(a["pooled"])
-    fig = Figure(figsize=(9, 0.5 * len(names) + 1.5), layout="constrained")
+    fig = Figure(figsize=(10.5, 0.5 * len(names) + 2.6), layout="constrained")
     ax = fig.subplots()
     for y, name in enumerate(names):
         g = a["pooled"][name]
-        ax.plot(g["ci"], [y, y], color="tab:blue", lw=2)
-        ax.plot(g["difference"], y, "o", color="tab:blue")
-    ax.axvline(0, color="grey", lw=1)
+        ax.plot(g["ci"], [y, y], color="tab:blue", lw=2, label="95% interval (scenes and networks resampled)")
+        ax.plot(g["difference"], y, "o", color="tab:blue", label="difference, mean over networks")
+    ax.axvline(0, color="grey", lw=1, label="no difference")
+    target = "\u00b10.03: the target (|highway - batched| <= 0.03 would show the backends agree)"
     for x in (-0.03, 0.03):
-        ax.axvline(x, color="tab:red", lw=0.8, ls=":")
-    ax.set_yticks(range(len(names)), names, fontsize=8)
+        ax.axvline(x, color="tab:red", lw=0.8, ls=":", label=target)
+    ax.set_yticks(range(len(names)), [f"{n} ({a['pooled'][n]['nets']} networks)" for n in names], fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel("success-rate difference (95% interval, scenes resampled jointly over networks)")
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles))
+    fig.legend(unique.values(), unique.keys(), fontsize=8, loc="outside lower center", ncols=2, frameon=False)
+    fig.suptitle("IV.A networks: success-rate differences, highway-env - batched and between scene sets of one "
+                 "backend", fontsize=10)
     fig.savefig(out, dpi=110)
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import time
 from pathlib import Path
 
@@ -75,6 +76,7 @@ def fits(root: Path) -> list[dict]:
         d = json.loads(path.read_text())
         if "accuracy" in d:  # trees: the last boosting round's model is the one that drove
             model, held = f"trees {d['params']}", d["accuracy"][-1]["holdout_accuracy"]
+            kind, reads = "trees", None
         elif "holdout_accuracy" in d:
             k = d["args"].get("members", 1)
             reads = d["args"].get("input", "observation")
@@ -82,18 +84,20 @@ def fits(root: Path) -> list[dict]:
             model += "" if reads == "observation" else f", reads {reads} (not driven)"
             model += f", ensemble of {k}" if k > 1 else ""
             held = d["holdout_accuracy"]
+            # the default network, one member, on the observation: the curve of held-out accuracy against the
+            # states fitted (fit.png), whatever rounds it was fitted on
+            kind = "default network" if not d["set"] and k == 1 and reads == "observation" else "network"
         else:
             continue
         rows.append({"arm": path.parent.name, "task": d["task"], "model": model, "states": d["states_total"],
-                     "holdout_accuracy": held, "success": d.get("eval_success"), "collision": d.get("eval_collision")})
+                     "holdout_accuracy": held, "success": d.get("eval_success"), "collision": d.get("eval_collision"),
+                     "kind": kind, "reads": reads, "leaves": d.get("params", {}).get("num_leaves")})
     return rows
 
 
 def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
     """`--summary`: summary.md (a row per arm, held-out accuracy and driving per task) and fit.png (held-out
     accuracy against states fitted, with the share of the planner's labels that repeat, `imitation.py --repeat`)."""
-    from matplotlib.figure import Figure
-
     refuse_overwrite([root / "summary.md", root / "fit.png"], overwrite)
     rows = fits(root)
     if not rows:
@@ -115,22 +119,47 @@ def summarize_fits(root: Path, repeat: Path, overwrite: bool) -> None:
     lines.append("Labels that repeat under a second draw of the planner's futures (`--repeat`): " + ", ".join(
         f"{t} {a:.3f}" for t, a in ceiling.items()))
     (root / "summary.md").write_text("\n".join(lines) + "\n")
-    fig = Figure(figsize=(5 * len(tasks), 4), layout="constrained")
-    on_curve = [r for r in rows if r["model"].startswith("network (default)") and "ensemble" not in r["model"]]
-    for ax, task in zip(fig.subplots(1, len(tasks), squeeze=False)[0], tasks):
-        curve = sorted((r for r in on_curve if r["task"] == task), key=lambda r: r["states"])
-        ax.plot([r["states"] for r in curve], [r["holdout_accuracy"] for r in curve], "o-", color="k",
-                label="network (default), first rounds")
-        for r in rows:
-            if r["task"] == task and r not in on_curve:
-                ax.plot(r["states"], r["holdout_accuracy"], "s" if r["model"].startswith("trees") else "^",
-                        label=r["arm"])
-        if task in ceiling:
-            ax.axhline(ceiling[task], ls="--", color="gray", label="labels that repeat")
-        ax.set(xscale="log", xlabel="states fitted", ylabel="held-out accuracy", title=task)
-    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))  # one legend, right of the panels
-    fig.savefig(root / "fit.png", dpi=120)
+    plot_fits(rows, tasks, ceiling, root / "fit.png")
     print("\n".join(lines))
+
+
+def plot_fits(rows: list[dict], tasks: list[str], ceiling: dict[str, float], out: Path) -> None:
+    """fit.png: per task, held-out accuracy against states fitted (log), on one y axis for every task. The default
+    network's fits (one member, reading the observation) as a line over the states fitted; every other arm a marker
+    of its own colour: triangles networks, diamonds networks given another input (scored, not driven), squares
+    trees; the labels that repeat as a dashed line."""
+    from matplotlib.figure import Figure
+
+    on_curve = [r for r in rows if r["kind"] == "default network"]
+    others = list(dict.fromkeys(r["arm"] for r in rows if r["kind"] != "default network"))
+    palette = [f"C{i}" for i in range(10)] + ["olive", "navy", "teal", "maroon", "gold", "indigo"]
+    color = {arm: palette[i % len(palette)] for i, arm in enumerate(others)}
+    curve_arms = list(dict.fromkeys(r["arm"] for r in sorted(on_curve, key=lambda r: r["states"])))
+    fig = Figure(figsize=(4.5 * len(tasks) + 3.2, 4.8), layout="constrained")
+    axes = fig.subplots(1, len(tasks), sharey=True, squeeze=False)[0]
+    handles: dict[str, object] = {}
+    for ax, task in zip(axes, tasks):
+        curve = sorted((r for r in on_curve if r["task"] == task), key=lambda r: r["states"])
+        if curve:
+            (line,) = ax.plot([r["states"] for r in curve], [r["holdout_accuracy"] for r in curve], "o-", color="k")
+            handles.setdefault(f"network (default), fitted on the first rounds\n({', '.join(curve_arms)})", line)
+        for r in rows:
+            if r["task"] == task and r["kind"] != "default network":
+                marker = "s" if r["kind"] == "trees" else "^" if r["reads"] == "observation" else "D"
+                label = f"{r['arm']}: " + (f"trees, {r['leaves']} leaves" if r["kind"] == "trees" else re.sub(
+                    r", \d+ epochs", "", r["model"]).replace("network (default), reads", "network reading"))
+                (point,) = ax.plot(r["states"], r["holdout_accuracy"], marker, color=color[r["arm"]], ms=7,
+                                   mec="k" if marker == "D" else None, mew=0.6)
+                handles.setdefault(label, point)
+        if task in ceiling:
+            handles.setdefault("labels that repeat under a second\ndraw of the planner's futures (--repeat)",
+                               ax.axhline(ceiling[task], ls="--", color="gray"))
+        ax.set(xscale="log", xlabel="states fitted (log scale)", title=task)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("held-out accuracy (planner's labels)")
+    fig.suptitle("Fitting the planner's labels: held-out accuracy against states fitted, per model")
+    fig.legend(handles.values(), handles.keys(), fontsize=7, loc="outside right center")
+    fig.savefig(out, dpi=120)
 
 
 def main() -> None:

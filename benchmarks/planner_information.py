@@ -30,6 +30,33 @@ def load(directory: Path) -> dict[str, dict]:
     return rows
 
 
+def plot(plotted: dict[str, list[tuple[str, float, float, float]]], base: str, scenes: int, out: Path) -> None:
+    """information.png: per task, each arm's success (a point) with its 95% interval over scenes; the base's
+    success a dashed line. Points, not bars: the x axis starts near the lowest interval, not at 0, so that
+    differences of 0.01-0.1 show, and a bar from that edge would draw a length that means nothing."""
+    lowest = min(lo for rows in plotted.values() for _, _, lo, _ in rows)
+    left = max(0.0, np.floor(lowest * 20 - 1) / 20)  # a 0.05 step below the lowest interval's low end
+    n_arms = len(next(iter(plotted.values())))
+    fig = Figure(figsize=(4.5 * len(plotted) + 2.5, 0.5 * n_arms + 2.2), layout="constrained")
+    axes = fig.subplots(1, len(plotted), sharey=True, squeeze=False)
+    for ax, (task, rows) in zip(axes[0], plotted.items()):
+        labels, means, lows, highs = zip(*rows)
+        y = np.arange(len(labels))[::-1]
+        ax.errorbar(means, y, xerr=[np.subtract(means, lows), np.subtract(highs, means)], fmt="o", color="tab:blue",
+                    ecolor="tab:blue", capsize=3, label="arm's success, 95% interval over scenes")
+        ax.axvline(means[0], color="black", lw=0.8, ls="--", label=f"base planner's success ({base})")
+        ax.set_yticks(y, labels)
+        ax.set_xlim(left, 1.0 + 0.02 * (1.0 - left))  # a margin past 1, where an interval may end
+        ax.set_title(task)
+        ax.set_xlabel(f"planner success (the axis starts at {left:.2f}, not 0)")
+        ax.grid(axis="x", alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="outside lower center", ncols=2, frameon=False)
+    fig.suptitle(f"The fair planner knowing less: each arm's success against the base planner's ({base}),\n"
+                 f"on the same {scenes} scenes per task", fontsize=10)
+    fig.savefig(out, dpi=120)
+
+
 def main() -> None:
     parser = ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", type=Path, required=True, help="the planner the arms are compared with")
@@ -66,18 +93,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     n = len(next(iter(base.values()))["scene_success"])
     (args.out / "summary.md").write_text(f"{n} scenes per task, the same for every arm.\n\n" + "\n".join(lines) + "\n")
-    fig = Figure(figsize=(5 * len(tasks), 0.5 * len(arms) + 1.5), layout="constrained")
-    axes = fig.subplots(1, len(tasks), sharey=True, squeeze=False)
-    for ax, task in zip(axes[0], tasks):
-        labels, means, lows, highs = zip(*plotted[task])
-        y = np.arange(len(labels))[::-1]
-        ax.barh(y, means, xerr=[np.subtract(means, lows), np.subtract(highs, means)], color="tab:blue", alpha=0.7)
-        ax.axvline(means[0], color="black", lw=0.8, ls="--")
-        ax.set_yticks(y, labels)
-        ax.set_xlim(0.5, 1.0)
-        ax.set_title(task)
-        ax.set_xlabel("planner success (95% CI over scenes)")
-    fig.savefig(args.out / "information.png", dpi=120)
+    plot(plotted, args.base.name, n, args.out / "information.png")
     print((args.out / "summary.md").read_text())
 
 

@@ -40,6 +40,7 @@ ARMS = {"variant": "transfer_variant_avg", "paper": "paper_transfer"}
 SCRATCH = "tl_vs_scratch"
 FIRST, WINDOW = 50, 100
 COLORS = ("tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+REPO = Path(__file__).resolve().parents[1]
 
 
 def measures(run_dirs: list[Path], threshold: float) -> dict[str, list[float]]:
@@ -74,26 +75,51 @@ def compare(arm: dict[str, list[float]], scratch: dict[str, list[float]]) -> dic
             "helps": bool(final[0] >= 0 and final[1] >= -0.02 and jump[0] > 0 and ratio[0] <= 0.5)}
 
 
-def plot(roots: list[Path], cells: dict, arms: dict[str, str], algo: str, out: Path) -> None:
-    fig = Figure(figsize=(12, 6.5))
+def relative_name(root: Path) -> str:
+    """A runs root as the repository-relative path it is (the basenames of two roots are often both `runs`);
+    absolute where it lies outside the repository."""
+    try:
+        return str(root.resolve().relative_to(REPO))
+    except ValueError:
+        return str(root.resolve())
+
+
+def plot(roots: list[Path], cells: dict, arms: dict[str, str], algo: str, out: Path,
+         scratch: str = SCRATCH) -> None:
+    """curves.png: per pair, each arm's training success (mean over seeds, seeds in brackets). An arm whose mean
+    curve is another's, value for value (the variant's and its online network's: the average changes no training
+    step), is drawn once, both names on it."""
+    fig = Figure(figsize=(12, 6.8))
     axes = fig.subplots(2, 3, sharex=True, sharey=True).ravel()
     pairs = [(s, t) for t in TASKS for s in TASKS if s != t]
     for ax, (source, target) in zip(axes, pairs):
+        drawn: list[tuple[list[str], int, np.ndarray, str]] = []  # names, seeds, mean curve, colour
         for label, dirs in (("scratch", cells["scratch"].get((target, None), [])),
                             *((a, cells[a].get((target, source), [])) for a in arms)):
             if dirs:
                 curves = [stats.smooth(read_episodes(d)["success"].to_numpy(float), WINDOW) for d in dirs]
                 n = min(map(len, curves))
+                mean = np.mean([c[:n] for c in curves], 0)
+                same = next((c for c in drawn if c[1] == len(dirs) and np.array_equal(c[2], mean)), None)
+                if same is not None:
+                    same[0].append(label)
+                    continue
                 color = "tab:blue" if label == "scratch" else COLORS[list(arms).index(label) % len(COLORS)]
-                ax.plot(np.arange(1, n + 1), np.mean([c[:n] for c in curves], 0), label=f"{label} ({len(dirs)})",
-                        color=color)
+                drawn.append(([label], len(dirs), mean, color))
+        for names, seeds, mean, color in drawn:
+            label = f"{names[0]} ({seeds})" if len(names) == 1 else \
+                f"{' = '.join(names)} ({seeds}; the same training curve)"
+            ax.plot(np.arange(1, mean.size + 1), mean, label=label, color=color)
         ax.set_title(f"{source} -> {target}", fontsize=9)
         ax.grid(alpha=0.3)
     for ax in axes:
         ax.legend(fontsize=7)
     fig.supxlabel("training episode")
     fig.supylabel(f"training success ({WINDOW}-episode average)")
-    fig.suptitle(f"{algo}: {', '.join(arms)} against scratch ({', '.join(r.name for r in roots)})")
+    versus = "scratch" if scratch == SCRATCH else f"scratch ({scratch})"
+    fig.suptitle(f"{algo}: training success of {', '.join(arms)} against {versus}, per source -> target pair "
+                 f"(mean over seeds, seeds in brackets)\nruns under {', '.join(map(relative_name, roots))}",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "curves.png", dpi=110)
 
@@ -164,7 +190,7 @@ def main() -> None:
     table += ["", "Thresholds (training success, 100-episode average): "
               + ", ".join(f"{t} {v:.2f}" for t, v in thresholds.items())]
     (args.out / "summary.md").write_text("\n".join(table) + "\n")
-    plot(roots, cells, arms, args.algo, args.out)
+    plot(roots, cells, arms, args.algo, args.out, args.scratch)
     print("\n".join(table))
     print(f"wrote {args.out}/summary.json, summary.md, curves.png")
 

@@ -480,22 +480,23 @@ def test_runs_with_an_averaged_or_a_wider_view_are_not_pooled_with_the_recipe_s_
                                                 "attention+velocity_change": 2, "attention-v2": 2}
 
 
-def _study(root: Path, seeds: int = 4, gap: float = 0.2, paper_gap: float = -0.2, offset: float = 0.0) -> None:
-    """IV.A runs of both recipes (dueling ahead of DQN by `gap` in the default recipe, by `paper_gap` in the
-    paper's) with highway cross-evaluations `offset` above the batched success, and IV.C's left-turn arms at a
-    budget of their own."""
+def _study(root: Path, seeds: int = 4, gap: float = 0.2, paper_gap: float = -0.2, offset: float = 0.0,
+           tasks: tuple[str, ...] = ("left", "straight", "right"), ivc_episodes: int = 60) -> None:
+    """IV.A runs of both recipes on `tasks` (dueling ahead of DQN by `gap` in the default recipe, by `paper_gap`
+    in the paper's) with highway cross-evaluations `offset` above the batched success, and IV.C's left-turn arms at
+    a budget of their own, shorter than IV.A's and longer than the jumpstart's first 50 episodes."""
     for recipe, exp, up in (("attention", "paper_training", gap), ("paper", "paper_training_mlp", paper_gap)):
-        for task in ("left", "straight", "right"):
+        for task in tasks:
             for algo in ("dqn", "dueling"):
                 for seed in range(seeds):
                     success = 0.5 + 0.01 * seed + (up if algo == "dueling" and task != "right" else 0)
                     _written_run(root / exp / f"{task}_{algo}_scratch_seed{seed}", seed, task=task, algo=algo,
-                                 success=success, recipe=recipe, episodes=8, experiment=exp,
+                                 success=success, recipe=recipe, episodes=80, experiment=exp,
                                  highway=success + offset + 0.001 * seed)
     for arm, source in (("scratch", None), ("tl-straight", "straight")):
         for seed in range(seeds):
             _written_run(root / "tl_vs_scratch" / f"left_dueling_{arm}_seed{seed}", seed, task="left", algo="dueling",
-                         source=source, ret=3.0 if source else 1.0, recipe="attention", episodes=4,
+                         source=source, ret=3.0 if source else 1.0, recipe="attention", episodes=ivc_episodes,
                          experiment="tl_vs_scratch")
 
 
@@ -507,10 +508,10 @@ def test_recipes_and_budgets_never_pool(tmp_path):
     left = final[(final.task == "left") & (final.algo == "dueling") & (final.arm == "scratch")]
     # one row per recipe at the IV.A budget, one for tl_vs_scratch's shorter baseline
     assert sorted(zip(left.recipe, left.budget, left.n_seeds)) == [
-        ("attention", "4 episodes", 4), ("attention", "8 episodes", 4), ("paper", "8 episodes", 4)]
+        ("attention", "60 episodes", 4), ("attention", "80 episodes", 4), ("paper", "80 episodes", 4)]
     assert (left.success_rate_iqm_lo <= left.success_rate_iqm).all()
     iqm = aggregate_iqm(runs)
-    row = iqm[(iqm.recipe == "attention") & (iqm.algo == "dueling") & (iqm.budget == "8 episodes")]
+    row = iqm[(iqm.recipe == "attention") & (iqm.algo == "dueling") & (iqm.budget == "80 episodes")]
     assert row.tasks.item() == "left right straight" and row.n_runs.item() == 12
 
 
@@ -527,10 +528,25 @@ def test_claims_compare_within_a_recipe_with_p_of_improvement(tmp_path):
     row = comparisons[(comparisons.recipe == "attention") & (comparisons.strata == "left, straight")]
     assert row.p_improvement.item() == 1.0 and row["diff"].item() == pytest.approx(0.2)
     assert row.mdd.item() > 0 and "detectable" in beats["attention"].evidence
-    # IV.C's arms at their own budget: the jumpstart compares with the 4-episode baseline, not IV.A's runs
+    # IV.C's arms at their own budget: the jumpstart compares with the 60-episode baseline, not IV.A's runs
     jump = next(c for c in claims if c.claim.startswith("Transfer raises early reward"))
-    # mean return of the first episodes, 0.625 x 3.0 with transfer against 0.625 x 1.0 (IV.A runs: 0.5625 x 2.0)
-    assert jump.verdict == "supported" and "seeds 4/4" in jump.evidence and "+1.25" in jump.evidence
+    # mean return of the first 50 episodes, 25.5 / 60 x 3.0 with transfer against 25.5 / 60 x 1.0
+    assert jump.verdict == "supported" and "seeds 4/4" in jump.evidence and "+0.85" in jump.evidence
+
+
+def test_a_claim_is_judged_on_all_it_names(tmp_path):
+    """A claim on two tasks with runs of one, or a jumpstart of runs no longer than its first 50 episodes, is
+    inconclusive, saying what it needs (a 40-episode quick look would make the jumpstart its mean return)."""
+    _study(tmp_path, tasks=("left",), ivc_episodes=40)
+    claims, comparisons = check_all(load_runs(tmp_path)[0])
+    beats = next(c for c in claims if c.claim.startswith("Dueling DQN beats DQN") and c.recipe == "attention")
+    assert beats.verdict == "inconclusive" and beats.evidence.startswith(
+        "straight: needs from-scratch runs of both algos (compared on left alone; per task: left +0.20")
+    assert (comparisons.strata == "left").sum() >= 1 and not (comparisons.strata == "left, straight").any()
+    jump = next(c for c in claims if c.claim.startswith("Transfer raises early reward"))
+    assert jump.verdict == "inconclusive" and "of more than 50 episodes" in jump.evidence
+    cumulative = next(c for c in claims if c.claim.startswith("Transfer raises the cumulative reward on the left"))
+    assert cumulative.verdict == "supported"  # the mean return over the whole run needs no window
 
 
 def test_claims_are_inconclusive_on_ties_and_few_seeds(tmp_path):
@@ -616,3 +632,12 @@ def test_crosseval_resamples_scenes_only_where_every_run_has_the_same_scene_sets
     assert both.loc[("paper", "all"), "resampled"] == "scenes and seeds"
     runs[0].crosseval["scene_success"] = runs[0].crosseval["scene_success"][:5]  # another scene set
     assert crosseval(runs).iloc[-1]["resampled"] == "seeds"
+
+
+def test_a_curve_shorter_than_its_window_says_so(tmp_path):
+    from trl_torchrl.report import figures
+
+    _study(tmp_path)  # IV.A runs of 80 episodes, under the 100-episode window of Figs. 5-7
+    fig = figures.training_curves(load_runs(tmp_path)[0], "return", "return")
+    assert "average since the first episode: runs of 80 episodes, under the 100-episode window" in \
+        fig.get_suptitle()

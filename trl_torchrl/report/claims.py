@@ -147,7 +147,8 @@ def _iva(runs: list[Run], recipe: str) -> tuple[list[Claim], list[Comparison]]:
         return out
 
     both = strata(("left", "straight"), _success)
-    main = [compare("IV.A", recipe, "dueling vs DQN", "final success", both)] if both else []
+    # the claim names both tasks: one alone is a per-task comparison, not the claim's verdict
+    main = [compare("IV.A", recipe, "dueling vs DQN", "final success", both)] if len(both) == 2 else []
     per_task = [compare("IV.A", recipe, "dueling vs DQN", "final success", {t: v}) for t, v in both.items()]
     returns = strata(("left", "straight", "right"), _mean_return)
     extra = [compare("IV.A", recipe, "dueling vs DQN", "mean training return", returns)] if returns else []
@@ -156,7 +157,9 @@ def _iva(runs: list[Run], recipe: str) -> tuple[list[Claim], list[Comparison]]:
     per = "; per task: " + ", ".join(f"{c.strata} {_fmt(c.diff, c.diff_lo, c.diff_hi)}" for c in per_task)
     claims = [
         _claim("Dueling DQN beats DQN on the left turn and going straight", "Figs. 5-7", recipe, main,
-               "left, straight: needs from-scratch runs of both algos", per if per_task else ""),
+               f"{', '.join(t for t in ('left', 'straight') if t not in both)}: needs from-scratch runs of both "
+               "algos" + (f" (compared on {', '.join(both)} alone{per})" if per_task else ""),
+               per if per_task else ""),
         _claim("Dueling DQN and DQN do alike on the right turn", "Figs. 5-7", recipe, alike,
                "right: needs from-scratch runs of both algos", f" (margin +-{ALIKE_MARGIN:.2f})"),
     ]
@@ -211,7 +214,7 @@ def _ivc(runs: list[Run], recipe: str) -> tuple[list[Claim], list[Comparison]]:
         for t in targets:
             tl = _transfer(runs, algo=algo, task=t, source=source)
             base = select(runs, algo=algo, task=t, source=None, budget=tl[0].budget) if tl else []
-            if tl and base:
+            if tl and base and np.isfinite([*metric(tl), *metric(base)]).all():  # NaN: runs too short for it
                 out[f"{source}->{t}"] = (metric(tl), metric(base))
         return out
 
@@ -229,14 +232,15 @@ def _ivc(runs: list[Run], recipe: str) -> tuple[list[Claim], list[Comparison]]:
                     every[m].append(compare("IV.C", recipe, f"{algo} + TL from {source} vs scratch", m, st))
     need_left = "needs dueling runs on the left turn from scratch and with transfer from another task"
     need_every = "needs transfer runs and from-scratch runs of their targets at the same budget"
+    longer = f", of more than {FIRST} episodes (a shorter run's first episodes are all of it)"
     claims = [
         _claim("Transfer raises early reward on the left turn (jumpstart)", "Fig. 11", recipe,
-               left["jumpstart return"], need_left),
+               left["jumpstart return"], need_left + longer),
         _claim("Transfer raises the cumulative reward on the left turn", "Fig. 11", recipe,
                left["mean training return"], need_left),
         _claim("Transfer lowers the Q error (TD loss) on the left turn", "Fig. 12", recipe, td, need_left),
         _claim("Transfer raises the jumpstart on every target, per source", "Figs. 8-9, 11", recipe,
-               every["jumpstart return"], need_every),
+               every["jumpstart return"], need_every + longer),
         _claim("Transfer raises the cumulative reward on every target, per source", "Figs. 8-9, 11", recipe,
                every["mean training return"], need_every),
         _claim("Transfer raises final success on every target, per source", "Fig. 10", recipe,

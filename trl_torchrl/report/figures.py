@@ -11,6 +11,7 @@ from collections import Counter
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
 
 from trl_torchrl.report import stats
 from trl_torchrl.report.runs import Run, longest, main_recipe, select
@@ -19,7 +20,9 @@ from trl_torchrl.report.tables import cell_matrix, transfer_cells
 TASKS = ("left", "straight", "right")
 ALGO_LABEL = {"dqn": "DQN", "dueling": "dueling DQN"}
 ALGO_COLOR = {"dqn": "tab:blue", "dueling": "tab:orange"}
-ARM_COLORS = ["tab:green", "tab:purple", "tab:red", "tab:brown", "tab:pink"]
+# a second recipe's algos in hues of their own (with a dashed line), so the bands tell apart at a glance
+RECIPE_COLORS = [ALGO_COLOR, {"dqn": "tab:green", "dueling": "tab:purple"}]
+ARM_COLORS = ["tab:green", "tab:purple", "tab:red", "tab:cyan", "tab:olive"]  # distinct hues (not red and brown)
 
 
 def _band(ax, curves: list, label: str, color: str, x0: int = 1, ls: str = "-") -> None:
@@ -46,20 +49,24 @@ def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100
     recipes = _recipes(scratch)
     fig = Figure(figsize=(max(6.0, 4.2 * len(tasks)), 3.4))
     axes = fig.subplots(1, len(tasks), squeeze=False)
+    drawn = []
     for ax, task in zip(axes[0], tasks):
         longest_runs = longest(select(scratch, task=task))
         for k, recipe in enumerate(recipes):
             for algo, label in ALGO_LABEL.items():
                 group = select(longest_runs, algo=algo, recipe=recipe)
+                drawn += group
                 if group:
                     _band(ax, [stats.smooth(r.episodes[column], window) for r in group],
-                          label + (f" ({recipe})" if len(recipes) > 1 else ""), ALGO_COLOR[algo],
-                          ls="-" if k == 0 else "--")
+                          label + (f" ({recipe})" if len(recipes) > 1 else ""),
+                          RECIPE_COLORS[min(k, len(RECIPE_COLORS) - 1)][algo], ls="-" if k == 0 else "--")
         ax.set(title=f"{task}", xlabel="training episode", ylabel=ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"{ylabel} during training\n({window}-episode moving average; mean over seeds, 95% band)",
-                 fontsize=10)
+    shortest = min(len(r.episodes) for r in drawn)
+    average = f"{window}-episode moving average" if shortest >= window else (
+        f"average since the first episode: runs of {shortest} episodes, under the {window}-episode window")
+    fig.suptitle(f"{ylabel} during training\n({average}; mean over seeds, 95% band)", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -176,6 +183,10 @@ def _with_without(runs: list[Run], task: str, algo: str, curves, **axes_kw) -> F
             color = "tab:gray" if arm == "scratch" else ARM_COLORS[k % len(ARM_COLORS)]
             _band(ax, drawn[0], f"{ALGO_LABEL[algo]} {arm}", color, x0=drawn[1])
     ax.set(xlabel="training episode", **axes_kw)
+    if axes_kw.get("yscale") == "log":  # plain numbers at 1-2-5 ticks, not 2x10^0
+        ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

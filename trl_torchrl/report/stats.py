@@ -119,15 +119,17 @@ def time_to_threshold(x: Sequence[float], threshold: float, window: int = 100) -
 
 def jumpstart(x: Sequence[float], first: int = 50) -> float:
     """Mean of the first `first` episodes: initial performance, before much learning (Taylor & Stone's jumpstart is
-    the difference of this between the transfer and the from-scratch learner)."""
+    the difference of this between the transfer and the from-scratch learner). NaN for a run no longer than
+    `first`: its first episodes are all of it, the same number as its mean."""
     x = np.asarray(x, dtype=float)
-    return float(x[:first].mean()) if x.size else float("nan")
+    return float(x[:first].mean()) if x.size > first else float("nan")
 
 
 def asymptotic(x: Sequence[float], last: int = 100) -> float:
-    """Mean of the last `last` episodes: performance at the end of the budget."""
+    """Mean of the last `last` episodes: performance at the end of the budget. NaN for a run no longer than
+    `last`, whose last episodes are all of it."""
     x = np.asarray(x, dtype=float)
-    return float(x[-last:].mean()) if x.size else float("nan")
+    return float(x[-last:].mean()) if x.size > last else float("nan")
 
 
 def area(x: Sequence[float]) -> float:

@@ -386,10 +386,10 @@ def test_the_csv_rewind_keeps_the_rows_up_to_the_resume_step(tmp_path):
     assert (tmp_path / "eval.csv").read_text() == "8,0.5\n"
 
 
-def test_the_logged_speeds_leave_out_the_first_batch_and_the_first_update(monkeypatch):
+def test_the_logged_speeds_leave_out_the_first_batch_the_first_update_and_evaluations(monkeypatch):
     from trl_torchrl.learn import episodes
 
-    clock = iter([100.0, 190.0])  # the first batch in at t=100 (after a minute of compiling), then 30 s + 60 s
+    clock = iter([100.0, 210.0])  # the first batch in at t=100 (after a minute of compiling), then 30 s + 20 s + 60 s
     monkeypatch.setattr(episodes.time, "perf_counter", lambda: next(clock))
     logged = {}
 
@@ -402,6 +402,7 @@ def test_the_logged_speeds_leave_out_the_first_batch_and_the_first_update(monkey
     assert speed.log(Scalars(), frames=64) == 0.0 and logged == {}  # an episode ending in it logs no rate yet
     speed.updated(30.0, 64)  # the first update call (tracing a compiled update): not counted, in either rate
     speed.updated(2.0, 64)
+    speed.left_out(20.0)  # an evaluation (with its video): not training, in neither rate
     speed.collected(64 + 60 * 300)
     assert speed.log(Scalars(), frames=64 + 60 * 300) == 300.0
     assert logged == {"time/env_steps_per_s": 300.0, "time/updates_per_s": 32.0}

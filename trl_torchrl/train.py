@@ -245,7 +245,9 @@ def train(cfg: DictConfig, run_dir: Path, in_sweep: bool = False) -> dict[str, A
             sps = speed.log(s.logger, c["frames"])
             bar.episode(row)
             if cfg.train.eval_every and c["episodes"] % cfg.train.eval_every == 0:
+                t0 = time.perf_counter()
                 bar.write(eval_line(c["episodes"], evaluator(cfg.train.eval_episodes, c)))
+                speed.left_out(time.perf_counter() - t0)
             if c["episodes"] % cfg.train.checkpoint_every == 0:
                 c["wall_time"] = row["wall_time"]
                 s.save_last()
@@ -472,9 +474,15 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                 if m.k == live[0].k:
                     bar.episode(row)
                 if cfg.train.eval_every and m.c["episodes"] % cfg.train.eval_every == 0:
+                    t0 = time.perf_counter()
                     evals.add(m.seed, m.c["episodes"], job.evaluate(m, cfg.train.eval_episodes))
+                    for other in live:  # every member waited for it
+                        other.speed.left_out(time.perf_counter() - t0)
             if budget_reached(m.cfg.train, m.c):
-                job.finish(m)
+                t0 = time.perf_counter()
+                job.finish(m)  # its final evaluation: the members still training wait for it
+                for other in live:
+                    other.speed.left_out(time.perf_counter() - t0)
         going = [m for m in members if not m.finished]
         if going and min(m.c["episodes"] for m in going) // cfg.train.checkpoint_every > block:
             for m in going:  # all at once, when the slowest passes a multiple: they resume from one point

@@ -86,20 +86,26 @@ def log_episode(logger: Logger, row: dict[str, Any], step: int) -> None:
 
 
 class Speed:
-    """time/env_steps_per_s and time/updates_per_s since the run (or its resume) started, less the first batch
-    collected and the first update call: those hold one-off costs (the batched simulator's kernel compiling on a
-    cold cache, about a minute; a compiled update tracing), which would sink the rates for the rest of the run."""
+    """time/env_steps_per_s and time/updates_per_s since the run (or its resume) started: the training's own
+    throughput, so less the first batch collected and the first update call, which hold one-off costs (the batched
+    simulator's kernel compiling on a cold cache, about a minute; a compiled update tracing), and less the
+    evaluations (`left_out`: with a video or in highway-env they take longer than the training between them)."""
 
     def __init__(self) -> None:
         self._t0: float | None = None
         self._frames0 = 0
         self._left_out: float | None = None  # seconds of the first update call, off the steps' clock too
         self._updates, self._update_seconds = 0, 0.0
+        self._elsewhere = 0.0
 
     def collected(self, frames: int) -> None:
         """After each batch is in (the first starts the clock)."""
         if self._t0 is None:
             self._t0, self._frames0 = time.perf_counter(), frames
+
+    def left_out(self, seconds: float) -> None:
+        """Seconds spent on something else than training (an evaluation), off the steps' clock."""
+        self._elsewhere += seconds
 
     def updated(self, seconds: float, updates: int) -> None:
         """After each call of the update: its duration and how many updates it made."""
@@ -113,7 +119,8 @@ class Speed:
         """0 until a batch after the first is in."""
         if self._t0 is None or frames == self._frames0:
             return 0.0
-        return (frames - self._frames0) / max(time.perf_counter() - self._t0 - (self._left_out or 0.0), 1e-9)
+        spent = time.perf_counter() - self._t0 - (self._left_out or 0.0) - self._elsewhere
+        return (frames - self._frames0) / max(spent, 1e-9)
 
     def log(self, logger: Logger, frames: int) -> float:
         """Log the rates measured so far (none yet in the first batch); returns env steps/s for the progress bar."""

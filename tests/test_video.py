@@ -52,6 +52,13 @@ def test_video_bad_task_and_checkpoints_are_one_line(tmp_path, capsys):
     out = tmp_path / "episode.gif"
     assert "invalid choice: 'lefty' (choose from 'left', 'straight', 'right')" in one_line_error(
         ["--task", "lefty", "--out", str(out)], capsys)
+    (tmp_path / "afile").write_text("kept")
+    assert one_line_error(["--out", str(tmp_path / "afile" / "x.gif")], capsys) == (
+        f"error: --out {tmp_path / 'afile' / 'x.gif'}: cannot make its folder (File exists: {tmp_path / 'afile'}): "
+        "pick another --out")
+    assert one_line_error(["--seed", "-1", "--out", str(tmp_path / "new" / "x.gif")], capsys) == (
+        "error: --seed -1: give a scene stream seed >= 0")
+    assert not (tmp_path / "new").exists()
     missing = tmp_path / "none.pt"
     assert one_line_error(["--checkpoint", str(missing), "--out", str(out)], capsys) == (
         f"error: no checkpoint at {missing}: check the path, or train one first")

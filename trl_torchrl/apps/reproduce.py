@@ -183,7 +183,7 @@ def publish_zoo(root: Path, scale: float, episodes: int) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = ArgumentParser(prog="python -m trl_torchrl.reproduce", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scale", type=float, default=1.0, help="budget factor (1: the paper's; <1: a quick look)")
     parser.add_argument("--seeds", type=seed_list, default=list(range(10)), help="seeds per cell (default 0-9)")
     parser.add_argument("--stages", nargs="+", choices=STAGES, default=list(DEFAULT_STAGES), help="stages to run")

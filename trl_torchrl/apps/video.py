@@ -24,7 +24,7 @@ from trl_torchrl.transfer import load_expert
 
 def main(argv: list[str] | None = None) -> None:
     parser = ArgumentParser(prog="python -m trl_torchrl.apps.video",
-                                     description="Write one intersection episode to a GIF.")
+                            description="Write one intersection episode to a GIF.")
     parser.add_argument("--task", default=None, choices=tuple(TASKS),
                         help="driving task (default: the checkpoint's own; without one, left)")
     parser.add_argument("--checkpoint", help="a trl-torchrl checkpoint (default: always accelerate)")
@@ -39,6 +39,12 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--out {args.out}: an .mp4 needs imageio's ffmpeg (pip install imageio-ffmpeg), or write a .gif")
     if Path(args.out).exists() and not args.overwrite:
         parser.error(f"{args.out} exists: pass --overwrite to replace it, or pick another --out")
+    if args.seed < 0:
+        parser.error(f"--seed {args.seed}: give a scene stream seed >= 0")
+    try:  # its folder, before the episode is played
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        parser.error(f"--out {args.out}: cannot make its folder ({err.strerror}: {err.filename}): pick another --out")
     try:
         result = record(args.task, args.out, args.checkpoint, args.seed)
         if result["trained_on"] not in (None, result["task"]):

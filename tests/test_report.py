@@ -175,6 +175,12 @@ def test_report_replaces_an_earlier_report_only_with_overwrite(tiny_sweep, tmp_p
     with pytest.raises(SystemExit):
         report_main([str(sweep_dir), "--out", str(tmp_path / "afile")])
     assert "afile is a file, not a directory: pick another --out" in capsys.readouterr().err
+    # a report's own folder as the root (results/paper rather than results/paper/runs): no second report inside it
+    with pytest.raises(SystemExit) as stop:
+        report_main([str(report)])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and f"error: {report} holds a report (summary.md, claims.csv): give the runs " \
+        "directory under it" in err and not (report / "report").exists()
 
 
 def test_report_logs_to_wandb_offline(tiny_sweep, tmp_path):

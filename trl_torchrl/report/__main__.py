@@ -14,7 +14,7 @@ from trl_torchrl.modules import ALGOS
 from trl_torchrl.report import write_report
 
 
-def log_to_wandb(report: dict, project: str, group: str | None, mode: str) -> str:
+def log_to_wandb(report: dict, root: Path, project: str, group: str | None, mode: str) -> str:
     """Log the report's figures (as images) and tables to one W&B run of job type `report`, in the sweep's group,
     so the dashboard that shows the training runs also shows the paper's figures. Returns the run's directory."""
     import wandb
@@ -24,7 +24,7 @@ def log_to_wandb(report: dict, project: str, group: str | None, mode: str) -> st
     experiments = {r.experiment for r in report["runs"] if r.experiment}
     group = group or (experiments.pop() if len(experiments) == 1 else None)
     run = wandb.init(project=project, group=group, job_type="report", mode=mode, dir=str(report["out"]),
-                     name=f"report-{group or report['out'].parent.name}", reinit="finish_previous")
+                     name=f"report-{group or root.resolve().name}", reinit="finish_previous")  # of the runs
     run.log({f"report/{stem}": wandb.Image(str(path)) for stem, path in report["figures"].items()})
     for name in ("final", "transfer_metrics", "iqm", "probability_of_improvement", "crosseval"):
         if not report[name].empty:
@@ -54,6 +54,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--mode", default="auto", choices=("auto", "online", "offline"),
                         help="W&B mode (auto: online when WANDB_API_KEY is set)")
     args = parser.parse_args(argv)
+    if args.out is None and all((args.root / name).is_file() for name in ("summary.md", "claims.csv")):
+        # a report's own folder (results/paper): its runs sit below it, and <root>/report would be a second report
+        parser.error(f"{args.root} holds a report (summary.md, claims.csv): give the runs directory under it "
+                     f"({args.root / 'runs'} where there is one), or --out to report on every run below it")
     try:
         report = write_report(args.root, args.out, args.window, args.threshold, args.task, args.algo,
                               args.experiments, args.overwrite)
@@ -65,13 +69,14 @@ def main(argv: list[str] | None = None) -> None:
                                  else "") if str(err).startswith("no finished run") else str(err))
     for note in report["notes"]:
         print(f"note: {note}")
-    print(f"{len(report['runs'])} runs -> {report['out']}: {len(report['figures'])} figures, "
+    n = len(report["runs"])
+    print(f"{n} run{'s' if n != 1 else ''} -> {report['out']}: {len(report['figures'])} figures, "
           "final_performance.csv, transfer_metrics.csv, iqm.csv, probability_of_improvement.csv, crosseval.csv, "
           "claims.csv, summary.md")
     for c in report["claims"]:
         print(f"  [{c.verdict}] {c.claim} ({c.recipe})")
     if args.wandb:
-        print(f"W&B: {log_to_wandb(report, args.project, args.group, args.mode)}")
+        print(f"W&B: {log_to_wandb(report, args.root, args.project, args.group, args.mode)}")
 
 
 if __name__ == "__main__":

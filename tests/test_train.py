@@ -171,7 +171,12 @@ def test_wandb_offline_and_tensorboard(tmp_path):
     assert list((tmp_path / "wb" / "wandb").glob("offline-run-*")), "no offline W&B run"
     out = train(tmp_path, "logger=tensorboard", "run_name=tb")
     assert out.returncode == 0, out.stderr
-    assert list((tmp_path / "tb" / "logs").rglob("events.out.tfevents.*"))
+    events = list((tmp_path / "tb" / "logs").rglob("events.out.tfevents.*"))
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    logged = EventAccumulator(str(events[0].parent), size_guidance={"tensors": 0}).Reload()
+    config = logged.Tensors("config/text_summary")[0].tensor_proto.string_val[0].decode()
+    assert "    task:\n      name: left\n" in config and "run_name: tb" in config  # the run's config, as W&B keeps it
     out = train(tmp_path, "logger=csv", "run_name=tb", "train.episodes=8", "train.resume=true")  # another logger
     assert out.returncode == 0, out.stderr
     assert f"{tmp_path / 'tb'} finished at episode " in out.stdout and ": continuing it to this budget" in out.stdout

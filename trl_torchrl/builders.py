@@ -202,6 +202,9 @@ def build_logger(cfg: DictConfig, run_dir: Path, run_name: str, source: str | No
                           "<key>, or pass logger.mode=offline and `wandb sync` its wandb/ directory later") from None
     if resume_frames is not None and backend == "csv":  # before its first row: it appends to the files it finds
         rewind_csv_scalars(Path(logger.experiment.log_dir) / "scalars", resume_frames)
+    if backend == "tensorboard":  # the run's config in its Text tab, as W&B shows it (a resumed run has it already)
+        yaml = OmegaConf.to_yaml(cfg, resolve=True)
+        logger.experiment.add_text("config", "".join(f"    {line}\n" for line in yaml.splitlines()))
     return logger
 
 

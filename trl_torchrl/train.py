@@ -99,9 +99,9 @@ def run_meta(cfg: DictConfig, source: str | None, expert_record: dict | None, ck
 
 
 def final_eval(cfg: DictConfig, evaluator: Evaluator, c: dict[str, Any], source: str | None) -> dict[str, Any]:
-    if cfg.train.eval_backend == "highway":  # a minute or more after the bar has closed: say what it is
-        print(f"seed {cfg.seed}: final evaluation, {cfg.train.final_eval_episodes} greedy episodes in highway-env",
-              file=sys.stderr, flush=True)
+    if cfg.train.eval_backend == "highway":  # a minute or more with the bar standing still: say what it is
+        tqdm.write(f"seed {cfg.seed}: final evaluation, {cfg.train.final_eval_episodes} greedy episodes in "
+                   "highway-env", file=sys.stderr)
     final = evaluator(cfg.train.final_eval_episodes, c, final=True)
     final.update(task=cfg.task.name, algo=cfg.algo.name, seed=cfg.seed, source=source, train_episodes=c["episodes"],
                  train_frames=c["frames"], eval_seed=EVAL_SEED, eval_backend=cfg.train.eval_backend)
@@ -421,8 +421,8 @@ class MemberJob:
         """The members' last.pt as one checkpoint, so that a stop while writing them still resumes them together."""
         write_group([m.run for m in members], (self.last_payload(m) for m in members))  # one payload at a time
 
-    def finish(self, m: Member) -> None:
-        """Member m's final evaluation, checkpoint and run.json."""
+    def finish(self, m: Member) -> str:
+        """Member m's final evaluation, checkpoint and run.json; returns its finish line."""
         m.final = final_eval(m.cfg, lambda n, _c, final: self.evaluate(m, n, final), m.c, m.source)
         if self.learner.average is not None:  # the same run's two final networks, side by side
             m.final["online"] = self.evaluate_online(m, m.cfg.train.final_eval_episodes)
@@ -431,7 +431,7 @@ class MemberJob:
         m.run.finish(m.meta, m.final, m.c)
         close_logger(m.logger)
         m.finished = True
-        print(finish_line(m.run, m.c, m.final))
+        return finish_line(m.run, m.c, m.final)
 
 
 def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dict[int, Any]:
@@ -480,7 +480,7 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
                         other.speed.left_out(time.perf_counter() - t0)
             if budget_reached(m.cfg.train, m.c):
                 t0 = time.perf_counter()
-                job.finish(m)  # its final evaluation: the members still training wait for it
+                bar.write(job.finish(m))  # its final evaluation: the members still training wait for it
                 for other in live:
                     other.speed.left_out(time.perf_counter() - t0)
         going = [m for m in members if not m.finished]

@@ -15,8 +15,9 @@ from tqdm import tqdm
 class Progress:
     def __init__(self, budget: int, done: int, by_frames: bool, enabled: bool) -> None:
         self.by_frames = by_frames
+        # leave=False: the bar goes when the run ends, and the runs' "finished" lines are the last word
         self.bar = tqdm(total=budget, initial=done, unit="step" if by_frames else "ep", disable=not enabled,
-                        dynamic_ncols=True, file=sys.stderr)
+                        dynamic_ncols=True, file=sys.stderr, leave=False)
         self.recent: deque = deque(maxlen=50)
 
     def episode(self, row: dict[str, Any]) -> None:

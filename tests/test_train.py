@@ -399,8 +399,8 @@ def test_the_logged_speeds_leave_out_the_first_batch_the_first_update_and_evalua
     logged = {}
 
     class Scalars:  # where the speeds go: the logger's part that is used
-        def log_scalar(self, key, value, step):
-            logged[key] = value
+        def log_metrics(self, metrics, step):
+            logged.update(metrics)
 
     speed = episodes.Speed()
     speed.collected(64)  # batch 1: the clock starts here

@@ -79,10 +79,8 @@ class EpisodeTracker:
 
 
 def log_episode(logger: Logger, row: dict[str, Any], step: int) -> None:
-    """train/<field> for every field of the row (frames is the step)."""
-    for k, v in row.items():
-        if k != "frames":
-            logger.log_scalar(f"train/{k}", v, step=step)
+    """train/<field> for every field of the row (frames is the step), in one call: one W&B history row."""
+    logger.log_metrics({f"train/{k}": v for k, v in row.items() if k != "frames"}, step=step)
 
 
 class Speed:
@@ -125,8 +123,9 @@ class Speed:
     def log(self, logger: Logger, frames: int) -> float:
         """Log the rates measured so far (none yet in the first batch); returns env steps/s for the progress bar."""
         sps = self.env_steps_per_s(frames)
-        if sps > 0:
-            logger.log_scalar("time/env_steps_per_s", sps, step=frames)
+        rates = {"time/env_steps_per_s": sps} if sps > 0 else {}
         if self._update_seconds > 0:
-            logger.log_scalar("time/updates_per_s", self._updates / self._update_seconds, step=frames)
+            rates["time/updates_per_s"] = self._updates / self._update_seconds
+        if rates:
+            logger.log_metrics(rates, step=frames)
         return sps

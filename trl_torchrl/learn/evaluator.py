@@ -68,8 +68,7 @@ class Evaluator:
     def __call__(self, n: int, counters: dict[str, Any], final: bool = False) -> dict[str, Any]:
         metrics = summarize(self.envs.episodes(self.policy, n, final))
         prefix = "eval/final/" if final else "eval/"  # other scenes, often another backend: a series of its own
-        for k, v in metrics.items():
-            self.logger.log_scalar(prefix + k, v, step=counters["frames"])
+        self.logger.log_metrics({prefix + k: v for k, v in metrics.items()}, step=counters["frames"])
         if not final:
             self.evaluations += 1
         due = self.video is not None and (final or self.evaluations % self.video.every == 0)

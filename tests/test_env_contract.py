@@ -113,6 +113,8 @@ def test_both_backends_refuse_the_same_bad_input_by_name(backend):
         for seed in ("a", 1.5):  # a string counted as its letters, a float not iterable
             with pytest.raises(ValueError, match=r"reset\(seed=...\) takes an int or a list of 2 seeds"):
                 envs.reset(seed=seed)
+        with pytest.raises(ValueError, match="seed must be None or a whole number >= 0, got -1"):
+            envs.reset(seed=[-1, 2])
         envs.close()
         with pytest.raises(NotImplementedError, match="does not render: use gymnasium.make"):
             gymnasium.make(ENV_ID, backend=backend).unwrapped.render()
@@ -120,3 +122,5 @@ def test_both_backends_refuse_the_same_bad_input_by_name(backend):
 
     with pytest.raises(ValueError, match="num_workers must be a whole number >= 1, got 0"):
         worker_env_fns("left", num_workers=0)
+    with pytest.raises(ValueError, match="seed must be None or a whole number >= 0, got -1"):  # numpy's, before
+        worker_env_fns("left", seed=-1, num_workers=2)

@@ -64,7 +64,7 @@ def test_both_backends_play_into_the_same_record(backend):
     with pytest.raises(ValueError, match="episodes must be a whole number >= 1, got 0"):  # summarize's IndexError
         run_episodes(env, lambda td: td, 0)
     env.close()
-    assert len(episodes) == 2 and told == episodes
+    assert len(episodes) == 2 and told == (episodes if backend == "highway" else [])  # batched: all at once
     for ep in episodes:
         assert list(ep) == KEYS and 1 <= ep["length"] <= 3 and type(ep["length"]) is int
         assert ep["success"] == float(ep["arrived"] and not ep["crashed"])
@@ -262,12 +262,11 @@ def test_the_zoo_evaluation_says_each_agent_as_it_is_done(tmp_path, capsys):
     assert [line.split("]")[0] for line in lines] == [f"[{i}/{n}" for i in range(1, n + 1)] and "s so far)" in lines[-1]
 
 
-
 def test_the_evaluation_says_how_far_a_cell_has_come_in_a_log(capsys):
-    from trl_torchrl.apps.evaluate import Progress
+    from trl_torchrl.apps.evaluate import CellProgress
 
     now = [0.0]
-    progress = Progress(2, 4, every=60.0, clock=lambda: now[0])
+    progress = CellProgress(2, 4, every=60.0, clock=lambda: now[0])
     for t, success in ((30, 1), (70, 0), (100, 1), (150, 1)):  # a line once a minute; none once the cell is done
         now[0] = t
         progress.episode({"success": success})
@@ -275,8 +274,8 @@ def test_the_evaluation_says_how_far_a_cell_has_come_in_a_log(capsys):
     now[0] = 200.0
     progress.episode({"success": 0})
     assert capsys.readouterr().err.splitlines() == [
-        "[1/2] 2/4 episodes, success 0.50 so far (70 s so far)",
+        "[1/2] 2/4 episodes, success 0.50 (70 s so far)",
         "[1/2] a.pt on left: success 0.75 (150 s so far)"]
     now[0] = 211.0  # the minute counts from the last line, the cell's
     progress.episode({"success": 0})
-    assert capsys.readouterr().err == "[2/2] 2/4 episodes, success 0.00 so far (211 s so far)\n"
+    assert capsys.readouterr().err == "[2/2] 2/4 episodes, success 0.00 (211 s so far)\n"

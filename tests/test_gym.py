@@ -291,19 +291,33 @@ def test_the_clock_is_make_envs_for_one_scene_and_each_sub_env():
             np.testing.assert_array_equal(obs, td["observation"][0].numpy())
             break
     assert terminated or truncated
-    n = 3
-    plain, clocked = vec(n), vec(n, time_feature=True)
+    # each sub-env's clock is the one-scene env's, through its autoreset (whose reset step starts it again)
+    n, steps = 3, 40
+    clocked = vec(n, time_feature=True)
     assert clocked.single_observation_space.shape == (15, 6) and clocked.observation_space.shape == (n, 15, 6)
-    obs, _ = clocked.reset(seed=0)
-    np.testing.assert_array_equal(obs[..., :5], plain.reset(seed=0)[0])
-    decisions, ended = np.zeros(n), np.zeros(n, dtype=bool)
-    for a in np.random.default_rng(2).integers(0, 3, (40, n)):
-        obs, _, term, trunc, _ = clocked.step(a)
-        np.testing.assert_array_equal(obs[..., :5], plain.step(a)[0])
-        decisions = np.where(ended, 0, decisions + 1)  # a sub-env's reset step starts its clock again
-        ended = term | trunc
-        np.testing.assert_allclose(obs[:, 0, 5], np.clip(1 - decisions / 15, 0, 1), rtol=1e-6)
-        assert not obs[:, 1:, 5].any()
-    assert (decisions < 40).all()  # every sub-env ended an episode and started its clock again
-    with pytest.raises(ValueError, match=r"velocity_change is a TorchRL transform: use trl_torchrl.envs.make_env"):
+    actions = np.random.default_rng(2).integers(0, 3, (steps, n))
+    first, _ = clocked.reset(seed=0)
+    out = [clocked.step(a)[:4] for a in actions]
+    for i in range(n):
+        single = gymnasium.make(ENV_ID, task="left", backend="batched", time_feature=True)
+        np.testing.assert_array_equal(first[i], single.reset(seed=i)[0])
+        ended, resets = False, 0
+        for t in range(steps):
+            obs = out[t][0][i]
+            if ended:
+                np.testing.assert_array_equal(obs, single.reset()[0])
+                ended, resets = False, resets + 1
+                continue
+            o, _, term, trunc, _ = single.step(int(actions[t, i]))
+            np.testing.assert_array_equal(obs, o)
+            ended = term or trunc
+        assert resets >= 1
+    with pytest.raises(ValueError, match=r"velocity_change is a TorchRL transform \(trl_torchrl.envs.make_env"):
         gymnasium.make(ENV_ID, velocity_change=True)
+    raw = gymnasium.make(ENV_ID, observation={"clip": False, "normalize": False}, time_feature=True)
+    obs, _ = raw.reset(seed=0)  # the clock's space is the env's own with [0, 1] for the clock
+    assert raw.observation_space.contains(obs) and np.isinf(raw.observation_space.high[0, :5]).all()
+    for kwargs, message in (({"duration": 0.1}, "needs episodes of at least one decision"),
+                            ({"time_feature": "no"}, "time_feature must be True or False, got 'no'")):
+        with pytest.raises(ValueError, match=re.escape(message)):
+            gymnasium.make(ENV_ID, **{"time_feature": True, **kwargs})

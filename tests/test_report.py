@@ -645,5 +645,5 @@ def test_a_curve_shorter_than_its_window_says_so(tmp_path):
 
     _study(tmp_path)  # IV.A runs of 80 episodes, under the 100-episode window of Figs. 5-7
     fig = figures.training_curves(load_runs(tmp_path)[0], "return", "return")
-    assert "average since the first episode: runs of 80 episodes, under the 100-episode window" in \
-        fig.get_suptitle()
+    assert [ax.get_title() for ax in fig.axes] == [f"{t} (runs of 80 episodes: averaged since the first)"
+                                                   for t in ("left", "straight", "right")]

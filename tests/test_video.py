@@ -60,8 +60,9 @@ def test_video_bad_task_and_checkpoints_are_one_line(tmp_path, capsys):
         "error: --seed -1: give a scene stream seed >= 0")
     assert not (tmp_path / "new").exists()
     missing = tmp_path / "none.pt"
-    assert one_line_error(["--checkpoint", str(missing), "--out", str(out)], capsys) == (
+    assert one_line_error(["--checkpoint", str(missing), "--out", str(tmp_path / "new" / "x.gif")], capsys) == (
         f"error: no checkpoint at {missing}: check the path, or train one first")
+    assert not (tmp_path / "new").exists()  # a refused command makes no folder
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a checkpoint")
     assert "is corrupt or not a torch file" in one_line_error(["--checkpoint", str(corrupt), "--out", str(out)],

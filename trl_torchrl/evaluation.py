@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import multiprocessing
-import numbers
 import os
 import signal
 from collections.abc import Callable
@@ -26,6 +25,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from trl_torchrl import checkpoint
 from trl_torchrl.config import env_overrides_from
 from trl_torchrl.envs import TASKS, make_env
+from trl_torchrl.envs.contract import is_whole
 from trl_torchrl.runs import ExpertError, find_expert, read_run, run_files
 from trl_torchrl.transfer import load_expert
 
@@ -51,18 +51,15 @@ def run_episodes(env: EnvBase, policy: TensorDictModuleBase, episodes: int, seed
                  on_episode: OnEpisode | None = None) -> list[dict[str, float | int]]:
     """Run `episodes` greedy episodes on `env` and return their metrics. An unbatched env plays them one after
     another, from scene `first` of the stream on; a batched-backend env (batch size [episodes]) plays them all at
-    once, scene b's first episode each. `on_episode` is told each episode's metrics as it ends (a batched env's
-    all at the end)."""
-    if isinstance(episodes, bool) or not isinstance(episodes, numbers.Integral) or episodes < 1:
+    once, scene b's first episode each. `on_episode` is told each episode's metrics as it ends (an unbatched
+    env's: a batched env's all end in the one rollout)."""
+    if not is_whole(episodes, 1):
         raise ValueError(f"episodes must be a whole number >= 1, got {episodes!r}")
     env.set_seed(seed)
     if env.batch_size:
         if first:
             raise ValueError("a batched evaluation env plays its scenes from the first: first=0")
-        results = _batched_episodes(env, policy, episodes)
-        for metrics in results if on_episode else ():
-            on_episode(metrics)
-        return results
+        return _batched_episodes(env, policy, episodes)
     if first:  # set_seed started the stream at its scene 0
         scenes = getattr(env, "base_env", env)
         if not hasattr(scenes, "episodes_started"):

@@ -24,7 +24,7 @@ from trl_torchrl.runs import ExpertError
 def evaluate_zoo(episodes: int, backend: str) -> list[dict[str, Any]]:
     """Each shipped agent on its own task, beside the evaluation the zoo's index lists for it."""
     cells, entries = [], zoo.entries()
-    progress = Progress(len(entries), episodes)
+    progress = CellProgress(len(entries), episodes)
     for entry in entries:
         results, _ = checkpoint_episodes(zoo.ZOO_DIR / entry["file"], entry["task"], episodes, backend,
                                          on_episode=progress.episode)
@@ -37,7 +37,7 @@ def evaluate_zoo(episodes: int, backend: str) -> list[dict[str, Any]]:
     return cells
 
 
-class Progress:
+class CellProgress:
     """The command's progress on stderr: a line per cell as it is done, numbered (of `cells`, where known), with the
     time so far; and within a cell (highway-env plays a few episodes a second) a bar over its `episodes` in a
     terminal, or in a log a line every `every` seconds."""
@@ -62,7 +62,7 @@ class Progress:
             self.bar.update(1)
         elif self.clock() - self.last >= self.every and len(self.successes) < self.episodes:
             self.last = self.clock()
-            print(f"{self._number()} {len(self.successes)}/{self.episodes} episodes, success {success} so far "
+            print(f"{self._number()} {len(self.successes)}/{self.episodes} episodes, success {success} "
                   f"({self.last - self.t0:.0f} s so far)", file=sys.stderr, flush=True)
 
     def cell(self, line: str) -> None:
@@ -122,7 +122,7 @@ def evaluate_checkpoints(paths: list[str], tasks: list[str], episodes: int, onli
                          backend: str = "highway") -> list[dict[str, Any]]:
     """Every checkpoint on every task, one progress line per cell on stderr."""
     cells, todo = [], [(p, t) for p in paths for t in tasks]
-    progress = Progress(len(todo), episodes)
+    progress = CellProgress(len(todo), episodes)
     for path, task in todo:
         cells.append(evaluate_checkpoint(path, task, episodes, online, backend, on_episode=progress.episode))
         progress.cell(f"{path} on {task}: success {cells[-1]['success_rate']:.2f}")
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> None:
                 check_checkpoints([zoo.ZOO_DIR / entry["file"]], entry["task"], args.backend)
             cells = evaluate_zoo(args.episodes, args.backend)
         elif args.matrix:
-            progress = Progress(None, args.episodes)
+            progress = CellProgress(None, args.episodes)
             cells = build_matrix(args.matrix, args.episodes, progress.cell, progress.episode)
             if not cells:
                 parser.error(f"no finished run with its checkpoints under {args.matrix} (summaries without "

@@ -41,10 +41,6 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"{args.out} exists: pass --overwrite to replace it, or pick another --out")
     if args.seed < 0:
         parser.error(f"--seed {args.seed}: give a scene stream seed >= 0")
-    try:  # its folder, before the episode is played
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        parser.error(f"--out {args.out}: cannot make its folder ({err.strerror}: {err.filename}): pick another --out")
     try:
         result = record(args.task, args.out, args.checkpoint, args.seed)
         if result["trained_on"] not in (None, result["task"]):
@@ -53,6 +49,10 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{result['path']}: {result['task']}, {result['frames']} frames, the ego {ending}")
     except (CheckpointError, ExpertError, ValueError) as err:  # these name their own fix: one line, no traceback
         fail(str(err))
+    except OSError as err:  # --out's folder could not be made (before the episode is played)
+        if err.filename is None or not Path(args.out).absolute().is_relative_to(Path(err.filename).absolute()):
+            raise
+        fail(f"--out {args.out}: cannot make its folder ({err.strerror}: {err.filename}): pick another --out")
 
 
 def record(task: str | None, out: str, path: str | None, seed: int) -> dict:

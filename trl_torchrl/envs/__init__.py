@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torchrl.envs import Compose, EnvBase, ParallelEnv, RewardSum, StepCounter, TransformedEnv
 
+from trl_torchrl.envs.contract import check_seed, is_whole
 from trl_torchrl.envs.highway import ACTIONS, TASKS
 from trl_torchrl.envs.intersection import INFO_KEYS, IntersectionEnv, episode_decisions, episode_seed, highway_config
 from trl_torchrl.envs.paper import features_range
@@ -67,6 +68,7 @@ class IntersectionParallelEnv(ParallelEnv):
 
 def worker_seeds(seed: int | None, num_workers: int) -> list[int | None]:
     """Distinct, reproducible stream seeds for the workers of a parallel env."""
+    check_seed(seed)
     if seed is None:
         return [None] * num_workers
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(num_workers)]
@@ -191,7 +193,7 @@ def worker_env_fns(task: str, *, seed: int | None = None, num_workers: int = 2, 
     `MultiAsyncCollector`): worker i gets the scene stream `worker_seeds(seed, num_workers)[i]`, as in
     `make_env(..., num_workers=num_workers)`, but no worker waits for the others."""
     highway_config(task, action, **overrides)  # fail fast, before any worker starts
-    if isinstance(num_workers, bool) or not isinstance(num_workers, int) or num_workers < 1:
+    if not is_whole(num_workers, 1):
         raise ValueError(f"num_workers must be a whole number >= 1, got {num_workers!r}")
     return [functools.partial(_async_worker_env, task, action, s, time_feature, velocity_change, overrides,
                               os.getpid()) for s in worker_seeds(seed, num_workers)]

@@ -24,10 +24,19 @@ INFO_KEYS: tuple[str, ...] = tuple(INFO_DTYPES)
 DONE_KEYS: tuple[str, ...] = ("done", "terminated", "truncated")
 
 
+def is_whole(value: Any, minimum: int) -> bool:
+    """Whether `value` is a whole number (Python's or numpy's, not a bool) of at least `minimum`."""
+    return not isinstance(value, bool) and isinstance(value, numbers.Integral) and value >= minimum
+
+
+def check_seed(seed: Any) -> None:
+    if seed is not None and not is_whole(seed, 0):
+        raise ValueError(f"seed must be None or a whole number >= 0, got {seed!r}")
+
+
 def check_construction(seed: Any, device: Any) -> None:
     """What every backend's env takes alike, checked before it builds anything: a ValueError naming the fix."""
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0):
-        raise ValueError(f"seed must be None or a whole number >= 0, got {seed!r}")
+    check_seed(seed)
     try:
         kind = torch.device(device).type
     except (RuntimeError, TypeError):

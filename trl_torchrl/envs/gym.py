@@ -33,6 +33,7 @@ from trl_torchrl.envs.highway import TaskIntersectionEnv
 from trl_torchrl.envs.intersection import check_action, check_render_mode, episode_decisions, highway_config
 
 ENV_ID = "trl_torchrl/Intersection-v0"
+BATCHED_KEYWORDS = ("kernel", "device", "dtype", "threads")  # the batched envs' own, not highway-env config keys
 ENV_IDS: dict[str, str] = {"v0": ENV_ID, "v2": "trl_torchrl/Intersection-v2"}  # by `paper.VERSIONS` name
 
 
@@ -61,7 +62,7 @@ class HighwayIntersectionEnv(TaskIntersectionEnv):
 def highway_gym_env(task: str, action: str = "accel", render_mode: str | None = None,
                     **kwargs: Any) -> HighwayIntersectionEnv:
     """The highway backend's Gymnasium env (its entry in `BACKENDS`)."""
-    for key in ("kernel", "device", "dtype", "threads"):
+    for key in BATCHED_KEYWORDS:
         if key in kwargs:
             raise ValueError(f"{key}= is for backend='batched'")
     check_render_mode(render_mode)
@@ -75,8 +76,7 @@ class TimeLeftObservation(gymnasium.ObservationWrapper):
     def __init__(self, env: gymnasium.Env, horizon: int) -> None:
         super().__init__(env)
         self.horizon, self.decisions = horizon, 0
-        rows, features = env.observation_space.shape
-        self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(rows, features + 1), dtype=np.float32)
+        self.observation_space = with_clock_space(env.observation_space)
 
     def reset(self, **kwargs: Any):
         self.decisions = 0
@@ -99,8 +99,7 @@ class TimeLeftVectorObservation(gymnasium.vector.VectorWrapper):
         self.horizon = horizon
         self.decisions = np.zeros(env.num_envs, dtype=np.int64)
         self.ended = np.zeros(env.num_envs, dtype=bool)
-        rows, features = env.single_observation_space.shape
-        self.single_observation_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(rows, features + 1), dtype=np.float32)
+        self.single_observation_space = with_clock_space(env.single_observation_space)
         self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, env.num_envs)
 
     def reset(self, *, seed=None, options=None):
@@ -117,6 +116,13 @@ class TimeLeftVectorObservation(gymnasium.vector.VectorWrapper):
         return with_time_left(obs, self.decisions, self.horizon), reward, terminated, truncated, infos
 
 
+def with_clock_space(space: gymnasium.spaces.Box) -> gymnasium.spaces.Box:
+    """`space` [rows, features] with the clock's column, which lies in [0, 1]."""
+    column = np.zeros((*space.shape[:-1], 1), dtype=space.dtype)
+    return gymnasium.spaces.Box(np.concatenate([space.low, column], -1), np.concatenate([space.high, column + 1], -1),
+                                dtype=space.dtype)
+
+
 def with_time_left(observation: np.ndarray, decisions: np.ndarray, horizon: int) -> np.ndarray:
     """`observation` [..., rows, features] with the clock column: 1 - decisions / horizon (clipped to [0, 1]) on
     row 0 of each scene (`decisions` [...]), 0 on the other rows."""
@@ -129,13 +135,19 @@ def with_time_left(observation: np.ndarray, decisions: np.ndarray, horizon: int)
 
 def _clock(task: str, action: str, version: str, time_feature: bool, kwargs: dict) -> int | None:
     """The horizon of the clock `time_feature` asks for (None: no clock), from the env's config."""
-    if "velocity_change" in kwargs:
-        raise ValueError("velocity_change is a TorchRL transform: use trl_torchrl.envs.make_env(..., "
-                         "velocity_change=True)")
+    if kwargs.pop("velocity_change", False):
+        raise ValueError("velocity_change is a TorchRL transform (trl_torchrl.envs.make_env(..., "
+                         "velocity_change=True)), not one of the Gymnasium envs")
+    if not isinstance(time_feature, bool):
+        raise ValueError(f"time_feature must be True or False, got {time_feature!r}")
     if not time_feature:
         return None
-    overrides = {k: v for k, v in kwargs.items() if k not in ("kernel", "device", "dtype", "threads")}
-    return episode_decisions(highway_config(task, action, version, **overrides))
+    overrides = {k: v for k, v in kwargs.items() if k not in BATCHED_KEYWORDS}
+    horizon = episode_decisions(highway_config(task, action, version, **overrides))
+    if horizon < 1:
+        raise ValueError(f"time_feature=True needs episodes of at least one decision: duration x policy_frequency is "
+                         f"{horizon}")
+    return horizon
 
 
 def make_gym_env(task: str = "left", backend: str = "highway", action: str = "accel",

@@ -14,7 +14,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract  # noqa: F401 (INFO_KEYS: re-exported)
-from trl_torchrl.envs.contract import check_construction
+from trl_torchrl.envs.contract import check_construction, is_whole
 from trl_torchrl.envs.highway import TASKS, TaskIntersectionEnv
 from trl_torchrl.envs.paper import ACTION_CONFIGS, ACTIONS, VERSIONS
 
@@ -58,7 +58,7 @@ def check_observation(observation: Any) -> None:
         raise ValueError(f"observation type {observation['type']!r}: this env observes highway-env's Kinematics "
                          "rows (the paper's); its keys (vehicles_count, features, see_behind, ...) may change")
     count = observation.get("vehicles_count", 1)
-    if isinstance(count, bool) or not isinstance(count, numbers.Integral) or count < 1:
+    if not is_whole(count, 1):
         raise ValueError(f"observation vehicles_count must be a whole number >= 1 (the ego's row included), got "
                          f"{count!r}")
 

@@ -78,10 +78,10 @@ def encode_gif(frames: list[np.ndarray], fps: int) -> bytes:
 def record_episode(task: str, path: str | Path, policy: TensorDictModuleBase | None = None, seed: int = 0,
                    action: str = "accel", max_steps: int = 100, **overrides) -> dict:
     """Run one episode (episode 0 of the stream `seed`) and write its frames to `path`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)  # before the episode: a folder that cannot be made fails at once
     env = make_env(task, seed=seed, action=action, render_mode="rgb_array", **overrides)
     frames, last = render_episode(env, policy, max_steps)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     imageio.mimsave(path, frames, duration=1000 / fps_of(env), loop=0)
     env.close()
     nxt = last["next"]

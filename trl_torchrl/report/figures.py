@@ -22,7 +22,7 @@ ALGO_LABEL = {"dqn": "DQN", "dueling": "dueling DQN"}
 ALGO_COLOR = {"dqn": "tab:blue", "dueling": "tab:orange"}
 # a second recipe's algos in hues of their own (with a dashed line), so the bands tell apart at a glance
 RECIPE_COLORS = [ALGO_COLOR, {"dqn": "tab:green", "dueling": "tab:purple"}]
-ARM_COLORS = ["tab:green", "tab:purple", "tab:red", "tab:cyan", "tab:olive"]  # distinct hues (not red and brown)
+ARM_COLORS = ["tab:green", "tab:purple", "tab:red", "tab:cyan", "tab:olive"]  # hues apart from each other
 
 
 def _band(ax, curves: list, label: str, color: str, x0: int = 1, ls: str = "-") -> None:
@@ -49,24 +49,22 @@ def training_curves(runs: list[Run], column: str, ylabel: str, window: int = 100
     recipes = _recipes(scratch)
     fig = Figure(figsize=(max(6.0, 4.2 * len(tasks)), 3.4))
     axes = fig.subplots(1, len(tasks), squeeze=False)
-    drawn = []
     for ax, task in zip(axes[0], tasks):
         longest_runs = longest(select(scratch, task=task))
         for k, recipe in enumerate(recipes):
             for algo, label in ALGO_LABEL.items():
                 group = select(longest_runs, algo=algo, recipe=recipe)
-                drawn += group
                 if group:
                     _band(ax, [stats.smooth(r.episodes[column], window) for r in group],
                           label + (f" ({recipe})" if len(recipes) > 1 else ""),
                           RECIPE_COLORS[min(k, len(RECIPE_COLORS) - 1)][algo], ls="-" if k == 0 else "--")
-        ax.set(title=f"{task}", xlabel="training episode", ylabel=ylabel)
+        shortest = min((len(r.episodes) for r in longest_runs), default=window)
+        ax.set(title=task + (f" (runs of {shortest} episodes: averaged since the first)" if shortest < window else ""),
+               xlabel="training episode", ylabel=ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    shortest = min(len(r.episodes) for r in drawn)
-    average = f"{window}-episode moving average" if shortest >= window else (
-        f"average since the first episode: runs of {shortest} episodes, under the {window}-episode window")
-    fig.suptitle(f"{ylabel} during training\n({average}; mean over seeds, 95% band)", fontsize=10)
+    fig.suptitle(f"{ylabel} during training\n({window}-episode moving average; mean over seeds, 95% band)",
+                 fontsize=10)
     fig.tight_layout()
     return fig
 

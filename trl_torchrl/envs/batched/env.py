@@ -13,7 +13,6 @@ its stream goes on; the replays are not counted in the stream position (`episode
 from __future__ import annotations
 
 import dataclasses
-import numbers
 from typing import Any
 
 import numpy as np
@@ -22,7 +21,7 @@ from tensordict import TensorDictBase
 
 from trl_torchrl.envs.batched.dynamics import State, mix32
 from trl_torchrl.envs.batched.sim import SimConfig, Simulator
-from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract, check_construction
+from trl_torchrl.envs.contract import INFO_KEYS, IntersectionContract, check_construction, is_whole
 from trl_torchrl.envs.intersection import check_action, highway_config
 from trl_torchrl.envs.paper import VERSIONS, features_range
 
@@ -83,7 +82,7 @@ class BatchedIntersectionEnv(IntersectionContract):
     def __init__(self, task: str, action: str = "accel", batch_size: int = 1, seed: int | None = None,
                  device: str | torch.device = "cpu", dtype: torch.dtype | None = None, max_vehicles: int = 32,
                  kernel: str = "auto", **overrides: Any) -> None:
-        if isinstance(batch_size, bool) or not isinstance(batch_size, numbers.Integral) or batch_size < 1:
+        if not is_whole(batch_size, 1):
             raise ValueError(f"batch_size must be a whole number >= 1 (the scenes stepped at once), got {batch_size!r}")
         check_construction(seed, device)
         cfg = sim_config(task, action, **overrides)

@@ -28,7 +28,7 @@ from gymnasium.vector.utils import batch_space
 from tensordict import TensorDict
 
 from trl_torchrl.envs.batched.env import BatchedIntersectionEnv
-from trl_torchrl.envs.contract import INFO_KEYS
+from trl_torchrl.envs.contract import INFO_KEYS, check_seed
 
 
 def _spaces(env: BatchedIntersectionEnv) -> tuple[spaces.Box, spaces.Discrete]:
@@ -96,6 +96,8 @@ class IntersectionVectorEnv(VectorEnv):
                 raise ValueError(f"reset(seed=...) takes an int or a list of {n} seeds (one per sub-env), got "
                                  f"{seed!r}")
             seeds = [seed + i for i in range(n)] if whole else list(seed)
+            for one in seeds:
+                check_seed(one)
             if len(seeds) != n:
                 raise ValueError(f"reset(seed=...) takes an int or {n} seeds (one per sub-env), got {len(seeds)}")
             if isinstance(seed, (int, np.integer)):

@@ -224,8 +224,12 @@ def test_bad_steps_and_settings_are_one_line_errors():
     with pytest.raises(gymnasium.error.ResetNeeded, match="call reset"):  # nor is the one left out of the mask
         envs.step(np.ones(2, dtype=int))
     envs.reset(seed=0)
-    for bad in (np.ones(3, dtype=int), [[0], [1]], np.array([0, 3]), np.array([-1, 0]), np.array([0.5, 1.0])):
+    for bad in (np.ones(3, dtype=int), [[0], [1]], np.array([0.5, 1.0])):
         with pytest.raises(ValueError, match=r"step\(\) takes 2 integer actions in \[0, 3\), one per sub-env"):
+            envs.step(bad)
+    for bad, action in ((np.array([0, 3]), 3), (np.array([-1, 0]), -1)):  # the env's own range check
+        with pytest.raises(ValueError, match=re.escape(f"action {action} is not one of the env's 3 actions: give an "
+                                                       "index in [0, 3)")):
             envs.step(bad)
     envs.step([1, 2])  # a list of ints is an action array
     envs.close()
@@ -233,8 +237,11 @@ def test_bad_steps_and_settings_are_one_line_errors():
     with pytest.raises(gymnasium.error.ResetNeeded, match="call reset"):
         one.step(1)
     one.reset(seed=0)
-    for bad in (-1, 1.7, True, 5, [1, 2]):  # torch would wrap -1 round to action 2
+    for bad in (1.7, True, [1, 2]):
         with pytest.raises(ValueError, match=r"step\(\) takes an integer action in \[0, 3\)"):
+            one.step(bad)
+    for bad in (-1, 5):  # torch would wrap -1 round to action 2
+        with pytest.raises(ValueError, match=re.escape(f"action {bad} is not one of the env's 3 actions")):
             one.step(bad)
     one.step(np.int32(2))
     one.close()

@@ -287,7 +287,6 @@ class Member:
     logger: Any = None
     evaluator: Evaluator | None = None
     tracker: EpisodeTracker | None = None
-    speed: Speed | None = None
     final: dict | None = None
 
 
@@ -447,13 +446,14 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
     job = MemberJob(cfg, members, device)
     bar = progress_bar(cfg, members[0].c)
     evals = EvalLines(bar.write, K)
+    speed = Speed()  # one for the job: its members step, update and wait for evaluations together
     for data in job.collector:
         data = data.reshape(K, B)
         live = [m for m in members if not m.finished]
         for m in live:
             m.c["frames"] += B
-            m.speed.collected(m.c["frames"])
             job.explore[m.k].step(B)
+        speed.collected(live[0].c["frames"])  # the members' counters move together (one resume point)
         job.learner.store(job.replay, member_batch(data, cfg.algo.bootstrap_timeouts))
 
         if live[0].c["frames"] >= cfg.algo.warmup_steps:
@@ -463,32 +463,30 @@ def train_members(cfg: DictConfig, job_dir: Path, in_sweep: bool = False) -> dic
             for m in live:
                 m.c["updates"] += len(losses[m.k])
                 m.tracker.add_updates(losses[m.k], max_qs[m.k])
-                m.speed.updated(seconds, len(losses[m.k]))
+            speed.updated(seconds, len(losses[live[0].k]))
 
         block = min(m.c["episodes"] for m in live) // cfg.train.checkpoint_every
         for m in live:
             for row in m.tracker.finished(data[m.k], m.c, job.explore[m.k]):
                 m.log.write(row)
                 log_episode(m.logger, row, m.c["frames"])
-                m.speed.log(m.logger, m.c["frames"])
+                speed.log(m.logger, m.c["frames"])
                 if m.k == live[0].k:
                     bar.episode(row)
                 if cfg.train.eval_every and m.c["episodes"] % cfg.train.eval_every == 0:
                     t0 = time.perf_counter()
                     evals.add(m.seed, m.c["episodes"], job.evaluate(m, cfg.train.eval_episodes))
-                    for other in live:  # every member waited for it
-                        other.speed.left_out(time.perf_counter() - t0)
+                    speed.left_out(time.perf_counter() - t0)
             if budget_reached(m.cfg.train, m.c):
                 t0 = time.perf_counter()
                 bar.write(job.finish(m))  # its final evaluation: the members still training wait for it
-                for other in live:
-                    other.speed.left_out(time.perf_counter() - t0)
+                speed.left_out(time.perf_counter() - t0)
         going = [m for m in members if not m.finished]
         if going and min(m.c["episodes"] for m in going) // cfg.train.checkpoint_every > block:
             for m in going:  # all at once, when the slowest passes a multiple: they resume from one point
                 m.c["wall_time"] = m.tracker.wall_time()
             job.save_group(going)
-        bar.batch(B, live[0].speed.env_steps_per_s(live[0].c["frames"]) * K, job.explore[live[0].k].eps,
+        bar.batch(B, speed.env_steps_per_s(live[0].c["frames"]) * K, job.explore[live[0].k].eps,
                   bool(data["next", "done"].any()))
         if all(m.finished for m in members):
             break
@@ -519,7 +517,7 @@ def start_member(cfg: DictConfig, m: Member, record: dict | None) -> None:
     m.logger = build_logger(m.cfg, m.run.path, m.run.name, m.source, (m.ckpt or {}).get("logger"), several=True,
                             resume_frames=m.c["frames"] if m.ckpt is not None else None)  # first, as build_single's
     m.log = m.run.start(m.cfg, m.meta, m.c["episodes"] if m.ckpt is not None else None)
-    m.tracker, m.speed = EpisodeTracker(m.c["wall_time"]), Speed()
+    m.tracker = EpisodeTracker(m.c["wall_time"])
 
 
 def member_generators(seed: int, device: torch.device) -> tuple[torch.Generator, torch.Generator]:

@@ -118,12 +118,11 @@ class IntersectionVectorEnv(VectorEnv):
     def checked_actions(self, actions, what: str, shapes: tuple[tuple[int, ...], ...]) -> torch.Tensor:
         """`actions` as the simulator's [num_envs] int64 tensor; ResetNeeded before every sub-env has been reset
         (its scene is not built: a step would play an empty road), ValueError, saying `what` step() takes, for
-        another shape (of `shapes`), type or range (torch would wrap a negative action round)."""
+        another shape (of `shapes`) or type (the range is the env's own check)."""
         if not self._built.all():
             raise gymnasium.error.ResetNeeded("call reset() before step()")
         given, n = np.asarray(actions), int(self.single_action_space.n)
-        if given.shape not in shapes or not np.issubdtype(given.dtype, np.integer) or not (
-                given.min() >= 0 and given.max() < n):
+        if given.shape not in shapes or not np.issubdtype(given.dtype, np.integer):
             raise ValueError(f"step() takes {what.format(n=n)}; got "
                              f"{given.tolist() if given.size <= 8 else f'an array of shape {given.shape}'}")
         return torch.as_tensor(given, dtype=torch.int64).reshape(self.num_envs)
